@@ -1,0 +1,286 @@
+"""L4V: learn a deterministic trajectory policy by backpropagating through the world
+model (paper Sec. V).  One independent 64-64-32 policy per scenario, all trained at once.
+
+Per update, every still-training scenario runs one closed-loop rollout from its start;
+the loss is accumulated slot by slot, reverse-mode AD through the whole unrolled graph
+evaluates the closed-loop adjoint (eqs. closed_loop_adjoint / closed_loop_gradient), the
+gradient is norm-clipped per scenario (eq. clip) and one Adam step is taken.  A
+scenario's rollout graph ends at its own completion slot (as in the released code), and
+a scenario whose loss has stopped changing is frozen for good.
+
+The default loss is the released code's (see ``LOSS_PRESETS``):
+
+    sum_{t=1..T'} [ sum_i d_i[t] + 0.01 * relu(|q_x[t]| - L/2 + |q_y[t]| - L/2) ] / sum_i D_i
+      + beta * mean_t (theta[t+1] - theta[t])^2          (eq. smooth, beta = 0.01)
+      + 1e-3 * sum_t z_theta[t]^2                        (heading pre-activation L2)
+      + gamma * sum_t P(v[t]) tau                        (eq. j_energy, off by default)
+
+The paper's J_total keeps only the backlog, smoothness and energy terms, unnormalised
+(``loss="paper"``).  The released position penalty sums the two coordinates before the
+ReLU, so it is only active outside the diamond |x| + |y| > L; it is reproduced as is.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, fields, replace
+
+import torch
+
+from ..nets import BatchedMLP, MaskedAdam, clip_grad_norm_per_scenario
+from ..solution import Solution, check_budget, mission_metrics
+from ..world import (Scenarios, WorldConfig, closed_loop_rollout, energy_per_slot, fading, obs_dim,
+                     observe, step)
+
+__all__ = ["L4VConfig", "LOSS_PRESETS", "solve", "L4VPolicy", "train_one_eager"]
+
+
+@dataclass(frozen=True)
+class L4VConfig:
+    """Hyperparameters, in one place; defaults are the paper's / the released code's."""
+
+    lr: float = 1e-3                  # AdamW learning rate
+    weight_decay: float = 0.0         # released AdamW has weight_decay=0 (= Adam)
+    max_updates: int = 2000           # full-gradient updates per scenario
+    grad_clip: float = 1.0            # C of eq. (clip), per scenario
+    smooth_beta: float = 0.01         # beta of J_smooth
+    energy_gamma: float = 0.0         # gamma of J_energy
+    normalize_by_demand: bool = True  # released: divide backlog/position terms by sum_i D_i
+    position_penalty: float = 0.01    # released diamond-shaped out-of-area penalty
+    heading_preact_l2: float = 1e-3   # released L2 on the heading pre-activation
+    conv_tol: float = 1e-3            # released rule: |L_e - L_{e-1}| < tol ...
+    conv_patience: int = 5            # ... for this many consecutive updates
+    learn_allocation: bool = False    # softmax OFDMA allocation head (Sec. VI-F)
+    train_slots: int | None = None    # rollout length in training (None: world.horizon)
+    c_v: float = 1.0                  # speed conversion of the energy model
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name in ("normalize_by_demand", "learn_allocation"):
+                if not isinstance(v, bool):
+                    raise ValueError(f"L4VConfig.{f.name} must be a bool, got {v!r}")
+                continue
+            if f.name == "train_slots" and v is None:
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v):
+                raise ValueError(f"L4VConfig.{f.name} must be a number, got {v!r}")
+            if v < 0 or (f.name in ("lr", "grad_clip", "max_updates", "conv_patience", "train_slots")
+                         and v <= 0):
+                raise ValueError(f"L4VConfig.{f.name} has an invalid value {v!r}")
+
+
+LOSS_PRESETS = {
+    "released": {},
+    "paper": dict(normalize_by_demand=False, position_penalty=0.0, heading_preact_l2=0.0),
+}
+
+
+class L4VPolicy:
+    """The deterministic policy head on a ``BatchedMLP``: heading ``pi tanh(z)``, speed
+    ``v_max sigmoid``, optional allocation ``softmax`` over users."""
+
+    def __init__(self, mlp: BatchedMLP, world: WorldConfig, learn_allocation: bool):
+        self.mlp, self.world, self.learn_allocation = mlp, world, learn_allocation
+
+    def act(self, obs: torch.Tensor, params=None) -> dict:
+        out = self.mlp(obs) if params is None else _forward(params, obs)
+        z = out[..., 0]
+        a = {"z": z, "heading": math.pi * torch.tanh(z),
+             "speed": self.world.v_max * torch.sigmoid(out[..., 1])}
+        if self.learn_allocation:
+            a["alloc"] = torch.softmax(out[..., 2:], -1)
+        return a
+
+    __call__ = act
+
+
+def _forward(params, x):
+    """The BatchedMLP forward on explicit (possibly gathered) weight lists."""
+    Ws, bs = params
+    h = x.unsqueeze(1)
+    for k, (W, b) in enumerate(zip(Ws, bs)):
+        h = torch.baddbmm(b.unsqueeze(1), h, W)
+        if k < len(Ws) - 1:
+            h = torch.relu(h)
+    return h.squeeze(1)
+
+
+def training_loss(policy: L4VPolicy, params, scenarios: Scenarios, world: WorldConfig,
+                  cfg: L4VConfig, xi: torch.Tensor | None = None):
+    """One closed-loop training rollout; returns the per-scenario loss ``[B]`` and the
+    number of executed slots ``T'`` (the rollout of a scenario ends at its completion)."""
+    users = scenarios.users
+    q, d = scenarios.start, scenarios.demand
+    rel = users - q.unsqueeze(-2)
+    B = len(scenarios)
+    half = world.area_size / 2
+    scale = 1.0 / scenarios.demand.sum(-1) if cfg.normalize_by_demand else torch.ones(B, dtype=q.dtype)
+    alive = torch.ones(B, dtype=torch.bool)
+    stage = torch.zeros(B, dtype=q.dtype)
+    preact = torch.zeros(B, dtype=q.dtype)
+    smooth = torch.zeros(B, dtype=q.dtype)
+    energy = torch.zeros(B, dtype=q.dtype)
+    executed = torch.zeros(B, dtype=q.dtype)
+    prev_heading = None
+    for t in range(cfg.train_slots or world.horizon):
+        a = policy.act(observe(q, rel, d), params)
+        q, d, _, rel = step(q, d, users, a["speed"], a["heading"], world, a.get("alloc"),
+                            None if xi is None else xi[:, t])
+        m = alive.to(q.dtype)
+        cost = d.sum(-1)
+        if cfg.position_penalty:
+            cost = cost + cfg.position_penalty * torch.relu(q.abs().sum(-1) - 2 * half)
+        stage = stage + m * cost
+        if cfg.heading_preact_l2:
+            preact = preact + m * a["z"] ** 2
+        if prev_heading is not None and cfg.smooth_beta:
+            smooth = smooth + m * (a["heading"] - prev_heading) ** 2
+        if cfg.energy_gamma:
+            energy = energy + m * energy_per_slot(a["speed"], world, cfg.c_v)
+        prev_heading = a["heading"]
+        executed = executed + m
+        alive = alive & (d.detach().sum(-1) >= world.done_threshold)
+        if not bool(alive.any()):
+            break
+    loss = scale * stage + cfg.heading_preact_l2 * preact + cfg.energy_gamma * energy
+    if cfg.smooth_beta:
+        loss = loss + cfg.smooth_beta * smooth / (executed - 1).clamp(min=1)
+    return loss, executed
+
+
+def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0,
+          loss: str = "released", noise: torch.Tensor | None = None, progress: bool = False,
+          **budget) -> Solution:
+    """Train one L4V policy per scenario and execute it.
+
+    ``budget`` overrides ``L4VConfig`` fields (e.g. ``max_updates``).  ``loss`` picks a
+    preset of the extra loss terms (``"released"`` or ``"paper"``).  ``noise`` (standard
+    normals ``[B, T, N, 3]``) fixes the channel draw used both in training and evaluation.
+    Scenario ``i``'s result depends only on ``(seed, first + i)`` and its own layout.
+    """
+    check_budget("l4v", budget, [f.name for f in fields(L4VConfig)])
+    if loss not in LOSS_PRESETS:
+        raise ValueError(f"l4v: unknown loss preset {loss!r}; valid: {', '.join(LOSS_PRESETS)}")
+    scenarios.check_world(world)
+    cfg = replace(L4VConfig(), **{**LOSS_PRESETS[loss], **budget})
+    B, N, dtype = len(scenarios), world.num_users, scenarios.dtype
+    mlp = BatchedMLP(B, obs_dim(N), 2 + (N if cfg.learn_allocation else 0), seed=seed, first=first,
+                     dtype=dtype)
+    policy = L4VPolicy(mlp, world, cfg.learn_allocation)
+    params = list(mlp.parameters())
+    opt = MaskedAdam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    xi = fading(noise, world)
+
+    active = torch.ones(B, dtype=torch.bool)
+    prev = torch.full((B,), math.inf, dtype=torch.float64)
+    stable = torch.zeros(B, dtype=torch.int64)
+    updates = torch.zeros(B, dtype=torch.int64)
+    converged_at = torch.full((B,), -1, dtype=torch.int64)
+    hist_loss = torch.full((B, cfg.max_updates), math.nan, dtype=torch.float64)
+    hist_slots = torch.full((B, cfg.max_updates), math.nan, dtype=torch.float64)
+
+    bar = _progress(cfg.max_updates, progress)
+    t0 = time.perf_counter()
+    for e in range(cfg.max_updates):
+        idx = active.nonzero().squeeze(1)
+        # Only still-training scenarios are rolled out: gathering their weight rows is
+        # differentiable, so the gradient lands on exactly those rows.
+        sub = ([W[idx] for W in mlp.weights], [b[idx] for b in mlp.biases])
+        sub_xi = None if xi is None else xi[idx]
+        opt.zero_grad()
+        loss_i, executed = training_loss(policy, sub, scenarios[idx], world, cfg, sub_xi)
+        loss_i.sum().backward()
+        clip_grad_norm_per_scenario(params, cfg.grad_clip)
+        opt.step(active)
+        updates[idx] += 1
+
+        L = loss_i.detach().double()
+        hist_loss[idx, e] = L
+        hist_slots[idx, e] = executed.double()
+        close = (prev[idx] - L).abs() < cfg.conv_tol
+        stable[idx] = torch.where(close, stable[idx] + 1, torch.zeros_like(stable[idx]))
+        prev[idx] = L
+        newly = idx[stable[idx] >= cfg.conv_patience]
+        converged_at[newly] = e - (cfg.conv_patience - 1)
+        active[newly] = False
+        bar.update(1)
+        bar.set_postfix(active=int(active.sum()), slots=int(executed.max()))
+        if not bool(active.any()):
+            break
+    bar.close()
+    train_seconds = (time.perf_counter() - t0) / B
+
+    t1 = time.perf_counter()
+    with torch.no_grad():
+        roll, acts = closed_loop_rollout(policy, scenarios, world, noise=noise)
+    exec_seconds = (time.perf_counter() - t1) / B
+    metrics = mission_metrics(scenarios, world, roll, train_seconds=train_seconds,
+                              exec_seconds=exec_seconds, updates=updates, noise=noise, first=first)
+    metrics["converged_at"] = converged_at.numpy()
+    return Solution(
+        method="l4v", metrics=metrics,
+        trajectories={"positions": roll.positions, "backlog": roll.backlog, **acts},
+        history={"loss": hist_loss[:, :int(updates.max())], "train_slots": hist_slots[:, :int(updates.max())]},
+        policy=policy)
+
+
+def _progress(total, enabled):
+    from tqdm.auto import tqdm
+    return tqdm(total=total, desc="l4v updates", disable=not enabled, leave=False)
+
+
+def train_one_eager(users, demand, world: WorldConfig, *, seed: int, index: int = 0,
+                    max_updates: int = 2000, loss: str = "released", **budget):
+    """The straightforward single-scenario implementation: ``torch.nn`` layers, a plain
+    Python loop over slots, ``torch.optim.AdamW`` and ``clip_grad_norm_``.  Kept as the
+    reference that the batched solver is tested against and benchmarked against.
+    Returns (network, list of per-update losses)."""
+    cfg = replace(L4VConfig(), **{**LOSS_PRESETS[loss], "max_updates": max_updates, **budget})
+    N = world.num_users
+    batched = BatchedMLP(1, obs_dim(N), 2, seed=seed, first=index, dtype=users.dtype)
+    layers = []
+    for k, (W, b) in enumerate(zip(batched.weights, batched.biases)):
+        lin = torch.nn.Linear(W.shape[1], W.shape[2], dtype=users.dtype)
+        with torch.no_grad():
+            lin.weight.copy_(W[0].T)
+            lin.bias.copy_(b[0])
+        layers += [lin, torch.nn.ReLU()] if k < len(batched.weights) - 1 else [lin]
+    net = torch.nn.Sequential(*layers)
+    opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    total_demand = float(demand.sum())
+    losses, prev, stable = [], math.inf, 0
+    for e in range(cfg.max_updates):
+        q = torch.zeros(2, dtype=users.dtype)
+        d = demand.clone()
+        loss = torch.zeros((), dtype=users.dtype)
+        headings, preact = [], torch.zeros((), dtype=users.dtype)
+        for t in range(cfg.train_slots or world.horizon):
+            out = net(torch.cat((q, (users - q).flatten(), d)))
+            theta = math.pi * torch.tanh(out[0])
+            v = world.v_max * torch.sigmoid(out[1])
+            q = q + v * torch.stack((torch.cos(theta), torch.sin(theta)))
+            dist2 = ((users - q) ** 2).sum(-1).clamp(min=world.delta)
+            rate = torch.log1p(world.eta / (world.sigma2 * dist2))
+            d = torch.clamp(d - world.tau * rate, min=0.0)
+            step_cost = d.sum() + cfg.position_penalty * torch.relu(q.abs().sum() - world.area_size)
+            loss = loss + (step_cost / total_demand if cfg.normalize_by_demand else step_cost)
+            preact = preact + out[0] ** 2
+            headings.append(theta)
+            if d.sum() < world.done_threshold:
+                break
+        if len(headings) > 1:
+            h = torch.stack(headings)
+            loss = loss + cfg.smooth_beta * ((h[1:] - h[:-1]) ** 2).mean()
+        loss = loss + cfg.heading_preact_l2 * preact
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(net.parameters(), cfg.grad_clip)
+        opt.step()
+        value = float(loss)
+        losses.append(value)
+        stable = stable + 1 if abs(prev - value) < cfg.conv_tol else 0
+        prev = value
+        if stable >= cfg.conv_patience:
+            break
+    return net, losses

@@ -1,0 +1,80 @@
+"""What every method returns: one ``Solution`` with the same per-scenario metrics.
+
+All metrics are computed here, from executed trajectories on the world model, so no
+method scores itself: completion time, success, delivered demand, average collection
+rate (delivered demand / mission length, the paper's definition, not the released
+code's initial-demand one), propulsion energy and path length up to completion.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import pandas as pd
+import torch
+
+from .world import Rollout, Scenarios, WorldConfig, completion_lower_bound, completion_slots, energy_per_slot
+
+__all__ = ["Solution", "mission_metrics", "METRIC_COLUMNS", "check_budget"]
+
+METRIC_COLUMNS = [
+    "scenario", "completion_slots", "success", "lower_bound", "delivered", "avg_rate",
+    "energy", "path_length", "max_step", "train_seconds", "exec_seconds", "updates",
+    "batch_size",
+]
+
+
+@dataclass
+class Solution:
+    """``metrics``: one row per scenario (``METRIC_COLUMNS``).  ``trajectories``:
+    ``positions [B,T+1,2]``, ``backlog [B,T+1,N]`` and the executed controls; from the
+    completion slot on a mission is frozen at its final state.  ``history``: per-update
+    training traces ``[B, updates]`` (NaN once a scenario has stopped).  ``policy``:
+    whatever the method learned, for reuse (e.g. a ``BatchedMLP``)."""
+
+    method: str
+    metrics: pd.DataFrame
+    trajectories: dict
+    history: dict = field(default_factory=dict)
+    policy: object = None
+
+
+def mission_metrics(scenarios: Scenarios, world: WorldConfig, roll: Rollout, *,
+                    train_seconds, exec_seconds, updates, noise=None,
+                    first: int = 0) -> pd.DataFrame:
+    """Per-scenario metrics of executed rollouts (``roll`` covers at least the mission)."""
+    T = completion_slots(roll.backlog, world)                     # [B]
+    B, Tp1 = roll.positions.shape[:2]
+    steps = torch.linalg.vector_norm(roll.positions[:, 1:] - roll.positions[:, :-1], dim=-1)
+    in_mission = torch.arange(Tp1 - 1)[None, :] < T[:, None]     # slots 0..T-1 were executed
+    steps = torch.where(in_mission, steps, torch.zeros_like(steps))
+    energy = (energy_per_slot(steps.double(), world) * in_mission).sum(1)
+    end = roll.backlog[torch.arange(B), T.clamp(max=Tp1 - 1)]    # backlog at completion / cap
+    delivered = (scenarios.demand - end).sum(-1).double()
+
+    def per(x):
+        x = torch.as_tensor(x, dtype=torch.float64)
+        return x.expand(B) if x.dim() == 0 else x
+
+    return pd.DataFrame({
+        "scenario": torch.arange(first, first + B).numpy(),
+        "completion_slots": T.numpy(),
+        "success": (roll.backlog[:, 1:world.horizon + 1].sum(-1) < world.done_threshold).any(1).numpy(),
+        "lower_bound": completion_lower_bound(scenarios, world, noise=noise).numpy(),
+        "delivered": delivered.numpy(),
+        "avg_rate": (delivered / T.double()).numpy(),
+        "energy": energy.numpy(),
+        "path_length": steps.double().sum(1).numpy(),
+        "max_step": steps.double().amax(1).numpy(),
+        "train_seconds": per(train_seconds).numpy(),
+        "exec_seconds": per(exec_seconds).numpy(),
+        "updates": per(updates).numpy().astype("int64"),
+        "batch_size": B,
+    })[METRIC_COLUMNS]
+
+
+def check_budget(method: str, given: dict, valid) -> None:
+    """Unknown budget keywords are an error that lists the valid ones."""
+    unknown = set(given) - set(valid)
+    if unknown:
+        raise ValueError(f"{method}: unknown budget keyword(s) {sorted(unknown)}; "
+                         f"valid: {', '.join(sorted(valid))}")

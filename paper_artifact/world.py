@@ -1,0 +1,436 @@
+"""The structured, differentiable wireless world model (paper Sec. III-IV).
+
+Everything here is pure, batched torch: the leading dimension of every tensor is
+the scenario, nothing holds hidden state, and every function is differentiable
+(almost everywhere) in its tensor inputs.
+
+Slot convention (the released simulator's, used by every method in this
+package): the action of slot ``t`` moves the AAV from ``q[t]`` to ``q[t+1]`` and
+the slot is then served at the *new* position,
+
+    q[t+1] = q[t] + v[t] [cos theta[t], sin theta[t]]
+    d[t+1] = max(0, d[t] - tau * R(q[t+1]))
+
+so ``backlog[:, 0]`` is the initial demand and ``backlog[:, t]`` is what is left
+after ``t`` served slots.  A mission succeeds at the first slot ``t >= 1`` whose
+total backlog is below ``success_tol * N``; otherwise it is capped at the
+horizon and the capped value is kept in every statistic.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import torch
+
+__all__ = [
+    "WorldConfig", "Scenarios", "sample_scenarios", "sample_channel_noise",
+    "fading", "service_rate", "step", "observe", "obs_dim", "Rollout", "rollout",
+    "closed_loop_rollout", "completion_slots", "completion_lower_bound",
+    "propulsion_power", "energy_per_slot", "ROTARY_WING",
+]
+
+
+# ---------------------------------------------------------------------------
+# Configuration
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """The paper's symbols; defaults are its default configuration (Sec. VI-A).
+
+    ``rician_k = inf`` and ``kappa = 0`` give the deterministic channel of the
+    broad sweeps (xi = 1); ``nu = 2`` is free-space path loss.
+    """
+
+    num_users: int = 4          # K (the released code calls it N)
+    area_size: float = 10.0     # L: users live in [-L/2, L/2]^2
+    eta: float = 1.0            # unit-distance gain
+    sigma2: float = 0.1         # normalised noise power
+    tau: float = 0.1            # slot duration
+    v_max: float = 0.2          # maximum displacement per slot
+    delta: float = 0.1          # clamp on the squared horizontal distance
+    nu: float = 2.0             # path-loss exponent
+    kappa: float = 0.0          # log-normal shadowing std
+    rician_k: float = math.inf  # Rician K-factor
+    horizon: int = 500          # slot cap
+    success_tol: float = 1e-3   # success when total backlog < success_tol * N
+
+    def __post_init__(self):
+        for name in ("area_size", "eta", "sigma2", "tau", "v_max", "delta", "nu",
+                     "kappa", "rician_k", "success_tol"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"WorldConfig.{name} must be a number, got {value!r}")
+            if math.isnan(value):
+                raise ValueError(f"WorldConfig.{name} must not be NaN")
+        for name in ("num_users", "horizon"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise ValueError(f"WorldConfig.{name} must be an integer, got {value!r}")
+        if self.num_users < 1:
+            raise ValueError(f"WorldConfig.num_users must be >= 1, got {self.num_users}")
+        for name in ("area_size", "eta", "sigma2", "tau", "v_max", "delta", "nu",
+                     "horizon", "success_tol"):
+            value = getattr(self, name)
+            if not value > 0 or (name != "horizon" and math.isinf(value)):
+                raise ValueError(f"WorldConfig.{name} must be positive and finite, got {value}")
+        for name in ("kappa", "rician_k"):
+            value = getattr(self, name)
+            if value < 0:
+                raise ValueError(f"WorldConfig.{name} must be >= 0, got {value}")
+        if math.isinf(self.kappa):
+            raise ValueError(f"WorldConfig.kappa must be finite, got {self.kappa}")
+
+    def replace(self, **changes) -> "WorldConfig":
+        """A copy with some fields changed (validated like the original)."""
+        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            valid = ", ".join(f.name for f in dataclasses.fields(self))
+            raise ValueError(f"unknown WorldConfig field(s) {sorted(unknown)}; valid: {valid}")
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def deterministic_channel(self) -> bool:
+        return self.kappa == 0 and math.isinf(self.rician_k)
+
+    @property
+    def done_threshold(self) -> float:
+        return self.success_tol * self.num_users
+
+
+# ---------------------------------------------------------------------------
+# Scenarios
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Scenarios:
+    """A batch of problem instances: users ``[B,N,2]``, demand ``[B,N]``, start ``[B,2]``."""
+
+    users: torch.Tensor
+    demand: torch.Tensor
+    start: torch.Tensor
+
+    def __post_init__(self):
+        for name in ("users", "demand", "start"):
+            if not isinstance(getattr(self, name), torch.Tensor):
+                raise ValueError(f"Scenarios.{name} must be a torch.Tensor, "
+                                 f"got {type(getattr(self, name)).__name__}")
+        u, d, s = self.users, self.demand, self.start
+        if u.dim() != 3 or u.shape[-1] != 2:
+            raise ValueError(f"Scenarios.users must have shape [B,N,2], got {list(u.shape)}")
+        B, N = u.shape[:2]
+        if B < 1 or N < 1:
+            raise ValueError(f"Scenarios.users needs B >= 1 and N >= 1, got {list(u.shape)}")
+        if list(d.shape) != [B, N]:
+            raise ValueError(f"Scenarios.demand must have shape [B,N]={[B, N]}, got {list(d.shape)}")
+        if list(s.shape) != [B, 2]:
+            raise ValueError(f"Scenarios.start must have shape [B,2]={[B, 2]}, got {list(s.shape)}")
+        for name in ("users", "demand", "start"):
+            t = getattr(self, name)
+            if not torch.is_floating_point(t) or not torch.isfinite(t).all():
+                raise ValueError(f"Scenarios.{name} must be finite floating point")
+        if (d < 0).any():
+            raise ValueError(f"Scenarios.demand must be >= 0, got min {d.min().item()}")
+
+    @classmethod
+    def from_arrays(cls, users, demand, start=None, dtype=torch.float32) -> "Scenarios":
+        """Build from array-likes; a single instance (``[N,2]``, ``[N]``) is batched."""
+        users = torch.as_tensor(np.asarray(users, dtype=np.float64), dtype=dtype)
+        demand = torch.as_tensor(np.asarray(demand, dtype=np.float64), dtype=dtype)
+        if users.dim() == 2:
+            users, demand = users[None], demand[None]
+        if start is None:
+            start = torch.zeros(users.shape[0], 2, dtype=dtype)
+        else:
+            start = torch.as_tensor(np.asarray(start, dtype=np.float64), dtype=dtype)
+            if start.dim() == 1:
+                start = start[None]
+        return cls(users, demand, start)
+
+    def __len__(self) -> int:
+        return self.users.shape[0]
+
+    @property
+    def num_users(self) -> int:
+        return self.users.shape[1]
+
+    def __getitem__(self, idx) -> "Scenarios":
+        if isinstance(idx, int):
+            idx = slice(idx, idx + 1)
+        return Scenarios(self.users[idx], self.demand[idx], self.start[idx])
+
+    def to(self, dtype=None) -> "Scenarios":
+        return Scenarios(self.users.to(dtype), self.demand.to(dtype), self.start.to(dtype))
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return self.users.dtype
+
+    def check_world(self, world: WorldConfig) -> None:
+        if self.num_users != world.num_users:
+            raise ValueError(f"Scenarios have {self.num_users} users but "
+                             f"WorldConfig.num_users={world.num_users}")
+
+
+def _trial_rng(seed: int, index: int, stream: str) -> np.random.Generator:
+    # A counter-based seed: trial i's numbers depend on (seed, stream, i) only, so a
+    # trial can be re-run alone and a batch can grow without changing old trials.
+    return np.random.default_rng([int(seed), _STREAMS[stream], int(index)])
+
+
+_STREAMS = {"layout": 0, "channel": 1, "policy": 2, "method": 3, "observation": 4}
+
+
+def trial_generator(seed: int, index: int, stream: str) -> torch.Generator:
+    """A torch generator owned by one trial (used for network initialisation etc.)."""
+    g = torch.Generator()
+    g.manual_seed(int(_trial_rng(seed, index, stream).integers(2**63 - 1)))
+    return g
+
+
+def sample_scenarios(world: WorldConfig, n: int, seed: int, *, first: int = 0,
+                     dtype=torch.float32) -> Scenarios:
+    """``n`` layouts: users uniform in ``[-L/2, L/2]^2``, demand uniform in ``[2, 4)``,
+    start at the origin (Sec. VI-A).  Scenario ``first + i`` depends only on ``(seed, first + i)``."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"sample_scenarios: n must be a positive integer, got {n!r}")
+    N, L = world.num_users, world.area_size
+    users = np.empty((n, N, 2))
+    demand = np.empty((n, N))
+    for i in range(n):
+        rng = _trial_rng(seed, first + i, "layout")
+        users[i] = (rng.random((N, 2)) - 0.5) * L
+        demand[i] = 2.0 + 2.0 * rng.random(N)
+    return Scenarios(torch.as_tensor(users, dtype=dtype), torch.as_tensor(demand, dtype=dtype),
+                     torch.zeros(n, 2, dtype=dtype))
+
+
+def sample_channel_noise(world: WorldConfig, n: int, slots: int, seed: int, *, first: int = 0,
+                         dtype=torch.float32) -> torch.Tensor:
+    """Standard normals ``[n, slots, N, 3]`` (eps, eps_r, eps_i of eq. fading), one
+    stream per trial so that trial ``first + i`` depends only on ``(seed, first + i)``."""
+    eps = np.stack([_trial_rng(seed, first + i, "channel").standard_normal((slots, world.num_users, 3))
+                    for i in range(n)])
+    return torch.as_tensor(eps, dtype=dtype)
+
+
+# ---------------------------------------------------------------------------
+# Channel, transition, observation
+# ---------------------------------------------------------------------------
+
+def fading(eps: torch.Tensor | None, world: WorldConfig) -> torch.Tensor | None:
+    """Eq. (fading): log-normal shadowing times a Rician power gain, reparameterised
+    from standard normals ``eps[..., 3]``.  Returns None (xi = 1) for the
+    deterministic channel so that callers skip the multiplication entirely."""
+    if world.deterministic_channel or eps is None:
+        return None
+    xi = torch.exp(world.kappa * eps[..., 0])
+    if not math.isinf(world.rician_k):
+        K = world.rician_k
+        los = math.sqrt(K / (K + 1.0))
+        s = math.sqrt(1.0 / (2.0 * (K + 1.0)))
+        xi = xi * ((los + s * eps[..., 1]) ** 2 + (s * eps[..., 2]) ** 2)
+    return xi
+
+
+def service_rate(q: torch.Tensor, users: torch.Tensor, alloc: torch.Tensor | None,
+                 xi: torch.Tensor | None, world: WorldConfig, *,
+                 rel: torch.Tensor | None = None) -> torch.Tensor:
+    """Eq. (rate_extended), natural log: ``N a_i ln(1 + eta xi_i / (sigma2 max(|q-w_i|^2, delta)^(nu/2)))``.
+
+    ``q`` is ``[B,2]``, ``users`` ``[B,N,2]``; ``alloc=None`` is the equal split
+    (``N a_i = 1``) and ``xi=None`` the deterministic channel.  ``rel = users - q``
+    may be passed when the caller already has it.  Returns ``[B,N]``.
+    """
+    if rel is None:
+        rel = users - q.unsqueeze(-2)
+    dist2 = (rel * rel).sum(-1).clamp(min=world.delta)
+    path = dist2 if world.nu == 2.0 else dist2 ** (world.nu / 2.0)
+    snr = world.eta / (world.sigma2 * path)
+    if xi is not None:
+        snr = snr * xi
+    rate = torch.log1p(snr)
+    if alloc is not None:
+        rate = world.num_users * alloc * rate
+    return rate
+
+
+def step(q: torch.Tensor, d: torch.Tensor, users: torch.Tensor, speed: torch.Tensor,
+         heading: torch.Tensor, world: WorldConfig, alloc: torch.Tensor | None = None,
+         xi: torch.Tensor | None = None):
+    """One slot of the world model: ``(q[t], d[t], u[t]) -> (q[t+1], d[t+1], R(q[t+1]), rel)``.
+
+    ``rel = users - q[t+1]`` is returned because the next observation needs it.
+    """
+    q_next = q + speed.unsqueeze(-1) * torch.stack((torch.cos(heading), torch.sin(heading)), -1)
+    rel = users - q_next.unsqueeze(-2)
+    rate = service_rate(q_next, users, alloc, xi, world, rel=rel)
+    d_next = torch.clamp(d - world.tau * rate, min=0.0)
+    return q_next, d_next, rate, rel
+
+
+def obs_dim(num_users: int) -> int:
+    return 3 * num_users + 2
+
+
+def observe(q: torch.Tensor, rel: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
+    """The released state encoding, shared by every learned method: the flat vector
+    ``[q_x, q_y, (w_1-q)_x, (w_1-q)_y, ..., d_1..d_N]`` of length ``3N+2``, raw."""
+    return torch.cat((q, rel.flatten(-2), d), -1)
+
+
+class Rollout(NamedTuple):
+    positions: torch.Tensor  # [B, T+1, 2]
+    backlog: torch.Tensor    # [B, T+1, N]
+    rates: torch.Tensor      # [B, T, N]  (rate of slot t, served at q[t+1])
+
+
+def rollout(scenarios: Scenarios, world: WorldConfig, speed: torch.Tensor, heading: torch.Tensor,
+            alloc: torch.Tensor | None = None, noise: torch.Tensor | None = None) -> Rollout:
+    """Differentiable open-loop rollout of controls ``speed, heading [B,T]`` (alloc ``[B,T,N]``,
+    noise ``[B,T,N,3]`` standard normals).  Controls are used as given (no clamping) so that
+    gradients reach them; methods keep them feasible."""
+    scenarios.check_world(world)
+    T = speed.shape[1]
+    xi_all = fading(noise, world)
+    q, d = scenarios.start, scenarios.demand
+    qs, ds, rs = [q], [d], []
+    for t in range(T):
+        q, d, r, _ = step(q, d, scenarios.users, speed[:, t], heading[:, t], world,
+                          None if alloc is None else alloc[:, t],
+                          None if xi_all is None else xi_all[:, t])
+        qs.append(q), ds.append(d), rs.append(r)
+    return Rollout(torch.stack(qs, 1), torch.stack(ds, 1), torch.stack(rs, 1))
+
+
+def closed_loop_rollout(policy, scenarios: Scenarios, world: WorldConfig, *,
+                        slots: int | None = None, noise: torch.Tensor | None = None,
+                        stop_when_done: bool = True) -> tuple[Rollout, dict]:
+    """Roll a feedback policy ``policy(obs [B,3N+2]) -> dict(speed, heading[, alloc])``.
+
+    After a scenario succeeds it is frozen (it no longer moves or changes), so the
+    returned arrays hold the final state from its completion slot onwards.  With
+    ``stop_when_done`` the loop ends once every scenario has succeeded, and the
+    arrays are padded with the final state up to ``slots``.  Returns the rollout and the
+    stacked actions (``speed``, ``heading`` ``[B,T]``, ``alloc`` ``[B,T,N]`` if given).
+    """
+    scenarios.check_world(world)
+    T = world.horizon if slots is None else slots
+    xi_all = fading(noise, world)
+    users = scenarios.users
+    q, d = scenarios.start, scenarios.demand
+    rel = users - q.unsqueeze(-2)
+    done = torch.zeros(len(scenarios), dtype=torch.bool)
+    qs, ds, rs, acts = [q], [d], [], {}
+    for t in range(T):
+        a = policy(observe(q, rel, d))
+        live = (~done).to(q.dtype)
+        speed = a["speed"] * live  # a finished mission hovers and is no longer served
+        q_new, d_new, r, rel_new = step(q, d, users, speed, a["heading"], world, a.get("alloc"),
+                                        None if xi_all is None else xi_all[:, t])
+        keep = done.unsqueeze(-1)
+        q = torch.where(keep, q, q_new)
+        d = torch.where(keep, d, d_new)
+        rel = torch.where(keep.unsqueeze(-1), rel, rel_new)
+        r = r * live.unsqueeze(-1)
+        for k, v in (("speed", speed), *((k, v) for k, v in a.items() if k != "speed")):
+            acts.setdefault(k, []).append(v)
+        qs.append(q), ds.append(d), rs.append(r)
+        done = done | (d.sum(-1) < world.done_threshold)
+        if stop_when_done and bool(done.all()):
+            break
+    pad = T + 1 - len(qs)
+    if pad:
+        qs += [q] * pad
+        ds += [d] * pad
+        rs += [torch.zeros_like(rs[-1])] * pad
+        for k in acts:
+            fill = torch.zeros_like(acts[k][-1]) if k == "speed" else acts[k][-1]
+            acts[k] += [fill] * pad
+    return (Rollout(torch.stack(qs, 1), torch.stack(ds, 1), torch.stack(rs, 1)),
+            {k: torch.stack(v, 1) for k, v in acts.items()})
+
+
+# ---------------------------------------------------------------------------
+# Mission metrics
+# ---------------------------------------------------------------------------
+
+def completion_slots(backlog: torch.Tensor, world: WorldConfig) -> torch.Tensor:
+    """First slot ``t >= 1`` whose total backlog is below ``success_tol * N``, else the
+    horizon.  ``backlog`` is ``[B, T+1, N]``; returns an int64 ``[B]``."""
+    done = backlog[:, 1:].sum(-1) < world.done_threshold
+    first = torch.argmax(done.to(torch.int8), dim=1) + 1
+    first = torch.where(done.any(1), first, torch.full_like(first, world.horizon))
+    return first.clamp(max=world.horizon)
+
+
+def completion_lower_bound(scenarios: Scenarios, world: WorldConfig, *,
+                           noise: torch.Tensor | None = None,
+                           allocation: str = "equal") -> torch.Tensor:
+    """A certified per-instance lower bound on the completion slot (int64 ``[B]``).
+
+    Claim: no feasible trajectory (``|q[t+1]-q[t]| <= v_max``) finishes before the
+    returned slot.
+
+    Proof.  Write ``r_i = |q[0] - w_i|``.  After ``s`` moves the AAV is at distance
+    ``|q[s] - w_i| >= rho_i(s) = max(r_i - s v_max, 0)`` from user ``i`` (triangle
+    inequality).  Under equal split the rate of user ``i`` in slot ``s`` depends only on
+    that distance (and on the fixed draw ``xi_i[s]``) and is non-increasing in it, so
+    ``R_i[s] <= Rbar_i[s] := ln(1 + eta xi_i[s] / (sigma2 max(rho_i(s)^2, delta)^(nu/2)))``.
+    The recursion ``d[t] = max(0, d[t-1] - tau R[t])`` with ``R >= 0`` unrolls to
+    ``d_i[t] = max(0, D_i - tau sum_{s<=t} R_i[s])``, which is non-increasing in every
+    ``R_i[s]``; hence ``d_i[t] >= dbar_i[t] := max(0, D_i - tau sum_{s<=t} Rbar_i[s])``
+    for every trajectory, and the total backlog is at least ``sum_i dbar_i[t]``.  The
+    mission cannot have succeeded at slot ``t`` while ``sum_i dbar_i[t] >= success_tol N``.
+    The bound is the first ``t >= 1`` with ``sum_i dbar_i[t] < success_tol N`` (capped at
+    the horizon, like ``completion_slots``).  ``Rbar_i`` is what user ``i`` receives by
+    flying straight at it at ``v_max`` and hovering on it, so each user's own term is
+    tight; the bound is loose only because it lets every user have the AAV at once.
+
+    With ``allocation="free"`` (learned allocation, ``0 <= a_i <= 1``) the per-user rate
+    factor ``N a_i`` is at most ``N``, and the same argument holds with ``Rbar`` scaled
+    by ``N``.  ``noise`` (``[B,T,N,3]``) fixes the fading draw of the rollouts compared.
+    """
+    if allocation not in ("equal", "free"):
+        raise ValueError(f"allocation must be 'equal' or 'free', got {allocation!r}")
+    scenarios.check_world(world)
+    T = world.horizon
+    dt = torch.float64
+    r0 = torch.linalg.vector_norm(scenarios.users.to(dt) - scenarios.start.to(dt).unsqueeze(1), dim=-1)
+    s = torch.arange(1, T + 1, dtype=dt)
+    rho = (r0.unsqueeze(1) - s[None, :, None] * world.v_max).clamp(min=0.0)  # [B,T,N]
+    path = (rho ** 2).clamp(min=world.delta) ** (world.nu / 2.0)
+    snr = world.eta / (world.sigma2 * path)
+    xi = fading(None if noise is None else noise.to(dt)[:, :T], world)
+    if xi is not None:
+        snr = snr * xi
+    rbar = torch.log1p(snr) * (world.num_users if allocation == "free" else 1.0)
+    dbar = (scenarios.demand.to(dt).unsqueeze(1) - world.tau * rbar.cumsum(1)).clamp(min=0.0)
+    backlog = torch.cat((scenarios.demand.to(dt).unsqueeze(1), dbar), 1)
+    return completion_slots(backlog, world)
+
+
+# ---------------------------------------------------------------------------
+# Propulsion energy (eq. energy, Zeng & Zhang's rotary-wing model)
+# ---------------------------------------------------------------------------
+
+ROTARY_WING = dict(P0=79.86, Pi=88.63, U_tip=120.0, v0=4.03, d0=0.6, rho=1.225, s=0.05, A=0.503)
+
+
+def propulsion_power(v: torch.Tensor, c_v: float = 1.0, **constants) -> torch.Tensor:
+    """Eq. (energy) at speed ``c_v v``; about 168.5 W at hover with the standard constants."""
+    k = {**ROTARY_WING, **constants}
+    vb = c_v * v
+    v2 = vb * vb
+    induced = torch.sqrt(torch.sqrt(1.0 + v2 * v2 / (4.0 * k["v0"] ** 4)) - v2 / (2.0 * k["v0"] ** 2))
+    return (k["P0"] * (1.0 + 3.0 * v2 / k["U_tip"] ** 2) + k["Pi"] * induced
+            + 0.5 * k["d0"] * k["rho"] * k["s"] * k["A"] * v2 * vb)
+
+
+def energy_per_slot(v: torch.Tensor, world: WorldConfig, c_v: float = 1.0) -> torch.Tensor:
+    """Energy ``P(c_v v) tau`` of each slot (eq. j_energy's summand)."""
+    return propulsion_power(v, c_v) * world.tau
