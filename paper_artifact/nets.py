@@ -14,7 +14,7 @@ import torch
 
 from .world import trial_generator
 
-__all__ = ["BatchedMLP", "MaskedAdam", "clip_grad_norm_per_scenario", "HIDDEN"]
+__all__ = ["BatchedMLP", "MaskedAdam", "Tape", "clip_grad_norm_per_scenario", "HIDDEN"]
 
 HIDDEN = (64, 64, 32)  # the 64-64-32 trunk shared by every learned method in the paper
 
@@ -83,66 +83,110 @@ class BatchedMLP(torch.nn.Module):
         return new
 
 
-def clip_grad_norm_per_scenario(params, max_norm: float) -> torch.Tensor:
+def clip_grad_norm_per_scenario(grads, max_norm: float) -> torch.Tensor:
     """``torch.nn.utils.clip_grad_norm_`` applied to each scenario's slice on its own.
 
+    ``grads`` are tensors with the scenario as leading dimension, scaled in place.
     Returns the per-scenario pre-clipping global L2 norms ``[B]``."""
-    params = [p for p in params if p.grad is not None]
-    sq = sum(p.grad.reshape(p.shape[0], -1).pow(2).sum(1) for p in params)
-    norm = sq.sqrt()
+    norm = sum(g.reshape(g.shape[0], -1).pow(2).sum(1) for g in grads).sqrt()
     coef = (max_norm / (norm + 1e-6)).clamp(max=1.0)
-    for p in params:
-        p.grad.mul_(coef.view(-1, *([1] * (p.dim() - 1))))
+    for g in grads:
+        g.mul_(coef.view(-1, *([1] * (g.dim() - 1))))
     return norm
 
 
 class MaskedAdam:
-    """Adam(W) whose update can be switched off per scenario.
+    """Adam(W) that updates only the scenarios it is told to.
 
     ``torch.optim.Adam`` moves a parameter even when its gradient is zero (the moment
     estimates keep pushing), so a stopped scenario must be excluded from the update
-    itself, not only from the loss.  ``step(active)`` updates only the scenarios with
-    ``active[i]``; their moments and step counts advance, the others stay untouched.
-    With every scenario active this is exactly ``torch.optim.AdamW`` (decoupled weight
+    itself, not only from the loss.  ``step(grads, idx)`` updates rows ``idx`` of every
+    parameter with the gradients ``grads`` (one ``[len(idx), ...]`` tensor per
+    parameter); their moments and step counts advance, all other rows stay untouched.
+    Restricted to those rows this is exactly ``torch.optim.AdamW`` (decoupled weight
     decay; ``weight_decay=0`` is plain Adam, as in the released code).
     """
 
     def __init__(self, params, lr: float = 1e-3, betas=(0.9, 0.999), eps: float = 1e-8,
                  weight_decay: float = 0.0):
-        self.params = [p for p in params]
+        self.params = list(params)
         self.lr, self.betas, self.eps, self.weight_decay = lr, betas, eps, weight_decay
         B = self.params[0].shape[0]
-        self.steps = torch.zeros(B, dtype=torch.float64)
+        self.steps = torch.zeros(B, dtype=torch.int64)
         self.m = [torch.zeros_like(p) for p in self.params]
         self.v = [torch.zeros_like(p) for p in self.params]
 
-    def zero_grad(self):
-        for p in self.params:
-            p.grad = None
-
     @torch.no_grad()
-    def step(self, active: torch.Tensor | None = None):
-        B = self.steps.shape[0]
-        if active is None:
-            active = torch.ones(B, dtype=torch.bool)
-        if not bool(active.any()):
+    def step(self, grads, idx: torch.Tensor | None = None):
+        if idx is None:
+            idx = torch.arange(self.steps.shape[0])
+        if len(idx) == 0:
             return
         b1, b2 = self.betas
-        self.steps += active.to(self.steps.dtype)
-        t = self.steps.clamp(min=1)
-        bc1 = (1 - b1 ** t)
-        bc2_sqrt = (1 - b2 ** t).sqrt()
-        for p, m, v in zip(self.params, self.m, self.v):
-            if p.grad is None:
-                continue
-            shape = (-1,) * 1 + (1,) * (p.dim() - 1)
-            mask = active.view(shape).to(p.dtype)
-            g = p.grad
-            m.copy_(torch.where(mask.bool(), b1 * m + (1 - b1) * g, m))
-            v.copy_(torch.where(mask.bool(), b2 * v + (1 - b2) * g * g, v))
-            step_size = (self.lr / bc1).to(p.dtype).view(shape)
-            denom = (v.sqrt() / bc2_sqrt.to(p.dtype).view(shape)).add_(self.eps)
-            update = step_size * m / denom
+        self.steps[idx] += 1
+        t = self.steps[idx].double()
+        for p, m, v, g in zip(self.params, self.m, self.v, grads):
+            shape = (-1,) + (1,) * (p.dim() - 1)
+            bc1 = (1 - b1 ** t).to(p.dtype).view(shape)
+            bc2_sqrt = (1 - b2 ** t).sqrt().to(p.dtype).view(shape)
+            mi = m[idx].mul_(b1).add_(g, alpha=1 - b1)
+            vi = v[idx].mul_(b2).addcmul_(g, g, value=1 - b2)
+            m[idx], v[idx] = mi, vi
+            pi = p[idx]
             if self.weight_decay:
-                update = update + self.lr * self.weight_decay * p
-            p.sub_(mask * update)
+                pi = pi * (1 - self.lr * self.weight_decay)
+            p[idx] = pi - (self.lr / bc1) * mi / (vi.sqrt() / bc2_sqrt + self.eps)
+
+
+class _TapedLinear(torch.autograd.Function):
+    """``baddbmm(b, x, W)`` whose backward returns the input gradient only and records
+    ``(x, grad_out)`` on a tape.  Over a rollout the same weights are applied at every
+    slot; letting autograd form and accumulate a ``[B, in, out]`` weight gradient per
+    slot makes BPTT memory-bound.  The tape instead yields the weight gradient of the
+    whole rollout as one batched product over the stacked slots (``Tape.grads``).
+    ``Wt`` is ``W`` transposed, made contiguous once per rollout rather than per slot."""
+
+    @staticmethod
+    def forward(ctx, x, W, Wt, b, tape):
+        ctx.save_for_backward(x, Wt)
+        ctx.tape = tape
+        return torch.baddbmm(b.unsqueeze(1), x, W)
+
+    @staticmethod
+    def backward(ctx, g):
+        x, Wt = ctx.saved_tensors
+        ctx.tape.append((x, g))
+        gx = torch.bmm(g, Wt) if ctx.needs_input_grad[0] else None
+        return gx, None, None, None, None
+
+
+class Tape:
+    """A taped forward of per-scenario MLP weights ``Ws, bs`` (lists of ``[B,in,out]``,
+    ``[B,out]``): ``forward(x)`` as often as needed, then ``loss.backward()``, then
+    ``grads()`` returns the exact gradients ``(dW, db)`` autograd would have accumulated."""
+
+    def __init__(self, Ws, bs):
+        self.Ws, self.bs = Ws, bs
+        self.Wts = [W.detach().transpose(1, 2).contiguous() for W in Ws]
+        self.records = [[] for _ in Ws]
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h = x.unsqueeze(1)
+        n = len(self.Ws)
+        for k in range(n):
+            h = _TapedLinear.apply(h, self.Ws[k], self.Wts[k], self.bs[k], self.records[k])
+            if k < n - 1:
+                h = torch.relu(h)
+        return h.squeeze(1)
+
+    def grads(self):
+        dWs, dbs = [], []
+        for W, rec in zip(self.Ws, self.records):
+            if not rec:
+                dWs.append(torch.zeros_like(W)), dbs.append(torch.zeros(W.shape[0], W.shape[2], dtype=W.dtype))
+                continue
+            X = torch.cat([x for x, _ in rec], 1)   # [B, slots, in]
+            G = torch.cat([g for _, g in rec], 1)   # [B, slots, out]
+            dWs.append(torch.bmm(X.transpose(1, 2), G))
+            dbs.append(G.sum(1))
+        return dWs, dbs

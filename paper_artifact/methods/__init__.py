@@ -1,7 +1,12 @@
-"""One file per method, all with ``solve(scenarios, world, *, seed, **budget) -> Solution``."""
+"""One file per method, all with ``solve(scenarios, world, *, seed, **budget) -> Solution``.
+
+``l4v`` is the paper's method; ``ga``, ``dqn``, ``a2c``, ``ddpg`` and ``mpc`` are its
+comparators (Sec. VI-B); ``tsp`` and ``sca`` are the classical planners of its related
+work, which the paper does not run.
+"""
 import importlib
 
-METHODS = ("l4v",)
+METHODS = ("l4v", "ga", "dqn", "a2c", "ddpg", "mpc", "tsp", "sca")
 
 
 def get(name: str):

@@ -27,7 +27,7 @@ from dataclasses import dataclass, fields, replace
 
 import torch
 
-from ..nets import BatchedMLP, MaskedAdam, clip_grad_norm_per_scenario
+from ..nets import BatchedMLP, MaskedAdam, Tape, clip_grad_norm_per_scenario
 from ..solution import Solution, check_budget, mission_metrics
 from ..world import (Scenarios, WorldConfig, closed_loop_rollout, energy_per_slot, fading, obs_dim,
                      observe, step)
@@ -83,8 +83,8 @@ class L4VPolicy:
     def __init__(self, mlp: BatchedMLP, world: WorldConfig, learn_allocation: bool):
         self.mlp, self.world, self.learn_allocation = mlp, world, learn_allocation
 
-    def act(self, obs: torch.Tensor, params=None) -> dict:
-        out = self.mlp(obs) if params is None else _forward(params, obs)
+    def act(self, obs: torch.Tensor, forward=None) -> dict:
+        out = (forward or self.mlp)(obs)
         z = out[..., 0]
         a = {"z": z, "heading": math.pi * torch.tanh(z),
              "speed": self.world.v_max * torch.sigmoid(out[..., 1])}
@@ -95,18 +95,7 @@ class L4VPolicy:
     __call__ = act
 
 
-def _forward(params, x):
-    """The BatchedMLP forward on explicit (possibly gathered) weight lists."""
-    Ws, bs = params
-    h = x.unsqueeze(1)
-    for k, (W, b) in enumerate(zip(Ws, bs)):
-        h = torch.baddbmm(b.unsqueeze(1), h, W)
-        if k < len(Ws) - 1:
-            h = torch.relu(h)
-    return h.squeeze(1)
-
-
-def training_loss(policy: L4VPolicy, params, scenarios: Scenarios, world: WorldConfig,
+def training_loss(policy: L4VPolicy, forward, scenarios: Scenarios, world: WorldConfig,
                   cfg: L4VConfig, xi: torch.Tensor | None = None):
     """One closed-loop training rollout; returns the per-scenario loss ``[B]`` and the
     number of executed slots ``T'`` (the rollout of a scenario ends at its completion)."""
@@ -124,7 +113,7 @@ def training_loss(policy: L4VPolicy, params, scenarios: Scenarios, world: WorldC
     executed = torch.zeros(B, dtype=q.dtype)
     prev_heading = None
     for t in range(cfg.train_slots or world.horizon):
-        a = policy.act(observe(q, rel, d), params)
+        a = policy.act(observe(q, rel, d), forward)
         q, d, _, rel = step(q, d, users, a["speed"], a["heading"], world, a.get("alloc"),
                             None if xi is None else xi[:, t])
         m = alive.to(q.dtype)
@@ -168,8 +157,9 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     mlp = BatchedMLP(B, obs_dim(N), 2 + (N if cfg.learn_allocation else 0), seed=seed, first=first,
                      dtype=dtype)
     policy = L4VPolicy(mlp, world, cfg.learn_allocation)
-    params = list(mlp.parameters())
-    opt = MaskedAdam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    # (W1, b1, W2, b2, ...): the order in which ``grads`` is assembled below
+    opt = MaskedAdam([p for pair in zip(mlp.weights, mlp.biases) for p in pair],
+                     lr=cfg.lr, weight_decay=cfg.weight_decay)
     xi = fading(noise, world)
 
     active = torch.ones(B, dtype=torch.bool)
@@ -184,15 +174,17 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     t0 = time.perf_counter()
     for e in range(cfg.max_updates):
         idx = active.nonzero().squeeze(1)
-        # Only still-training scenarios are rolled out: gathering their weight rows is
-        # differentiable, so the gradient lands on exactly those rows.
-        sub = ([W[idx] for W in mlp.weights], [b[idx] for b in mlp.biases])
+        # Only still-training scenarios are rolled out, on their own rows of the weights.
+        Ws = [W.detach()[idx].requires_grad_() for W in mlp.weights]
+        bs = [b.detach()[idx].requires_grad_() for b in mlp.biases]
+        tape = Tape(Ws, bs)
         sub_xi = None if xi is None else xi[idx]
-        opt.zero_grad()
-        loss_i, executed = training_loss(policy, sub, scenarios[idx], world, cfg, sub_xi)
+        loss_i, executed = training_loss(policy, tape.forward, scenarios[idx], world, cfg, sub_xi)
         loss_i.sum().backward()
-        clip_grad_norm_per_scenario(params, cfg.grad_clip)
-        opt.step(active)
+        dWs, dbs = tape.grads()
+        grads = [g for pair in zip(dWs, dbs) for g in pair]
+        clip_grad_norm_per_scenario(grads, cfg.grad_clip)
+        opt.step(grads, idx)
         updates[idx] += 1
 
         L = loss_i.detach().double()
