@@ -1,0 +1,20 @@
+# Sourced by run_all.sh and run_tests.sh: make sure the project's virtual environment
+# exists and matches environment.lock; (re)create it from the lock when it does not.
+# Sets $PY to the environment's python.  torch==2.13.0+cpu comes from a local wheel
+# folder or PyTorch's CPU index: set PIP_FIND_LINKS or PIP_EXTRA_INDEX_URL if pip lacks it.
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="${L4V_VENV:-$ROOT/.venv}"
+PY="$VENV/bin/python"
+if [ ! -x "$PY" ] || ! cmp -s "$ROOT/environment.lock" "$VENV/.installed-lock"; then
+    echo "setting up the virtual environment in $VENV from environment.lock ..." >&2
+    BASE_PY="$(command -v python3.11 || command -v python3)"
+    "$BASE_PY" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' \
+        || { echo "error: Python 3.11 is required (found $("$BASE_PY" --version))" >&2; exit 1; }
+    "$BASE_PY" -m venv "$VENV" || exit 1
+    "$PY" -m pip install -q --upgrade-strategy only-if-needed -r "$ROOT/environment.lock" || exit 1
+    "$PY" -m pip install -q --no-deps --no-build-isolation -e "$ROOT" || exit 1
+    # papermill runs every notebook on this kernel, i.e. on this environment.
+    "$PY" -m ipykernel install --sys-prefix --name l4v-artifact --display-name "L4V artifact" >/dev/null || exit 1
+    cp "$ROOT/environment.lock" "$VENV/.installed-lock"
+fi
+export PYTHONHASHSEED=0
