@@ -1,0 +1,327 @@
+"""Experiment specs, profiles, shards and the result cache.
+
+An ``Experiment`` names the methods, the world around which it varies one parameter,
+and the seed.  A ``Profile`` sets the number of trials and the budgets (``smoke`` for CI,
+``quick`` for a reviewer's first look, ``paper`` for the paper's trial counts and
+budgets).  Together they expand into ``Shard``s: one method on one setting for a block
+of trials.  A shard's result is a tidy table (one row per trial, the same metric
+columns for every method, plus provenance) written atomically to
+``data/<profile>/<experiment>/<method>/<setting>__<key>.csv`` next to a ``.pt`` file
+with its trajectories and training traces.  The key hashes everything the result
+depends on, so a rerun skips finished shards, a changed spec recomputes only what
+changed, and an interrupted run resumes and loses nothing finished.
+
+Scenarios are paired: trial ``i`` of a setting is the same layout for every method
+(``sample_scenarios(world, ..., seed)``, scenario ``i`` depending only on ``(seed, i)``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import hashlib
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+import torch
+
+from . import methods as _methods
+from .world import WorldConfig, sample_scenarios
+
+__all__ = ["Profile", "PROFILES", "Experiment", "EXPERIMENTS", "Shard", "shards", "run",
+           "run_shard", "load_artifacts", "provenance", "record_measurements", "ROOT",
+           "get_profile", "get_experiment"]
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@dataclass(frozen=True)
+class Profile:
+    name: str
+    trials: int                                     # trials per setting
+    budgets: dict = field(default_factory=dict)     # method -> budget overrides
+
+
+# Budgets left out mean the method's own defaults, which are the paper's.
+PROFILES = {
+    "smoke": Profile("smoke", trials=3, budgets={"l4v": {"max_updates": 40}}),
+    "quick": Profile("quick", trials=10, budgets={"l4v": {"max_updates": 500}}),
+    "paper": Profile("paper", trials=10, budgets={}),
+}
+
+
+def get_profile(name: str) -> Profile:
+    if name not in PROFILES:
+        raise ValueError(f"unknown profile {name!r}; valid: {', '.join(PROFILES)}")
+    return PROFILES[name]
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """``methods`` on ``world`` (overrides of the default ``WorldConfig``), with ``param``
+    set to each of ``values`` in turn (``param=None``: the base world only)."""
+
+    name: str
+    methods: tuple
+    param: str | None = None
+    values: tuple = ()
+    world: dict = field(default_factory=dict)
+    seed: int = 0
+    trials: int | None = None                        # None: the profile's
+    options: dict = field(default_factory=dict)      # method -> extra solve() keywords
+    block: int | None = None                         # trials per shard (None: all)
+
+    def settings(self):
+        base = WorldConfig().replace(**self.world)
+        if self.param is None:
+            return [(None, base)]
+        return [(v, base.replace(**{self.param: v})) for v in self.values]
+
+
+EXPERIMENTS = {
+    "l4v_default": Experiment("l4v_default", methods=("l4v",)),
+}
+
+
+def get_experiment(name: str) -> Experiment:
+    if name not in EXPERIMENTS:
+        raise ValueError(f"unknown experiment {name!r}; valid: {', '.join(EXPERIMENTS)}")
+    return EXPERIMENTS[name]
+
+
+@dataclass(frozen=True)
+class Shard:
+    experiment: str
+    profile: str
+    method: str
+    param: str | None
+    value: object
+    world: WorldConfig
+    seed: int
+    first: int
+    n: int
+    budget: dict
+    options: dict
+
+    @property
+    def key(self) -> str:
+        spec = dict(method=self.method, world=dataclasses.asdict(self.world), seed=self.seed,
+                    first=self.first, n=self.n, budget=self.budget, options=self.options)
+        return hashlib.sha256(json.dumps(spec, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+    @property
+    def setting(self) -> str:
+        return "base" if self.param is None else f"{self.param}={self.value}"
+
+    def path(self, data_root: Path) -> Path:
+        return (Path(data_root) / self.profile / self.experiment / self.method
+                / f"{self.setting}__trials{self.first}-{self.first + self.n - 1}__{self.key}.csv")
+
+
+def shards(exp: Experiment, profile: Profile | str) -> list[Shard]:
+    profile = get_profile(profile) if isinstance(profile, str) else profile
+    for m in exp.methods:
+        _methods.get(m)                                     # unknown method: fail before any work
+    n = exp.trials or profile.trials
+    block = exp.block or n
+    out = []
+    for m in exp.methods:
+        for value, world in exp.settings():
+            for first in range(0, n, block):
+                out.append(Shard(exp.name, profile.name, m, exp.param, value, world, exp.seed, first,
+                                 min(block, n - first), dict(profile.budgets.get(m, {})),
+                                 dict(exp.options.get(m, {}))))
+    return out
+
+
+# ---------------------------------------------------------------------------
+# provenance and atomic writes
+# ---------------------------------------------------------------------------
+
+def _git_commit() -> str:
+    try:
+        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True,
+                             text=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+        return (sha or "unknown") + ("-dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def provenance() -> dict:
+    import numpy
+    return {
+        "git_commit": _git_commit(),
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "numpy": numpy.__version__,
+        "pandas": pd.__version__,
+        "machine": f"{_cpu_model()} x{os.cpu_count()} ({platform.system()} {platform.machine()})",
+        "torch_threads": torch.get_num_threads(),
+    }
+
+
+def _atomic_write(path: Path, write) -> None:
+    """Write through a temporary file in the same folder, then rename: a reader never
+    sees a half-written result and an interrupted run leaves no partial shard."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+# ---------------------------------------------------------------------------
+# running
+# ---------------------------------------------------------------------------
+
+def run_shard(shard: Shard):
+    """Solve one shard; returns ``(tidy table, artifacts dict)``.  Pure in its inputs,
+    so it can run in another process or on a Dask worker."""
+    started = _dt.datetime.now(_dt.timezone.utc)
+    t0 = time.perf_counter()
+    scen = sample_scenarios(shard.world, shard.n, shard.seed, first=shard.first)
+    sol = _methods.get(shard.method).solve(scen, shard.world, seed=shard.seed, first=shard.first,
+                                           **shard.options, **shard.budget)
+    wall = time.perf_counter() - t0
+    table = sol.metrics.copy()
+    table.insert(0, "experiment", shard.experiment)
+    table.insert(1, "method", shard.method)
+    table.insert(2, "param", shard.param or "")
+    table.insert(3, "value", shard.value if shard.value is not None else "")
+    for k, v in {**dataclasses.asdict(shard.world)}.items():
+        table[f"world.{k}"] = v
+    table["profile"] = shard.profile
+    table["seed"] = shard.seed
+    table["budget"] = json.dumps(shard.budget, sort_keys=True)
+    table["options"] = json.dumps(shard.options, sort_keys=True)
+    table["shard_key"] = shard.key
+    table["shard_wall_seconds"] = wall
+    table["started_utc"] = started.isoformat(timespec="seconds")
+    for k, v in provenance().items():
+        table[k] = v
+    artifacts = {"trajectories": {k: v.detach().cpu() for k, v in sol.trajectories.items()},
+                 "history": {k: v.detach().cpu() for k, v in sol.history.items()}}
+    net = getattr(sol.policy, "mlp", None)
+    if isinstance(net, torch.nn.Module):   # learned weights, e.g. for the gradient checks
+        artifacts["policy_state"] = {k: v.detach().cpu() for k, v in net.state_dict().items()}
+    return table, artifacts
+
+
+def _save(shard: Shard, data_root: Path, table: pd.DataFrame, artifacts: dict) -> None:
+    path = shard.path(data_root)
+    # artifacts first: a shard counts as finished once its CSV exists
+    _atomic_write(path.with_suffix(".pt"), lambda tmp: torch.save(artifacts, tmp))
+    _atomic_write(path, lambda tmp: table.to_csv(tmp, index=False))
+
+
+def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str | None = None,
+        scheduler: str | None = None, progress: bool = True) -> pd.DataFrame:
+    """Run every unfinished shard of ``exp`` under ``profile`` and return all its rows.
+
+    ``scheduler``: a Dask distributed scheduler address; shards then run on its workers
+    (results are written here, by this process)."""
+    exp = get_experiment(exp) if isinstance(exp, str) else exp
+    profile = get_profile(profile) if isinstance(profile, str) else profile
+    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    todo_all = shards(exp, profile)
+    todo = [s for s in todo_all if not s.path(data_root).exists()]
+    from tqdm.auto import tqdm
+    bar = tqdm(total=len(todo_all), initial=len(todo_all) - len(todo), desc=f"{exp.name} [{profile.name}]",
+               unit="shard", disable=not progress)
+    if todo and scheduler:
+        from dask.distributed import Client, as_completed
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError) as err:
+            raise RuntimeError(f"cannot reach the Dask scheduler at {scheduler!r}: {err}") from err
+        with client:
+            futures = {client.submit(run_shard, s, pure=False): s for s in todo}
+            for fut in as_completed(futures):
+                table, artifacts = fut.result()
+                _save(futures[fut], data_root, table, artifacts)
+                bar.update(1)
+    else:
+        for s in todo:
+            bar.set_postfix_str(f"{s.method} {s.setting}")
+            table, artifacts = run_shard(s)
+            _save(s, data_root, table, artifacts)
+            bar.update(1)
+    bar.close()
+    return pd.concat([pd.read_csv(s.path(data_root), keep_default_na=False, na_values=[""])
+                      for s in todo_all], ignore_index=True)
+
+
+def load_artifacts(exp: Experiment | str, profile: Profile | str, *, data_root=None) -> dict:
+    """``{(method, value): artifacts}`` of finished shards (trajectories, training traces);
+    blocks of the same setting are concatenated along the scenario axis."""
+    exp = get_experiment(exp) if isinstance(exp, str) else exp
+    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    out = {}
+    for s in shards(exp, profile):
+        art = torch.load(s.path(data_root).with_suffix(".pt"), weights_only=True)
+        prev = out.get((s.method, s.value))
+        if prev is None:
+            out[(s.method, s.value)] = art
+        else:
+            for part in ("trajectories", "history", "policy_state"):
+                for k, v in art.get(part, {}).items():
+                    a, b = prev[part][k], v
+                    if part == "history" and a.shape[1] != b.shape[1]:
+                        w = max(a.shape[1], b.shape[1])
+                        pad = lambda x: torch.nn.functional.pad(x, (0, w - x.shape[1]), value=float("nan"))
+                        a, b = pad(a), pad(b)
+                    prev[part][k] = torch.cat((a, b))
+    return out
+
+
+def record_measurements(name: str, profile: str, values: dict, *, data_root=None) -> Path:
+    """Store the numbers a notebook measured (for the claims report), with provenance."""
+    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    path = data_root / profile / "measured" / f"{name}.json"
+    payload = {"notebook": name, "profile": profile, "values": values,
+               "recorded_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+               **provenance()}
+    _atomic_write(path, lambda tmp: Path(tmp).write_text(json.dumps(payload, indent=2, default=float)))
+    return path
+
+
+def main(argv=None) -> int:
+    """``python -m paper_artifact.experiments EXPERIMENT --profile P``: compute shards
+    without a notebook (e.g. in the background, before rendering)."""
+    import argparse
+    ap = argparse.ArgumentParser(prog="python -m paper_artifact.experiments")
+    ap.add_argument("experiment", choices=sorted(EXPERIMENTS))
+    ap.add_argument("--profile", default="paper", choices=list(PROFILES))
+    ap.add_argument("--scheduler", default=None)
+    args = ap.parse_args(argv)
+    table = run(args.experiment, args.profile, scheduler=args.scheduler)
+    print(table.groupby(["method", "value"], dropna=False).completion_slots.median().to_string())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

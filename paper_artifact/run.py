@@ -1,0 +1,75 @@
+"""Render the notebooks: ``python -m paper_artifact.run --profile smoke|quick|paper``.
+
+Each notebook in ``NOTEBOOKS`` is executed by papermill on the project's own kernel
+with ``profile`` injected into its ``parameters`` cell; the executed copy is kept as
+``notebooks/executed/<profile>/<name>.ipynb`` and ``.html`` so a reviewer can read it
+without running anything.  A failing notebook stops the run with a one-line message
+naming the notebook and the failing cell.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+from .experiments import PROFILES, ROOT
+
+NOTEBOOKS = ("l4v_default",)
+KERNEL = "l4v-artifact"
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, naming the valid choices, non-zero exit
+        self.exit(2, f"run_all.sh: error: {message} (profiles: {', '.join(PROFILES)}; "
+                     f"notebooks: {', '.join(NOTEBOOKS)})\n")
+
+
+def render(name: str, profile: str, *, out_root: Path | None = None, scheduler: str | None = None,
+           kernel: str = KERNEL) -> Path:
+    import nbformat
+    import papermill as pm
+    from nbconvert import HTMLExporter
+    out_dir = (out_root or ROOT / "notebooks" / "executed") / profile
+    out_dir.mkdir(parents=True, exist_ok=True)
+    out = out_dir / f"{name}.ipynb"
+    tmp = out.with_suffix(".ipynb.tmp")
+    params = {"profile": profile}
+    if scheduler:
+        params["scheduler"] = scheduler
+    try:
+        pm.execute_notebook(str(ROOT / "notebooks" / f"{name}.ipynb"), str(tmp), parameters=params,
+                            kernel_name=kernel, cwd=str(ROOT / "notebooks"), progress_bar=False)
+    except pm.PapermillExecutionError as err:
+        raise RuntimeError(f"notebook {name} failed in cell {err.exec_count} "
+                           f"({err.ename}: {err.evalue})") from None
+    os.replace(tmp, out)
+    body, _ = HTMLExporter().from_notebook_node(nbformat.read(out, as_version=4))
+    html = out.with_suffix(".html.tmp")
+    html.write_text(body)
+    os.replace(html, out.with_suffix(".html"))
+    return out
+
+
+def main(argv=None) -> int:
+    ap = _Parser(prog="run_all.sh", description="Regenerate every figure and table of the paper.")
+    ap.add_argument("--profile", default="paper", choices=list(PROFILES),
+                    help="smoke: CI, minutes; quick: a first look; paper: the paper's budgets")
+    ap.add_argument("--only", nargs="+", choices=NOTEBOOKS, default=list(NOTEBOOKS),
+                    help="render only these notebooks")
+    ap.add_argument("--scheduler", default=None, help="Dask scheduler address for the experiments")
+    args = ap.parse_args(argv)
+    for name in args.only:
+        t0 = time.perf_counter()
+        try:
+            out = render(name, args.profile, scheduler=args.scheduler)
+        except RuntimeError as err:
+            print(f"run_all.sh: error: {err}", file=sys.stderr)
+            return 1
+        print(f"{name}: {out.relative_to(ROOT)} ({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
