@@ -26,24 +26,25 @@ class _Parser(argparse.ArgumentParser):
                      f"notebooks: {', '.join(NOTEBOOKS)})\n")
 
 
-def render(name: str, profile: str, *, out_root: Path | None = None, scheduler: str | None = None,
-           kernel: str = KERNEL) -> Path:
+def render(name: str, profile: str, *, notebooks_dir: Path | None = None, out_root: Path | None = None,
+           scheduler: str | None = None, kernel: str = KERNEL) -> Path:
     import nbformat
     import papermill as pm
     from nbconvert import HTMLExporter
-    out_dir = (out_root or ROOT / "notebooks" / "executed") / profile
+    src_dir = Path(notebooks_dir or ROOT / "notebooks")
+    out_dir = Path(out_root or src_dir / "executed") / profile
     out_dir.mkdir(parents=True, exist_ok=True)
     out = out_dir / f"{name}.ipynb"
-    tmp = out.with_suffix(".ipynb.tmp")
+    tmp = out_dir / f".{name}.partial.ipynb"  # renamed into place only on success
     params = {"profile": profile}
     if scheduler:
         params["scheduler"] = scheduler
     try:
-        pm.execute_notebook(str(ROOT / "notebooks" / f"{name}.ipynb"), str(tmp), parameters=params,
-                            kernel_name=kernel, cwd=str(ROOT / "notebooks"), progress_bar=False)
+        pm.execute_notebook(str(src_dir / f"{name}.ipynb"), str(tmp), parameters=params,
+                            kernel_name=kernel, cwd=str(src_dir), progress_bar=False)
     except pm.PapermillExecutionError as err:
         raise RuntimeError(f"notebook {name} failed in cell {err.exec_count} "
-                           f"({err.ename}: {err.evalue})") from None
+                           f"({err.ename}: {err.evalue}); partial output: {tmp}") from None
     os.replace(tmp, out)
     body, _ = HTMLExporter().from_notebook_node(nbformat.read(out, as_version=4))
     html = out.with_suffix(".html.tmp")

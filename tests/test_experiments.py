@@ -1,0 +1,159 @@
+"""Shards, the result cache, resumption, provenance, Dask, and the smoke pipeline."""
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import torch
+
+from paper_artifact import experiments as ex
+
+torch.set_num_threads(1)
+TINY = ex.Profile("test", trials=2, budgets={"l4v": {"max_updates": 3, "train_slots": 40}})
+EXP = ex.Experiment("tiny", methods=("l4v",), param="area_size", values=(3.0, 4.0),
+                    world={"num_users": 2}, block=1)
+
+
+def test_shards_are_paired_and_keyed():
+    sh = ex.shards(EXP, TINY)
+    assert len(sh) == 4                                     # 2 settings x 2 blocks of 1 trial
+    assert {(s.value, s.first) for s in sh} == {(3.0, 0), (3.0, 1), (4.0, 0), (4.0, 1)}
+    assert len({s.key for s in sh}) == 4
+    assert all(s.world.num_users == 2 and s.world.area_size == s.value for s in sh)
+    # the key changes with anything the result depends on
+    other = ex.shards(ex.Experiment("tiny", methods=("l4v",), param="area_size", values=(3.0,),
+                                    world={"num_users": 2}, block=1, seed=1), TINY)
+    assert other[0].key != sh[0].key
+
+
+def test_run_writes_tidy_rows_with_provenance_and_resumes(tmp_path, monkeypatch):
+    table = ex.run(EXP, TINY, data_root=tmp_path, progress=False)
+    assert len(table) == 4 and set(table.value) == {3.0, 4.0}
+    for col in ("completion_slots", "success", "git_commit", "profile", "seed", "torch", "machine",
+                "shard_wall_seconds", "started_utc", "world.area_size", "budget"):
+        assert col in table.columns
+    assert not list(tmp_path.rglob("*.tmp"))
+    # a rerun computes nothing and returns the same rows
+    monkeypatch.setattr(ex, "run_shard", lambda s: (_ for _ in ()).throw(AssertionError("recomputed")))
+    again = ex.run(EXP, TINY, data_root=tmp_path, progress=False)
+    pd.testing.assert_frame_equal(table, again)
+    art = ex.load_artifacts(EXP, TINY, data_root=tmp_path)
+    assert art[("l4v", 3.0)]["trajectories"]["positions"].shape[0] == 2   # two blocks joined
+
+
+def test_interrupted_run_keeps_finished_shards_and_resumes(tmp_path, monkeypatch):
+    real = ex.run_shard
+    calls = []
+
+    def flaky(shard):
+        calls.append(shard.key)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(shard)
+    monkeypatch.setattr(ex, "run_shard", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        ex.run(EXP, TINY, data_root=tmp_path, progress=False)
+    done = sorted(tmp_path.rglob("*.csv"))
+    assert len(done) == 2 and not list(tmp_path.rglob("*.tmp"))
+    monkeypatch.setattr(ex, "run_shard", real)
+    before = {p: p.stat().st_mtime_ns for p in done}
+    table = ex.run(EXP, TINY, data_root=tmp_path, progress=False)
+    assert len(table) == 4
+    assert all(p.stat().st_mtime_ns == t for p, t in before.items())     # not rewritten
+
+
+def test_results_are_deterministic(tmp_path):
+    a = ex.run(EXP, TINY, data_root=tmp_path / "a", progress=False)
+    b = ex.run(EXP, TINY, data_root=tmp_path / "b", progress=False)
+    cols = ["value", "scenario", "completion_slots", "delivered", "energy", "path_length"]
+    pd.testing.assert_frame_equal(a[cols], b[cols])
+
+
+def test_atomic_write_leaves_nothing_behind(tmp_path):
+    target = tmp_path / "x" / "y.csv"
+
+    def boom(tmp):
+        Path(tmp).write_text("half")
+        raise RuntimeError("disk full")
+    with pytest.raises(RuntimeError):
+        ex._atomic_write(target, boom)
+    assert not target.exists() and not list(tmp_path.rglob("*"))[1:]
+
+
+def test_bad_names():
+    with pytest.raises(ValueError, match="unknown profile 'bogus'; valid: smoke, quick, paper"):
+        ex.get_profile("bogus")
+    with pytest.raises(ValueError, match="unknown experiment"):
+        ex.get_experiment("nope")
+    with pytest.raises(ValueError, match="unknown method 'ppo'"):
+        ex.shards(ex.Experiment("x", methods=("ppo",)), TINY)
+
+
+def test_dask_local_cluster_gives_identical_rows(tmp_path):
+    from dask.distributed import LocalCluster
+    local = ex.run(EXP, TINY, data_root=tmp_path / "local", progress=False)
+    with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None,
+                      processes=True) as cluster:
+        dist = ex.run(EXP, TINY, data_root=tmp_path / "dask", scheduler=cluster.scheduler_address,
+                      progress=False)
+    cols = ["method", "value", "scenario", "completion_slots", "delivered", "energy", "path_length",
+            "updates", "shard_key"]
+    pd.testing.assert_frame_equal(local[cols], dist[cols])
+
+
+def test_unreachable_scheduler_fails_fast(tmp_path):
+    with socket.socket() as s:                      # a loopback port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    t0 = time.time()
+    with pytest.raises(RuntimeError, match="cannot reach the Dask scheduler"):
+        ex.run(EXP, TINY, data_root=tmp_path, scheduler=f"tcp://127.0.0.1:{port}", progress=False)
+    assert time.time() - t0 < 30
+
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_run_all_rejects_bad_arguments():
+    for args in (["--profile", "bogus"], ["--frobnicate"], ["--only", "nope"]):
+        r = subprocess.run([sys.executable, "-m", "paper_artifact.run", *args], cwd=ROOT,
+                           capture_output=True, text=True)
+        assert r.returncode != 0
+        assert len(r.stderr.strip().splitlines()) == 1 and "smoke, quick, paper" in r.stderr
+
+
+def test_smoke_profile_renders_end_to_end(tmp_path):
+    """``run_all.sh --profile smoke`` end to end: the real notebooks through papermill on
+    the project's kernel, writing the (git-ignored) smoke data, figures and HTML."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    r = subprocess.run([str(ROOT / "run_all.sh"), "--profile", "smoke"], cwd=ROOT, env=env,
+                       capture_output=True, text=True, timeout=1500)
+    assert r.returncode == 0, r.stderr[-2000:]
+    for name in ("l4v_default_training", "l4v_default_trajectories", "l4v_default_vs_bound",
+                 "l4v_default_prop2_growth"):
+        for ext in ("pdf", "png"):
+            assert (ROOT / "figures" / "smoke" / f"{name}.{ext}").stat().st_size > 1000
+    html = ROOT / "notebooks" / "executed" / "smoke" / "l4v_default.html"
+    assert html.stat().st_size > 10_000
+    import json
+    measured = json.loads((ROOT / "data" / "smoke" / "measured" / "l4v_default.json").read_text())
+    assert measured["values"]["any_trial_beats_lower_bound"] is False
+    assert measured["values"]["grad_check_max_rel_ad_vs_adjoint"] < 1e-8
+
+
+def test_failing_notebook_names_itself_and_the_cell(tmp_path):
+    import nbformat
+    from paper_artifact import run
+    nb = nbformat.v4.new_notebook()
+    params = nbformat.v4.new_code_cell('profile = "smoke"')
+    params.metadata["tags"] = ["parameters"]
+    nb.cells = [params, nbformat.v4.new_code_cell("x = 1"), nbformat.v4.new_code_cell("1 / 0")]
+    nb.metadata["kernelspec"] = {"name": run.KERNEL, "display_name": "L4V artifact", "language": "python"}
+    nbformat.write(nb, tmp_path / "broken.ipynb")
+    with pytest.raises(RuntimeError, match=r"notebook broken failed in cell 4 \(ZeroDivisionError"):
+        run.render("broken", "smoke", notebooks_dir=tmp_path)
+    assert not (tmp_path / "executed" / "smoke" / "broken.ipynb").exists()
