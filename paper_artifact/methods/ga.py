@@ -1,0 +1,391 @@
+"""GA: the genetic-algorithm baseline (paper Sec. VI-B), trials x population on one axis.
+
+An individual is a plan of ``horizon`` (500) displacement vectors ``g[t]``, each with
+norm <= v_max; the AAV flies ``q[t+1] = q[t] + g[t]``.  Every trial (scenario) evolves its
+own population of 300, and all ``B x 300`` individuals of a generation are scored by ONE
+batched rollout on the shared world model.  One generation, per trial, as in the
+released DEAP loop:
+
+    offspring = tournament(population, k=300, size=5)          (with replacement)
+    adjacent pairs: two-point crossover with probability 0.7
+    each individual: mutation with probability 0.3 (1 - gen / max_generations),
+        each gene with probability 0.1: 80% perturb heading U(+-0.4) rad and length
+        U(+-0.08) v_max (clamped to [0, v_max]), 20% a fresh random vector
+    evaluate the changed individuals; hall of fame (size 1) <- best ever
+    elitism: the hall-of-fame individual replaces the WORST offspring
+
+Fitness (minimised): ``T^2 + 20000 * unfinished``, with ``T`` the completion slot of the
+plan (``horizon`` if it never finishes) and ``unfinished`` the total backlog left at ``T``
+when the mission did not succeed.  The initial population is the released "smart" one:
+every gene is ``(w* - q[0]) / horizon + U(+-0.05)`` per coordinate (``w*`` the user with
+the largest demand), rescaled to norm v_max if longer.
+
+The executed plan is the hall-of-fame individual, flown with ``world.rollout`` (speed =
+gene norm, heading = atan2) and scored by ``mission_metrics``.
+
+Deviations from the released code
+---------------------------------
+- Fitness channel: the shared world model (natural-log rate with sigma^2, delta clamp on
+  the squared distance, rate served at the post-move position q[t+1], success when the
+  total backlog < success_tol * N) instead of the released fitness (log2, no sigma^2,
+  clamp 0.001 on the distance, pre-move position, every user d_i <= 1e-3 N).  Reason: all
+  methods optimise and are scored on one channel; the released GA optimised a harsher
+  channel than the one it was evaluated on.
+- Evaluation: the best plan is executed on the world model and scored by
+  ``mission_metrics`` (the released GA re-simulated it with a third rate formula and
+  logged zero rates for finished users).  Reason: metrics are never computed by a method.
+- Elitism replaces the worst offspring with the hall-of-fame individual; the released code
+  sorts the offspring and overwrites the BEST one (its comment says "worst").  Reason:
+  bug; with the fix the best individual of a generation is never thrown away.
+- The mutation decay is ``0.3 (1 - gen / max_generations)``, gen = 1..max_generations;
+  the released code hard-codes 5000 (identical at the default budget).  Reason: a
+  smaller budget keeps the same schedule shape.
+- The smart initialisation aims from the start: ``(w* - q[0]) / horizon``; the released
+  code uses ``w* / 500`` from the origin (identical for the paper's origin start).
+- ``patience`` (off by default = the released "always run every generation") optionally
+  stops a trial whose best fitness has not improved for that many generations.
+- Randomness: one torch generator per trial (``trial_generator(seed, first+i, "method")``)
+  instead of the global NumPy / Python RNGs, so trial i depends only on (seed, first+i).
+- The released file does not parse (the tournament operator's name is split over two
+  lines); the intended DEAP tournament of size 5 is implemented.
+- Only individuals changed by crossover or mutation are re-evaluated (DEAP's usual
+  ``invalid_ind`` convention; the fitness is deterministic, so results do not depend on
+  it); ``metrics.fitness_evaluations`` counts them, ``metrics.updates`` = generations run.
+- Timing: ``train_seconds`` is the batch's wall clock (initial population included, as in
+  the released ``time.time()`` interval) divided by the number of trials.
+"""
+from __future__ import annotations
+
+import math
+import numbers
+import time
+from dataclasses import dataclass, fields, replace
+
+import torch
+
+from ..solution import Solution, check_budget, mission_metrics
+from ..world import Scenarios, WorldConfig, completion_slots, rollout, service_rate, trial_generator
+
+__all__ = ["GAConfig", "solve", "fitness", "fitness_reference", "smart_init", "crossover",
+           "crossover_sources", "mutate", "Draws", "draw"]
+
+
+@dataclass(frozen=True)
+class GAConfig:
+    """Hyperparameters, in one place; defaults are the paper's / the released code's."""
+
+    population: int = 300            # paper: population 300
+    max_generations: int = 5000      # paper: "at most 5000"; released: always exactly 5000
+    crossover_prob: float = 0.7      # paper: crossover 0.7 (per adjacent pair)
+    mutation_prob: float = 0.3       # paper: mutation 0.3 (per individual) ...
+    mutation_decay: bool = True      # ... released: times (1 - gen / max_generations)
+    gene_mutation_prob: float = 0.1  # released: per-gene rate inside the mutation
+    perturb_prob: float = 0.8        # released: small perturbation, else a random vector
+    heading_perturb: float = 0.4     # released: heading += U(+-0.4) rad
+    length_perturb: float = 0.08     # released: length += U(+-0.08) v_max
+    tournament_size: int = 5         # released: DEAP selTournament(tournsize=5)
+    init_noise: float = 0.05         # released smart init: U(+-0.05) per coordinate
+    penalty: float = 20000.0         # released fitness: T^2 + 20000 * unfinished
+    patience: int | None = None      # optional early stop (None: run every generation)
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name == "mutation_decay":
+                if not isinstance(v, bool):
+                    raise ValueError(f"GAConfig.{f.name} must be a bool, got {v!r}")
+                continue
+            if f.name == "patience" and v is None:
+                continue
+            integer = f.name in ("population", "max_generations", "tournament_size", "patience")
+            if isinstance(v, bool) or not isinstance(v, numbers.Integral if integer else numbers.Real) \
+                    or (not integer and math.isnan(v)):
+                raise ValueError(f"GAConfig.{f.name} must be {'an integer' if integer else 'a number'}, "
+                                 f"got {v!r}")
+            if v < 0 or (integer and v < 1) or (f.name.endswith("_prob") and v > 1) \
+                    or (f.name == "population" and v < 2):
+                raise ValueError(f"GAConfig.{f.name} has an invalid value {v!r}")
+
+
+# ---------------------------------------------------------------------------
+# Fitness: one batched rollout of many plans on the world model
+# ---------------------------------------------------------------------------
+
+_CHUNK = 32  # slots per block: plans that finished in a block are not rolled further
+
+
+def fitness(genes: torch.Tensor, users: torch.Tensor, demand: torch.Tensor, start: torch.Tensor,
+            world: WorldConfig, penalty: float = GAConfig.penalty):
+    """Fitness ``T^2 + penalty * unfinished`` of ``M`` plans ``genes [M,G,2]`` (each row
+    with its own ``users [M,N,2]``, ``demand [M,N]``, ``start [M,2]``).  Returns the
+    float64 fitness ``[M]`` and the completion slot ``T [M]`` (``G`` if unfinished).
+
+    The slots are rolled in blocks: within a block positions are a cumulative sum of the
+    genes, the rate is ``world.service_rate`` at the post-move positions, and the backlog
+    is the unrolled recursion ``d[t] = max(0, D - tau sum_{s<=t} R[s])`` (exact because
+    ``R >= 0``, see ``completion_lower_bound``).  A plan leaves the batch in the block
+    where it succeeds, so a generation that mostly finishes early costs little.
+    """
+    M, G, _ = genes.shape
+    thr = world.done_threshold
+    T = torch.full((M,), G, dtype=torch.int64)
+    unfinished = torch.zeros(M, dtype=torch.float64)
+    rows = torch.arange(M)
+    steps = torch.view_as_complex(genes.contiguous())   # a gene (dx, dy) as dx + i dy: moved as one number
+    q = torch.view_as_complex(start.contiguous())
+    w = torch.view_as_complex(users.contiguous())                                       # [M,N]
+    served = torch.zeros_like(demand)        # tau * sum of rates so far, per user
+    for t0 in range(0, G, _CHUNK):
+        path = torch.cat((q.unsqueeze(1), steps[rows, t0:t0 + _CHUNK]), 1).cumsum(1)[:, 1:]
+        rel = torch.view_as_real(w[rows].unsqueeze(1) - path.unsqueeze(-1))              # [m,c,N,2]
+        rate = service_rate(None, None, None, None, world, rel=rel)  # q, users: given by rel
+        got = served.unsqueeze(1) + world.tau * rate.cumsum(1)
+        total = (demand[rows].unsqueeze(1) - got).clamp(min=0.0).sum(-1)           # [m, c]
+        done = total < thr
+        hit = done.any(1)
+        T[rows[hit]] = t0 + 1 + torch.argmax(done[hit].to(torch.int8), 1)
+        if t0 + _CHUNK >= G:
+            unfinished[rows[~hit]] = total[~hit, -1].double()
+        rows, q, served = rows[~hit], path[~hit, -1], got[~hit, -1]
+        if rows.numel() == 0:
+            break
+    return T.double() ** 2 + penalty * unfinished, T
+
+
+def fitness_reference(genes: torch.Tensor, users: torch.Tensor, demand: torch.Tensor,
+                      start: torch.Tensor, world: WorldConfig, penalty: float = GAConfig.penalty):
+    """The plain per-individual implementation (the released code's loop structure on the
+    world model's channel): one plan ``genes [G,2]``, a Python loop over slots.  Kept as
+    the reference that ``fitness`` is tested and benchmarked against.  Returns (fitness, T)."""
+    q = start.clone()
+    d = demand.clone()
+    G = genes.shape[0]
+    for t in range(G):
+        q = q + genes[t]
+        dist2 = ((users - q) ** 2).sum(-1).clamp(min=world.delta)
+        rate = torch.log1p(world.eta / (world.sigma2 * dist2 ** (world.nu / 2)))
+        d = torch.clamp(d - world.tau * rate, min=0.0)
+        if float(d.sum()) < world.done_threshold:
+            return float((t + 1) ** 2), t + 1
+    return float(G ** 2 + penalty * float(d.sum())), G
+
+
+# ---------------------------------------------------------------------------
+# Variation operators (pure, vectorised; the random numbers come from ``draw``)
+# ---------------------------------------------------------------------------
+
+def smart_init(scenarios: Scenarios, world: WorldConfig, population: int, noise: float,
+               gens: list[torch.Generator]) -> torch.Tensor:
+    """The released initial population ``[B,P,G,2]``: drift towards the largest-demand
+    user that arrives at the last slot, plus uniform noise, each gene capped at v_max."""
+    B, G = len(scenarios), world.horizon
+    target = scenarios.users[torch.arange(B), scenarios.demand.argmax(1)]              # [B,2]
+    drift = (target - scenarios.start) / G
+    u = torch.stack([torch.rand(population, G, 2, generator=g, dtype=scenarios.dtype) for g in gens])
+    genes = drift[:, None, None] + noise * (2 * u - 1)
+    norm = torch.linalg.vector_norm(genes, dim=-1, keepdim=True)
+    return torch.where(norm > world.v_max, genes * (world.v_max / norm), genes)
+
+
+def crossover_sources(parent: torch.Tensor, do: torch.Tensor, cx1: torch.Tensor, cx2: torch.Tensor,
+                      G: int) -> torch.Tensor:
+    """DEAP two-point crossover of adjacent pairs ``(2j, 2j+1)`` as an index: the parent
+    individual ``[A,P,G]`` that each child's gene ``t`` is copied from.  ``parent [A,P]``
+    are the selected individuals; where ``do[..., j]`` the genes ``cx1 <= t < cx2`` of
+    the pair are swapped (``do``, ``cx1``, ``cx2``: ``[A,P//2]``).  Selection and
+    crossover then cost one gather of the population."""
+    A, P = parent.shape
+    C = do.shape[-1]
+    t = torch.arange(G)
+    seg = torch.zeros(A, P, G, dtype=torch.bool)
+    seg[:, :2 * C] = (do[..., None] & (t >= cx1[..., None]) & (t < cx2[..., None])).repeat_interleave(2, 1)
+    mate = torch.arange(P)
+    mate[0:2 * C:2] += 1
+    mate[1:2 * C:2] -= 1
+    return torch.where(seg, parent[:, mate, None], parent[..., None])
+
+
+def crossover(genes: torch.Tensor, do: torch.Tensor, cx1: torch.Tensor, cx2: torch.Tensor) -> torch.Tensor:
+    """Two-point crossover of the adjacent pairs of ``genes [A,P,G,2]`` (see
+    ``crossover_sources``); returns the children."""
+    A, P, G, _ = genes.shape
+    src = crossover_sources(torch.arange(P).expand(A, P), do, cx1, cx2, G)
+    return _gather_genes(genes, src)
+
+
+def _gather_genes(genes: torch.Tensor, src: torch.Tensor) -> torch.Tensor:
+    # A gene (dx, dy) is handled as one complex number so that a gather moves whole genes.
+    return torch.view_as_real(torch.gather(torch.view_as_complex(genes), 1, src))
+
+
+def mutate(genes: torch.Tensor, u: torch.Tensor, world: WorldConfig, cfg: GAConfig) -> torch.Tensor:
+    """The released gene mutation, applied to genes ``[K,2]`` with uniforms ``u [K,5]``:
+    perturb heading and length (length kept in ``[0, v_max]``) or draw a fresh vector."""
+    v_max = world.v_max
+    length = torch.linalg.vector_norm(genes, dim=-1)
+    heading = torch.atan2(genes[:, 1], genes[:, 0])
+    perturb = u[:, 0] < cfg.perturb_prob
+    heading = torch.where(perturb, heading + cfg.heading_perturb * (2 * u[:, 1] - 1), 2 * math.pi * u[:, 3])
+    length = torch.where(perturb, (length + cfg.length_perturb * v_max * (2 * u[:, 2] - 1)).clamp(0.0, v_max),
+                         v_max * u[:, 4])
+    return length[:, None] * torch.stack((torch.cos(heading), torch.sin(heading)), -1)
+
+
+@dataclass
+class Draws:
+    """One generation's random numbers for ``A`` trials (drawn trial by trial)."""
+
+    aspirants: torch.Tensor   # [A,P,k] tournament entrants, with replacement
+    do_cx: torch.Tensor       # [A,P//2] pair crosses over
+    cx1: torch.Tensor         # [A,P//2] segment start (inclusive)
+    cx2: torch.Tensor         # [A,P//2] segment end (exclusive)
+    mutant: torch.Tensor      # [A,P] individual is mutated
+    where: torch.Tensor       # [K,3] (trial row, individual, gene) of the mutated genes
+    u: torch.Tensor           # [K,5] uniforms of those genes' mutations
+
+
+def draw(gens: list[torch.Generator], P: int, G: int, mutpb: float, cfg: GAConfig, dtype) -> Draws:
+    """Draw a generation's numbers from each trial's own generator, in a fixed order, so
+    that a trial's stream does not depend on which other trials share the batch."""
+    asp, do, c1, c2, mut, where, us = [], [], [], [], [], [], []
+    C = P // 2
+    for a, g in enumerate(gens):
+        asp.append(torch.randint(0, P, (P, cfg.tournament_size), generator=g))
+        do.append(torch.rand(C, generator=g) < cfg.crossover_prob)
+        # DEAP cxTwoPoint: cx1 ~ [1, G], cx2 ~ [1, G-1]; cx2 >= cx1 -> cx2 + 1, else swap
+        p1 = torch.randint(1, G + 1, (C,), generator=g)
+        p2 = torch.randint(1, G, (C,), generator=g)
+        c1.append(torch.minimum(p1, p2))
+        c2.append(torch.where(p2 >= p1, p2 + 1, p1))
+        m = torch.rand(P, generator=g) < mutpb
+        ind = m.nonzero().squeeze(1)
+        hit = (torch.rand(len(ind), G, generator=g) < cfg.gene_mutation_prob).nonzero()
+        mut.append(m)
+        where.append(torch.stack((torch.full_like(hit[:, 0], a), ind[hit[:, 0]], hit[:, 1]), 1))
+        us.append(torch.rand(len(hit), 5, generator=g, dtype=dtype))
+    return Draws(torch.stack(asp), torch.stack(do), torch.stack(c1), torch.stack(c2), torch.stack(mut),
+                 torch.cat(where), torch.cat(us))
+
+
+# ---------------------------------------------------------------------------
+# The evolutionary loop
+# ---------------------------------------------------------------------------
+
+def _evaluate(genes, scen, rows_scen, world, cfg):
+    return fitness(genes, scen.users[rows_scen], scen.demand[rows_scen], scen.start[rows_scen], world,
+                   cfg.penalty)
+
+
+def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0,
+          progress: bool = False, **budget) -> Solution:
+    """Evolve one population per scenario and execute each one's best plan.
+
+    ``budget`` overrides ``GAConfig`` fields (e.g. ``max_generations``, ``population``).
+    Scenario ``i``'s result depends only on ``(seed, first + i)`` and its own layout.
+    """
+    check_budget("ga", budget, [f.name for f in fields(GAConfig)])
+    scenarios.check_world(world)
+    cfg = replace(GAConfig(), **budget)
+    B, P, G, dtype = len(scenarios), cfg.population, world.horizon, scenarios.dtype
+    gens = [trial_generator(seed, first + i, "method") for i in range(B)]
+    hist_fit = torch.full((B, cfg.max_generations), math.nan, dtype=torch.float64)
+    hist_slots = torch.full((B, cfg.max_generations), math.nan, dtype=torch.float64)
+    evaluations = torch.zeros(B, dtype=torch.int64)
+
+    t0 = time.perf_counter()
+    pop = smart_init(scenarios, world, P, cfg.init_noise, gens)                        # [B,P,G,2]
+    fit, slots = _evaluate(pop.flatten(0, 1), scenarios, torch.arange(B).repeat_interleave(P), world, cfg)
+    fit, slots = fit.view(B, P), slots.view(B, P)
+    evaluations += P
+    best = fit.argmin(1)                                       # hall of fame: first best
+    hof, hof_fit, hof_slots = pop[torch.arange(B), best], fit[torch.arange(B), best], slots[torch.arange(B), best]
+    active = torch.ones(B, dtype=torch.bool)
+    stale = torch.zeros(B, dtype=torch.int64)
+    updates = torch.zeros(B, dtype=torch.int64)
+
+    bar = _progress(cfg.max_generations, progress)
+    for gen in range(1, cfg.max_generations + 1):
+        idx = active.nonzero().squeeze(1)
+        A, rows = len(idx), torch.arange(len(idx))
+        mutpb = cfg.mutation_prob * ((1 - gen / cfg.max_generations) if cfg.mutation_decay else 1.0)
+        r = draw([gens[i] for i in idx.tolist()], P, G, mutpb, cfg, dtype)
+
+        # tournament: the first of the fittest entrants wins (DEAP's max over aspirants);
+        # selection and crossover together are one gather of the population
+        f = fit[idx]
+        winner = r.aspirants.gather(-1, f.gather(1, r.aspirants.flatten(1)).view_as(r.aspirants)
+                                    .argmin(-1, keepdim=True)).squeeze(-1)             # [A,P]
+        src = crossover_sources(winner, r.do_cx, r.cx1, r.cx2, G)
+        off = _gather_genes(pop if A == B else pop[idx], src)                          # [A,P,G,2]
+        f_off, s_off = f.gather(1, winner), slots[idx].gather(1, winner)
+
+        k = r.where
+        off[k[:, 0], k[:, 1], k[:, 2]] = mutate(off[k[:, 0], k[:, 1], k[:, 2]], r.u, world, cfg)
+        changed = r.mutant.clone()
+        C = P // 2
+        changed[:, 0:2 * C:2] |= r.do_cx
+        changed[:, 1:2 * C:2] |= r.do_cx
+
+        # ONE batched evaluation of every changed individual of every trial
+        ca, cp = changed.nonzero(as_tuple=True)
+        f_new, s_new = _evaluate(torch.view_as_real(torch.view_as_complex(off)[ca, cp]), scenarios,
+                                 idx[ca], world, cfg)
+        f_off[ca, cp], s_off[ca, cp] = f_new, s_new
+        evaluations.index_add_(0, idx, changed.sum(1))
+
+        # hall of fame (strict improvement only), then elitism on the worst offspring
+        b = f_off.argmin(1)
+        better = f_off[rows, b] < hof_fit[idx]
+        up = idx[better]
+        hof[up], hof_fit[up], hof_slots[up] = off[rows[better], b[better]], f_off[rows[better], b[better]], \
+            s_off[rows[better], b[better]]
+        worst = f_off.argmax(1)
+        off[rows, worst], f_off[rows, worst], s_off[rows, worst] = hof[idx], hof_fit[idx], hof_slots[idx]
+        if A == B:
+            pop, fit, slots = off, f_off, s_off
+        else:  # a stopped trial's population is never touched again
+            pop[idx], fit[idx], slots[idx] = off, f_off, s_off
+
+        updates[idx] += 1
+        hist_fit[idx, gen - 1] = f_off.min(1).values
+        hist_slots[idx, gen - 1] = hof_slots[idx].double()
+        stale[idx] = torch.where(better, torch.zeros_like(stale[idx]), stale[idx] + 1)
+        if cfg.patience is not None:
+            active[idx[stale[idx] >= cfg.patience]] = False
+        bar.update(1)
+        bar.set_postfix(active=int(active.sum()), best_slots=int(hof_slots.min()))
+        if not bool(active.any()):
+            break
+    bar.close()
+    train_seconds = (time.perf_counter() - t0) / B
+
+    t1 = time.perf_counter()
+    speed = torch.linalg.vector_norm(hof, dim=-1)
+    heading = torch.atan2(hof[..., 1], hof[..., 0])
+    roll = rollout(scenarios, world, speed, heading)
+    exec_seconds = (time.perf_counter() - t1) / B
+    metrics = mission_metrics(scenarios, world, roll, train_seconds=train_seconds,
+                              exec_seconds=exec_seconds, updates=updates, first=first)
+    metrics["fitness_evaluations"] = evaluations.numpy()
+    n = int(updates.max())
+    return Solution(method="ga", metrics=metrics, trajectories=_frozen(roll, speed, heading, world),
+                    history={"best_fitness": hist_fit[:, :n], "best_slots": hist_slots[:, :n]},
+                    policy=hof)
+
+
+def _frozen(roll, speed, heading, world):
+    """The executed trajectories with every mission frozen from its completion slot on
+    (the plan's remaining genes are never flown)."""
+    T = completion_slots(roll.backlog, world)
+    t = torch.arange(roll.positions.shape[1])
+    at_end = lambda x: x[torch.arange(len(T)), T].unsqueeze(1).expand_as(x)  # noqa: E731
+    after = (t[None, :] > T[:, None])[..., None]
+    return {"positions": torch.where(after, at_end(roll.positions), roll.positions),
+            "backlog": torch.where(after, at_end(roll.backlog), roll.backlog),
+            "speed": torch.where(t[None, :-1] < T[:, None], speed, torch.zeros_like(speed)),
+            "heading": heading}
+
+
+def _progress(total, enabled):
+    from tqdm.auto import tqdm
+    return tqdm(total=total, desc="ga generations", disable=not enabled, leave=False)

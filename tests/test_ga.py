@@ -1,0 +1,207 @@
+"""Tests of the batched genetic-algorithm baseline (``paper_artifact.methods.ga``)."""
+import math
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from paper_artifact.methods import ga
+from paper_artifact.world import (Scenarios, WorldConfig, completion_lower_bound, completion_slots,
+                                  rollout, sample_scenarios, trial_generator)
+
+torch.set_num_threads(1)
+
+WORLD = WorldConfig(num_users=2)
+EASY = Scenarios.from_arrays([[[3.0, 3.0], [-3.0, 2.0]], [[-2.5, -3.5], [3.5, -1.0]]],
+                             [[3.0, 2.5], [2.2, 3.6]])
+SMALL = dict(population=30, max_generations=20)
+
+
+@pytest.fixture(scope="module")
+def easy():
+    return ga.solve(EASY, WORLD, seed=0, **SMALL)
+
+
+def hover_slots(scenarios, world):
+    zeros = torch.zeros(len(scenarios), world.horizon, dtype=scenarios.dtype)
+    return completion_slots(rollout(scenarios, world, zeros, zeros).backlog, world)
+
+
+def random_plans(M, G, v_max, gen, dtype=torch.float64):
+    heading = 2 * math.pi * torch.rand(M, G, generator=gen, dtype=dtype)
+    length = v_max * torch.rand(M, G, generator=gen, dtype=dtype)
+    return torch.stack((length * torch.cos(heading), length * torch.sin(heading)), -1)
+
+
+# --- the common checks -------------------------------------------------------------
+
+def test_beats_hovering_and_respects_bounds(easy):
+    m = easy.metrics
+    assert (m.completion_slots.values < hover_slots(EASY, WORLD).numpy()).all()
+    assert (m.max_step <= WORLD.v_max + 1e-6).all()
+    assert (m.completion_slots >= m.lower_bound).all()
+    assert m.success.all()
+    assert (m.updates == SMALL["max_generations"]).all()
+    assert (m.lower_bound.values == completion_lower_bound(EASY, WORLD).numpy()).all()
+
+
+def test_same_seed_identical_and_other_seed_differs(easy):
+    again = ga.solve(EASY, WORLD, seed=0, **SMALL)
+    for k in ("positions", "backlog", "speed", "heading"):
+        assert torch.equal(easy.trajectories[k], again.trajectories[k])
+    assert torch.equal(easy.policy, again.policy)
+    assert np.array_equal(easy.metrics.completion_slots, again.metrics.completion_slots)
+    other = ga.solve(EASY, WORLD, seed=1, **SMALL)
+    assert not torch.equal(easy.policy, other.policy)
+
+
+def test_trial_independent_of_batch_size():
+    world = WorldConfig()
+    batch = sample_scenarios(world, 3, seed=5)
+    budget = dict(population=20, max_generations=12)
+    together = ga.solve(batch, world, seed=3, **budget)
+    alone = ga.solve(batch[1], world, seed=3, first=1, **budget)
+    assert torch.equal(together.policy[1], alone.policy[0])
+    assert torch.equal(together.trajectories["positions"][1], alone.trajectories["positions"][0])
+    assert torch.equal(together.history["best_fitness"][1], alone.history["best_fitness"][0])
+    cols = ["scenario", "completion_slots", "delivered", "energy", "fitness_evaluations"]
+    assert together.metrics.iloc[[1]][cols].reset_index(drop=True).equals(alone.metrics[cols])
+
+
+def test_budget_keys_are_checked():
+    with pytest.raises(ValueError, match="max_generations"):
+        ga.solve(EASY, WORLD, seed=0, generations=3)
+    with pytest.raises(ValueError, match="crossover_prob"):
+        ga.solve(EASY, WORLD, seed=0, crossover_prob=1.5)
+
+
+# --- fitness ------------------------------------------------------------------------
+
+def test_batched_fitness_equals_per_individual_loop():
+    # far users: wandering plans never finish (penalty branch), planned tours do
+    world = WorldConfig(num_users=2, area_size=30.0)
+    users = torch.tensor([[12.0, 9.0], [-6.0, -11.0]], dtype=torch.float64)
+    demand = torch.tensor([3.5, 2.5], dtype=torch.float64)
+    gen = torch.Generator().manual_seed(0)
+    M, G = 24, world.horizon
+    genes = random_plans(M, G, world.v_max, gen)
+    for i in range(0, M, 2):  # fly to user 0 at some speed, then towards user 1
+        to0 = users[0] / users[0].norm()
+        speed = world.v_max * (0.5 + i / (2 * M))
+        n0 = int(users[0].norm() / speed)
+        genes[i, :n0] = speed * to0
+        to1 = (users[1] - users[0]) / (users[1] - users[0]).norm()
+        genes[i, n0:] = world.v_max * to1
+    start = torch.tensor([[0.0, 0.0]], dtype=torch.float64).expand(M, 2)
+    f, T = ga.fitness(genes, users.expand(M, -1, -1), demand.expand(M, -1), start, world)
+    ref = [ga.fitness_reference(genes[i], users, demand, start[0], world) for i in range(M)]
+    assert T.tolist() == [r[1] for r in ref]
+    assert (T < G).any() and (T == G).any()          # both branches exercised
+    torch.testing.assert_close(f, torch.tensor([r[0] for r in ref], dtype=torch.float64),
+                               rtol=1e-12, atol=0.0)
+    assert (f[T == G] > G ** 2).all()                # unfinished plans pay the penalty
+
+
+def test_fitness_matches_executed_rollout(easy):
+    # the plan GA selected, scored by the world model's own rollout, gives the same slot
+    best = easy.history["best_slots"][:, -1]
+    assert np.array_equal(best.numpy().astype(int), easy.metrics.completion_slots.values)
+
+
+# --- operators ----------------------------------------------------------------------
+
+def test_crossover_preserves_genes_per_pair_position():
+    gen = torch.Generator().manual_seed(1)
+    A, P, G = 3, 9, 40          # odd population: the last individual has no mate
+    genes = random_plans(A * P, G, 0.2, gen, torch.float32).view(A, P, G, 2)
+    cfg = ga.GAConfig(population=P, crossover_prob=0.7)
+    r = ga.draw([torch.Generator().manual_seed(s) for s in range(A)], P, G, 0.3, cfg, torch.float32)
+    assert (r.cx1 >= 1).all() and (r.cx1 < r.cx2).all() and (r.cx2 <= G).all()
+    out = ga.crossover(genes, r.do_cx, r.cx1, r.cx2)
+    a, b, oa, ob = genes[:, 0:-1:2], genes[:, 1::2], out[:, 0:-1:2], out[:, 1::2]
+    same = (oa == a).all(-1) & (ob == b).all(-1)
+    swapped = (oa == b).all(-1) & (ob == a).all(-1)
+    assert (same | swapped).all()                    # {a[t], b[t]} is kept at every position
+    t = torch.arange(G)
+    seg = r.do_cx[..., None] & (t >= r.cx1[..., None]) & (t < r.cx2[..., None])
+    assert torch.equal(swapped & ~same, seg)         # exactly the two-point segment moved
+    assert torch.equal(out[:, -1], genes[:, -1])
+    assert r.do_cx.any() and not r.do_cx.all()
+
+
+def test_mutation_and_init_never_exceed_v_max():
+    world = WorldConfig()
+    cfg = ga.GAConfig()
+    gen = torch.Generator().manual_seed(2)
+    K = 20000
+    genes = random_plans(1, K, world.v_max, gen, torch.float32)[0]
+    genes[: K // 4] *= world.v_max / torch.linalg.vector_norm(genes[: K // 4], dim=-1, keepdim=True)
+    u = torch.rand(K, 5, generator=gen)
+    u[: K // 8, 2] = 1.0                             # largest length increase on full-length genes
+    for _ in range(5):                               # repeated mutation of the same genes
+        genes = ga.mutate(genes, u, world, cfg)
+        assert (torch.linalg.vector_norm(genes, dim=-1) <= world.v_max * (1 + 1e-6)).all()
+        u = torch.rand(K, 5, generator=gen)
+    sc = Scenarios.from_arrays([[5.0, 5.0], [-4.0, 1.0]], [2.0, 3.9])
+    pop = ga.smart_init(sc, WORLD, 50, 0.05, [trial_generator(0, 0, "method")])
+    assert (torch.linalg.vector_norm(pop, dim=-1) <= WORLD.v_max * (1 + 1e-6)).all()
+    # the drift aims at the largest-demand user and arrives at the horizon
+    torch.testing.assert_close(pop[0].sum(1).mean(0), torch.tensor([-4.0, 1.0]), atol=0.1, rtol=0)
+
+
+@pytest.mark.parametrize("disruptive", [False, True])
+def test_elitism_best_fitness_never_increases(easy, disruptive):
+    # disruptive: every child is crossed and heavily mutated, so without elitism the
+    # population's best would get worse from one generation to the next
+    sol = easy if not disruptive else ga.solve(
+        EASY, WORLD, seed=0, population=10, max_generations=15, crossover_prob=1.0,
+        mutation_prob=1.0, mutation_decay=False, gene_mutation_prob=0.5, perturb_prob=0.0)
+    best = sol.history["best_fitness"]                # best of the population after elitism
+    assert (best[:, 1:] <= best[:, :-1]).all()
+    assert (best[:, -1] < best[:, 0]).any() or disruptive
+    # the executed plan is the individual with that fitness
+    f, _ = ga.fitness(sol.policy, EASY.users, EASY.demand, EASY.start, WORLD)
+    assert torch.equal(f, best[:, -1])
+
+
+def test_patience_stops_a_trial_and_freezes_it():
+    sol = ga.solve(EASY, WORLD, seed=0, population=20, max_generations=60, patience=4)
+    m = sol.metrics
+    assert (m.updates < 60).all() and m.updates.nunique() == 2   # each trial stops on its own
+    hist = sol.history["best_fitness"]
+    for i, n in enumerate(m.updates.tolist()):
+        assert torch.isfinite(hist[i, :n]).all() and torch.isnan(hist[i, n:]).all()
+        assert n > 4 and (hist[i, n - 4:n] == hist[i, n - 5]).all()  # no gain in the last window
+        assert (hist[i, :n - 4] > hist[i, n - 5]).any() or n == 5
+
+
+@pytest.mark.slow
+def test_speed_batched_vs_loops():
+    """Fitness evaluations per second: all trials x population at once, against a Python
+    loop over trials (same code, B = 1) and the plain per-individual loop."""
+    world = WorldConfig()
+    sc = sample_scenarios(world, 10, seed=0)
+    budget = dict(max_generations=40)
+    t = time.perf_counter()
+    batched = ga.solve(sc, world, seed=0, **budget)
+    t_batched = time.perf_counter() - t
+    t = time.perf_counter()
+    loop = [ga.solve(sc[i], world, seed=0, first=i, **budget) for i in range(len(sc))]
+    t_loop = time.perf_counter() - t
+    evals = batched.metrics.fitness_evaluations.sum()
+    for i, one in enumerate(loop):   # the full-size run is batch-independent too
+        assert torch.equal(batched.policy[i], one.policy[0])
+    plans = batched.policy.repeat_interleave(100, 0)
+    rows = torch.arange(len(sc)).repeat_interleave(100)
+    t = time.perf_counter()
+    ga.fitness(plans, sc.users[rows], sc.demand[rows], sc.start[rows], world)
+    per_s_batched = len(plans) / (time.perf_counter() - t)
+    t = time.perf_counter()
+    for i in range(len(sc)):
+        ga.fitness_reference(plans[100 * i], sc.users[i], sc.demand[i], sc.start[i], world)
+    per_s_plain = len(sc) / (time.perf_counter() - t)
+    print(f"\nGA evaluations/s: trials batched {evals / t_batched:.0f}, per-trial loop {evals / t_loop:.0f} "
+          f"(ratio {t_loop / t_batched:.2f}); fitness batched {per_s_batched:.0f}/s vs per-individual "
+          f"loop {per_s_plain:.0f}/s (ratio {per_s_batched / per_s_plain:.0f})")
+    assert per_s_batched > 20 * per_s_plain
