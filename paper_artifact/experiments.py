@@ -6,7 +6,7 @@ and the seed.  A ``Profile`` sets the number of trials and the budgets (``smoke`
 budgets).  Together they expand into ``Shard``s: one method on one setting for a block
 of trials.  A shard's result is a tidy table (one row per trial, the same metric
 columns for every method, plus provenance) written atomically to
-``data/<profile>/<experiment>/<method>/<setting>__<key>.csv`` next to a ``.pt`` file
+``data/<profile>/shards/<method>/<key>__trials<i>-<j>.csv`` next to a ``.pt`` file
 with its trajectories and training traces.  The key hashes everything the result
 depends on, so a rerun skips finished shards, a changed spec recomputes only what
 changed, and an interrupted run resumes and loses nothing finished.
@@ -49,10 +49,16 @@ class Profile:
     budgets: dict = field(default_factory=dict)     # method -> budget overrides
 
 
-# Budgets left out mean the method's own defaults, which are the paper's.
+# Budgets left out mean the method's own defaults, which are the paper's.  The smoke
+# and quick budgets only shorten the search; they never change what is optimised.
 PROFILES = {
-    "smoke": Profile("smoke", trials=3, budgets={"l4v": {"max_updates": 40}}),
-    "quick": Profile("quick", trials=10, budgets={"l4v": {"max_updates": 500}}),
+    "smoke": Profile("smoke", trials=3, budgets={
+        "l4v": {"max_updates": 40}, "ga": {"max_generations": 20}, "mpc": {"inner_steps": 5},
+        "sca": {"max_iters": 3}, "dqn": {"max_episodes": 2}, "a2c": {"max_episodes": 3},
+        "ddpg": {"max_episodes": 2}}),
+    "quick": Profile("quick", trials=10, budgets={
+        "l4v": {"max_updates": 500}, "ga": {"max_generations": 500}, "sca": {"max_iters": 10},
+        "dqn": {"max_episodes": 100}, "a2c": {"max_episodes": 200}, "ddpg": {"max_episodes": 50}}),
     "paper": Profile("paper", trials=10, budgets={}),
 }
 
@@ -85,8 +91,12 @@ class Experiment:
         return [(v, base.replace(**{self.param: v})) for v in self.values]
 
 
+ALL_METHODS = ("l4v", "ga", "dqn", "a2c", "ddpg", "mpc", "tsp", "sca")
+
 EXPERIMENTS = {
     "l4v_default": Experiment("l4v_default", methods=("l4v",)),
+    # every method on the same 10 default-configuration layouts (the baselines issue)
+    "baselines_default": Experiment("baselines_default", methods=ALL_METHODS),
 }
 
 
@@ -121,8 +131,11 @@ class Shard:
         return "base" if self.param is None else f"{self.param}={self.value}"
 
     def path(self, data_root: Path) -> Path:
-        return (Path(data_root) / self.profile / self.experiment / self.method
-                / f"{self.setting}__trials{self.first}-{self.first + self.n - 1}__{self.key}.csv")
+        # Not under the experiment's name: a shard is defined by its key alone, so the same
+        # method on the same setting is computed once and shared by every experiment that
+        # contains it (the default configuration appears in all four sweeps).
+        return (Path(data_root) / self.profile / "shards" / self.method
+                / f"{self.key}__trials{self.first}-{self.first + self.n - 1}.csv")
 
 
 def shards(exp: Experiment, profile: Profile | str) -> list[Shard]:
@@ -208,10 +221,9 @@ def run_shard(shard: Shard):
                                            **shard.options, **shard.budget)
     wall = time.perf_counter() - t0
     table = sol.metrics.copy()
-    table.insert(0, "experiment", shard.experiment)
-    table.insert(1, "method", shard.method)
-    table.insert(2, "param", shard.param or "")
-    table.insert(3, "value", shard.value if shard.value is not None else "")
+    table.insert(0, "method", shard.method)
+    table.insert(1, "param", shard.param or "")
+    table.insert(2, "value", shard.value if shard.value is not None else "")
     for k, v in {**dataclasses.asdict(shard.world)}.items():
         table[f"world.{k}"] = v
     table["profile"] = shard.profile
@@ -271,8 +283,17 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
             _save(s, data_root, table, artifacts)
             bar.update(1)
     bar.close()
-    return pd.concat([pd.read_csv(s.path(data_root), keep_default_na=False, na_values=[""])
-                      for s in todo_all], ignore_index=True)
+    table = pd.concat([_read(s, data_root) for s in todo_all], ignore_index=True)
+    table.insert(0, "experiment", exp.name)
+    return table
+
+
+def _read(shard: Shard, data_root: Path) -> pd.DataFrame:
+    t = pd.read_csv(shard.path(data_root), keep_default_na=False, na_values=[""])
+    # The param/value columns are the shard's own setting (a shared shard may have been
+    # computed for another experiment whose varied parameter had another name).
+    t["param"], t["value"] = shard.param or "", shard.value
+    return t
 
 
 def load_artifacts(exp: Experiment | str, profile: Profile | str, *, data_root=None) -> dict:

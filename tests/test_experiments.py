@@ -41,6 +41,10 @@ def test_run_writes_tidy_rows_with_provenance_and_resumes(tmp_path, monkeypatch)
     monkeypatch.setattr(ex, "run_shard", lambda s: (_ for _ in ()).throw(AssertionError("recomputed")))
     again = ex.run(EXP, TINY, data_root=tmp_path, progress=False)
     pd.testing.assert_frame_equal(table, again)
+    # another experiment containing the same method on the same setting reuses its shards
+    base = ex.Experiment("other", methods=("l4v",), world={"num_users": 2, "area_size": 3.0}, block=1)
+    shared = ex.run(base, TINY, data_root=tmp_path, progress=False)
+    assert shared.completion_slots.tolist() == table[table.value == 3.0].completion_slots.tolist()
     art = ex.load_artifacts(EXP, TINY, data_root=tmp_path)
     assert art[("l4v", 3.0)]["trajectories"]["positions"].shape[0] == 2   # two blocks joined
 
