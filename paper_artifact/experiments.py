@@ -251,12 +251,19 @@ def _save(shard: Shard, data_root: Path, table: pd.DataFrame, artifacts: dict) -
 
 
 def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str | None = None,
-        scheduler: str | None = None, progress: bool = True) -> pd.DataFrame:
+        scheduler: str | None = None, progress: bool = True, methods=None) -> pd.DataFrame:
     """Run every unfinished shard of ``exp`` under ``profile`` and return all its rows.
 
     ``scheduler``: a Dask distributed scheduler address; shards then run on its workers
-    (results are written here, by this process)."""
+    (results are written here, by this process).  ``methods``: only these of the
+    experiment's methods (e.g. to spread one experiment over several processes)."""
     exp = get_experiment(exp) if isinstance(exp, str) else exp
+    if methods is not None:
+        unknown = set(methods) - set(exp.methods)
+        if unknown:
+            raise ValueError(f"methods {sorted(unknown)} are not in experiment {exp.name!r}; "
+                             f"valid: {', '.join(exp.methods)}")
+        exp = dataclasses.replace(exp, methods=tuple(m for m in exp.methods if m in methods))
     profile = get_profile(profile) if isinstance(profile, str) else profile
     data_root = Path(data_root) if data_root is not None else ROOT / "data"
     todo_all = shards(exp, profile)
@@ -338,8 +345,9 @@ def main(argv=None) -> int:
     ap.add_argument("experiment", choices=sorted(EXPERIMENTS))
     ap.add_argument("--profile", default="paper", choices=list(PROFILES))
     ap.add_argument("--scheduler", default=None)
+    ap.add_argument("--methods", nargs="+", default=None, help="only these methods")
     args = ap.parse_args(argv)
-    table = run(args.experiment, args.profile, scheduler=args.scheduler)
+    table = run(args.experiment, args.profile, scheduler=args.scheduler, methods=args.methods)
     print(table.groupby(["method", "value"], dropna=False).completion_slots.median().to_string())
     return 0
 
