@@ -66,10 +66,15 @@ class BatchedMLP(torch.nn.Module):
         """``x`` is ``[B, in]`` (one input per network) or ``[B, M, in]`` (M inputs each)."""
         squeeze = x.dim() == 2
         h = x.unsqueeze(1) if squeeze else x
-        n = len(self.weights)
-        for k, (W, b) in enumerate(zip(self.weights, self.biases)):
-            h = torch.baddbmm(b.unsqueeze(1), h, W)
-            if k < n - 1:
+        # Iterating a ParameterList goes through Module.__getattr__ once per item, which
+        # for a batch-1 mission slot costs about as much as the arithmetic; the
+        # registered parameters are read directly (same tensors, same order).
+        Ws = tuple(self.weights._parameters.values())
+        bs = tuple(self.biases._parameters.values())
+        last = len(Ws) - 1
+        for k in range(last + 1):
+            h = torch.baddbmm(bs[k].unsqueeze(1), h, Ws[k])
+            if k < last:
                 h = torch.relu(h)
         return h.squeeze(1) if squeeze else h
 
@@ -138,55 +143,101 @@ class MaskedAdam:
             p[idx] = pi - (self.lr / bc1) * mi / (vi.sqrt() / bc2_sqrt + self.eps)
 
 
-class _TapedLinear(torch.autograd.Function):
-    """``baddbmm(b, x, W)`` whose backward returns the input gradient only and records
-    ``(x, grad_out)`` on a tape.  Over a rollout the same weights are applied at every
+class _TapedMLP(torch.autograd.Function):
+    """The whole MLP ``x -> relu(x W1 + b1) -> ... -> h W4 + b4`` of one slot as a single
+    autograd node whose backward returns the input gradient only and records every
+    layer's ``(input, grad_out)`` on the tape.
+
+    Why no weight gradient here: over a rollout the same weights are applied at every
     slot; letting autograd form and accumulate a ``[B, in, out]`` weight gradient per
-    slot makes BPTT memory-bound.  The tape instead yields the weight gradient of the
-    whole rollout as one batched product over the stacked slots (``Tape.grads``).
-    ``Wt`` is ``W`` transposed, made contiguous once per rollout rather than per slot."""
+    slot makes BPTT memory-bound, so ``Tape.grads`` forms the weight gradients of the
+    whole rollout as one batched product over the stacked slots instead.  Why one node:
+    what is then left per slot is a handful of tiny ops whose cost is autograd's per-node
+    bookkeeping more than arithmetic (a node per layer, per ReLU and per reshape).
+    ``params`` (the weights and biases) are inputs only so that the output requires grad
+    even when ``x`` does not (the first slot's observation)."""
 
     @staticmethod
-    def forward(ctx, x, W, Wt, b, tape):
-        ctx.save_for_backward(x, Wt)
-        ctx.tape = tape
-        return torch.baddbmm(b.unsqueeze(1), x, W)
+    def forward(ctx, x, part, *params):
+        # Detached: the tape must hold no tensor with autograd history.  A taped view of
+        # ``x`` would keep ``x``'s graph alive, whose nodes hold the tape: a reference
+        # cycle through C++ that Python's GC cannot collect, leaking every rollout's graph.
+        h = x.detach().unsqueeze(1)
+        hs = [h]  # the input of every layer: the ReLU outputs double as their masks
+        last = len(part.W) - 1
+        for k, (W, b) in enumerate(zip(part.W, part.b)):
+            h = torch.baddbmm(b, h, W)
+            if k < last:
+                h = h.relu_()  # no graph is recorded here, so in place is safe
+                hs.append(h)
+        ctx.hs, ctx.part = hs, part
+        return h.squeeze(1)
 
     @staticmethod
     def backward(ctx, g):
-        x, Wt = ctx.saved_tensors
-        ctx.tape.append((x, g))
-        gx = torch.bmm(g, Wt) if ctx.needs_input_grad[0] else None
-        return gx, None, None, None, None
+        part, hs = ctx.part, ctx.hs
+        none = (None,) * (1 + 2 * len(part.W))
+        g = g.unsqueeze(1)
+        for k in range(len(hs) - 1, -1, -1):
+            part.records[k].append((hs[k], g))
+            if k == 0 and not ctx.needs_input_grad[0]:
+                return (None,) + none
+            g = torch.bmm(g, part.Wt[k])
+            if k > 0:  # exactly ReluBackward: grad where the ReLU output is > 0
+                g = torch.ops.aten.threshold_backward(g, hs[k], 0)
+        return (g.squeeze(1),) + none
+
+
+class _Part:
+    """The networks ``rows`` of a tape (None: all), detached and laid out once per
+    rollout rather than once per slot (``Wt`` contiguous: the faster backward bmm),
+    and the records of the slots evaluated on them."""
+
+    def __init__(self, Ws, bs, rows):
+        pick = (lambda t: t.detach()) if rows is None else (lambda t: t.detach()[rows])
+        self.rows = rows
+        self.W = [pick(W) for W in Ws]
+        self.b = [pick(b).unsqueeze(1) for b in bs]
+        self.Wt = [W.transpose(1, 2).contiguous() for W in self.W]
+        self.records = [[] for _ in Ws]
 
 
 class Tape:
     """A taped forward of per-scenario MLP weights ``Ws, bs`` (lists of ``[B,in,out]``,
     ``[B,out]``): ``forward(x)`` as often as needed, then ``loss.backward()``, then
-    ``grads()`` returns the exact gradients ``(dW, db)`` autograd would have accumulated."""
+    ``grads()`` returns the exact gradients ``(dW, db)`` autograd would have accumulated.
+
+    ``restrict(rows)`` makes the following ``forward`` calls evaluate only the networks
+    ``rows`` (indices into the batch, ``x`` then has ``len(rows)`` rows): a rollout can
+    drop its finished scenarios and stop paying for them."""
 
     def __init__(self, Ws, bs):
         self.Ws, self.bs = Ws, bs
-        self.Wts = [W.detach().transpose(1, 2).contiguous() for W in Ws]
-        self.records = [[] for _ in Ws]
+        self.params = (*Ws, *bs)
+        self.parts = []
+        self.restrict(None)
+
+    def restrict(self, rows: torch.Tensor | None) -> None:
+        self.part = _Part(self.Ws, self.bs, rows)
+        self.parts.append(self.part)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        h = x.unsqueeze(1)
-        n = len(self.Ws)
-        for k in range(n):
-            h = _TapedLinear.apply(h, self.Ws[k], self.Wts[k], self.bs[k], self.records[k])
-            if k < n - 1:
-                h = torch.relu(h)
-        return h.squeeze(1)
+        return _TapedMLP.apply(x, self.part, *self.params)
 
     def grads(self):
-        dWs, dbs = [], []
-        for W, rec in zip(self.Ws, self.records):
-            if not rec:
-                dWs.append(torch.zeros_like(W)), dbs.append(torch.zeros(W.shape[0], W.shape[2], dtype=W.dtype))
-                continue
-            X = torch.cat([x for x, _ in rec], 1)   # [B, slots, in]
-            G = torch.cat([g for _, g in rec], 1)   # [B, slots, out]
-            dWs.append(torch.bmm(X.transpose(1, 2), G))
-            dbs.append(G.sum(1))
+        dWs = [torch.zeros_like(W) for W in self.Ws]
+        dbs = [torch.zeros(W.shape[0], W.shape[2], dtype=W.dtype) for W in self.Ws]
+        for part in self.parts:
+            for k, rec in enumerate(part.records):
+                if not rec:
+                    continue
+                X = torch.cat([x for x, _ in rec], 1)   # [rows, slots, in]
+                G = torch.cat([g for _, g in rec], 1)   # [rows, slots, out]
+                dW, db = torch.bmm(X.transpose(1, 2), G), G.sum(1)
+                if part.rows is None:
+                    dWs[k] += dW
+                    dbs[k] += db
+                else:
+                    dWs[k].index_add_(0, part.rows, dW)
+                    dbs[k].index_add_(0, part.rows, db)
         return dWs, dbs
