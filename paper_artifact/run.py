@@ -45,8 +45,14 @@ def render(name: str, profile: str, *, notebooks_dir: Path | None = None, out_ro
     except pm.PapermillExecutionError as err:
         raise RuntimeError(f"notebook {name} failed in cell {err.exec_count} "
                            f"({err.ename}: {err.evalue}); partial output: {tmp}") from None
+    nb = nbformat.read(tmp, as_version=4)
+    meta = nb.metadata.get("papermill", {})
+    # papermill records absolute paths; keep the executed copy free of this machine's layout
+    meta["input_path"] = f"notebooks/{name}.ipynb"
+    meta["output_path"] = f"notebooks/executed/{profile}/{name}.ipynb"
+    nbformat.write(nb, tmp)
     os.replace(tmp, out)
-    body, _ = HTMLExporter().from_notebook_node(nbformat.read(out, as_version=4))
+    body, _ = HTMLExporter().from_notebook_node(nb)
     html = out.with_suffix(".html.tmp")
     html.write_text(body)
     os.replace(html, out.with_suffix(".html"))
