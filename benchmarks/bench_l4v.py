@@ -36,22 +36,13 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from paper_artifact.experiments import cpu_model  # noqa: E402
 from paper_artifact.methods import l4v  # noqa: E402
 from paper_artifact.nets import BatchedMLP, Tape  # noqa: E402
 from paper_artifact.world import (WorldConfig, closed_loop_rollout, obs_dim,  # noqa: E402
                                   sample_scenarios)
 
 PAPER_EXEC_MS = 53.0  # Table compute, on the paper's GPU
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def load() -> list[float] | None:

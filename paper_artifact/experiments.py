@@ -169,7 +169,7 @@ def _git_commit() -> str:
         return "unknown"
 
 
-def _cpu_model() -> str:
+def cpu_model() -> str:
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):
@@ -187,7 +187,7 @@ def provenance() -> dict:
         "torch": torch.__version__,
         "numpy": numpy.__version__,
         "pandas": pd.__version__,
-        "machine": f"{_cpu_model()} x{os.cpu_count()} ({platform.system()} {platform.machine()})",
+        "machine": f"{cpu_model()} x{os.cpu_count()} ({platform.system()} {platform.machine()})",
         "torch_threads": torch.get_num_threads(),
     }
 

@@ -9,12 +9,9 @@ from paper_artifact.solution import METRIC_COLUMNS
 from paper_artifact.world import (Scenarios, WorldConfig, completion_slots, rollout, sample_channel_noise,
                                   sample_scenarios)
 
+from .easy import EASY, EASY_SCENARIOS
+
 torch.set_num_threads(1)
-EASY = WorldConfig(num_users=2, area_size=4.0)
-# hand-placed easy instances whose users are far enough apart that hovering at the start is slow
-EASY_SCENARIOS = Scenarios.from_arrays([[[1.9, 1.8], [1.2, -1.9]], [[-1.9, -1.5], [-1.8, 1.7]],
-                                        [[1.9, 0.2], [1.5, 1.9]], [[-1.8, 1.9], [-0.5, 1.9]]],
-                                       [[2.5, 3.0], [2.0, 3.5], [3.0, 2.2], [2.8, 2.6]])
 
 
 @pytest.fixture(scope="module")
