@@ -8,7 +8,7 @@ import torch
 from paper_artifact.methods import get, l4v
 from paper_artifact.nets import BatchedMLP, MaskedAdam, clip_grad_norm_per_scenario
 from paper_artifact.solution import METRIC_COLUMNS
-from paper_artifact.world import Scenarios, WorldConfig, rollout, completion_slots, sample_scenarios
+from paper_artifact.world import WorldConfig, rollout, completion_slots, sample_scenarios
 
 torch.set_num_threads(1)
 EASY = WorldConfig(num_users=2, area_size=4.0)

@@ -6,7 +6,7 @@ import torch
 
 from paper_artifact.methods import sca, tsp
 from paper_artifact.solution import METRIC_COLUMNS
-from paper_artifact.world import (Scenarios, WorldConfig, completion_slots, rollout, sample_channel_noise,
+from paper_artifact.world import (WorldConfig, completion_slots, rollout, sample_channel_noise,
                                   sample_scenarios)
 
 from .easy import EASY, EASY_SCENARIOS

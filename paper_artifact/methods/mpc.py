@@ -88,7 +88,7 @@ class MPCController:
     def __init__(self, scenarios: Scenarios, world: WorldConfig, cfg: MPCConfig,
                  noise: torch.Tensor | None = None, slots: int | None = None):
         self.scenarios, self.world, self.cfg, self.noise = scenarios, world, cfg, noise
-        B, H = len(scenarios), cfg.horizon
+        B = len(scenarios)
         slots = world.horizon if slots is None else slots
         self.z_v = None                                     # set at the first call
         self.theta = None
@@ -115,7 +115,7 @@ class MPCController:
         return self.noise[idx][:, steps]
 
     def __call__(self, obs: torch.Tensor) -> dict:
-        world, cfg = self.world, self.cfg
+        world = self.world
         N = world.num_users
         q, d = obs[:, :2], obs[:, -N:]
         if self.z_v is None:
