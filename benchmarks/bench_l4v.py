@@ -116,41 +116,76 @@ def throughput(args, world):
 # (b) the default 200-scenario job
 # ---------------------------------------------------------------------------
 
-def default_job(args, world):
-    scen = sample_scenarios(world, args.scenarios, seed=0)
+def _shard(first, n, updates, threads):
+    """``solve`` on scenarios ``first .. first+n-1`` of the default sample (the same
+    scenarios and initial networks as inside the whole batch)."""
+    torch.set_num_threads(threads)
+    world = WorldConfig()
+    scen = sample_scenarios(world, n, seed=0, first=first)
     t = time.perf_counter()
-    sol = l4v.solve(scen, world, seed=0, max_updates=args.train_updates)
+    sol = l4v.solve(scen, world, seed=0, first=first, max_updates=updates)
     wall = time.perf_counter() - t
-    train = float(sol.metrics.train_seconds.iloc[0]) * len(scen)
-    done = int(sol.metrics.updates.max())
-    slots = sol.history["train_slots"]
+    mlp = sol.policy.mlp
+    return dict(wall=wall, train=float(sol.metrics.train_seconds.iloc[0]) * n, metrics=sol.metrics,
+                slots=sol.history["train_slots"], W=[W.detach() for W in mlp.weights],
+                b=[b.detach() for b in mlp.biases])
+
+
+def default_job(args, world):
+    """With ``--shards N > 1`` the scenarios are split over N processes of one thread each
+    (scenarios are independent, so this changes only float rounding); the time is then
+    the wall time of the whole, process start-up included."""
+    import pandas as pd
+    B, k = args.scenarios, args.shards
+    t = time.perf_counter()
+    if k == 1:
+        shards = [_shard(0, B, args.train_updates, args.threads[0])]
+    else:
+        import multiprocessing as mp
+        cuts = [B * j // k for j in range(k + 1)]
+        with mp.get_context("spawn").Pool(k) as pool:
+            shards = pool.starmap(_shard, [(cuts[j], cuts[j + 1] - cuts[j], args.train_updates, 1)
+                                           for j in range(k)])
+    wall = time.perf_counter() - t
+    metrics = pd.concat([s["metrics"] for s in shards], ignore_index=True)
+    U = max(s["slots"].shape[1] for s in shards)
+    slots = torch.cat([torch.nn.functional.pad(s["slots"], (0, U - s["slots"].shape[1]), value=math.nan)
+                       for s in shards])
+    weights = ([torch.cat(w) for w in zip(*(s["W"] for s in shards))],
+               [torch.cat(b) for b in zip(*(s["b"] for s in shards))])
+    done = int(metrics.updates.max())
     active = (~slots.isnan()).sum(0)
     full = 2000
     # solve stops early only when every scenario has converged: then the run is complete
     complete = args.train_updates >= full or done < args.train_updates
-    res = dict(scenarios=len(scen), budget=args.train_updates, updates_run=done,
-               train_s=train, solve_wall_s=wall, measured_complete=complete,
-               estimate_200x2000_s=train if complete else train * full / done,
-               scenario_updates=int(sol.metrics.updates.sum()),
-               scenario_slots=float(slots.nansum()),
-               median_completion_slots=float(sol.metrics.completion_slots.median()),
-               success_rate=float(sol.metrics.success.mean()),
-               converged=int((sol.metrics.converged_at >= 0).sum()),
+    took = wall if k > 1 else shards[0]["train"]  # one process: the update loop alone
+    res = dict(scenarios=B, shards=k, threads_per_process=1 if k > 1 else args.threads[0],
+               budget=args.train_updates, updates_run=done, seconds=took, solve_wall_s=wall,
+               shard_train_s=[s["train"] for s in shards], measured_complete=complete,
+               estimate_200x2000_s=took if complete else took * full / done,
+               scenario_updates=int(metrics.updates.sum()), scenario_slots=float(slots.nansum()),
+               median_completion_slots=float(metrics.completion_slots.median()),
+               success_rate=float(metrics.success.mean()),
+               converged=int((metrics.converged_at >= 0).sum()),
                active_every_100=active[::100].tolist(),
                rollout_slots_every_100=slots.nan_to_num(0).max(0).values[::100].tolist())
-    return res, sol, scen
+    return res, metrics, weights
 
 
 # ---------------------------------------------------------------------------
 # (c) one mission
 # ---------------------------------------------------------------------------
 
-def mission(args, world, sol, scen):
-    T = torch.tensor(sol.metrics.completion_slots.tolist())
+def mission(args, world, metrics, weights):
+    T = torch.tensor(metrics.completion_slots.tolist())
     i = int((T.double() - T.double().median()).abs().argmin())  # the median mission
     slots = int(T[i])
-    policy = l4v.L4VPolicy(sol.policy.mlp.select(torch.tensor([i])), world, False)
-    one = scen[i]
+    mlp = BatchedMLP(1, obs_dim(world.num_users), 2, seed=0)
+    with torch.no_grad():
+        for p, w in zip((*mlp.weights, *mlp.biases), (*weights[0], *weights[1])):
+            p.copy_(w[i:i + 1])
+    policy = l4v.L4VPolicy(mlp, world, False)
+    one = sample_scenarios(world, 1, seed=0, first=i)
     wall, cpu = [], []
     with torch.no_grad():
         for _ in range(5):
@@ -161,7 +196,7 @@ def mission(args, world, sol, scen):
             cpu.append(time.thread_time() - c)
             wall.append(time.perf_counter() - t)
     ms = 1e3 * statistics.median(wall)
-    return dict(scenario=i, mission_slots=slots, success=bool(sol.metrics.success.iloc[i]),
+    return dict(scenario=i, mission_slots=slots, success=bool(metrics.success.iloc[i]),
                 runs=args.exec_runs, median_ms=ms, median_cpu_ms=1e3 * statistics.median(cpu),
                 min_ms=1e3 * min(wall), ms_per_slot=ms / slots, paper_gpu_ms=PAPER_EXEC_MS)
 
@@ -204,6 +239,8 @@ def main(argv=None):
     p.add_argument("--repeats", type=int, default=None, help="alternating repeats in (a)")
     p.add_argument("--train-updates", type=int, default=None,
                    help="update budget of (b); below 2000 the 2000-update time is extrapolated")
+    p.add_argument("--shards", type=int, default=1,
+                   help="(b) in this many processes of one thread each (default: one process)")
     p.add_argument("--exec-runs", type=int, default=30)
     p.add_argument("--out", default="benchmarks/results/bench_l4v.json")
     args = p.parse_args(argv)
@@ -222,8 +259,8 @@ def main(argv=None):
     t0 = time.perf_counter()
     info["exactness_float64"] = exactness(world)
     info["throughput"] = throughput(args, world)
-    info["train_default"], sol, scen = default_job(args, world)
-    info["mission"] = mission(args, world, sol, scen)
+    info["train_default"], metrics, weights = default_job(args, world)
+    info["mission"] = mission(args, world, metrics, weights)
     info["load_after"] = load()
     info["bench_wall_s"] = time.perf_counter() - t0
 
@@ -236,7 +273,9 @@ def main(argv=None):
         print(f"{th:>7} {r['batched_scenario_updates_per_s']:14.1f} {r['eager_scenario_updates_per_s']:12.2f} "
               f"{r['ratio']:6.1f}x {r['slot_ratio']:9.1f}x {r['batched_ms_per_slot']:11.3f}")
     kind = "measured" if tr["measured_complete"] else f"extrapolated from {tr['updates_run']} updates (upper bound)"
-    print(f"{tr['scenarios']} scenarios x 2000 updates: {tr['estimate_200x2000_s']:.0f} s = "
+    how = (f"{tr['shards']} processes x 1 thread" if tr["shards"] > 1
+           else f"1 process x {tr['threads_per_process']} threads")
+    print(f"{tr['scenarios']} scenarios x 2000 updates, {how}: {tr['estimate_200x2000_s']:.0f} s = "
           f"{tr['estimate_200x2000_s'] / 60:.2f} min ({kind}; target <= 5 min); "
           f"median mission {tr['median_completion_slots']:.0f} slots, success {tr['success_rate']:.0%}")
     print(f"one mission ({mi['mission_slots']} slots, batch 1, no grad): median {mi['median_ms']:.2f} ms "

@@ -228,16 +228,12 @@ class Tape:
         dWs = [torch.zeros_like(W) for W in self.Ws]
         dbs = [torch.zeros(W.shape[0], W.shape[2], dtype=W.dtype) for W in self.Ws]
         for part in self.parts:
+            rows = slice(None) if part.rows is None else part.rows
             for k, rec in enumerate(part.records):
                 if not rec:
                     continue
                 X = torch.cat([x for x, _ in rec], 1)   # [rows, slots, in]
                 G = torch.cat([g for _, g in rec], 1)   # [rows, slots, out]
-                dW, db = torch.bmm(X.transpose(1, 2), G), G.sum(1)
-                if part.rows is None:
-                    dWs[k] += dW
-                    dbs[k] += db
-                else:
-                    dWs[k].index_add_(0, part.rows, dW)
-                    dbs[k].index_add_(0, part.rows, db)
+                dWs[k][rows] += torch.bmm(X.transpose(1, 2), G)
+                dbs[k][rows] += G.sum(1)
         return dWs, dbs
