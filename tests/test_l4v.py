@@ -7,11 +7,10 @@ import torch
 
 from paper_artifact.methods import get, l4v
 from paper_artifact.nets import BatchedMLP, MaskedAdam, clip_grad_norm_per_scenario
-from paper_artifact.solution import METRIC_COLUMNS
-from paper_artifact.world import WorldConfig, rollout, completion_slots, sample_scenarios
+from paper_artifact.world import WorldConfig, sample_scenarios
 
 torch.set_num_threads(1)
-EASY = WorldConfig(num_users=2, area_size=4.0)
+from .easy import EASY, assert_common_guarantees
 
 
 @pytest.fixture(scope="module")
@@ -23,13 +22,8 @@ def easy_solution():
 def test_solution_shape_and_basic_guarantees(easy_solution):
     s, sol = easy_solution
     m = sol.metrics
-    assert list(m.columns[:len(METRIC_COLUMNS)]) == METRIC_COLUMNS and len(m) == 3
-    assert (m.max_step <= EASY.v_max + 1e-6).all()
-    assert (m.completion_slots >= m.lower_bound).all()
-    hover = completion_slots(rollout(s, EASY, torch.zeros(3, EASY.horizon),
-                                     torch.zeros(3, EASY.horizon)).backlog, EASY)
-    assert (torch.tensor(m.completion_slots.tolist()) < hover).all()
-    assert m.success.all() and (m.delivered > 0).all()
+    assert_common_guarantees(s, EASY, m)
+    assert (m.delivered > 0).all()
     assert sol.trajectories["positions"].shape == (3, EASY.horizon + 1, 2)
     assert sol.history["loss"].shape[0] == 3
 

@@ -4,11 +4,10 @@ import pytest
 import torch
 
 from paper_artifact.methods import mpc
-from paper_artifact.solution import METRIC_COLUMNS
-from paper_artifact.world import (WorldConfig, completion_slots, rollout, sample_channel_noise,
+from paper_artifact.world import (WorldConfig, sample_channel_noise,
                                   sample_scenarios)
 
-from .easy import EASY, EASY_SCENARIOS
+from .easy import EASY, EASY_SCENARIOS, assert_common_guarantees
 
 torch.set_num_threads(1)
 
@@ -19,15 +18,8 @@ def easy_solution():
 
 
 def test_common_guarantees(easy_solution):
-    s, sol = EASY_SCENARIOS, easy_solution
-    m = sol.metrics
-    assert list(m.columns[:len(METRIC_COLUMNS)]) == METRIC_COLUMNS and len(m) == 4
-    assert m.success.all()
-    assert (m.max_step <= EASY.v_max + 1e-6).all()
-    assert (m.completion_slots >= m.lower_bound).all()
-    hover = completion_slots(rollout(s, EASY, torch.zeros(4, EASY.horizon),
-                                     torch.zeros(4, EASY.horizon)).backlog, EASY)
-    assert (torch.tensor(m.completion_slots.tolist()) < hover).all()
+    m = easy_solution.metrics
+    assert_common_guarantees(EASY_SCENARIOS, EASY, m)
     assert (m.train_seconds == 0).all() and (m.exec_seconds > 0).all()
     assert (m.updates == m.completion_slots).all()  # one solve per executed slot
 

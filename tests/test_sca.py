@@ -5,11 +5,10 @@ import pytest
 import torch
 
 from paper_artifact.methods import sca, tsp
-from paper_artifact.solution import METRIC_COLUMNS
-from paper_artifact.world import (WorldConfig, completion_slots, rollout, sample_channel_noise,
+from paper_artifact.world import (WorldConfig, sample_channel_noise,
                                   sample_scenarios)
 
-from .easy import EASY, EASY_SCENARIOS
+from .easy import EASY, EASY_SCENARIOS, assert_common_guarantees
 
 torch.set_num_threads(1)
 
@@ -36,13 +35,7 @@ def test_rate_lower_bound_is_global_and_tight(nu):
 
 def test_common_guarantees(easy_solution):
     s, m = EASY_SCENARIOS, easy_solution.metrics
-    assert list(m.columns[:len(METRIC_COLUMNS)]) == METRIC_COLUMNS and len(m) == 4
-    assert m.success.all()
-    assert (m.max_step <= EASY.v_max + 1e-6).all()
-    assert (m.completion_slots >= m.lower_bound).all()
-    hover = completion_slots(rollout(s, EASY, torch.zeros(4, EASY.horizon),
-                                     torch.zeros(4, EASY.horizon)).backlog, EASY)
-    assert (torch.tensor(m.completion_slots.tolist()) < hover).all()
+    assert_common_guarantees(s, EASY, m)
     again = sca.solve(s, EASY, seed=0, max_iters=10)
     assert torch.equal(again.trajectories["positions"], easy_solution.trajectories["positions"])
     alone = sca.solve(s[3], EASY, seed=0, first=3, max_iters=10)

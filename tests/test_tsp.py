@@ -4,18 +4,11 @@ import pytest
 import torch
 
 from paper_artifact.methods import tsp
-from paper_artifact.solution import METRIC_COLUMNS
-from paper_artifact.world import Scenarios, WorldConfig, completion_slots, rollout, sample_scenarios
+from paper_artifact.world import Scenarios, WorldConfig, sample_scenarios
 
-from .easy import EASY, EASY_SCENARIOS
+from .easy import EASY, EASY_SCENARIOS, assert_common_guarantees
 
 torch.set_num_threads(1)
-
-
-def _hover(s, world):
-    B = len(s)
-    return completion_slots(rollout(s, world, torch.zeros(B, world.horizon),
-                                    torch.zeros(B, world.horizon)).backlog, world)
 
 
 @pytest.mark.parametrize("K", [1, 2, 3, 5, 7])
@@ -49,11 +42,7 @@ def test_easy_scenarios_common_guarantees():
     s = EASY_SCENARIOS
     sol = tsp.solve(s, EASY, seed=0)
     m = sol.metrics
-    assert list(m.columns[:len(METRIC_COLUMNS)]) == METRIC_COLUMNS and len(m) == 4
-    assert m.success.all()
-    assert (m.max_step <= EASY.v_max + 1e-6).all()
-    assert (m.completion_slots >= m.lower_bound).all()
-    assert (torch.tensor(m.completion_slots.tolist()) < _hover(s, EASY)).all()
+    assert_common_guarantees(s, EASY, m)
     again = tsp.solve(s, EASY, seed=0)
     assert torch.equal(sol.trajectories["positions"], again.trajectories["positions"])
     alone = tsp.solve(s[2], EASY, seed=0, first=2)

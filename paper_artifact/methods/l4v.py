@@ -2,7 +2,7 @@
 model (paper Sec. V).  One independent 64-64-32 policy per scenario, all trained at once.
 
 Per update, every still-training scenario runs one closed-loop rollout from its start;
-the loss is accumulated slot by slot, reverse-mode AD through the whole unrolled graph
+the loss terms are collected per slot and summed on the stacked rollout, reverse-mode AD through the whole unrolled graph
 evaluates the closed-loop adjoint (eqs. closed_loop_adjoint / closed_loop_gradient), the
 gradient is norm-clipped per scenario (eq. clip) and one Adam step is taken.  A
 scenario's rollout graph ends at its own completion slot (as in the released code), and
