@@ -37,7 +37,7 @@ from .world import WorldConfig, sample_scenarios
 
 __all__ = ["Profile", "PROFILES", "Experiment", "EXPERIMENTS", "Shard", "shards", "run",
            "run_shard", "load_artifacts", "provenance", "record_measurements", "ROOT",
-           "get_profile", "get_experiment"]
+           "get_profile", "get_experiment", "SWEEPS", "ALL_METHODS"]
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -97,7 +97,19 @@ EXPERIMENTS = {
     "l4v_default": Experiment("l4v_default", methods=("l4v",)),
     # every method on the same 10 default-configuration layouts (the baselines issue)
     "baselines_default": Experiment("baselines_default", methods=ALL_METHODS),
+    # The broad sweeps (Figs. area/noise and density/gain): one parameter varied at a time
+    # around the default.  Values are written with the field's own type (10.0, not 10) so
+    # the default setting's shard key is the same in every sweep and it is computed once.
+    "sweep_area": Experiment("sweep_area", methods=ALL_METHODS, param="area_size",
+                             values=(5.0, 10.0, 15.0, 20.0, 25.0)),
+    "sweep_noise": Experiment("sweep_noise", methods=ALL_METHODS, param="sigma2",
+                              values=(0.05, 0.1, 0.15, 0.2, 0.25)),
+    "sweep_density": Experiment("sweep_density", methods=ALL_METHODS, param="num_users",
+                                values=(2, 4, 6, 8, 10)),
+    "sweep_gain": Experiment("sweep_gain", methods=ALL_METHODS, param="eta",
+                             values=(0.5, 1.0, 1.5, 2.0, 2.5)),
 }
+SWEEPS = ("sweep_area", "sweep_noise", "sweep_density", "sweep_gain")
 
 
 def get_experiment(name: str) -> Experiment:
