@@ -16,6 +16,7 @@ Scenarios are paired: trial ``i`` of a setting is the same layout for every meth
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime as _dt
 import hashlib
@@ -36,7 +37,7 @@ from . import methods as _methods
 from .world import WorldConfig, sample_scenarios
 
 __all__ = ["Profile", "PROFILES", "Experiment", "EXPERIMENTS", "Shard", "shards", "run",
-           "run_shard", "load_artifacts", "provenance", "record_measurements", "ROOT",
+           "run_shard", "missing_shards", "load_artifacts", "provenance", "record_measurements", "ROOT",
            "get_profile", "get_experiment", "SWEEPS", "ALL_METHODS"]
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -108,6 +109,9 @@ EXPERIMENTS = {
                                 values=(2, 4, 6, 8, 10)),
     "sweep_gain": Experiment("sweep_gain", methods=ALL_METHODS, param="eta",
                              values=(0.5, 1.0, 1.5, 2.0, 2.5)),
+    # The compute table's "single scenario alone" solve times: every method on the first
+    # default layout by itself (the batch-of-10 times come from baselines_default).
+    "compute_single": Experiment("compute_single", methods=ALL_METHODS, trials=1),
 }
 SWEEPS = ("sweep_area", "sweep_noise", "sweep_density", "sweep_gain")
 
@@ -263,13 +267,25 @@ def _save(shard: Shard, data_root: Path, table: pd.DataFrame, artifacts: dict) -
     _atomic_write(path, lambda tmp: table.to_csv(tmp, index=False))
 
 
+def missing_shards(exp: Experiment | str, profile: Profile | str, *, data_root=None) -> list[Shard]:
+    """The shards of ``exp`` under ``profile`` that have no finished result yet."""
+    exp = get_experiment(exp) if isinstance(exp, str) else exp
+    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    return [s for s in shards(exp, profile) if not s.path(data_root).exists()]
+
+
 def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str | None = None,
-        scheduler: str | None = None, progress: bool = True, methods=None) -> pd.DataFrame:
+        scheduler: str | None = None, progress: bool = True, methods=None,
+        compute: bool = True, workers: int = 1) -> pd.DataFrame:
     """Run every unfinished shard of ``exp`` under ``profile`` and return all its rows.
 
     ``scheduler``: a Dask distributed scheduler address; shards then run on its workers
-    (results are written here, by this process).  ``methods``: only these of the
-    experiment's methods (e.g. to spread one experiment over several processes)."""
+    (results are written here, by this process).  ``workers > 1`` (no scheduler): the
+    same on a local Dask cluster of that many single-threaded processes, to use every
+    core; results are identical to a serial run.  ``methods``: only these of the
+    experiment's methods (e.g. to spread one experiment over several processes).
+    ``compute=False``: compute nothing, return the rows of the finished shards only
+    (``missing_shards`` says what is absent), e.g. to render a partial paper run."""
     exp = get_experiment(exp) if isinstance(exp, str) else exp
     if methods is not None:
         unknown = set(methods) - set(exp.methods)
@@ -277,20 +293,34 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
             raise ValueError(f"methods {sorted(unknown)} are not in experiment {exp.name!r}; "
                              f"valid: {', '.join(exp.methods)}")
         exp = dataclasses.replace(exp, methods=tuple(m for m in exp.methods if m in methods))
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
     profile = get_profile(profile) if isinstance(profile, str) else profile
     data_root = Path(data_root) if data_root is not None else ROOT / "data"
     todo_all = shards(exp, profile)
     todo = [s for s in todo_all if not s.path(data_root).exists()]
+    if not compute:
+        done = [_read(s, data_root) for s in todo_all if s not in todo]
+        table = pd.concat(done, ignore_index=True) if done else pd.DataFrame()
+        if len(table):
+            table.insert(0, "experiment", exp.name)
+        return table
     from tqdm.auto import tqdm
     bar = tqdm(total=len(todo_all), initial=len(todo_all) - len(todo), desc=f"{exp.name} [{profile.name}]",
                unit="shard", disable=not progress)
-    if todo and scheduler:
-        from dask.distributed import Client, as_completed
-        try:
-            client = Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError) as err:
-            raise RuntimeError(f"cannot reach the Dask scheduler at {scheduler!r}: {err}") from err
-        with client:
+    if todo and (scheduler or workers > 1):
+        from dask.distributed import Client, LocalCluster, as_completed
+        with contextlib.ExitStack() as stack:
+            if scheduler:
+                try:
+                    client = stack.enter_context(Client(scheduler, timeout="10s"))
+                except (OSError, TimeoutError) as err:
+                    raise RuntimeError(f"cannot reach the Dask scheduler at {scheduler!r}: {err}") from err
+            else:  # this machine's cores, one single-threaded worker process each
+                cluster = stack.enter_context(LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                    dashboard_address=None, env={"OMP_NUM_THREADS": "1"}))
+                client = stack.enter_context(Client(cluster))
             futures = {client.submit(run_shard, s, pure=False): s for s in todo}
             for fut in as_completed(futures):
                 table, artifacts = fut.result()
@@ -323,6 +353,8 @@ def load_artifacts(exp: Experiment | str, profile: Profile | str, *, data_root=N
     data_root = Path(data_root) if data_root is not None else ROOT / "data"
     out = {}
     for s in shards(exp, profile):
+        if not s.path(data_root).exists():     # unfinished (a partial run): absent from the dict
+            continue
         art = torch.load(s.path(data_root).with_suffix(".pt"), weights_only=True)
         prev = out.get((s.method, s.value))
         if prev is None:
@@ -359,8 +391,10 @@ def main(argv=None) -> int:
     ap.add_argument("--profile", default="paper", choices=list(PROFILES))
     ap.add_argument("--scheduler", default=None)
     ap.add_argument("--methods", nargs="+", default=None, help="only these methods")
+    ap.add_argument("--workers", type=int, default=1, help="local worker processes (one per core)")
     args = ap.parse_args(argv)
-    table = run(args.experiment, args.profile, scheduler=args.scheduler, methods=args.methods)
+    table = run(args.experiment, args.profile, scheduler=args.scheduler, methods=args.methods,
+                workers=args.workers)
     print(table.groupby(["method", "value"], dropna=False).completion_slots.median().to_string())
     return 0
 
