@@ -57,9 +57,13 @@ PROFILES = {
         "l4v": {"max_updates": 40}, "ga": {"max_generations": 20}, "mpc": {"inner_steps": 5},
         "sca": {"max_iters": 3}, "dqn": {"max_episodes": 2}, "a2c": {"max_episodes": 3},
         "ddpg": {"max_episodes": 2}}),
-    "quick": Profile("quick", trials=10, budgets={
-        "l4v": {"max_updates": 500}, "ga": {"max_generations": 500}, "sca": {"max_iters": 10},
-        "dqn": {"max_episodes": 100}, "a2c": {"max_episodes": 200}, "ddpg": {"max_episodes": 50}}),
+    # quick: every panel of every figure, 5 trials per setting, in about 20 minutes on a
+    # 2-core machine with --workers 2 (17 settings x 8 methods); the curves are noisier and
+    # the learners shorter-trained than in the paper profile.
+    "quick": Profile("quick", trials=5, budgets={
+        "l4v": {"max_updates": 150}, "ga": {"max_generations": 200}, "mpc": {"inner_steps": 10},
+        "sca": {"max_iters": 5}, "dqn": {"max_episodes": 15}, "a2c": {"max_episodes": 100},
+        "ddpg": {"max_episodes": 15}}),
     "paper": Profile("paper", trials=10, budgets={}),
 }
 

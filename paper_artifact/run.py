@@ -16,7 +16,7 @@ from pathlib import Path
 
 from .experiments import PROFILES, ROOT
 
-NOTEBOOKS = ("l4v_default",)
+NOTEBOOKS = ("l4v_default", "fig_area_noise", "fig_density_gain", "tab_compute")
 KERNEL = "l4v-artifact"
 
 
@@ -27,7 +27,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def render(name: str, profile: str, *, notebooks_dir: Path | None = None, out_root: Path | None = None,
-           scheduler: str | None = None, kernel: str = KERNEL) -> Path:
+           scheduler: str | None = None, workers: int = 1, kernel: str = KERNEL) -> Path:
     import nbformat
     import papermill as pm
     from nbconvert import HTMLExporter
@@ -36,7 +36,7 @@ def render(name: str, profile: str, *, notebooks_dir: Path | None = None, out_ro
     out_dir.mkdir(parents=True, exist_ok=True)
     out = out_dir / f"{name}.ipynb"
     tmp = out_dir / f".{name}.partial.ipynb"  # renamed into place only on success
-    params = {"profile": profile}
+    params = {"profile": profile, "workers": workers}
     if scheduler:
         params["scheduler"] = scheduler
     try:
@@ -66,15 +66,20 @@ def main(argv=None) -> int:
     ap.add_argument("--only", nargs="+", choices=NOTEBOOKS, default=list(NOTEBOOKS),
                     help="render only these notebooks")
     ap.add_argument("--scheduler", default=None, help="Dask scheduler address for the experiments")
+    ap.add_argument("--workers", type=int, default=1,
+                    help="local worker processes for the experiments (e.g. one per core)")
     args = ap.parse_args(argv)
     for name in args.only:
         t0 = time.perf_counter()
         try:
-            out = render(name, args.profile, scheduler=args.scheduler)
+            out = render(name, args.profile, scheduler=args.scheduler, workers=args.workers)
         except RuntimeError as err:
             print(f"run_all.sh: error: {err}", file=sys.stderr)
             return 1
         print(f"{name}: {out.relative_to(ROOT)} ({time.perf_counter() - t0:.0f} s)")
+    from . import claims  # the report is regenerated from whatever the notebooks recorded
+    for path in claims.write_report(args.profile):
+        print(f"claims report: {path.relative_to(ROOT)}")
     return 0
 
 

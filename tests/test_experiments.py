@@ -104,9 +104,24 @@ def test_dask_local_cluster_gives_identical_rows(tmp_path):
                       processes=True) as cluster:
         dist = ex.run(EXP, TINY, data_root=tmp_path / "dask", scheduler=cluster.scheduler_address,
                       progress=False)
+    own = ex.run(EXP, TINY, data_root=tmp_path / "workers", workers=2, progress=False)
     cols = ["method", "value", "scenario", "completion_slots", "delivered", "energy", "path_length",
             "updates", "shard_key"]
     pd.testing.assert_frame_equal(local[cols], dist[cols])
+    pd.testing.assert_frame_equal(local[cols], own[cols])
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match=f"workers must be a positive integer, got {bad!r}"):
+            ex.run(EXP, TINY, data_root=tmp_path / "bad", workers=bad)
+
+
+def test_partial_results_without_computing(tmp_path):
+    ex.run(EXP, TINY, data_root=tmp_path, progress=False)
+    done = ex.shards(EXP, TINY)
+    done[0].path(tmp_path).unlink()                       # as if that shard had not finished
+    assert ex.missing_shards(EXP, TINY, data_root=tmp_path) == [done[0]]
+    part = ex.run(EXP, TINY, data_root=tmp_path, compute=False, progress=False)
+    assert len(part) == 3 and not done[0].path(tmp_path).exists()   # nothing computed
+    assert (done[0].method, done[0].value) in ex.load_artifacts(EXP, TINY, data_root=tmp_path)  # other block
 
 
 def test_unreachable_scheduler_fails_fast(tmp_path):
@@ -134,11 +149,11 @@ def test_smoke_profile_renders_end_to_end(tmp_path):
     """``run_all.sh --profile smoke`` end to end: the real notebooks through papermill on
     the project's kernel, writing the (git-ignored) smoke data, figures and HTML."""
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    r = subprocess.run([str(ROOT / "run_all.sh"), "--profile", "smoke"], cwd=ROOT, env=env,
+    r = subprocess.run([str(ROOT / "run_all.sh"), "--profile", "smoke", "--workers", "2"], cwd=ROOT, env=env,
                        capture_output=True, text=True, timeout=1500)
     assert r.returncode == 0, r.stderr[-2000:]
     for name in ("l4v_default_training", "l4v_default_trajectories", "l4v_default_vs_bound",
-                 "l4v_default_prop2_growth"):
+                 "l4v_default_prop2_growth", "fig_area_noise", "fig_density_gain"):
         for ext in ("pdf", "png"):
             assert (ROOT / "figures" / "smoke" / f"{name}.{ext}").stat().st_size > 1000
     html = ROOT / "notebooks" / "executed" / "smoke" / "l4v_default.html"
@@ -147,6 +162,15 @@ def test_smoke_profile_renders_end_to_end(tmp_path):
     measured = json.loads((ROOT / "data" / "smoke" / "measured" / "l4v_default.json").read_text())
     assert measured["values"]["any_trial_beats_lower_bound"] is False
     assert measured["values"]["grad_check_max_rel_ad_vs_adjoint"] < 1e-8
+    for name in ("fig_area_noise", "fig_density_gain", "tab_compute"):
+        assert (ROOT / "notebooks" / "executed" / "smoke" / f"{name}.html").stat().st_size > 10_000
+    # every claim of this issue is measured, on complete data (smoke runs every method)
+    from paper_artifact import claims
+    for cid in [f"S{k}" for k in range(1, 16)] + ["T1", "T2", "T3", "T4"]:
+        m = claims.measurement(cid, "smoke")
+        assert m is not None and m["complete"], (cid, m)
+    report = (ROOT / "data" / "smoke" / "CLAIMS.md").read_text()
+    assert report.count("| S") == 15 and "no data" in report      # later issues' claims: no data yet
 
 
 def test_failing_notebook_names_itself_and_the_cell(tmp_path):

@@ -1,0 +1,390 @@
+"""The claims registry: every checkable claim of the paper, its pre-registered band, and
+the notebook that measures it.
+
+Bands are transcribed from ``shared/reference/paper-claims.md``, where they were fixed
+before any result existed; nothing here is adjusted to a measurement.  A notebook records
+its measurements with ``experiments.record_measurements(name, profile, {claim_id: m})``,
+where ``m = {"value", "summary", "complete", "missing"}`` (see ``sweeps.measure_claims``).
+``verdict`` then gives one of
+
+* ``reproduced`` / ``not reproduced``: measured on complete data, inside / outside the band;
+* ``incomplete``: measured, but some method or setting the claim needs has no result yet
+  (the value shown is provisional and gets no verdict), unless the partial data already
+  decide against the claim (a counterexample to "at every setting"; a reduction already
+  below its band, which more comparators can only lower): then ``not reproduced``;
+* ``no data``: nothing measured yet.
+
+``python -m paper_artifact.claims --profile paper`` writes the report (``CLAIMS.md`` and
+the README's claims section for the paper profile; ``data/<profile>/CLAIMS.md`` otherwise).
+"""
+from __future__ import annotations
+
+import json
+import re
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from .experiments import ROOT, _atomic_write
+
+__all__ = ["Claim", "CLAIMS", "get", "measurement", "verdict", "report", "Near", "Points",
+           "AllWithin", "Holds", "Ratio", "Ratios", "AtMost", "Protocol", "Unmeasured"]
+
+
+# ---------------------------------------------------------------------------
+# bands (the kinds of paper-claims.md)
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Near:
+    """Median completion time within +-30 % of the paper's value; a paper value at the
+    500-slot cap needs a measured median >= 450."""
+    paper: float
+    rel: float = 0.30
+
+    def check(self, v) -> bool:
+        return v >= 450 if self.paper >= 500 else abs(v - self.paper) <= self.rel * self.paper
+
+    def describe(self) -> str:
+        return ">= 450 slots" if self.paper >= 500 else \
+            f"{self.paper * (1 - self.rel):g} to {self.paper * (1 + self.rel):g} slots"
+
+
+@dataclass(frozen=True)
+class Points:
+    """Percentages at named settings, each within +-15 percentage points."""
+    paper: dict
+    pp: float = 15.0
+
+    def check(self, v) -> bool:
+        return set(self.paper) <= set(v) and all(abs(v[k] - p) <= self.pp for k, p in self.paper.items())
+
+    def describe(self) -> str:
+        return "; ".join(f"{k}: {p - self.pp:g} to {p + self.pp:g} %" for k, p in self.paper.items())
+
+    def fails_already(self, v) -> bool:  # a reduction below its band only drops with more comparators
+        return any(v[k] < p - self.pp for k, p in self.paper.items() if k in v)
+
+
+@dataclass(frozen=True)
+class AllWithin:
+    """A stated range of percentages ("between 14 % and 41 % at every level"): every
+    setting's value within the range widened by +-15 percentage points."""
+    lo: float
+    hi: float
+    pp: float = 15.0
+    settings: int = 5
+
+    def check(self, v) -> bool:
+        return len(v) >= self.settings and all(self.lo - self.pp <= x <= self.hi + self.pp for x in v.values())
+
+    def describe(self) -> str:
+        return f"every setting {self.lo - self.pp:g} to {self.hi + self.pp:g} %"
+
+    def fails_already(self, v) -> bool:
+        return any(x < self.lo - self.pp for x in v.values())
+
+
+@dataclass(frozen=True)
+class Holds:
+    """"At every setting" / "monotone": holds in every case counted (k of n)."""
+
+    def check(self, v) -> bool:
+        return v["of"] > 0 and v["holds"] == v["of"]
+
+    def describe(self) -> str:
+        return "holds in every case"
+
+    def fails_already(self, v) -> bool:  # a counterexample stays one whatever is added
+        return v["holds"] < v["of"]
+
+
+@dataclass(frozen=True)
+class Ratio:
+    """A ratio stated in the paper, within a factor 2, for each named item."""
+    paper: float
+    items: tuple
+    factor: float = 2.0
+
+    def check(self, v) -> bool:
+        return set(self.items) <= set(v) and all(self.paper / self.factor <= v[k] <= self.paper * self.factor
+                                                 for k in self.items)
+
+    def describe(self) -> str:
+        return f"{', '.join(self.items)}: x{self.paper / self.factor:g} to x{self.paper * self.factor:g}"
+
+
+@dataclass(frozen=True)
+class Ratios:
+    """Several stated ratios, each within a factor 2."""
+    paper: dict
+    factor: float = 2.0
+
+    def check(self, v) -> bool:
+        return set(self.paper) <= set(v) and all(p / self.factor <= v[k] <= p * self.factor
+                                                 for k, p in self.paper.items())
+
+    def describe(self) -> str:
+        return "; ".join(f"{k}: x{p / self.factor:.3g} to x{p * self.factor:.3g}" for k, p in self.paper.items())
+
+
+@dataclass(frozen=True)
+class AtMost:
+    """Wall-clock (hardware dependent): each measured time <= the paper's value."""
+    paper: dict          # label -> seconds
+
+    def check(self, v) -> bool:
+        return set(self.paper) <= set(v) and all(v[k] <= p for k, p in self.paper.items())
+
+    def describe(self) -> str:
+        return "; ".join(f"{k} <= {_seconds(p)}" for k, p in self.paper.items())
+
+    def fails_already(self, v) -> bool:
+        return any(v[k] > p for k, p in self.paper.items() if k in v)
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """A statement of method: reproduced when the measurement followed it (recorded)."""
+    what: str
+
+    def check(self, v) -> bool:
+        return bool(v.get("followed"))
+
+    def describe(self) -> str:
+        return self.what
+
+
+@dataclass(frozen=True)
+class Unmeasured:
+    """A claim of a later issue; its band is in paper-claims.md and is added here with
+    the notebook that measures it."""
+    kind: str
+
+    def check(self, v) -> bool:  # never called: no notebook records these yet
+        raise NotImplementedError(f"claim band {self.kind!r} has no check yet")
+
+    def describe(self) -> str:
+        return self.kind
+
+
+def _seconds(s: float) -> str:
+    return f"{s * 1e3:.3g} ms" if s < 1 else f"{s:.4g} s"
+
+
+# ---------------------------------------------------------------------------
+# the registry
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Claim:
+    id: str
+    where: str          # the paper's section
+    statement: str
+    paper: str          # the paper's value, as stated
+    band: object
+    notebook: str | None = None
+    figure: str | None = None
+
+
+_AREA, _NOISE = "fig_area_noise", "fig_area_noise"
+_DENS = _GAIN = "fig_density_gain"
+_C = "tab_compute"
+
+CLAIMS = [
+    Claim("S1", "VI-C", "Area L in {5..25}: L4V has the lowest median completion time at every L",
+          "5 of 5", Holds(), _AREA, "fig_area_noise"),
+    Claim("S2", "VI-C", "Area: reduction vs the strongest comparator grows from 10 % (L=5) to 65 % (L=25)",
+          "10 % / 65 %", Points({"5": 10.0, "25": 65.0}), _AREA, "fig_area_noise"),
+    Claim("S3", "VI-C", "Area: A2C and DDPG completion times grow by roughly an order of magnitude, L=5 to 25",
+          "x10", Ratio(10.0, ("a2c", "ddpg")), _AREA, "fig_area_noise"),
+    Claim("S4", "VI-C", "Area: the average collection rate preserves the ordering of methods",
+          "every L", Holds(), _AREA, "fig_area_noise"),
+    Claim("S5", "VI-D", "Noise sigma^2 in {0.05..0.25}: L4V lowest median at every level",
+          "5 of 5", Holds(), _NOISE, "fig_area_noise"),
+    Claim("S6", "VI-D", "Noise: reduction vs the strongest comparator between 14 % and 41 % at every level",
+          "14-41 %", AllWithin(14.0, 41.0), _NOISE, "fig_area_noise"),
+    Claim("S7", "VI-D", "Noise: higher noise lengthens every method's mission (monotone)",
+          "monotone", Holds(), _NOISE, "fig_area_noise"),
+    Claim("S8", "VI-E", "Density K in {2..10}: L4V lowest median at every K",
+          "5 of 5", Holds(), _DENS, "fig_density_gain"),
+    Claim("S9", "VI-E", "Density: reduction 35 %-46 % vs the strongest comparator",
+          "35-46 %", AllWithin(35.0, 46.0), _DENS, "fig_density_gain"),
+    Claim("S10", "VI-E", "Density: average collection rate rises with K for all methods",
+          "monotone", Holds(), _DENS, "fig_density_gain"),
+    Claim("S11", "VI-H", "Gain eta in {0.5..2.5}: every method's completion time decreases monotonically",
+          "monotone", Holds(), _GAIN, "fig_density_gain"),
+    Claim("S12", "VI-H", "Gain: L4V lowest median at every eta", "5 of 5", Holds(), _GAIN, "fig_density_gain"),
+    Claim("S13", "VI-H", "Gain: reduction 64 % at eta=0.5 narrowing to 13 % at eta=2.5",
+          "64 % / 13 %", Points({"0.5": 64.0, "2.5": 13.0}), _GAIN, "fig_density_gain"),
+    Claim("S14", "VI-H", "Gain: average collection rate rises with eta for every method",
+          "monotone", Holds(), _GAIN, "fig_density_gain"),
+    Claim("S15", "VI-A", "Default configuration (K=4, L=10): L4V median mission about 50 slots",
+          "50 slots", Near(50.0), "l4v_default", "l4v_default_vs_bound"),
+    Claim("T1", "VI-G", "L4V scenario optimisation 293 s; execution 53 ms", "293 s / 53 ms",
+          AtMost({"l4v solve": 293.0, "l4v exec": 0.053}), _C, "tab_compute"),
+    Claim("T2", "VI-G", "GA solve 2369 s; DQN 887 s / 118 ms; A2C 2475 s / 131 ms; DDPG 3506 s / 111 ms; "
+          "MPC solve 64 s", "see statement",
+          AtMost({"ga solve": 2369.0, "dqn solve": 887.0, "dqn exec": 0.118, "a2c solve": 2475.0,
+                  "a2c exec": 0.131, "ddpg solve": 3506.0, "ddpg exec": 0.111, "mpc solve": 64.0}),
+          _C, "tab_compute"),
+    Claim("T3", "VI-G", "L4V execution is about 1.2e3 x faster than the MPC solve and 4.5e4 x faster than GA",
+          "1.2e3 / 4.5e4", Ratios({"mpc solve / l4v exec": 1.2e3, "ga solve / l4v exec": 4.5e4}),
+          _C, "tab_compute"),
+    Claim("T4", "VI-G", "Execution is the warmed median of 30 rollouts, scaled to the median mission length",
+          "protocol", Protocol("measured with 30 warmed rollouts, scaled to the median mission length"),
+          _C, "tab_compute"),
+]
+
+
+# The claims of later issues, registered with their band kind so the report lists them.
+_LATER = [
+    ("A1", "VI-F", "Learned allocation cuts median completion time by 22 % (K=4) and 29 % (K=8) vs equal split",
+     "22 % / 29 %", "percentage change +-15 pp"),
+    ("A2", "VI-F", "Improvement in 4 of 5 pairs at each K; one K=4 learned run reaches the cap; one K=8 pair regresses",
+     "4/5, 4/5", "counts as stated"),
+    ("E1", "VI-I", "At gamma=1e-4, 4 of 5 instances improve vs gamma=0", "4 of 5", "counts as stated"),
+    ("E2", "VI-I", "Medians move from 40 to 36 slots and from 674 to 606 energy units", "40->36, 674->606",
+     "median completion +-30 %"),
+    ("E3", "VI-I", "Energy vs completion time lies on one line, R^2 = 1.000", "R^2 = 1.000", "fit statistic +-0.02"),
+    ("E4", "VI-I", "The energy trend is not monotone in gamma", "not monotone", "monotone trend"),
+    ("V1", "VI-B", "Mission lengths on one shared instance: L4V 51, MPC 56, GA 118, DQN 201, DDPG 229, A2C 274",
+     "51/56/118/201/229/274", "median completion +-30 %"),
+    ("R1", "VI-J", "Channel mismatch nominal/mild/severe: medians 63/117/500; success 76/68/44 %; monotone",
+     "63/117/500", "median +-30 %, success +-20 pp, monotone"),
+    ("R2", "VI-J", "Observation faults: medians 57/56/49/49; success 80/84/88/92 %", "57/56/49/49",
+     "median +-30 %, success +-20 pp"),
+    ("R3", "VI-J", "One vs two AAVs: medians 500/50; success 40/84 %; fleet distance 14.6 vs 10.7",
+     "500/50", "median +-30 % (cap >= 450), success +-20 pp"),
+    ("R4", "VI-J", "No-fly region unaware/aware: medians 500/46; safe 20/100 %; collisions 80/0 %; "
+     "clearance -0.95/0.48", "500/46", "median, rate bands"),
+    ("R5", "VI-J", "Zero-shot policy on 1,600 layouts (453 s): all 60 complete; median 65 (IQR 57-97); 85 ms",
+     "60/60, 65 slots", "rate +-20 pp, median +-30 %, wall-clock"),
+    ("R6", "VI-J", "Heading smoothness beta: medians 60/67/67/57; success 84/72/80/92 %; turn variation -32 %",
+     "60/67/67/57", "median +-30 %, rate +-20 pp, change +-15 pp"),
+    ("P1", "IV", "Reverse-mode AD = explicit closed-loop adjoint = central finite differences",
+     "agree", "agreement"),
+    ("P2", "IV", "Open-loop Jacobian products grow at most linearly, the co-state at most quadratically",
+     "linear / quadratic", "growth order"),
+    ("P3", "V", "An exact-gradient step of small fixed size decreases J by >= (zeta/2)||grad J||^2",
+     "descent", "inequality"),
+    ("H1", "abstract", "Mission time reduced by up to 65 % against the baselines", "65 %",
+     "percentage change +-15 pp"),
+    ("H2", "abstract", "A default mission executes in 53 ms", "53 ms", "wall-clock <= paper"),
+    ("H3", "abstract", "All 60 frozen-policy tests complete after pretraining on 1,600 layouts", "60/60",
+     "rate +-20 pp"),
+]
+CLAIMS += [Claim(i, w, s, p, Unmeasured(k)) for i, w, s, p, k in _LATER]
+_BY_ID = {c.id: c for c in CLAIMS}
+
+
+def get(claim_id: str) -> Claim:
+    if claim_id not in _BY_ID:
+        raise ValueError(f"unknown claim {claim_id!r}; valid: {', '.join(_BY_ID)}")
+    return _BY_ID[claim_id]
+
+
+# ---------------------------------------------------------------------------
+# measurements and verdicts
+# ---------------------------------------------------------------------------
+
+def _measured_files(profile: str, data_root: Path) -> list[Path]:
+    return sorted((data_root / profile / "measured").glob("*.json"))
+
+
+def measurement(claim: Claim | str, profile: str = "paper", *, data_root=None) -> dict | None:
+    """The recorded measurement of ``claim`` (with the recording's provenance under
+    ``"provenance"``), or None."""
+    claim = get(claim) if isinstance(claim, str) else claim
+    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    for path in _measured_files(profile, data_root):
+        rec = json.loads(path.read_text())
+        m = rec.get("values", {}).get("claims", {}).get(claim.id)
+        if m is not None:
+            prov = {k: v for k, v in rec.items() if k != "values"}
+            return {**m, "provenance": prov}
+    return None
+
+
+def verdict(claim: Claim | str, m: dict | None) -> str:
+    claim = get(claim) if isinstance(claim, str) else claim
+    if m is None:
+        return "no data"
+    if not m.get("complete", True):
+        # Some claims are already decided by part of the data: "L4V lowest at every setting"
+        # fails on one counterexample, and a reduction against the strongest comparator can
+        # only shrink when more comparators arrive.  Those bands say so (fails_already).
+        fails = getattr(claim.band, "fails_already", None)
+        return "not reproduced" if fails is not None and fails(m["value"]) else "incomplete"
+    return "reproduced" if claim.band.check(m["value"]) else "not reproduced"
+
+
+def _md(text: str) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def report(profile: str = "paper", *, data_root=None) -> str:
+    """The claims report as Markdown: one row per claim with the paper's value, ours,
+    the band, the verdict, and the notebook and figure behind it."""
+    rows, counts = [], {}
+    for c in CLAIMS:
+        m = measurement(c, profile, data_root=data_root)
+        v = verdict(c, m)
+        counts[v] = counts.get(v, 0) + 1
+        ours = "" if m is None else m.get("summary", json.dumps(m["value"]))
+        if m is not None and m.get("missing"):
+            ours += f" (provisional; missing: {', '.join(m['missing'])})"
+        src = "" if c.notebook is None else f"`{c.notebook}`" + (f" / `{c.figure}`" if c.figure else "")
+        rows.append(f"| {c.id} | {_md(c.statement)} | {_md(c.paper)} | {_md(ours)} | {_md(c.band.describe())} "
+                    f"| **{v}** | {src} |")
+    tally = ", ".join(f"{n} {k}" for k, n in sorted(counts.items()))
+    head = (f"Claims of the paper against this artifact's `{profile}`-profile results "
+            f"({tally}). Bands are the pre-registered ones of `paper-claims.md`; "
+            "\"incomplete\" means a method or setting the claim needs has no result yet, so the value "
+            "shown is provisional and gets no verdict; a claim that the partial data already refute (a "
+            "counterexample to \"at every setting\", a reduction already below its band) is marked not "
+            "reproduced, with what is missing. Generated by `python -m paper_artifact.claims`.\n\n")
+    table = ("| claim | statement | paper | measured here | band | verdict | notebook / figure |\n"
+             "|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n")
+    return head + table
+
+
+_START, _END = "<!-- claims:start -->", "<!-- claims:end -->"
+
+
+def write_report(profile: str = "paper", *, data_root=None, root: Path | None = None) -> list[Path]:
+    """``CLAIMS.md`` and the README's claims section (paper profile), or
+    ``data/<profile>/CLAIMS.md`` (other profiles, so a smoke run never touches the
+    committed report)."""
+    root = Path(root) if root is not None else ROOT
+    text = report(profile, data_root=data_root)
+    if profile != "paper":
+        path = (Path(data_root) if data_root is not None else root / "data") / profile / "CLAIMS.md"
+        _atomic_write(path, lambda tmp: Path(tmp).write_text("# Claims\n\n" + text))
+        return [path]
+    out = [root / "CLAIMS.md"]
+    _atomic_write(out[0], lambda tmp: Path(tmp).write_text("# Claims\n\n" + text))
+    readme = root / "README.md"
+    if readme.exists():
+        body = readme.read_text()
+        if _START in body and _END in body:
+            new = re.sub(re.escape(_START) + ".*?" + re.escape(_END),
+                         lambda _: f"{_START}\n{text}{_END}", body, flags=re.S)
+            _atomic_write(readme, lambda tmp: Path(tmp).write_text(new))
+            out.append(readme)
+    return out
+
+
+def main(argv=None) -> int:
+    import argparse
+    from .experiments import PROFILES
+    ap = argparse.ArgumentParser(prog="python -m paper_artifact.claims")
+    ap.add_argument("--profile", default="paper", choices=list(PROFILES))
+    args = ap.parse_args(argv)
+    for p in write_report(args.profile):
+        print(p.relative_to(ROOT) if p.is_relative_to(ROOT) else p)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

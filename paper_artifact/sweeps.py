@@ -1,0 +1,337 @@
+"""The broad sweeps (paper Sec. VI-C, D, E, H): summaries, claim measurements, figures.
+
+One parameter is varied at a time around the default (``experiments.SWEEPS``); every
+method sees the same 10 paired layouts per setting.  Everything here works from the
+tidy per-trial tables of ``experiments.run``, so a figure or a claim verdict is always a
+function of committed result rows.
+
+Claims about "the strongest comparator" use the paper's comparators (``COMPARATORS``);
+TSP and SCA are not in the paper, and how L4V stands against them is reported separately
+(``extra_evidence``).  A claim measured on an incomplete sweep (a method or a setting has
+no finished shard) is marked ``complete: False`` with what is missing, and its value is
+provisional: the claims report never gives it a verdict.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .experiments import ROOT
+
+__all__ = ["PAPER_METHODS", "COMPARATORS", "EXTRA_METHODS", "SWEEP_PARAM", "PARAM_LABELS",
+           "summarize", "pivot", "reduction", "lowest_everywhere", "monotone", "same_ordering",
+           "measure_claims", "extra_evidence", "released_summary", "reference_dir", "plot_sweep",
+           "load", "median_table", "figure", "notebook_claims"]
+
+PAPER_METHODS = ("l4v", "ga", "dqn", "a2c", "ddpg", "mpc")
+COMPARATORS = ("ga", "dqn", "a2c", "ddpg", "mpc")
+EXTRA_METHODS = ("tsp", "sca")
+SWEEP_PARAM = {"sweep_area": "area_size", "sweep_noise": "sigma2", "sweep_density": "num_users",
+               "sweep_gain": "eta"}
+PARAM_LABELS = {"area_size": "service-area side $L$", "sigma2": r"noise power $\sigma^2$",
+                "num_users": "users $K$", "eta": r"unit-distance gain $\eta$"}
+# the released code's names (released-code-notes.md: dso is L4V, sigma is sigma^2, h_unit is eta)
+_RELEASED_METHOD = {"dso": "l4v", "ga": "ga", "dqn": "dqn", "a2c": "a2c", "ddpg": "ddpg"}
+_RELEASED_PARAM = {"area_size": "area_size", "sigma": "sigma2", "num_users": "num_users", "h_unit": "eta"}
+
+
+# ---------------------------------------------------------------------------
+# summaries
+# ---------------------------------------------------------------------------
+
+def _q(p):
+    return lambda x: float(np.percentile(x, p))
+
+
+def summarize(table: pd.DataFrame) -> pd.DataFrame:
+    """Median and quartiles of completion time and average collection rate per
+    ``(method, value)``, plus success rate and the certified lower bound's quartiles
+    (one per layout, the same for every method, since the layouts are paired)."""
+    g = table.groupby(["method", "param", "value"])
+    out = g.agg(n=("completion_slots", "size"),
+                completion_median=("completion_slots", "median"),
+                completion_q25=("completion_slots", _q(25)), completion_q75=("completion_slots", _q(75)),
+                rate_median=("avg_rate", "median"),
+                rate_q25=("avg_rate", _q(25)), rate_q75=("avg_rate", _q(75)),
+                success=("success", "mean")).reset_index()
+    lb = (table.drop_duplicates(["value", "scenario"]).groupby("value").lower_bound
+          .agg(lower_bound_median="median", lower_bound_q25=_q(25), lower_bound_q75=_q(75)).reset_index())
+    return out.merge(lb, on="value").sort_values(["method", "value"], ignore_index=True)
+
+
+def pivot(summary: pd.DataFrame, metric: str = "completion_median") -> pd.DataFrame:
+    """``value x method`` table of one summary column."""
+    return summary.pivot(index="value", columns="method", values=metric).sort_index()
+
+
+def _key(v) -> str:
+    return f"{v:g}"
+
+
+def reduction(summary: pd.DataFrame, against=COMPARATORS, method: str = "l4v") -> pd.DataFrame:
+    """Per setting: the strongest of ``against`` (lowest median completion time), its
+    median, ``method``'s median, and the reduction ``100 (1 - method / strongest)`` in %."""
+    piv = pivot(summary)
+    others = [m for m in against if m in piv.columns]
+    if method not in piv.columns or not others:
+        return pd.DataFrame(columns=["value", "strongest", "strongest_median", f"{method}_median", "reduction_pct"])
+    best = piv[others].idxmin(axis=1)
+    best_med = piv[others].min(axis=1)
+    return pd.DataFrame({"value": piv.index, "strongest": best.values, "strongest_median": best_med.values,
+                         f"{method}_median": piv[method].values,
+                         "reduction_pct": (100 * (1 - piv[method] / best_med)).values})
+
+
+def lowest_everywhere(summary: pd.DataFrame, method: str = "l4v", others=COMPARATORS) -> dict:
+    """Does ``method`` have a strictly lower median completion time than every one of
+    ``others`` at each setting?  ``holds`` of ``of`` settings, and where it fails."""
+    piv = pivot(summary)
+    others = [m for m in others if m in piv.columns]
+    ok = piv[method].lt(piv[others].min(axis=1)) if others and method in piv else pd.Series(dtype=bool)
+    return {"holds": int(ok.sum()), "of": int(len(ok)),
+            "failing": [f"{summary.param.iloc[0]}={_key(v)}: {method} {piv.at[v, method]:g} vs "
+                        f"{piv.loc[v, others].idxmin()} {piv.loc[v, others].min():g}"
+                        for v in ok.index[~ok.values]]}
+
+
+def monotone(summary: pd.DataFrame, metric: str, increasing: bool, methods=PAPER_METHODS) -> dict:
+    """Strict monotonicity of each method's median ``metric`` between every pair of
+    neighbouring settings (the pre-registered reading of "rises"/"decreases").  Ties
+    count as failures: the paper's wording claims a change at every step."""
+    piv = pivot(summary, metric)
+    pairs, failing = 0, []
+    for m in [m for m in methods if m in piv.columns]:
+        col = piv[m]
+        for (v0, a), (v1, b) in zip(col.items(), list(col.items())[1:]):
+            pairs += 1
+            if not (b > a if increasing else b < a):
+                failing.append(f"{m}: {a:.3g} at {_key(v0)} -> {b:.3g} at {_key(v1)}")
+    return {"holds": pairs - len(failing), "of": pairs, "failing": failing}
+
+
+def same_ordering(summary: pd.DataFrame, methods=PAPER_METHODS) -> dict:
+    """At each setting, is the ranking of methods by median collection rate (high to
+    low) the same as by median completion time (low to high)?"""
+    t, r = pivot(summary), pivot(summary, "rate_median")
+    ms = [m for m in methods if m in t.columns]
+    failing = []
+    for v in t.index:
+        by_time = list(t.loc[v, ms].sort_values(kind="stable").index)
+        by_rate = list(r.loc[v, ms].sort_values(ascending=False, kind="stable").index)
+        if by_time != by_rate:
+            failing.append(f"{_key(v)}: time {'<'.join(by_time)} but rate {'>'.join(by_rate)}")
+    return {"holds": len(t.index) - len(failing), "of": int(len(t.index)), "failing": failing}
+
+
+# ---------------------------------------------------------------------------
+# the claims of each sweep
+# ---------------------------------------------------------------------------
+
+def _missing(summary: pd.DataFrame, values, methods) -> list[str]:
+    have = set(zip(summary.method, summary.value))
+    out = []
+    for m in methods:
+        absent = [v for v in values if (m, v) not in have]
+        if absent:
+            out.append(f"{m} at {len(absent)} of {len(values)} settings" if len(absent) > 1
+                       else f"{m} at {_key(absent[0])}")
+    return out
+
+
+def _claim(value, text, missing):
+    return {"value": value, "summary": text, "complete": not missing, "missing": missing}
+
+
+def measure_claims(sweep: str, table: pd.DataFrame, values) -> dict:
+    """The measured value of each claim of ``sweep`` (S1-S14), for the claims report.
+    ``values``: the sweep's settings (to detect absent shards)."""
+    s = summarize(table)
+    values = list(values)
+    missing = _missing(s, values, PAPER_METHODS)
+    red = reduction(s).set_index("value")
+
+    def red_at(vs):
+        return {_key(v): float(red.at[v, "reduction_pct"]) for v in vs if v in red.index}
+
+    def red_text(d):
+        return ", ".join(f"{k}: {x:.0f} %" for k, x in d.items())
+
+    def holds_text(h, what):
+        return f"{what} at {h['holds']} of {h['of']}" + (f" (fails: {'; '.join(h['failing'])})" if h["failing"] else "")
+
+    out = {}
+    if sweep == "sweep_area":
+        low = lowest_everywhere(s)
+        out["S1"] = _claim(low, holds_text(low, "L4V lowest"), missing)
+        ends = red_at([values[0], values[-1]])
+        out["S2"] = _claim(ends, "reduction vs strongest comparator " + red_text(ends), missing)
+        piv = pivot(s)
+        ratios = {m: float(piv.at[values[-1], m] / piv.at[values[0], m]) for m in ("a2c", "ddpg")
+                  if m in piv.columns and {values[0], values[-1]} <= set(piv.index)}
+        out["S3"] = _claim(ratios, ", ".join(f"{m} x{r:.1f}" for m, r in ratios.items()),
+                           _missing(s, [values[0], values[-1]], ("a2c", "ddpg")))
+        order = same_ordering(s)
+        out["S4"] = _claim(order, holds_text(order, "same ordering"), missing)
+    elif sweep == "sweep_noise":
+        low = lowest_everywhere(s)
+        out["S5"] = _claim(low, holds_text(low, "L4V lowest"), missing)
+        every = red_at(values)
+        out["S6"] = _claim(every, red_text(every), missing)
+        mono = monotone(s, "completion_median", increasing=True)
+        out["S7"] = _claim(mono, holds_text(mono, "longer with noise"), missing)
+    elif sweep == "sweep_density":
+        low = lowest_everywhere(s)
+        out["S8"] = _claim(low, holds_text(low, "L4V lowest"), missing)
+        every = red_at(values)
+        out["S9"] = _claim(every, red_text(every), missing)
+        mono = monotone(s, "rate_median", increasing=True)
+        out["S10"] = _claim(mono, holds_text(mono, "rate rises"), missing)
+    elif sweep == "sweep_gain":
+        mono = monotone(s, "completion_median", increasing=False)
+        out["S11"] = _claim(mono, holds_text(mono, "shorter with gain"), missing)
+        low = lowest_everywhere(s)
+        out["S12"] = _claim(low, holds_text(low, "L4V lowest"), missing)
+        ends = red_at([values[0], values[-1]])
+        out["S13"] = _claim(ends, "reduction vs strongest comparator " + red_text(ends), missing)
+        mono = monotone(s, "rate_median", increasing=True)
+        out["S14"] = _claim(mono, holds_text(mono, "rate rises"), missing)
+    else:
+        raise ValueError(f"unknown sweep {sweep!r}; valid: {', '.join(SWEEP_PARAM)}")
+    return out
+
+
+def extra_evidence(table: pd.DataFrame) -> pd.DataFrame:
+    """How L4V stands against the classical planners the paper leaves out (TSP, SCA):
+    per setting, each one's median and L4V's reduction against it (negative: L4V slower)."""
+    s = summarize(table)
+    piv = pivot(s)
+    rows = []
+    for m in [m for m in EXTRA_METHODS if m in piv.columns]:
+        if "l4v" not in piv.columns:
+            break
+        for v in piv.index:
+            rows.append({"method": m, "value": v, "median": piv.at[v, m], "l4v_median": piv.at[v, "l4v"],
+                         "l4v_reduction_pct": 100 * (1 - piv.at[v, "l4v"] / piv.at[v, m]),
+                         "l4v_lower": bool(piv.at[v, "l4v"] < piv.at[v, m])})
+    return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------------------
+# the paper's released results (quoted, never copied into this repository)
+# ---------------------------------------------------------------------------
+
+def reference_dir() -> Path:
+    """``$L4V_REFERENCE`` or the ``shared/reference`` folder beside the checkout."""
+    return Path(os.environ.get("L4V_REFERENCE", ROOT.parent / "shared" / "reference"))
+
+
+def released_summary(path: Path | str | None = None) -> pd.DataFrame | None:
+    """The paper's released medians per method and setting, in this project's names, or
+    None when the file is absent (the figures then say the overlay is skipped)."""
+    path = Path(path) if path is not None else reference_dir() / "released_summary.csv"
+    if not path.exists():
+        return None
+    r = pd.read_csv(path)
+    r = r[r.method.isin(_RELEASED_METHOD) & r.param.isin(_RELEASED_PARAM)].copy()
+    r["method"] = r.method.map(_RELEASED_METHOD)
+    r["param"] = r.param.map(_RELEASED_PARAM)
+    return r.rename(columns={"ts_median": "completion_median", "ts_q25": "completion_q25",
+                             "ts_q75": "completion_q75"}).reset_index(drop=True)
+
+
+# ---------------------------------------------------------------------------
+# figures
+# ---------------------------------------------------------------------------
+
+def plot_sweep(ax_rate, ax_time, summary: pd.DataFrame, param: str, released: pd.DataFrame | None = None,
+               methods=PAPER_METHODS + EXTRA_METHODS):
+    """Two panels of one sweep: average collection rate and completion time (log axis),
+    medians with inter-quartile bands, the certified lower bound as its own band, and the
+    released medians as "paper" markers (same colour, hollow)."""
+    from . import plots
+    for m in [m for m in methods if m in set(summary.method)]:
+        d = summary[summary.method == m].sort_values("value")
+        c, lab = plots.METHOD_COLORS[m], plots.METHOD_LABELS[m]
+        ls = "--" if m in EXTRA_METHODS else "-"
+        for ax, k in ((ax_rate, "rate"), (ax_time, "completion")):
+            ax.plot(d.value, d[f"{k}_median"], ls, marker="o", ms=3.5, color=c, label=lab)
+            ax.fill_between(d.value, d[f"{k}_q25"], d[f"{k}_q75"], color=c, alpha=0.12, lw=0)
+        if released is not None:
+            p = released[(released.method == m) & (released.param == param)].sort_values("value")
+            if len(p):
+                ax_rate.plot(p.value, p.rate_median, "x", color=c, ms=5, mew=1.2)
+                ax_time.plot(p.value, p.completion_median, "x", color=c, ms=5, mew=1.2)
+    lb = summary.drop_duplicates("value").sort_values("value")
+    ax_time.fill_between(lb.value, lb.lower_bound_q25, lb.lower_bound_q75, color="0.2", alpha=0.18, lw=0,
+                         label="certified lower bound (IQR)")
+    ax_time.plot(lb.value, lb.lower_bound_median, ":", color="0.2", lw=1)
+    if released is not None:
+        ax_time.plot([], [], "x", color="0.3", label="paper (released medians)")
+    ax_time.set_yscale("log")
+    for ax in (ax_rate, ax_time):
+        ax.set_xlabel(PARAM_LABELS.get(param, param))
+        ax.set_xticks(sorted(summary.value.unique()))
+    ax_rate.set_ylabel("average collection rate")
+    ax_time.set_ylabel("completion time (slots)")
+
+
+# ---------------------------------------------------------------------------
+# what a sweep notebook does (kept here so the notebooks stay thin)
+# ---------------------------------------------------------------------------
+
+def load(names, profile: str, *, scheduler=None, compute: bool = True, workers: int = 1) -> dict:
+    """``{sweep: (table, missing shards)}``; ``compute=False`` renders what is finished."""
+    from . import experiments as ex
+    out = {}
+    for name in names:
+        exp = ex.get_experiment(name)
+        table = ex.run(exp, profile, scheduler=scheduler, compute=compute, workers=workers)
+        out[name] = (table, ex.missing_shards(exp, profile))
+    return out
+
+
+def median_table(table: pd.DataFrame, metric: str = "completion") -> pd.DataFrame:
+    """``method x value`` cells "median [q25, q75]" for display."""
+    s = summarize(table)
+    fmt = "{:.0f} [{:.0f}, {:.0f}]" if metric == "completion" else "{:.3f} [{:.3f}, {:.3f}]"
+    s["cell"] = [fmt.format(a, b, c) for a, b, c in zip(s[f"{metric}_median"], s[f"{metric}_q25"], s[f"{metric}_q75"])]
+    order = [m for m in PAPER_METHODS + EXTRA_METHODS if m in set(s.method)]
+    return s.pivot(index="method", columns="value", values="cell").loc[order]
+
+
+def figure(results: dict, released: pd.DataFrame | None):
+    """The paper's four-panel figure for two sweeps: for each, collection rate then
+    completion time.  Returns the matplotlib figure."""
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 2 * len(results), figsize=(4.2 * 2 * len(results), 3.6))
+    letters = "abcdefgh"
+    for i, (name, (table, _)) in enumerate(results.items()):
+        param = SWEEP_PARAM[name]
+        ax_r, ax_t = axes[2 * i], axes[2 * i + 1]
+        if len(table):
+            plot_sweep(ax_r, ax_t, summarize(table), param, released)
+        what = PARAM_LABELS[param].split(" $")[0]
+        ax_r.set_title(f"({letters[2 * i]}) {what}: collection rate")
+        ax_t.set_title(f"({letters[2 * i + 1]}) {what}: completion time")
+    handles, labels = axes[1].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 6), bbox_to_anchor=(0.5, -0.12))
+    fig.tight_layout()
+    return fig
+
+
+def notebook_claims(results: dict) -> tuple[dict, pd.DataFrame]:
+    """Measure every claim of the given sweeps, plus the TSP/SCA evidence per sweep.
+    Returns ``(claims, extra)``; ``claims`` is what ``record_measurements`` stores."""
+    from . import experiments as ex
+    claims, extra = {}, []
+    for name, (table, _) in results.items():
+        values = ex.get_experiment(name).values
+        if len(table):
+            claims.update(measure_claims(name, table, values))
+            e = extra_evidence(table)
+            e.insert(0, "sweep", name)
+            extra.append(e)
+    return claims, (pd.concat(extra, ignore_index=True) if extra else pd.DataFrame())

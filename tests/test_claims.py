@@ -1,0 +1,104 @@
+"""The claims registry: pre-registered bands, and every claim checked against the
+committed paper-profile measurements.
+
+A claim without data is skipped (with the reason); a claim measured on incomplete data
+(a method or setting missing) is skipped naming what is missing; a claim measured and
+outside its band is an expected failure that names the measured value.  The band is
+never widened: it comes from ``paper-claims.md``.
+"""
+import re
+
+import pytest
+
+from paper_artifact import claims, experiments, run, sweeps
+from paper_artifact.claims import AllWithin, AtMost, Holds, Near, Points, Ratio, Ratios
+
+
+def test_median_band_is_plus_minus_30_percent_and_cap_rule():
+    assert Near(50).check(35) and Near(50).check(65) and not Near(50).check(34.9) and not Near(50).check(65.1)
+    assert Near(500).check(450) and not Near(500).check(449)
+
+
+def test_percentage_bands_are_15_points():
+    b = Points({"5": 10.0, "25": 65.0})
+    assert b.check({"5": -5.0, "25": 80.0}) and not b.check({"5": 25.1, "25": 65.0})
+    assert not b.check({"5": 10.0})                          # a setting absent: not reproduced
+    a = AllWithin(14.0, 41.0)
+    assert a.check({str(i): x for i, x in enumerate((-1, 0, 20, 40, 56))})
+    assert not a.check({str(i): x for i, x in enumerate((-1.5, 0, 20, 40, 56))})
+    assert not a.check({"0": 20.0})                          # fewer settings than the sweep has
+
+
+def test_holds_ratio_and_wall_clock_bands():
+    assert Holds().check({"holds": 5, "of": 5}) and not Holds().check({"holds": 4, "of": 5})
+    assert not Holds().check({"holds": 0, "of": 0})
+    r = Ratio(10.0, ("a2c", "ddpg"))
+    assert r.check({"a2c": 5.0, "ddpg": 20.0}) and not r.check({"a2c": 4.9, "ddpg": 10.0})
+    assert Ratios({"x": 1.2e3}).check({"x": 2.4e3}) and not Ratios({"x": 1.2e3}).check({"x": 599.0})
+    t = AtMost({"l4v solve": 293.0})
+    assert t.check({"l4v solve": 293.0}) and not t.check({"l4v solve": 293.5})
+
+
+def test_verdicts():
+    c = claims.get("S15")
+    assert claims.verdict(c, None) == "no data"
+    assert claims.verdict(c, {"value": 48.0, "complete": True}) == "reproduced"
+    assert claims.verdict(c, {"value": 70.0, "complete": True}) == "not reproduced"
+    assert claims.verdict(c, {"value": 48.0, "complete": False, "missing": ["dqn"]}) == "incomplete"
+    # partial data that already refute the claim: a counterexample among what exists
+    low = claims.get("S1")
+    assert claims.verdict(low, {"value": {"holds": 4, "of": 5}, "complete": False}) == "not reproduced"
+    assert claims.verdict(low, {"value": {"holds": 5, "of": 5}, "complete": False}) == "incomplete"
+    red = claims.get("S2")   # band 5: -5..25, 25: 50..80; more comparators only lower a reduction
+    assert claims.verdict(red, {"value": {"5": -6.0, "25": 60.0}, "complete": False}) == "not reproduced"
+    assert claims.verdict(red, {"value": {"5": 30.0, "25": 90.0}, "complete": False}) == "incomplete"
+    assert claims.verdict(claims.get("S15"), {"value": 90.0, "complete": False}) == "incomplete"
+    with pytest.raises(ValueError, match="unknown claim 'S99'; valid: S1, S2"):
+        claims.get("S99")
+
+
+def test_registry_holds_every_claim_of_paper_claims_md():
+    ids = [c.id for c in claims.CLAIMS]
+    assert len(ids) == len(set(ids))
+    for i in [f"S{k}" for k in range(1, 16)] + ["T1", "T2", "T3", "T4"]:
+        c = claims.get(i)
+        assert c.notebook in run.NOTEBOOKS, f"{i}: its notebook {c.notebook!r} is not rendered"
+    md = sweeps.reference_dir() / "paper-claims.md"
+    if not md.exists():
+        pytest.skip("paper-claims.md not found beside the checkout (set L4V_REFERENCE)")
+    listed = set(re.findall(r"^- ([A-Z]\d+) ", md.read_text(), flags=re.M))
+    assert listed and listed == set(ids)
+
+
+def _measured(claim_id):
+    return claims.measurement(claim_id, "paper")
+
+
+@pytest.mark.parametrize("claim_id", [c.id for c in claims.CLAIMS])
+def test_claim(claim_id):
+    c = claims.get(claim_id)
+    m = _measured(claim_id)
+    if m is None:
+        pytest.skip(f"{claim_id}: no data in the committed paper-profile results")
+    if claims.verdict(c, m) == "incomplete":
+        pytest.skip(f"{claim_id}: incomplete, missing {', '.join(m['missing'])} (provisional: {m['summary']})")
+    if claims.verdict(c, m) == "not reproduced":
+        partial = f" (on partial data; missing {', '.join(m['missing'])})" if m["missing"] else ""
+        pytest.xfail(f"{claim_id} not reproduced: measured {m['summary']}{partial}; band {c.band.describe()}")
+    assert c.band.check(m["value"])
+    assert claims.verdict(c, m) == "reproduced"
+
+
+def test_committed_report_is_current():
+    """CLAIMS.md is generated from the committed measurements; a stale copy fails."""
+    path = experiments.ROOT / "CLAIMS.md"
+    assert path.exists(), "CLAIMS.md missing: run python -m paper_artifact.claims --profile paper"
+    assert path.read_text() == "# Claims\n\n" + claims.report("paper"), \
+        "CLAIMS.md is stale: run python -m paper_artifact.claims --profile paper"
+
+
+def test_report_for_another_profile_never_touches_the_committed_one(tmp_path):
+    (tmp_path / "smoke" / "measured").mkdir(parents=True)
+    out = claims.write_report("smoke", data_root=tmp_path, root=tmp_path)
+    assert out == [tmp_path / "smoke" / "CLAIMS.md"] and not (tmp_path / "CLAIMS.md").exists()
+    assert "| S1 |" in out[0].read_text()

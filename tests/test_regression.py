@@ -1,0 +1,56 @@
+"""Regression: re-running a committed paper-profile shard of the default configuration
+(experiment ``baselines_default``) gives the committed rows, in every column but timing
+and provenance.  tsp, sca and mpc take seconds and run by default; the trained methods
+take minutes to hours and are marked slow (``pytest -m slow``)."""
+import io
+
+import pandas as pd
+import pytest
+import torch
+
+from paper_artifact import experiments as ex
+
+# Wall-clock times and where/when/with what the shard was computed: the only columns
+# allowed to differ between two runs of the same shard.
+UNCOMPARED = ["train_seconds", "exec_seconds", "shard_wall_seconds", "started_utc", "git_commit",
+              "python", "torch", "numpy", "pandas", "machine", "torch_threads"]
+FAST = ("tsp", "sca", "mpc")
+SHARDS = {s.method: s for s in ex.shards(ex.get_experiment("baselines_default"), "paper")}
+
+
+def _read(csv) -> pd.DataFrame:
+    return pd.read_csv(csv, keep_default_na=False, na_values=[""])    # as experiments._read
+
+
+@pytest.fixture
+def one_thread():
+    # The committed shards were computed with torch_threads = 1 (their provenance column).
+    # Bit-identity is only promised on the same thread count: intra-op parallel reductions
+    # and BLAS may split their sums by thread, which changes float rounding.
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.mark.parametrize("method", [m if m in FAST else pytest.param(m, marks=pytest.mark.slow)
+                                    for m in ex.ALL_METHODS])
+def test_committed_default_shard_is_reproduced(method, one_thread):
+    shard = SHARDS[method]
+    path = shard.path(ex.ROOT / "data")
+    if not path.exists():
+        pytest.skip(f"no committed {method} shard: {path.relative_to(ex.ROOT)} is absent")
+    committed = _read(path)
+    assert (committed.torch_threads == 1).all(), "the comparison assumes shards computed on one thread"
+    table, artifacts = ex.run_shard(shard)
+    buf = io.StringIO()
+    table.to_csv(buf, index=False)         # written and read back exactly as _save / _read do
+    buf.seek(0)
+    fresh = _read(buf)
+    assert list(fresh.columns) == list(committed.columns)
+    keep = [c for c in committed.columns if c not in UNCOMPARED]
+    pd.testing.assert_frame_equal(fresh[keep], committed[keep], check_exact=True)
+    # and the saved trajectories, bit for bit
+    saved = torch.load(path.with_suffix(".pt"), weights_only=True)["trajectories"]
+    for k, v in saved.items():
+        assert torch.equal(artifacts["trajectories"][k], v), f"{method}: trajectories[{k!r}] differ"
