@@ -27,7 +27,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def render(name: str, profile: str, *, notebooks_dir: Path | None = None, out_root: Path | None = None,
-           scheduler: str | None = None, workers: int = 1, kernel: str = KERNEL) -> Path:
+           scheduler: str | None = None, workers: int = 1, compute: bool = True,
+           kernel: str = KERNEL) -> Path:
     import nbformat
     import papermill as pm
     from nbconvert import HTMLExporter
@@ -36,7 +37,7 @@ def render(name: str, profile: str, *, notebooks_dir: Path | None = None, out_ro
     out_dir.mkdir(parents=True, exist_ok=True)
     out = out_dir / f"{name}.ipynb"
     tmp = out_dir / f".{name}.partial.ipynb"  # renamed into place only on success
-    params = {"profile": profile, "workers": workers}
+    params = {"profile": profile, "workers": workers, "compute": compute}
     if scheduler:
         params["scheduler"] = scheduler
     try:
@@ -68,11 +69,14 @@ def main(argv=None) -> int:
     ap.add_argument("--scheduler", default=None, help="Dask scheduler address for the experiments")
     ap.add_argument("--workers", type=int, default=1,
                     help="local worker processes for the experiments (e.g. one per core)")
+    ap.add_argument("--no-compute", dest="compute", action="store_false",
+                    help="compute nothing: render from the finished shards (a partial run says what is missing)")
     args = ap.parse_args(argv)
     for name in args.only:
         t0 = time.perf_counter()
         try:
-            out = render(name, args.profile, scheduler=args.scheduler, workers=args.workers)
+            out = render(name, args.profile, scheduler=args.scheduler, workers=args.workers,
+                         compute=args.compute)
         except RuntimeError as err:
             print(f"run_all.sh: error: {err}", file=sys.stderr)
             return 1

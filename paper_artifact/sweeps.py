@@ -90,7 +90,12 @@ def lowest_everywhere(summary: pd.DataFrame, method: str = "l4v", others=COMPARA
     ``others`` at each setting?  ``holds`` of ``of`` settings, and where it fails."""
     piv = pivot(summary)
     others = [m for m in others if m in piv.columns]
-    ok = piv[method].lt(piv[others].min(axis=1)) if others and method in piv else pd.Series(dtype=bool)
+    if not others or method not in piv:
+        return {"holds": 0, "of": 0, "failing": []}
+    # only settings where the method and some comparator have results: an absent shard is
+    # neither a success nor a counterexample
+    piv = piv[piv[method].notna() & piv[others].notna().any(axis=1)]
+    ok = piv[method].lt(piv[others].min(axis=1))
     return {"holds": int(ok.sum()), "of": int(len(ok)),
             "failing": [f"{summary.param.iloc[0]}={_key(v)}: {method} {piv.at[v, method]:g} vs "
                         f"{piv.loc[v, others].idxmin()} {piv.loc[v, others].min():g}"
@@ -104,7 +109,7 @@ def monotone(summary: pd.DataFrame, metric: str, increasing: bool, methods=PAPER
     piv = pivot(summary, metric)
     pairs, failing = 0, []
     for m in [m for m in methods if m in piv.columns]:
-        col = piv[m]
+        col = piv[m].dropna()     # neighbours among the settings that have results
         for (v0, a), (v1, b) in zip(col.items(), list(col.items())[1:]):
             pairs += 1
             if not (b > a if increasing else b < a):
@@ -119,8 +124,8 @@ def same_ordering(summary: pd.DataFrame, methods=PAPER_METHODS) -> dict:
     ms = [m for m in methods if m in t.columns]
     failing = []
     for v in t.index:
-        by_time = list(t.loc[v, ms].sort_values(kind="stable").index)
-        by_rate = list(r.loc[v, ms].sort_values(ascending=False, kind="stable").index)
+        by_time = list(t.loc[v, ms].dropna().sort_values(kind="stable").index)
+        by_rate = list(r.loc[v, ms].dropna().sort_values(ascending=False, kind="stable").index)
         if by_time != by_rate:
             failing.append(f"{_key(v)}: time {'<'.join(by_time)} but rate {'>'.join(by_rate)}")
     return {"holds": len(t.index) - len(failing), "of": int(len(t.index)), "failing": failing}
@@ -154,7 +159,8 @@ def measure_claims(sweep: str, table: pd.DataFrame, values) -> dict:
     red = reduction(s).set_index("value")
 
     def red_at(vs):
-        return {_key(v): float(red.at[v, "reduction_pct"]) for v in vs if v in red.index}
+        return {_key(v): float(red.at[v, "reduction_pct"]) for v in vs
+                if v in red.index and not np.isnan(red.at[v, "reduction_pct"])}
 
     def red_text(d):
         return ", ".join(f"{k}: {x:.0f} %" for k, x in d.items())

@@ -90,6 +90,13 @@ def test_claims_of_the_area_sweep_and_incompleteness():
     claims = sweeps.measure_claims("sweep_area", _table(partial), VALUES)
     assert not claims["S1"]["complete"] and claims["S1"]["missing"] == ["dqn at 2 of 5 settings"]
     assert claims["S3"]["complete"]                   # needs A2C and DDPG only
+    # L4V absent at one setting: that setting is neither a success nor a counterexample
+    partial = {k: t for k, t in med.items() if k != ("l4v", 15.0)}
+    claims = sweeps.measure_claims("sweep_area", _table(partial), VALUES)
+    assert claims["S1"]["value"]["holds"] == claims["S1"]["value"]["of"] == 4
+    assert claims["S1"]["missing"] == ["l4v at 15"] and claims["S4"]["value"]["failing"] == []
+    mono = sweeps.monotone(sweeps.summarize(_table(partial)), "completion_median", increasing=True)
+    assert mono["failing"] == [] and mono["of"] == 23
 
 
 def test_every_sweep_measures_its_claims():
