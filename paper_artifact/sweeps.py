@@ -277,6 +277,11 @@ def plot_sweep(ax_rate, ax_time, summary: pd.DataFrame, param: str, released: pd
     if released is not None:
         ax_time.plot([], [], "x", color="0.3", label="paper (released medians)")
     ax_time.set_yscale("log")
+    # plain numbers at 1-2-5 steps read better than 2x10^1 on a slot axis
+    from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter
+    ax_time.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+    ax_time.yaxis.set_major_formatter(ScalarFormatter())
+    ax_time.yaxis.set_minor_formatter(NullFormatter())
     for ax in (ax_rate, ax_time):
         ax.set_xlabel(PARAM_LABELS.get(param, param))
         ax.set_xticks(sorted(summary.value.unique()))
