@@ -78,6 +78,7 @@ def reduction(summary: pd.DataFrame, against=COMPARATORS, method: str = "l4v") -
     others = [m for m in against if m in piv.columns]
     if method not in piv.columns or not others:
         return pd.DataFrame(columns=["value", "strongest", "strongest_median", f"{method}_median", "reduction_pct"])
+    piv = piv[piv[others].notna().any(axis=1)]      # settings with no comparator result yet
     best = piv[others].idxmin(axis=1)
     best_med = piv[others].min(axis=1)
     return pd.DataFrame({"value": piv.index, "strongest": best.values, "strongest_median": best_med.values,
@@ -175,8 +176,9 @@ def measure_claims(sweep: str, table: pd.DataFrame, values) -> dict:
         ends = red_at([values[0], values[-1]])
         out["S2"] = _claim(ends, "reduction vs strongest comparator " + red_text(ends), missing)
         piv = pivot(s)
-        ratios = {m: float(piv.at[values[-1], m] / piv.at[values[0], m]) for m in ("a2c", "ddpg")
-                  if m in piv.columns and {values[0], values[-1]} <= set(piv.index)}
+        ends = piv.reindex([values[0], values[-1]])
+        ratios = {m: float(ends[m].iloc[1] / ends[m].iloc[0]) for m in ("a2c", "ddpg")
+                  if m in ends.columns and ends[m].notna().all()}
         out["S3"] = _claim(ratios, ", ".join(f"{m} x{r:.1f}" for m, r in ratios.items()),
                            _missing(s, [values[0], values[-1]], ("a2c", "ddpg")))
         order = same_ordering(s)

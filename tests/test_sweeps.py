@@ -96,6 +96,12 @@ def test_claims_of_the_area_sweep_and_incompleteness():
     assert claims["S1"]["value"]["holds"] == claims["S1"]["value"]["of"] == 4
     assert claims["S1"]["missing"] == ["l4v at 15"] and claims["S4"]["value"]["failing"] == []
     mono = sweeps.monotone(sweeps.summarize(_table(partial)), "completion_median", increasing=True)
+    # no comparator at all at two settings (only L4V ran there): reductions exist elsewhere only
+    only_l4v = {k: t for k, t in med.items() if k[0] == "l4v" or k[1] not in (20.0, 25.0)}
+    red = sweeps.reduction(sweeps.summarize(_table(only_l4v)))
+    assert red.value.tolist() == [5.0, 10.0, 15.0]
+    claims = sweeps.measure_claims("sweep_area", _table(only_l4v), VALUES)
+    assert set(claims["S2"]["value"]) == {"5"} and claims["S3"]["value"] == {}
     assert mono["failing"] == [] and mono["of"] == 23
 
 
