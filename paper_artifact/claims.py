@@ -222,18 +222,18 @@ CLAIMS = [
     Claim("S15", "VI-A", "Default configuration (K=4, L=10): L4V median mission about 50 slots",
           "50 slots", Near(50.0), "l4v_default", "l4v_default_vs_bound"),
     Claim("T1", "VI-G", "L4V scenario optimisation 293 s; execution 53 ms", "293 s / 53 ms",
-          AtMost({"l4v solve": 293.0, "l4v exec": 0.053}), _C, "tab_compute"),
+          AtMost({"l4v solve": 293.0, "l4v exec": 0.053}), _C),
     Claim("T2", "VI-G", "GA solve 2369 s; DQN 887 s / 118 ms; A2C 2475 s / 131 ms; DDPG 3506 s / 111 ms; "
           "MPC solve 64 s", "see statement",
           AtMost({"ga solve": 2369.0, "dqn solve": 887.0, "dqn exec": 0.118, "a2c solve": 2475.0,
                   "a2c exec": 0.131, "ddpg solve": 3506.0, "ddpg exec": 0.111, "mpc solve": 64.0}),
-          _C, "tab_compute"),
+          _C),
     Claim("T3", "VI-G", "L4V execution is about 1.2e3 x faster than the MPC solve and 4.5e4 x faster than GA",
           "1.2e3 / 4.5e4", Ratios({"mpc solve / l4v exec": 1.2e3, "ga solve / l4v exec": 4.5e4}),
-          _C, "tab_compute"),
+          _C),
     Claim("T4", "VI-G", "Execution is the warmed median of 30 rollouts, scaled to the median mission length",
           "protocol", Protocol("measured with 30 warmed rollouts, scaled to the median mission length"),
-          _C, "tab_compute"),
+          _C),
 ]
 
 
