@@ -26,7 +26,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from paper_artifact import experiments as ex  # noqa: E402
 
 
-def budget_table(profile: str = "paper", data_root=None, budget_hours: float = 2.0) -> pd.DataFrame:
+def budget_table(profile: str = "paper", data_root=None, budget_hours: float = 2.0, cores: int = 2) -> pd.DataFrame:
+    """One row per method; ``share_of_budget`` is of ``budget_hours`` on ``cores`` cores."""
     data_root = Path(data_root) if data_root is not None else ex.ROOT / "data"
     seen = {}
     for name in ex.SWEEPS:
@@ -41,7 +42,7 @@ def budget_table(profile: str = "paper", data_root=None, budget_hours: float = 2
         total = per * len(mine)
         rows.append({"method": m, "settings": len(mine), "finished": len(done), "measured_s": sum(done),
                      "mean_per_setting_s": per, "estimated_sweep_s": total,
-                     "share_of_budget": total / (budget_hours * 3600),
+                     "share_of_budget": total / (budget_hours * 3600 * cores),
                      "estimate": "measured" if len(done) == len(mine) else f"extrapolated from {len(done)}"})
     assert all(r["settings"] == distinct for r in rows)
     return pd.DataFrame(rows)
@@ -51,14 +52,16 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--profile", default="paper", choices=list(ex.PROFILES))
     ap.add_argument("--budget-hours", type=float, default=2.0)
+    ap.add_argument("--cores", type=int, default=2)
     ap.add_argument("--out", default=str(Path(__file__).resolve().parent / "results" / "sweep_budget.json"))
     args = ap.parse_args(argv)
-    t = budget_table(args.profile, budget_hours=args.budget_hours)
+    t = budget_table(args.profile, budget_hours=args.budget_hours, cores=args.cores)
     total = t.estimated_sweep_s.sum()
     print(t.round(3).to_string(index=False))
-    print(f"all methods, one core: {total / 3600:.1f} h; on 2 cores (--workers 2): {total / 7200:.1f} h; "
-          f"budget {args.budget_hours:g} h")
-    payload = {"profile": args.profile, "budget_hours": args.budget_hours, "rows": t.to_dict("records"),
+    print(f"all methods, one core: {total / 3600:.1f} h; on {args.cores} cores (--workers {args.cores}): "
+          f"{total / 3600 / args.cores:.1f} h; budget {args.budget_hours:g} h")
+    payload = {"profile": args.profile, "budget_hours": args.budget_hours, "cores": args.cores,
+               "rows": t.to_dict("records"),
                "total_one_core_s": total, **ex.provenance()}
     ex._atomic_write(Path(args.out), lambda tmp: Path(tmp).write_text(json.dumps(payload, indent=2, default=float)))
     return 0

@@ -185,3 +185,14 @@ def test_failing_notebook_names_itself_and_the_cell(tmp_path):
     with pytest.raises(RuntimeError, match=r"notebook broken failed in cell 4 \(ZeroDivisionError"):
         run.render("broken", "smoke", notebooks_dir=tmp_path)
     assert not (tmp_path / "executed" / "smoke" / "broken.ipynb").exists()
+
+
+def test_committed_executed_notebooks_name_no_machine_path():
+    """The executed copies are read on other machines: outputs must not show this
+    checkout's absolute location (papermill metadata is sanitised by run.render)."""
+    executed = sorted((ROOT / "notebooks" / "executed" / "paper").glob("*.ipynb"))
+    if not executed:
+        pytest.skip("no committed paper-profile notebooks")
+    for nb in executed:
+        text = nb.read_text()
+        assert str(ROOT) not in text and "PosixPath('/" not in text, nb.name
