@@ -185,7 +185,7 @@ def execution_table(profile: str = "paper", data_root=None, repeats: int = 30) -
         kw = dict(slots=slots, repeats=repeats, budget=s.budget, seed=s.seed, first=s.first)
         single = time_execution(s.method, artifacts, scen, s.world, rows=[0], **kw)
         batch = time_execution(s.method, artifacts, scen, s.world, **kw)
-        solve = table["train_seconds" if s.method in TRAINED else "exec_seconds"].median()
+        solve = _solve(table).median()          # the same rule as the compute table
         out.append({"method": s.method, "median_slots": slots, "exec_single_seconds": single["seconds"],
                     "exec_batch_seconds_per_scenario": batch["seconds_per_scenario"], "repeats": repeats,
                     "solve_batch_seconds_per_scenario": float(solve),
