@@ -37,7 +37,7 @@ from . import methods as _methods
 from .world import WorldConfig, sample_scenarios
 
 __all__ = ["Profile", "PROFILES", "Experiment", "EXPERIMENTS", "Shard", "shards", "run",
-           "run_shard", "missing_shards", "load_artifacts", "provenance", "record_measurements", "ROOT",
+           "run_shard", "run_group", "groups", "GROUP", "missing_shards", "load_artifacts", "provenance", "record_measurements", "ROOT",
            "get_profile", "get_experiment", "SWEEPS", "ALL_METHODS"]
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -232,15 +232,68 @@ def _atomic_write(path: Path, write) -> None:
 # running
 # ---------------------------------------------------------------------------
 
+# Shards of a method with ``solve_settings`` (DQN, DDPG) that differ only in area, noise
+# or gain are trained together, up to this many per group: each agent trains exactly as
+# alone (``rl_env.stack_settings``; tested), but the group shares the lockstep loop's
+# per-slot overhead, which dominates a shard's tail when few of its agents are left.
+GROUP = 4
+_ROW_FIELDS = ("area_size", "eta", "sigma2")   # rl_env.RowWorld.ROW_FIELDS
+
+
+def groups(todo: list[Shard], size: int = GROUP) -> list[list[Shard]]:
+    """``todo`` as units of work: shards of a groupable method with the same spec apart
+    from the area, noise and gain, in groups of at most ``size``; every other shard alone."""
+    if isinstance(size, bool) or not isinstance(size, int) or size < 1:
+        raise ValueError(f"group size must be a positive integer, got {size!r}")
+    out, open_ = [], {}
+    for s in todo:
+        if size == 1 or not hasattr(_methods.get(s.method), "solve_settings"):
+            out.append([s])
+            continue
+        shared = {k: v for k, v in dataclasses.asdict(s.world).items() if k not in _ROW_FIELDS}
+        spec = json.dumps([s.profile, s.method, s.seed, s.first, s.n, s.budget, s.options, shared],
+                          sort_keys=True, default=str)
+        group = open_.get(spec)
+        if group is None or len(group) == size:
+            group = open_[spec] = []
+            out.append(group)
+        group.append(s)
+    return out
+
+
 def run_shard(shard: Shard):
     """Solve one shard; returns ``(tidy table, artifacts dict)``.  Pure in its inputs,
     so it can run in another process or on a Dask worker."""
+    return run_group([shard])[0]
+
+
+def run_group(group: list[Shard]):
+    """Solve the shards of one group (``groups``) in one run; returns each shard's
+    ``(table, artifacts)``, identical to ``run_shard``'s but for the timing columns:
+    ``shard_wall_seconds`` is the shard's share of the group's wall time and
+    ``train_seconds`` the group's training time per scenario.  The artifacts name the
+    group (``group``: its shard keys).  Pure in its inputs, like ``run_shard``."""
     started = _dt.datetime.now(_dt.timezone.utc)
     t0 = time.perf_counter()
-    scen = sample_scenarios(shard.world, shard.n, shard.seed, first=shard.first)
-    sol = _methods.get(shard.method).solve(scen, shard.world, seed=shard.seed, first=shard.first,
-                                           **shard.options, **shard.budget)
+    first = group[0]
+    blocks = [(sample_scenarios(s.world, s.n, s.seed, first=s.first), s.world) for s in group]
+    module = _methods.get(first.method)
+    kwargs = dict(seed=first.seed, first=first.first, **first.options, **first.budget)
+    if len(group) == 1:
+        sols = [module.solve(*blocks[0], **kwargs)]
+    else:
+        sols = module.solve_settings(blocks, **kwargs)
     wall = time.perf_counter() - t0
+    out = []
+    for shard, sol in zip(group, sols):
+        table, artifacts = _result(shard, sol, wall / len(group), started)
+        if len(group) > 1:
+            artifacts["group"] = [s.key for s in group]
+        out.append((table, artifacts))
+    return out
+
+
+def _result(shard: Shard, sol, wall: float, started) -> tuple:
     table = sol.metrics.copy()
     table.insert(0, "method", shard.method)
     table.insert(1, "param", shard.param or "")
@@ -280,7 +333,7 @@ def missing_shards(exp: Experiment | str, profile: Profile | str, *, data_root=N
 
 def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str | None = None,
         scheduler: str | None = None, progress: bool = True, methods=None,
-        compute: bool = True, workers: int = 1) -> pd.DataFrame:
+        compute: bool = True, workers: int = 1, group: int = GROUP) -> pd.DataFrame:
     """Run every unfinished shard of ``exp`` under ``profile`` and return all its rows.
 
     ``scheduler``: a Dask distributed scheduler address; shards then run on its workers
@@ -289,7 +342,9 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
     core; results are identical to a serial run.  ``methods``: only these of the
     experiment's methods (e.g. to spread one experiment over several processes).
     ``compute=False``: compute nothing, return the rows of the finished shards only
-    (``missing_shards`` says what is absent), e.g. to render a partial paper run."""
+    (``missing_shards`` says what is absent), e.g. to render a partial paper run.
+    ``group``: how many DQN/DDPG shards may train together (``groups``; 1: each alone);
+    the rows are the same either way."""
     exp = get_experiment(exp) if isinstance(exp, str) else exp
     if methods is not None:
         unknown = set(methods) - set(exp.methods)
@@ -299,6 +354,7 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
         exp = dataclasses.replace(exp, methods=tuple(m for m in exp.methods if m in methods))
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    groups([], group)                       # a bad group size fails before any work
     profile = get_profile(profile) if isinstance(profile, str) else profile
     data_root = Path(data_root) if data_root is not None else ROOT / "data"
     todo_all = shards(exp, profile)
@@ -312,6 +368,7 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
     from tqdm.auto import tqdm
     bar = tqdm(total=len(todo_all), initial=len(todo_all) - len(todo), desc=f"{exp.name} [{profile.name}]",
                unit="shard", disable=not progress)
+    units = groups(todo, group)
     if todo and (scheduler or workers > 1):
         from dask.distributed import Client, LocalCluster, as_completed
         with contextlib.ExitStack() as stack:
@@ -325,17 +382,17 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
                     n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                     dashboard_address=None, env={"OMP_NUM_THREADS": "1"}))
                 client = stack.enter_context(Client(cluster))
-            futures = {client.submit(run_shard, s, pure=False): s for s in todo}
+            futures = {client.submit(run_group, g, pure=False): g for g in units}
             for fut in as_completed(futures):
-                table, artifacts = fut.result()
-                _save(futures[fut], data_root, table, artifacts)
-                bar.update(1)
+                for s, (table, artifacts) in zip(futures[fut], fut.result()):
+                    _save(s, data_root, table, artifacts)
+                    bar.update(1)
     else:
-        for s in todo:
-            bar.set_postfix_str(f"{s.method} {s.setting}")
-            table, artifacts = run_shard(s)
-            _save(s, data_root, table, artifacts)
-            bar.update(1)
+        for g in units:
+            bar.set_postfix_str(f"{g[0].method} {' '.join(s.setting for s in g)}")
+            for s, (table, artifacts) in zip(g, run_group(g)):
+                _save(s, data_root, table, artifacts)
+                bar.update(1)
     bar.close()
     table = pd.concat([_read(s, data_root) for s in todo_all], ignore_index=True)
     table.insert(0, "experiment", exp.name)
@@ -396,9 +453,21 @@ def main(argv=None) -> int:
     ap.add_argument("--scheduler", default=None)
     ap.add_argument("--methods", nargs="+", default=None, help="only these methods")
     ap.add_argument("--workers", type=int, default=1, help="local worker processes (one per core)")
+    ap.add_argument("--group", type=int, default=GROUP,
+                    help="DQN/DDPG shards trained together (1: each alone); same rows either way")
+    ap.add_argument("--values", nargs="+", default=None,
+                    help="only these values of the varied parameter (e.g. to split a sweep over processes)")
     args = ap.parse_args(argv)
-    table = run(args.experiment, args.profile, scheduler=args.scheduler, methods=args.methods,
-                workers=args.workers)
+    exp = get_experiment(args.experiment)
+    if args.values is not None:
+        by_text = {str(v): v for v in exp.values}
+        bad = [v for v in args.values if v not in by_text]
+        if bad:
+            raise SystemExit(f"--values {bad} are not values of {exp.name} ({exp.param}: "
+                             f"{', '.join(map(str, exp.values))})")
+        exp = dataclasses.replace(exp, values=tuple(by_text[v] for v in args.values))
+    table = run(exp, args.profile, scheduler=args.scheduler, methods=args.methods,
+                workers=args.workers, group=args.group)
     print(table.groupby(["method", "value"], dropna=False).completion_slots.median().to_string())
     return 0
 

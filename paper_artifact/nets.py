@@ -12,7 +12,7 @@ import math
 
 import torch
 
-from .world import trial_generator
+from .world import trial_generator, trial_indices
 
 __all__ = ["BatchedMLP", "MaskedAdam", "Tape", "clip_grad_norm_per_scenario", "HIDDEN"]
 
@@ -27,7 +27,7 @@ class BatchedMLP(torch.nn.Module):
     and default head biases.  ``trunk_bias="zero"`` and ``head_bias="zero"`` give the
     released A2C/DDPG variant; ``init="torch"`` gives PyTorch's ``nn.Linear`` default
     everywhere (the released DQN).  Scenario ``i``'s initial weights depend only on
-    ``(seed, first + i)``.
+    ``(seed, first + i)`` (``first`` may also list every scenario's trial index).
     """
 
     def __init__(self, batch: int, in_dim: int, out_dim: int, *, seed: int, first: int = 0,
@@ -42,8 +42,8 @@ class BatchedMLP(torch.nn.Module):
         Ws = [torch.empty(batch, a, b, dtype=dtype) for a, b in zip(dims[:-1], dims[1:])]
         bs = [torch.empty(batch, b, dtype=dtype) for b in dims[1:]]
         last = len(Ws) - 1
-        for i in range(batch):
-            g = trial_generator(seed, first + i, stream)
+        for i, index in enumerate(trial_indices(first, batch)):
+            g = trial_generator(seed, index, stream)
             for k, (W, b) in enumerate(zip(Ws, bs)):
                 fan_in, fan_out = W.shape[1:]
                 if init == "torch":  # nn.Linear default: kaiming_uniform(a=sqrt 5) == U(+-1/sqrt(fan_in))

@@ -29,7 +29,7 @@ import torch
 __all__ = [
     "WorldConfig", "Scenarios", "sample_scenarios", "sample_channel_noise",
     "fading", "service_rate", "step", "observe", "obs_dim", "Rollout", "rollout",
-    "closed_loop_rollout", "completion_slots", "completion_lower_bound",
+    "closed_loop_rollout", "completion_slots", "trial_indices", "completion_lower_bound",
     "propulsion_power", "energy_per_slot", "ROTARY_WING",
 ]
 
@@ -185,6 +185,18 @@ def _trial_rng(seed: int, index: int, stream: str) -> np.random.Generator:
 _STREAMS = {"layout": 0, "channel": 1, "policy": 2, "method": 3, "observation": 4}
 
 
+def trial_indices(first, n: int) -> list[int]:
+    """The trial indices of a batch of ``n`` scenarios: ``first, first+1, ...`` for an int
+    ``first``, or ``first`` itself, one index per scenario (a batch stacked from several
+    settings' blocks of trials, each numbered from its own ``first``)."""
+    if isinstance(first, (int, np.integer)) and not isinstance(first, bool):
+        return list(range(int(first), int(first) + n))
+    index = [int(i) for i in first]
+    if len(index) != n:
+        raise ValueError(f"first: {len(index)} trial indices for a batch of {n} scenarios")
+    return index
+
+
 def trial_generator(seed: int, index: int, stream: str) -> torch.Generator:
     """A torch generator owned by one trial (used for network initialisation etc.)."""
     g = torch.Generator()
@@ -250,7 +262,10 @@ def service_rate(q: torch.Tensor, users: torch.Tensor, alloc: torch.Tensor | Non
         rel = users - q.unsqueeze(-2)
     dist2 = (rel * rel).sum(-1).clamp(min=world.delta)
     path = dist2 if world.nu == 2.0 else dist2 ** (world.nu / 2.0)
-    snr = world.eta / (world.sigma2 * path)
+    # ``eta / (sigma2 path)`` written as torch evaluates it for a Python-number eta
+    # (``Tensor.__rdiv__``: reciprocal, then multiply), so that eta and sigma2 may also be
+    # per-scenario tensors ``[B,1]`` (``rl_env.RowWorld``) with bit-identical rounding.
+    snr = (world.sigma2 * path).reciprocal() * world.eta
     if xi is not None:
         snr = snr * xi
     rate = torch.log1p(snr)

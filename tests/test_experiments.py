@@ -196,3 +196,27 @@ def test_committed_executed_notebooks_name_no_machine_path():
     for nb in executed:
         text = nb.read_text()
         assert str(ROOT) not in text and "PosixPath('/" not in text, nb.name
+
+
+def test_rl_shards_of_one_world_shape_are_grouped_with_the_same_rows(tmp_path):
+    prof = ex.Profile("test", trials=2, budgets={"dqn": {"max_episodes": 2, "max_slots": 30}})
+    sweep = ex.Experiment("g", methods=("dqn", "l4v"), param="sigma2", values=(0.1, 0.2, 0.3),
+                          world={"num_users": 2, "area_size": 4.0})
+    todo = ex.shards(sweep, prof)
+    units = ex.groups(todo, 2)
+    assert [[s.method for s in g] for g in units] == [["dqn", "dqn"], ["dqn"], ["l4v"], ["l4v"], ["l4v"]]
+    assert ex.groups(todo, 1) == [[s] for s in todo]
+    density = ex.shards(ex.Experiment("k", methods=("dqn",), param="num_users", values=(2, 3)), prof)
+    assert ex.groups(density, 4) == [[s] for s in density]          # other K: other networks
+    for bad in (0, 2.0, True):
+        with pytest.raises(ValueError, match=f"group size must be a positive integer, got {bad!r}"):
+            ex.groups(todo, bad)
+    only = dict(methods=("dqn",), progress=False)
+    grouped = ex.run(sweep, prof, data_root=tmp_path / "grouped", group=3, **only)
+    alone = ex.run(sweep, prof, data_root=tmp_path / "alone", group=1, **only)
+    cols = [c for c in alone.columns if c not in ("train_seconds", "exec_seconds", "shard_wall_seconds",
+                                                  "started_utc")]
+    pd.testing.assert_frame_equal(grouped[cols], alone[cols], check_exact=True)
+    art = torch.load(todo[1].path(tmp_path / "grouped").with_suffix(".pt"), weights_only=True)
+    assert art["group"] == [s.key for s in todo[:3]]
+    assert "group" not in torch.load(todo[1].path(tmp_path / "alone").with_suffix(".pt"), weights_only=True)

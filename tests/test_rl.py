@@ -4,6 +4,7 @@ convergence rule, and the behaviour every method must show on easy scenarios."""
 import copy
 import math
 
+import pandas as pd
 import pytest
 import torch
 
@@ -373,3 +374,47 @@ def test_stopped_agents_are_frozen_and_budget_keys_checked(name):
         module.solve(s, EASY, seed=0, max_updates=3)
     with pytest.raises(ValueError):
         module.solve(s, EASY, seed=0, max_episodes=0)
+
+
+# ---------------------------------------------------------------------------
+# several settings in one vector environment (rl_env.stack_settings)
+# ---------------------------------------------------------------------------
+
+GROUPED = {"dqn": dqn, "ddpg": ddpg}
+SHORT = dict(max_episodes=3, max_slots=40)
+
+
+@pytest.mark.parametrize("name", list(GROUPED))
+def test_settings_trained_together_equal_each_trained_alone(name):
+    # worlds differing in every per-row field, one stopped early by its own rule (conv_tol
+    # large enough that rows stop at different slots and the working set shrinks)
+    worlds = [EASY, EASY.replace(area_size=2 * EASY.area_size), EASY.replace(sigma2=2.5 * EASY.sigma2),
+              EASY.replace(eta=0.5)]
+    settings = [(sample_scenarios(w, n, seed=3), w) for w, n in zip(worlds, (3, 2, 3, 1))]
+    module = GROUPED[name]
+    budget = dict(SHORT, max_episodes=30, conv_tol=5.0)
+    together = module.solve_settings(settings, seed=0, **budget)
+    assert len({int(e) for sol in together for e in sol.metrics.episodes}) > 1   # rows stopped apart
+    for (scen, world), sol in zip(settings, together):
+        alone = module.solve(scen, world, seed=0, **budget)
+        cols = [c for c in alone.metrics.columns if c not in ("train_seconds", "exec_seconds")]
+        pd.testing.assert_frame_equal(sol.metrics[cols], alone.metrics[cols], check_exact=True)
+        for k, v in alone.trajectories.items():
+            assert torch.equal(sol.trajectories[k], v), k
+        for k, v in alone.history.items():
+            assert v.shape == sol.history[k].shape and torch.equal(sol.history[k].nan_to_num(-1.0),
+                                                                   v.nan_to_num(-1.0)), k
+        for a, b in zip(sol.policy.mlp.parameters(), alone.policy.mlp.parameters()):
+            assert torch.equal(a, b)
+
+
+def test_stacked_settings_must_share_everything_but_area_noise_and_gain():
+    a = (sample_scenarios(EASY, 2, seed=0), EASY)
+    wide = EASY.replace(v_max=2 * EASY.v_max)
+    with pytest.raises(ValueError, match=r"must share WorldConfig\.v_max"):
+        dqn.solve_settings([a, (sample_scenarios(wide, 2, seed=0), wide)], seed=0, **SHORT)
+    more = EASY.replace(num_users=EASY.num_users + 1)
+    with pytest.raises(ValueError, match=r"must share WorldConfig\.num_users"):
+        ddpg.solve_settings([a, (sample_scenarios(more, 2, seed=0), more)], seed=0, **SHORT)
+    with pytest.raises(ValueError, match="Scenarios have"):       # a block checked against its world
+        dqn.solve_settings([a, (a[0], more)], seed=0, **SHORT)

@@ -42,9 +42,9 @@ import torch
 from ..nets import BatchedMLP, clip_grad_norm_per_scenario
 from ..solution import Solution, check_budget
 from ..world import Scenarios, WorldConfig, obs_dim
-from .rl_env import RowAdam, keep_rows, score, train_off_policy, validate_config
+from .rl_env import RowAdam, keep_rows, stack_settings, score, train_off_policy, validate_config
 
-__all__ = ["DDPGConfig", "DDPGPolicy", "DDPGLearner", "solve", "soft_update", "noise_after", "q_value"]
+__all__ = ["DDPGConfig", "DDPGPolicy", "DDPGLearner", "solve", "solve_settings", "soft_update", "noise_after", "q_value"]
 
 
 @dataclass(frozen=True)
@@ -205,10 +205,20 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     result depends only on ``(seed, first + i)`` and its own layout.  ``history`` holds
     per-episode traces: return, slots, mean critic loss, noise scale at the episode's end.
     """
+    return solve_settings([(scenarios, world)], seed=seed, first=first, progress=progress, **budget)[0]
+
+
+def solve_settings(settings, *, seed: int, first: int = 0, progress: bool = False,
+                   **budget) -> list[Solution]:
+    """``solve`` for several settings at once, ``settings`` a list of ``(scenarios, world)``
+    blocks of trials numbered from ``first`` whose worlds differ at most in area, noise
+    and gain: their agents train in one lockstep vector environment (``rl_env.stack_settings``)
+    and each setting's ``Solution`` is exactly the one ``solve`` returns for it alone."""
     check_budget("ddpg", budget, [f.name for f in fields(DDPGConfig)])
-    scenarios.check_world(world)
     cfg = replace(DDPGConfig(), **budget)
-    learner = DDPGLearner(len(scenarios), world, cfg, seed=seed, first=first, dtype=scenarios.dtype)
-    training = train_off_policy(learner, scenarios, world, cfg, seed=seed, first=first,
+    scen, world, index = stack_settings(settings, first)
+    learner = DDPGLearner(len(scen), world, cfg, seed=seed, first=index, dtype=scen.dtype)
+    training = train_off_policy(learner, scen, world, cfg, seed=seed, first=index,
                                 progress=progress, desc="ddpg episodes")
-    return score("ddpg", DDPGPolicy(training.final, world), scenarios, world, training, first=first)
+    return [score("ddpg", DDPGPolicy(t.final, w), s, w, t, first=first)
+            for (s, w), t in zip(settings, training.split([len(s) for s, _ in settings]))]

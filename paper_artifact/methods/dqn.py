@@ -48,9 +48,9 @@ import torch.nn.functional as F
 from ..nets import BatchedMLP
 from ..solution import Solution, check_budget
 from ..world import Scenarios, WorldConfig, obs_dim
-from .rl_env import RowAdam, keep_rows, score, store_rows, train_off_policy, validate_config
+from .rl_env import RowAdam, keep_rows, stack_settings, score, store_rows, train_off_policy, validate_config
 
-__all__ = ["DQNConfig", "DQNPolicy", "DQNLearner", "epsilon_after", "solve"]
+__all__ = ["DQNConfig", "DQNPolicy", "DQNLearner", "epsilon_after", "solve", "solve_settings"]
 
 
 @dataclass(frozen=True)
@@ -180,11 +180,20 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     result depends only on ``(seed, first + i)`` and its own layout.  ``history`` holds
     per-episode traces: return, slots, mean update loss, epsilon at the episode's end.
     """
+    return solve_settings([(scenarios, world)], seed=seed, first=first, progress=progress, **budget)[0]
+
+
+def solve_settings(settings, *, seed: int, first: int = 0, progress: bool = False,
+                   **budget) -> list[Solution]:
+    """``solve`` for several settings at once, ``settings`` a list of ``(scenarios, world)``
+    blocks of trials numbered from ``first`` whose worlds differ at most in area, noise
+    and gain: their agents train in one lockstep vector environment (``rl_env.stack_settings``)
+    and each setting's ``Solution`` is exactly the one ``solve`` returns for it alone."""
     check_budget("dqn", budget, [f.name for f in fields(DQNConfig)])
-    scenarios.check_world(world)
     cfg = replace(DQNConfig(), **budget)
-    learner = DQNLearner(len(scenarios), world, cfg, seed=seed, first=first, dtype=scenarios.dtype)
-    training = train_off_policy(learner, scenarios, world, cfg, seed=seed, first=first,
+    scen, world, index = stack_settings(settings, first)
+    learner = DQNLearner(len(scen), world, cfg, seed=seed, first=index, dtype=scen.dtype)
+    training = train_off_policy(learner, scen, world, cfg, seed=seed, first=index,
                                 progress=progress, desc="dqn episodes")
-    return score("dqn", DQNPolicy(training.final, world, cfg.num_headings), scenarios, world,
-                 training, first=first)
+    return [score("dqn", DQNPolicy(t.final, w, cfg.num_headings), s, w, t, first=first)
+            for (s, w), t in zip(settings, training.split([len(s) for s, _ in settings]))]

@@ -24,6 +24,13 @@ The MDP (the released environment of DQN, A2C and DDPG):
 * episodes end at success (terminal) or after ``max_slots`` slots (truncated: stored as
   not done, so a value target bootstraps through it, as released).
 
+Several settings can share one vector environment (``stack_settings``): the rows of a
+batch may come from blocks of trials of different worlds that differ only in the area
+side, the noise power and the gain (``RowWorld`` holds those per row).  Since every row is
+its own agent and the arithmetic is row-independent, each setting's agents train exactly
+as they would alone; the group only shares the per-slot overhead of the lockstep loop,
+which dominates once few agents are left (agents of one setting stop at different times).
+
 Random numbers come from counter-based streams: scenario ``first + i`` owns generators
 seeded from ``(seed, first + i, purpose)`` only, so a scenario run alone or inside any
 batch draws the same numbers.  Its arithmetic is also batch-independent, so its result
@@ -44,9 +51,9 @@ import numpy as np
 import torch
 
 from ..solution import Solution, mission_metrics
-from ..world import WorldConfig, closed_loop_rollout, obs_dim, observe, step
+from ..world import Scenarios, WorldConfig, closed_loop_rollout, obs_dim, observe, step, trial_indices
 
-__all__ = ["project_into_area", "InArea", "VecEnv", "ReplayBuffer", "ScenarioStreams", "StopRule",
+__all__ = ["project_into_area", "InArea", "RowWorld", "stack_settings", "VecEnv", "ReplayBuffer", "ScenarioStreams", "StopRule",
            "RowAdam", "keep_rows", "store_rows", "discounted_returns", "validate_config", "make_env",
            "make_rule", "Training", "train_off_policy", "score"]
 
@@ -77,6 +84,59 @@ def project_into_area(q: torch.Tensor, speed: torch.Tensor, heading: torch.Tenso
     speed = torch.where(out, torch.linalg.vector_norm(move, dim=-1), speed)
     heading = torch.where(out, torch.atan2(move[..., 1], move[..., 0]), heading)
     return speed, heading, out
+
+
+class RowWorld:
+    """The world of a batch stacked from several settings: ``area_size``, ``eta`` and
+    ``sigma2`` are per-row float tensors ``[B, 1]`` (they broadcast against ``[B, N]`` and
+    ``[B, 2]``), every other ``WorldConfig`` field is shared and read from the first world.
+    ``world.step`` and ``project_into_area`` accept it in place of a ``WorldConfig`` and
+    round exactly as they do with each row's own scalars (``world.service_rate``)."""
+
+    ROW_FIELDS = ("area_size", "eta", "sigma2")
+
+    def __init__(self, worlds, dtype=torch.float32):
+        base = worlds[0]
+        for f in fields(WorldConfig):
+            if f.name in self.ROW_FIELDS:
+                continue
+            values = sorted({getattr(w, f.name) for w in worlds}, key=str)
+            if len(values) > 1:
+                raise ValueError(f"stacked settings must share WorldConfig.{f.name}, got {values}; "
+                                 f"only {', '.join(self.ROW_FIELDS)} may differ between rows")
+        self.base = base
+        for name in self.ROW_FIELDS:
+            setattr(self, name, torch.tensor([getattr(w, name) for w in worlds], dtype=dtype).unsqueeze(-1))
+
+    def __getattr__(self, name):        # the shared fields and properties
+        if name == "base":
+            raise AttributeError(name)
+        return getattr(self.base, name)
+
+    def keep(self, rows: torch.Tensor) -> "RowWorld":
+        new = object.__new__(RowWorld)
+        new.base = self.base
+        for name in self.ROW_FIELDS:
+            setattr(new, name, getattr(self, name)[rows])
+        return new
+
+
+def stack_settings(settings, first):
+    """One batch from ``settings``, a list of ``(scenarios, world)`` blocks of trials all
+    numbered from ``first``: returns ``(scenarios, world, trial indices)`` for the learners
+    and ``train_off_policy``.  A single setting is returned as it is (its own
+    ``WorldConfig`` and ``first``), so a setting solved alone runs the code it always ran."""
+    for scen, world in settings:
+        scen.check_world(world)
+    if len(settings) == 1:
+        return settings[0][0], settings[0][1], first
+    dtypes = {scen.dtype for scen, _ in settings}
+    if len(dtypes) > 1:
+        raise ValueError(f"stacked settings must share one dtype, got {sorted(map(str, dtypes))}")
+    world = RowWorld([w for s, w in settings for _ in range(len(s))], dtype=settings[0][0].dtype)
+    scen = Scenarios(*(torch.cat([getattr(s, k) for s, _ in settings]) for k in ("users", "demand", "start")))
+    index = [i for s, _ in settings for i in trial_indices(first, len(s))]
+    return scen, world, index
 
 
 class InArea:
@@ -143,6 +203,8 @@ class VecEnv:
     def keep(self, rows: torch.Tensor) -> None:
         for name in ("users", "demand", "start", "q", "d", "rel", "t", "ep_return"):
             setattr(self, name, getattr(self, name)[rows])
+        if isinstance(self.world, RowWorld):
+            self.world = self.world.keep(rows)
 
 
 # ---------------------------------------------------------------------------
@@ -181,8 +243,11 @@ class ReplayBuffer:
     def sample(self, u: torch.Tensor):
         """``(obs, act, reward, next_obs, done)``, each ``[B, batch, ...]``."""
         idx = self.indices(u)
-        rows = torch.arange(self.data.shape[0]).unsqueeze(1)
-        x = self.data[rows, idx]
+        B, C, D = self.data.shape
+        # a gather of whole transitions from the flattened memory: the same copy as
+        # ``data[rows, idx]``, about 5x faster than two-tensor advanced indexing on CPU
+        flat = (idx + C * torch.arange(B).unsqueeze(1)).view(-1)
+        x = self.data.view(B * C, D).index_select(0, flat).view(B, -1, D)
         o, a = self.obs_dim, self.act_dim
         return x[..., :o], x[..., o:o + a], x[..., o + a], x[..., o + a + 1:2 * o + a + 1], x[..., -1]
 
@@ -207,9 +272,9 @@ class ScenarioStreams:
     row per block rather than per slot).  ``restart()`` makes the next call start a fresh
     block (A2C: one block per episode, so that consumption is per episode)."""
 
-    def __init__(self, seed: int, first: int, batch: int, width: int, purpose: str, *,
+    def __init__(self, seed: int, first, batch: int, width: int, purpose: str, *,
                  block: int = 512, normal: bool = False, dtype=torch.float32):
-        self.gens = [_generator(seed, first + i, purpose) for i in range(batch)]
+        self.gens = [_generator(seed, i, purpose) for i in trial_indices(first, batch)]
         self.width, self.block, self.normal, self.dtype = width, block, normal, dtype
         self.buf = torch.empty(batch, block, width, dtype=dtype)
         self.ptr = block
@@ -399,6 +464,22 @@ class Training:
     history: dict
     train_seconds: float
 
+    def split(self, sizes) -> list["Training"]:
+        """The trainings of consecutive blocks of ``sizes`` rows (the settings of a stacked
+        batch), each with its histories cut to its own longest run, as if trained alone;
+        ``train_seconds`` stays the whole batch's time per scenario."""
+        out, start = [], 0
+        for n in sizes:
+            idx = torch.arange(start, start + n)
+            E = int(self.episodes[idx].max())
+            out.append(Training(final=self.final.select(idx), updates=self.updates[idx],
+                                env_steps=self.env_steps[idx], episodes=self.episodes[idx],
+                                converged_at=self.converged_at[idx],
+                                history={k: v[idx, :E] for k, v in self.history.items()},
+                                train_seconds=self.train_seconds))
+            start += n
+        return out
+
 
 def make_env(scenarios, world, cfg) -> VecEnv:
     return VecEnv(scenarios, world, max_slots=cfg.max_slots, reward_scale=cfg.reward_scale,
@@ -410,9 +491,10 @@ def make_rule(batch: int, cfg) -> StopRule:
                     patience=cfg.conv_patience, high_return=cfg.high_return, high_after=cfg.high_return_after)
 
 
-def train_off_policy(learner, scenarios, world: WorldConfig, cfg, *, seed: int, first: int,
+def train_off_policy(learner, scenarios, world, cfg, *, seed: int, first,
                      progress: bool, desc: str) -> Training:
     """The lockstep interaction loop of an off-policy learner, one update per slot.
+    ``world`` and ``first`` may be a ``RowWorld`` and per-row trial indices (``stack_settings``).
 
     ``learner`` provides ``act(obs, draws) -> (action [B, A], speed, heading)`` (``draws``:
     this slot's ``explore_width`` per-scenario random numbers), ``update(batch) -> loss
