@@ -5,7 +5,8 @@
 The broad sweep is 4 sweeps x 5 values with the default shared, i.e. 17 distinct
 settings x 10 trials per method.  For every method this reads the wall time of each
 finished paper-profile shard of the sweeps (``shard_wall_seconds``, recorded by the run
-that made it) and estimates the method's whole-sweep time as its mean per finished
+that made it; for a shard trained in a group of several settings, its share of the
+group's wall time) and estimates the method's whole-sweep time as its mean per finished
 setting x 17 (the default setting alone where nothing else is finished yet; settings differ
 in cost, so the estimate is marked as such).  Results go to
 ``benchmarks/results/sweep_budget.json``; the README quotes them.  No timing is made here:
@@ -20,6 +21,7 @@ import sys
 from pathlib import Path
 
 import pandas as pd
+import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -37,10 +39,15 @@ def budget_table(profile: str = "paper", data_root=None, budget_hours: float = 2
     rows = []
     for m in ex.ALL_METHODS:
         mine = [s for (mm, _), s in seen.items() if mm == m]
-        done = [pd.read_csv(s.path(data_root)).shard_wall_seconds.iloc[0] for s in mine if s.path(data_root).exists()]
+        finished = [s for s in mine if s.path(data_root).exists()]
+        done = [pd.read_csv(s.path(data_root)).shard_wall_seconds.iloc[0] for s in finished]
+        # a shard trained in a group (DQN/DDPG) records its share of the group's wall time
+        grouped = sum("group" in torch.load(s.path(data_root).with_suffix(".pt"), weights_only=True)
+                      for s in finished)
         per = sum(done) / len(done) if done else float("nan")
         total = per * len(mine)
-        rows.append({"method": m, "settings": len(mine), "finished": len(done), "measured_s": sum(done),
+        rows.append({"method": m, "settings": len(mine), "finished": len(done), "grouped": grouped,
+                     "measured_s": sum(done),
                      "mean_per_setting_s": per, "estimated_sweep_s": total,
                      "share_of_budget": total / (budget_hours * 3600 * cores),
                      "estimate": "measured" if len(done) == len(mine) else f"extrapolated from {len(done)}"})

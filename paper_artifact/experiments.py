@@ -57,13 +57,17 @@ PROFILES = {
         "l4v": {"max_updates": 40}, "ga": {"max_generations": 20}, "mpc": {"inner_steps": 5},
         "sca": {"max_iters": 3}, "dqn": {"max_episodes": 2}, "a2c": {"max_episodes": 3},
         "ddpg": {"max_episodes": 2}}),
-    # quick: every panel of every figure, 5 trials per setting, in about 20 minutes on a
-    # 2-core machine with --workers 2 (17 settings x 8 methods); the curves are noisier and
-    # the learners shorter-trained than in the paper profile.
+    # quick: every panel of every figure, 5 trials per setting (17 settings x 8 methods), in
+    # at most 20 minutes on a 2-core machine with --workers 2; the curves are noisier and the
+    # learners shorter-trained than in the paper profile.  Sized from a timed quick run:
+    # per setting about l4v 74 s at 150 updates, ddpg 42 s and dqn 28 s at 15 episodes,
+    # a2c 21 s at 100 episodes, ga 13 s at 200 generations (one core each).  L4V's median
+    # training rollout at 80 updates is 58 slots on the paper's default layouts (53 at 150,
+    # 48 at the paper's 2000; its training traces).
     "quick": Profile("quick", trials=5, budgets={
-        "l4v": {"max_updates": 150}, "ga": {"max_generations": 200}, "mpc": {"inner_steps": 10},
-        "sca": {"max_iters": 5}, "dqn": {"max_episodes": 15}, "a2c": {"max_episodes": 100},
-        "ddpg": {"max_episodes": 15}}),
+        "l4v": {"max_updates": 80}, "ga": {"max_generations": 150}, "mpc": {"inner_steps": 10},
+        "sca": {"max_iters": 5}, "dqn": {"max_episodes": 8}, "a2c": {"max_episodes": 60},
+        "ddpg": {"max_episodes": 8}}),
     "paper": Profile("paper", trials=10, budgets={}),
 }
 
@@ -267,18 +271,19 @@ def run_shard(shard: Shard):
     return run_group([shard])[0]
 
 
-def run_group(group: list[Shard]):
+def run_group(group: list[Shard], progress: bool = False):
     """Solve the shards of one group (``groups``) in one run; returns each shard's
     ``(table, artifacts)``, identical to ``run_shard``'s but for the timing columns:
     ``shard_wall_seconds`` is the shard's share of the group's wall time and
     ``train_seconds`` the group's training time per scenario.  The artifacts name the
-    group (``group``: its shard keys).  Pure in its inputs, like ``run_shard``."""
+    group (``group``: its shard keys).  ``progress``: the method's own progress bar (its
+    episodes, updates or generations, with an ETA).  Pure in its inputs, like ``run_shard``."""
     started = _dt.datetime.now(_dt.timezone.utc)
     t0 = time.perf_counter()
     first = group[0]
     blocks = [(sample_scenarios(s.world, s.n, s.seed, first=s.first), s.world) for s in group]
     module = _methods.get(first.method)
-    kwargs = dict(seed=first.seed, first=first.first, **first.options, **first.budget)
+    kwargs = dict(seed=first.seed, first=first.first, progress=progress, **first.options, **first.budget)
     if len(group) == 1:
         sols = [module.solve(*blocks[0], **kwargs)]
     else:
@@ -390,7 +395,7 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
     else:
         for g in units:
             bar.set_postfix_str(f"{g[0].method} {' '.join(s.setting for s in g)}")
-            for s, (table, artifacts) in zip(g, run_group(g)):
+            for s, (table, artifacts) in zip(g, run_group(g, progress=progress)):
                 _save(s, data_root, table, artifacts)
                 bar.update(1)
     bar.close()

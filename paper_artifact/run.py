@@ -84,6 +84,9 @@ def main(argv=None) -> int:
     from . import claims  # the report is regenerated from whatever the notebooks recorded
     for path in claims.write_report(args.profile):
         print(f"claims report: {path.relative_to(ROOT)}")
+    if args.profile == "paper":  # the README reports the paper profile's tables
+        from . import report
+        print(f"result tables: {report.write_readme().relative_to(ROOT)}")
     return 0
 
 

@@ -10,7 +10,7 @@ import re
 
 import pytest
 
-from paper_artifact import claims, experiments, run, sweeps
+from paper_artifact import claims, experiments, report, run, sweeps
 from paper_artifact.claims import AllWithin, AtMost, Holds, Near, Points, Ratio, Ratios
 
 
@@ -102,3 +102,20 @@ def test_report_for_another_profile_never_touches_the_committed_one(tmp_path):
     out = claims.write_report("smoke", data_root=tmp_path, root=tmp_path)
     assert out == [tmp_path / "smoke" / "CLAIMS.md"] and not (tmp_path / "CLAIMS.md").exists()
     assert "| S1 |" in out[0].read_text()
+
+
+def test_readme_result_tables_are_current():
+    """The README's result tables are generated (``python -m paper_artifact.report``) from
+    the committed shards and measurements; a hand-edited or stale table fails."""
+    if sweeps.released_summary() is None:   # the default table quotes the released medians
+        pytest.skip("shared/reference/released_summary.csv not found (set L4V_REFERENCE)")
+    text = (experiments.ROOT / "README.md").read_text()
+    assert report.update(text, report.blocks("paper")) == text, \
+        "README result tables are stale: run python -m paper_artifact.report"
+
+
+def test_report_blocks_are_replaced_and_required():
+    text = "a\n<!-- default:start -->\nold\n<!-- default:end -->\nb"
+    assert report.update(text, {"default": "new"}) == "a\n<!-- default:start -->\nnew\n<!-- default:end -->\nb"
+    with pytest.raises(ValueError, match="no <!-- budget:start -->"):
+        report.update(text, {"budget": "x"})

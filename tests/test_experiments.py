@@ -50,20 +50,20 @@ def test_run_writes_tidy_rows_with_provenance_and_resumes(tmp_path, monkeypatch)
 
 
 def test_interrupted_run_keeps_finished_shards_and_resumes(tmp_path, monkeypatch):
-    real = ex.run_shard
+    real = ex.run_group
     calls = []
 
-    def flaky(shard):
-        calls.append(shard.key)
+    def flaky(group, **kw):
+        calls.append(group[0].key)
         if len(calls) == 3:
             raise KeyboardInterrupt
-        return real(shard)
-    monkeypatch.setattr(ex, "run_shard", flaky)
+        return real(group, **kw)
+    monkeypatch.setattr(ex, "run_group", flaky)
     with pytest.raises(KeyboardInterrupt):
         ex.run(EXP, TINY, data_root=tmp_path, progress=False)
     done = sorted(tmp_path.rglob("*.csv"))
     assert len(done) == 2 and not list(tmp_path.rglob("*.tmp"))
-    monkeypatch.setattr(ex, "run_shard", real)
+    monkeypatch.setattr(ex, "run_group", real)
     before = {p: p.stat().st_mtime_ns for p in done}
     table = ex.run(EXP, TINY, data_root=tmp_path, progress=False)
     assert len(table) == 4

@@ -1,0 +1,170 @@
+"""The README's result tables, generated from the result tables of this code.
+
+    python -m paper_artifact.report [--profile paper]
+
+Each table replaces the text between ``<!-- NAME:start -->`` and ``<!-- NAME:end -->`` in
+``README.md`` (``default``, ``sweeps``, ``compute``, ``budget``), so no number in them is
+typed by hand: the default-layout comparison and the four sweep tables come from the
+finished shards, the compute table from what ``tab_compute`` recorded, the budget table
+from ``benchmarks/results/sweep_budget.json``.  ``run_all.sh --profile paper`` calls it after
+rendering; ``tests/test_claims.py`` checks that the committed README is current.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+from . import compute as cp
+from . import experiments as ex
+from . import sweeps
+from .world import WorldConfig
+
+__all__ = ["BLOCKS", "markdown", "default_table", "sweep_tables", "compute_table", "budget_table",
+           "blocks", "update", "write_readme"]
+
+LABELS = {"l4v": "L4V", "ga": "GA", "dqn": "DQN", "a2c": "A2C", "ddpg": "DDPG", "mpc": "MPC",
+          "tsp": "TSP", "sca": "SCA"}
+METHODS = sweeps.PAPER_METHODS + sweeps.EXTRA_METHODS
+SWEEP_TITLES = {"sweep_area": ("L", "Service-area side L (Fig. area/noise a, b)"),
+                "sweep_noise": ("sigma^2", "Noise power sigma^2 (Fig. area/noise c, d)"),
+                "sweep_density": ("K", "Users K (Fig. density/gain a, b)"),
+                "sweep_gain": ("eta", "Unit-distance gain eta (Fig. density/gain c, d)")}
+BLOCKS = ("default", "sweeps", "compute", "budget")
+
+
+def markdown(rows: list[list], header: list) -> str:
+    """A GitHub-markdown table (pandas' ``to_markdown`` needs tabulate, not a dependency)."""
+    lines = ["| " + " | ".join(map(str, header)) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(map(str, r)) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _g(x) -> str:
+    return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:g}"
+
+
+def default_table(profile: str = "paper", data_root=None) -> str:
+    """Every method on the default layouts: median (IQR), success, and the released medians
+    of the default setting (the paper released it once per sweep: four separate runs)."""
+    table = ex.run("baselines_default", profile, data_root=data_root, compute=False, progress=False)
+    if not len(table):
+        return "_No finished shard of `baselines_default` yet._"
+    # one setting: a constant key (the base world's param/value are empty, and groupby drops NaN)
+    s = sweeps.summarize(table.assign(param="base", value=0.0)).set_index("method")
+    released = sweeps.released_summary()
+    rel = {}
+    if released is not None:
+        base = WorldConfig()
+        at_default = released[[v == getattr(base, p) for p, v in zip(released.param, released.value)]]
+        order = {sweeps.SWEEP_PARAM[n]: i for i, n in enumerate(ex.SWEEPS)}
+        at_default = at_default.assign(order=at_default.param.map(order)).sort_values("order")
+        rel = at_default.groupby("method", sort=False).completion_median.agg(list).to_dict()
+    rows = []
+    for m in [m for m in METHODS if m in s.index]:
+        r = s.loc[m]
+        runs = rel.get(m)
+        rows.append([LABELS[m], f"{_g(r.completion_median)} ({_g(r.completion_q25)}-{_g(r.completion_q75)})",
+                     f"{round(r.success * r.n)}/{r.n}",
+                     " / ".join(_g(v) for v in runs) if runs else
+                     ("(not released)" if m in sweeps.PAPER_METHODS else "(not in the paper)")])
+    return markdown(rows, ["method", "median (IQR)", "success",
+                           "released medians of the default setting (its area / noise / density / gain sweep runs)"])
+
+
+def sweep_tables(profile: str = "paper", data_root=None) -> str:
+    """One table per sweep: median completion per method and value ('-': no shard yet),
+    the certified lower bound, and L4V's reduction against the strongest paper comparator."""
+    out = []
+    for name, (symbol, title) in SWEEP_TITLES.items():
+        exp = ex.get_experiment(name)
+        table = ex.run(exp, profile, data_root=data_root, compute=False, progress=False)
+        out.append(f"{title}:\n")
+        if not len(table):
+            out.append("_No finished shard yet._\n")
+            continue
+        s = sweeps.summarize(table)
+        piv = sweeps.pivot(s)
+        values = list(exp.values)
+        rows = [[LABELS[m]] + [_g(piv.at[v, m]) if m in piv and v in piv.index else "-" for v in values]
+                for m in METHODS]
+        lb = s.drop_duplicates("value").set_index("value").lower_bound_median
+        rows.append(["certified lower bound"] + [_g(lb.get(v)) for v in values])
+        red = sweeps.reduction(s).set_index("value")
+        rows.append(["L4V vs strongest paper comparator"] +
+                     [f"{red.at[v, 'reduction_pct']:+.0f} % ({LABELS[red.at[v, 'strongest']]})"
+                      if v in red.index and not math.isnan(red.at[v, "reduction_pct"]) else "-" for v in values])
+        out.append(markdown(rows, [symbol] + [_g(v) for v in values]) + "\n")
+    return "\n".join(out).rstrip()
+
+
+def compute_table(profile: str = "paper", data_root=None) -> str:
+    """The compute table as ``tab_compute`` measured and recorded it."""
+    data_root = Path(data_root) if data_root is not None else ex.ROOT / "data"
+    path = data_root / profile / "measured" / "tab_compute.json"
+    if not path.exists():
+        return "_`tab_compute` has not been rendered for this profile yet._"
+    rec = json.loads(path.read_text())
+    t = cp.formatted(pd.DataFrame(rec["values"]["table"]))
+    t["method"] = t.method.map(LABELS)
+    body = markdown(t.values.tolist(), list(t.columns))
+    return (f"{body}\n\nmachine: {rec['machine']}, torch {rec['torch']}, {rec['torch_threads']} thread(s); "
+            f"recorded {rec['recorded_utc']} at commit {rec['git_commit'][:12]}")
+
+
+def budget_table(path=None) -> str:
+    """Each method's share of the broad sweep's budget (``benchmarks/sweep_budget.py``)."""
+    path = Path(path) if path is not None else ex.ROOT / "benchmarks" / "results" / "sweep_budget.json"
+    if not path.exists():
+        return "_`benchmarks/sweep_budget.py` has not been run yet._"
+    rec = json.loads(path.read_text())
+    budget_s = rec["budget_hours"] * 3600 * rec["cores"]
+    rows = [[LABELS[r["method"]], r["finished"], r.get("grouped", 0), f"{r['measured_s']:.0f}",
+             f"{r['mean_per_setting_s']:.0f}", f"{r['estimated_sweep_s'] / 3600:.2f}",
+             f"{r['share_of_budget']:.0%}"] for r in rec["rows"]]
+    total = rec["total_one_core_s"]
+    rows.append(["all", "", "", "", "", f"{total / 3600:.1f}", f"{total / budget_s:.0%}"])
+    return markdown(rows, ["method", f"settings finished (of {rec['rows'][0]['settings']})",
+                           "of them trained in a group", "measured (s)", "mean per setting (s)",
+                           "whole sweep, one core (h)",
+                           f"share of a {rec['budget_hours']:g}-hour, {rec['cores']}-core budget"])
+
+
+def blocks(profile: str = "paper", data_root=None) -> dict:
+    return {"default": default_table(profile, data_root), "sweeps": sweep_tables(profile, data_root),
+            "compute": compute_table(profile, data_root), "budget": budget_table()}
+
+
+def update(text: str, generated: dict) -> str:
+    """``text`` with each ``<!-- NAME:start -->...<!-- NAME:end -->`` block replaced."""
+    for name, body in generated.items():
+        pattern = re.compile(rf"(<!-- {name}:start -->\n).*?(<!-- {name}:end -->)", re.S)
+        if not pattern.search(text):
+            raise ValueError(f"README.md has no <!-- {name}:start --> ... <!-- {name}:end --> block")
+        text = pattern.sub(lambda m: m.group(1) + body + "\n" + m.group(2), text)
+    return text
+
+
+def write_readme(profile: str = "paper", readme=None) -> Path:
+    readme = Path(readme) if readme is not None else ex.ROOT / "README.md"
+    new = update(readme.read_text(), blocks(profile))
+    ex._atomic_write(readme, lambda tmp: Path(tmp).write_text(new))
+    return readme
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m paper_artifact.report")
+    ap.add_argument("--profile", default="paper", choices=["paper"],
+                    help="the README reports the paper profile only")
+    args = ap.parse_args(argv)
+    print(write_readme(args.profile).relative_to(ex.ROOT))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
