@@ -132,6 +132,34 @@ def test_row_adam_is_torch_adam_per_scenario():
             assert torch.allclose(a[j], b[0], atol=1e-12, rtol=0)
 
 
+def test_row_adam_floor_under_v_changes_no_bit():
+    # RowAdam raises v to the smallest normal before the square root (speed); the update
+    # must equal the plain formula bit for bit, with v holding zeros and subnormals
+    g = torch.Generator().manual_seed(1)
+    net = BatchedMLP(4, 6, 9, seed=0)
+    opt = RowAdam(net, lr=1e-3)
+    assert opt._v_floor == torch.finfo(torch.float32).tiny
+    P = opt.buf.shape[1]
+    for steps in (0, 1, 7, 5000):
+        grad = torch.randn(4, P, generator=g) * 1e-3
+        kind = torch.rand(4, P, generator=g)
+        grad[kind < 0.5] = 0.0                                  # untouched parameters
+        opt.m = torch.randn(4, P, generator=g) * 1e-4
+        opt.v = torch.rand(4, P, generator=g) * 1e-7
+        opt.m[kind < 0.5], opt.v[kind < 0.3] = 3e-45, 0.0       # stuck subnormal moment, zeros
+        opt.v[(kind >= 0.3) & (kind < 0.5)] = 4e-43             # subnormal second moment
+        opt.steps = steps
+        m, v, buf = opt.m.clone(), opt.v.clone(), opt.buf.detach().clone()
+        opt.step(grad)
+        t = steps + 1
+        m = m.mul(0.9).add(grad, alpha=1 - 0.9)                 # RowAdam.step's own ops
+        v = v.mul(0.999).addcmul(grad, grad, value=1 - 0.999)
+        denom = (v.sqrt() / math.sqrt(1 - 0.999 ** t)).add_(1e-8)
+        expect = buf.addcdiv(m, denom, value=-1e-3 / (1 - 0.9 ** t))
+        assert torch.equal(opt.buf, expect), steps
+    assert RowAdam(net, lr=1e-3, eps=0.0)._v_floor == 0.0       # no floor where it could matter
+
+
 # ---------------------------------------------------------------------------
 # The released convergence rule
 # ---------------------------------------------------------------------------

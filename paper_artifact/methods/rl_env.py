@@ -42,6 +42,7 @@ pads its episodes to the cap).
 """
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import time
@@ -381,6 +382,16 @@ class RowAdam:
         self.m = torch.zeros_like(self.buf)
         self.v = torch.zeros_like(self.buf)
         self.steps = 0
+        # torch's vectorised sqrt takes a slow path on zeros and subnormals (about 16x
+        # slower per element here), and half of v is zero: parameters no minibatch has
+        # touched yet, e.g. the heads of DQN's unchosen headings.  Raising v to the
+        # smallest normal number first leaves every denominator bit-identical whenever
+        # sqrt(tiny) / sqrt(1 - b2) (the largest that term can then be, at step 1) is
+        # below a quarter ulp of eps: sqrt(v)/c + eps rounds to eps either way.  For
+        # float32 and eps = 1e-8: 3.4e-18 against 2.2e-16.
+        tiny = torch.finfo(self.buf.dtype).tiny
+        exact = math.sqrt(tiny) / math.sqrt(1 - betas[1]) < eps * 2.0 ** -26
+        self._v_floor = tiny if exact else 0.0
 
     @staticmethod
     def flat(tensors) -> torch.Tensor:
@@ -403,7 +414,7 @@ class RowAdam:
         self.steps += 1
         self.m.mul_(b1).add_(g, alpha=1 - b1)
         self.v.mul_(b2).addcmul_(g, g, value=1 - b2)
-        denom = (self.v.sqrt() / math.sqrt(1 - b2 ** self.steps)).add_(self.eps)
+        denom = (self.v.clamp(min=self._v_floor).sqrt() / math.sqrt(1 - b2 ** self.steps)).add_(self.eps)
         self.buf.addcdiv_(self.m, denom, value=-self.lr / (1 - b1 ** self.steps))
 
     def keep(self, rows: torch.Tensor) -> None:
@@ -481,6 +492,29 @@ class Training:
         return out
 
 
+# Training runs with subnormal floats flushed to zero (FTZ/DAZ).  Adam's moments of the
+# parameters a minibatch no longer touches decay into the subnormal range and stay there
+# (0.9 m rounds back to m for the smallest ones), and every arithmetic op on a subnormal
+# costs a microcode assist: without the flush, Adam is most of a late DQN/DDPG step.  The
+# parameters cannot notice: a subnormal m moves a parameter by at most
+# lr * 1.2e-38 / eps = 1.2e-33, below half an ulp of any parameter above 2e-26, and a
+# subnormal v only enters sqrt(v) + eps, already far below eps.  tests/test_rl.py runs
+# DQN and DDPG with and without it and requires identical results.
+FLUSH_DENORMALS = True
+
+
+@contextlib.contextmanager
+def _flushing_denormals(enabled: bool):
+    # the flag is per thread and torch has no getter: this sets it and clears it again
+    if enabled:
+        torch.set_flush_denormal(True)
+    try:
+        yield
+    finally:
+        if enabled:
+            torch.set_flush_denormal(False)
+
+
 def make_env(scenarios, world, cfg) -> VecEnv:
     return VecEnv(scenarios, world, max_slots=cfg.max_slots, reward_scale=cfg.reward_scale,
                   success_bonus=cfg.success_bonus, oob_penalty=cfg.oob_penalty, cap_reward=cfg.cap_reward)
@@ -501,6 +535,12 @@ def train_off_policy(learner, scenarios, world, cfg, *, seed: int, first,
     [B]``, ``policy_net`` (the network that is kept), ``exploration`` ``[B]`` (epsilon or
     noise scale, for the history), ``updates`` ``[B]`` and ``keep(rows)``.
     """
+    with _flushing_denormals(FLUSH_DENORMALS):
+        return _train_off_policy(learner, scenarios, world, cfg, seed=seed, first=first,
+                                 progress=progress, desc=desc)
+
+
+def _train_off_policy(learner, scenarios, world, cfg, *, seed, first, progress, desc) -> Training:
     B, dtype = len(scenarios), scenarios.dtype
     env = make_env(scenarios, world, cfg)
     memory = ReplayBuffer(B, cfg.buffer_size, obs_dim(world.num_users), learner.action_dim, dtype)
