@@ -446,3 +446,23 @@ def test_stacked_settings_must_share_everything_but_area_noise_and_gain():
         ddpg.solve_settings([a, (sample_scenarios(more, 2, seed=0), more)], seed=0, **SHORT)
     with pytest.raises(ValueError, match="Scenarios have"):       # a block checked against its world
         dqn.solve_settings([a, (a[0], more)], seed=0, **SHORT)
+
+
+@pytest.mark.parametrize("name", list(GROUPED))
+def test_flushing_subnormals_changes_no_result(name, monkeypatch):
+    # training flushes subnormals to zero for speed (rl_env.FLUSH_DENORMALS); the results
+    # must be those of IEEE arithmetic bit for bit (checked here on short runs, and on the
+    # committed full-length default shards by tests/test_regression.py -m slow)
+    from paper_artifact.methods import rl_env
+    s = sample_scenarios(EASY, 3, seed=5)
+    runs = {}
+    for flush in (True, False):
+        monkeypatch.setattr(rl_env, "FLUSH_DENORMALS", flush)
+        runs[flush] = GROUPED[name].solve(s, EASY, seed=0, max_episodes=6, max_slots=60)
+    a, b = runs[True], runs[False]
+    for k in a.trajectories:
+        assert torch.equal(a.trajectories[k], b.trajectories[k]), k
+    for x, y in zip(a.policy.mlp.parameters(), b.policy.mlp.parameters()):
+        assert torch.equal(x, y)
+    # and the flag is cleared again afterwards: other methods run on IEEE arithmetic
+    assert torch.tensor(1e-40) != 0
