@@ -58,7 +58,8 @@ PROFILES = {
         "sca": {"max_iters": 3}, "dqn": {"max_episodes": 2}, "a2c": {"max_episodes": 3},
         "ddpg": {"max_episodes": 2}}),
     # quick: every panel of every figure, 5 trials per setting (17 settings x 8 methods), in
-    # at most 20 minutes on a 2-core machine with --workers 2; the curves are noisier and the
+    # 11 minutes on the 2-core machine with --workers 2 (652 s measured end to end, target
+    # at most 20); the curves are noisier and the
     # learners shorter-trained than in the paper profile.  Sized from a timed quick run:
     # per setting about l4v 74 s at 150 updates, ddpg 42 s and dqn 28 s at 15 episodes,
     # a2c 21 s at 100 episodes, ga 13 s at 200 generations (one core each).  L4V's median
