@@ -34,6 +34,7 @@ import pandas as pd
 import torch
 
 from . import methods as _methods
+from .methods.rl_env import RowWorld
 from .world import WorldConfig, sample_scenarios
 
 __all__ = ["Profile", "PROFILES", "Experiment", "EXPERIMENTS", "Shard", "shards", "run",
@@ -59,8 +60,8 @@ PROFILES = {
         "ddpg": {"max_episodes": 2}}),
     # quick: every panel of every figure, 5 trials per setting (17 settings x 8 methods), in
     # 11 minutes on the 2-core machine with --workers 2 (652 s measured end to end, target
-    # at most 20); the curves are noisier and the
-    # learners shorter-trained than in the paper profile.  Sized from a timed quick run:
+    # at most 20); the curves are noisier and the learners shorter-trained than in the
+    # paper profile.  Sized from a timed quick run:
     # per setting about l4v 74 s at 150 updates, ddpg 42 s and dqn 28 s at 15 episodes,
     # a2c 21 s at 100 episodes, ga 13 s at 200 generations (one core each).  L4V's median
     # training rollout at 80 updates is 58 slots on the paper's default layouts (53 at 150,
@@ -242,7 +243,6 @@ def _atomic_write(path: Path, write) -> None:
 # alone (``rl_env.stack_settings``; tested), but the group shares the lockstep loop's
 # per-slot overhead, which dominates a shard's tail when few of its agents are left.
 GROUP = 4
-_ROW_FIELDS = ("area_size", "eta", "sigma2")   # rl_env.RowWorld.ROW_FIELDS
 
 
 def groups(todo: list[Shard], size: int = GROUP) -> list[list[Shard]]:
@@ -255,7 +255,7 @@ def groups(todo: list[Shard], size: int = GROUP) -> list[list[Shard]]:
         if size == 1 or not hasattr(_methods.get(s.method), "solve_settings"):
             out.append([s])
             continue
-        shared = {k: v for k, v in dataclasses.asdict(s.world).items() if k not in _ROW_FIELDS}
+        shared = {k: v for k, v in dataclasses.asdict(s.world).items() if k not in RowWorld.ROW_FIELDS}
         spec = json.dumps([s.profile, s.method, s.seed, s.first, s.n, s.budget, s.options, shared],
                           sort_keys=True, default=str)
         group = open_.get(spec)
