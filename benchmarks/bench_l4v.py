@@ -36,7 +36,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from paper_artifact.experiments import cpu_model  # noqa: E402
+from paper_artifact.experiments import atomic_write, cpu_model  # noqa: E402
 from paper_artifact.methods import l4v  # noqa: E402
 from paper_artifact.nets import BatchedMLP, Tape  # noqa: E402
 from paper_artifact.world import (WorldConfig, closed_loop_rollout, obs_dim,  # noqa: E402
@@ -283,7 +283,7 @@ def main(argv=None):
           f"paper {PAPER_EXEC_MS:.0f} ms on GPU)")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(info, indent=1, default=float))
+    atomic_write(out, lambda tmp: Path(tmp).write_text(json.dumps(info, indent=1, default=float)))
     print(f"wrote {out}")
 
 

@@ -21,7 +21,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from paper_artifact.experiments import provenance  # noqa: E402
+from paper_artifact.experiments import atomic_write, provenance  # noqa: E402
 from paper_artifact.methods import get  # noqa: E402
 from paper_artifact.world import WorldConfig, sample_scenarios  # noqa: E402
 
@@ -68,7 +68,7 @@ def main(argv=None) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     payload = {"rows": rows, "threads": args.threads, "load_average": list(os.getloadavg()),
                **provenance()}
-    out.write_text(json.dumps(payload, indent=1))
+    atomic_write(out, lambda tmp: Path(tmp).write_text(json.dumps(payload, indent=1)))
     return 0
 
 

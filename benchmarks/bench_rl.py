@@ -26,7 +26,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from paper_artifact.experiments import provenance  # noqa: E402
+from paper_artifact.experiments import atomic_write, provenance  # noqa: E402
 from paper_artifact.methods import ddpg, dqn, rl_env  # noqa: E402
 from paper_artifact.world import WorldConfig, sample_scenarios  # noqa: E402
 
@@ -82,7 +82,7 @@ def main(argv=None) -> int:
                "rows": rows, **provenance()}
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(payload, indent=2))
+    atomic_write(out, lambda tmp: Path(tmp).write_text(json.dumps(payload, indent=2)))
     print(f"wrote {out}")
     return 0
 

@@ -70,7 +70,7 @@ def main(argv=None) -> int:
     payload = {"profile": args.profile, "budget_hours": args.budget_hours, "cores": args.cores,
                "rows": t.to_dict("records"),
                "total_one_core_s": total, **ex.provenance()}
-    ex._atomic_write(Path(args.out), lambda tmp: Path(tmp).write_text(json.dumps(payload, indent=2, default=float)))
+    ex.atomic_write(Path(args.out), lambda tmp: Path(tmp).write_text(json.dumps(payload, indent=2, default=float)))
     return 0
 
 

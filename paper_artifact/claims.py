@@ -25,7 +25,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from .experiments import ROOT, _atomic_write
+from .experiments import ROOT, atomic_write
 
 __all__ = ["Claim", "CLAIMS", "get", "measurement", "verdict", "report", "Near", "Points",
            "AllWithin", "Holds", "Ratio", "Ratios", "AtMost", "Protocol", "Unmeasured"]
@@ -360,17 +360,17 @@ def write_report(profile: str = "paper", *, data_root=None, root: Path | None = 
     text = report(profile, data_root=data_root)
     if profile != "paper":
         path = (Path(data_root) if data_root is not None else root / "data") / profile / "CLAIMS.md"
-        _atomic_write(path, lambda tmp: Path(tmp).write_text("# Claims\n\n" + text))
+        atomic_write(path, lambda tmp: Path(tmp).write_text("# Claims\n\n" + text))
         return [path]
     out = [root / "CLAIMS.md"]
-    _atomic_write(out[0], lambda tmp: Path(tmp).write_text("# Claims\n\n" + text))
+    atomic_write(out[0], lambda tmp: Path(tmp).write_text("# Claims\n\n" + text))
     readme = root / "README.md"
     if readme.exists():
         body = readme.read_text()
         if _START in body and _END in body:
             new = re.sub(re.escape(_START) + ".*?" + re.escape(_END),
                          lambda _: f"{_START}\n{text}{_END}", body, flags=re.S)
-            _atomic_write(readme, lambda tmp: Path(tmp).write_text(new))
+            atomic_write(readme, lambda tmp: Path(tmp).write_text(new))
             out.append(readme)
     return out
 

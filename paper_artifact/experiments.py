@@ -38,7 +38,8 @@ from .methods.rl_env import RowWorld
 from .world import WorldConfig, sample_scenarios
 
 __all__ = ["Profile", "PROFILES", "Experiment", "EXPERIMENTS", "Shard", "shards", "run",
-           "run_shard", "run_group", "groups", "GROUP", "missing_shards", "load_artifacts", "provenance", "record_measurements", "ROOT",
+           "run_shard", "run_group", "groups", "GROUP", "missing_shards", "load_artifacts",
+           "provenance", "record_measurements", "atomic_write", "ROOT",
            "get_profile", "get_experiment", "SWEEPS", "ALL_METHODS"]
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -218,7 +219,7 @@ def provenance() -> dict:
     }
 
 
-def _atomic_write(path: Path, write) -> None:
+def atomic_write(path: Path, write) -> None:
     """Write through a temporary file in the same folder, then rename: a reader never
     sees a half-written result and an interrupted run leaves no partial shard."""
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -326,8 +327,8 @@ def _result(shard: Shard, sol, wall: float, started) -> tuple:
 def _save(shard: Shard, data_root: Path, table: pd.DataFrame, artifacts: dict) -> None:
     path = shard.path(data_root)
     # artifacts first: a shard counts as finished once its CSV exists
-    _atomic_write(path.with_suffix(".pt"), lambda tmp: torch.save(artifacts, tmp))
-    _atomic_write(path, lambda tmp: table.to_csv(tmp, index=False))
+    atomic_write(path.with_suffix(".pt"), lambda tmp: torch.save(artifacts, tmp))
+    atomic_write(path, lambda tmp: table.to_csv(tmp, index=False))
 
 
 def missing_shards(exp: Experiment | str, profile: Profile | str, *, data_root=None) -> list[Shard]:
@@ -445,7 +446,7 @@ def record_measurements(name: str, profile: str, values: dict, *, data_root=None
     payload = {"notebook": name, "profile": profile, "values": values,
                "recorded_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
                **provenance()}
-    _atomic_write(path, lambda tmp: Path(tmp).write_text(json.dumps(payload, indent=2, default=float)))
+    atomic_write(path, lambda tmp: Path(tmp).write_text(json.dumps(payload, indent=2, default=float)))
     return path
 
 

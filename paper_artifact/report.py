@@ -153,7 +153,7 @@ def update(text: str, generated: dict) -> str:
 def write_readme(profile: str = "paper", readme=None) -> Path:
     readme = Path(readme) if readme is not None else ex.ROOT / "README.md"
     new = update(readme.read_text(), blocks(profile))
-    ex._atomic_write(readme, lambda tmp: Path(tmp).write_text(new))
+    ex.atomic_write(readme, lambda tmp: Path(tmp).write_text(new))
     return readme
 
 

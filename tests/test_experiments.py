@@ -84,7 +84,7 @@ def test_atomic_write_leaves_nothing_behind(tmp_path):
         Path(tmp).write_text("half")
         raise RuntimeError("disk full")
     with pytest.raises(RuntimeError):
-        ex._atomic_write(target, boom)
+        ex.atomic_write(target, boom)
     assert not target.exists() and not list(tmp_path.rglob("*"))[1:]
 
 
