@@ -20,12 +20,12 @@ import contextlib
 import dataclasses
 import datetime as _dt
 import hashlib
+import inspect
 import json
 import os
 import platform
 import subprocess
 import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,12 +34,14 @@ import pandas as pd
 import torch
 
 from . import methods as _methods
-from .methods.rl_env import RowWorld
+from .files import atomic_write
+from .methods.rl_env import Checkpoint, RowWorld
 from .world import WorldConfig, sample_scenarios
 
 __all__ = ["Profile", "PROFILES", "Experiment", "EXPERIMENTS", "Shard", "shards", "run",
            "run_shard", "run_group", "groups", "GROUP", "missing_shards", "load_artifacts",
-           "provenance", "record_measurements", "atomic_write", "ROOT",
+           "provenance", "record_measurements", "atomic_write", "checkpoint_path",
+           "CHECKPOINT_SECONDS", "ROOT",
            "get_profile", "get_experiment", "SWEEPS", "ALL_METHODS"]
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -219,22 +221,6 @@ def provenance() -> dict:
     }
 
 
-def atomic_write(path: Path, write) -> None:
-    """Write through a temporary file in the same folder, then rename: a reader never
-    sees a half-written result and an interrupted run leaves no partial shard."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; results are for everyone to read
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 # ---------------------------------------------------------------------------
 # running
 # ---------------------------------------------------------------------------
@@ -273,19 +259,36 @@ def run_shard(shard: Shard):
     return run_group([shard])[0]
 
 
-def run_group(group: list[Shard], progress: bool = False):
+# A DQN/DDPG group trains for up to hours; it saves its whole training state this often
+# (``rl_env.Checkpoint``, beside its shards) so that a killed run resumes where it was,
+# with identical results.  A save of a 40-agent group is about 60 MB and takes a second.
+CHECKPOINT_SECONDS = 600.0
+
+
+def checkpoint_path(group: list[Shard], data_root: Path) -> Path:
+    """Where ``group``'s training state is saved while it runs (removed once its shards are)."""
+    tag = hashlib.sha256(" ".join(s.key for s in group).encode()).hexdigest()[:12]
+    return group[0].path(data_root).parent / f"group-{tag}.ckpt"
+
+
+def run_group(group: list[Shard], progress: bool = False, checkpoint: Path | str | None = None):
     """Solve the shards of one group (``groups``) in one run; returns each shard's
     ``(table, artifacts)``, identical to ``run_shard``'s but for the timing columns:
     ``shard_wall_seconds`` is the shard's share of the group's wall time and
     ``train_seconds`` the group's training time per scenario.  The artifacts name the
     group (``group``: its shard keys).  ``progress``: the method's own progress bar (its
-    episodes, updates or generations, with an ETA).  Pure in its inputs, like ``run_shard``."""
+    episodes, updates or generations, with an ETA).  ``checkpoint``: a file for methods
+    that can resume (DQN, DDPG) to save their training to and resume from; the artifacts
+    then count the resumptions (``resumed``).  Pure in its inputs, like ``run_shard``."""
     started = _dt.datetime.now(_dt.timezone.utc)
     t0 = time.perf_counter()
     first = group[0]
     blocks = [(sample_scenarios(s.world, s.n, s.seed, first=s.first), s.world) for s in group]
     module = _methods.get(first.method)
     kwargs = dict(seed=first.seed, first=first.first, progress=progress, **first.options, **first.budget)
+    ckpt = None
+    if checkpoint is not None and "checkpoint" in inspect.signature(module.solve).parameters:
+        ckpt = kwargs["checkpoint"] = Checkpoint(checkpoint, every=CHECKPOINT_SECONDS)
     if len(group) == 1:
         sols = [module.solve(*blocks[0], **kwargs)]
     else:
@@ -296,6 +299,8 @@ def run_group(group: list[Shard], progress: bool = False):
         table, artifacts = _result(shard, sol, wall / len(group), started)
         if len(group) > 1:
             artifacts["group"] = [s.key for s in group]
+        if ckpt is not None:
+            artifacts["resumed"] = ckpt.resumed
         out.append((table, artifacts))
     return out
 
@@ -389,17 +394,22 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
                     n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                     dashboard_address=None, env={"OMP_NUM_THREADS": "1"}))
                 client = stack.enter_context(Client(cluster))
-            futures = {client.submit(run_group, g, pure=False): g for g in units}
+            # local workers share this file system and can checkpoint; remote ones may not
+            futures = {client.submit(run_group, g, checkpoint=None if scheduler else checkpoint_path(g, data_root),
+                                     pure=False): g for g in units}
             for fut in as_completed(futures):
                 for s, (table, artifacts) in zip(futures[fut], fut.result()):
                     _save(s, data_root, table, artifacts)
                     bar.update(1)
+                checkpoint_path(futures[fut], data_root).unlink(missing_ok=True)
     else:
         for g in units:
             bar.set_postfix_str(f"{g[0].method} {' '.join(s.setting for s in g)}")
-            for s, (table, artifacts) in zip(g, run_group(g, progress=progress)):
+            ckpt = checkpoint_path(g, data_root)
+            for s, (table, artifacts) in zip(g, run_group(g, progress=progress, checkpoint=ckpt)):
                 _save(s, data_root, table, artifacts)
                 bar.update(1)
+            ckpt.unlink(missing_ok=True)     # only once every shard of the group is saved
     bar.close()
     table = pd.concat([_read(s, data_root) for s in todo_all], ignore_index=True)
     table.insert(0, "experiment", exp.name)

@@ -220,3 +220,37 @@ def test_rl_shards_of_one_world_shape_are_grouped_with_the_same_rows(tmp_path):
     art = torch.load(todo[1].path(tmp_path / "grouped").with_suffix(".pt"), weights_only=True)
     assert art["group"] == [s.key for s in todo[:3]]
     assert "group" not in torch.load(todo[1].path(tmp_path / "alone").with_suffix(".pt"), weights_only=True)
+
+
+def test_a_group_killed_mid_training_resumes_from_its_checkpoint(tmp_path, monkeypatch):
+    from paper_artifact.methods import rl_env
+    prof = ex.Profile("test", trials=2, budgets={"dqn": {"max_episodes": 6, "max_slots": 30,
+                                                         "buffer_size": 200}})
+    sweep = ex.Experiment("g", methods=("dqn",), param="sigma2", values=(0.1, 0.2),
+                          world={"num_users": 2, "area_size": 4.0})
+    straight = ex.run(sweep, prof, data_root=tmp_path / "straight", progress=False)
+    calls, real_save = [0], rl_env.Checkpoint.save
+
+    def due(self):
+        calls[0] += 1
+        return calls[0] % 50 == 0
+
+    def save_then_die(self, state):
+        real_save(self, state)
+        if calls[0] == 100:
+            raise KeyboardInterrupt
+    monkeypatch.setattr(rl_env.Checkpoint, "due", due)
+    monkeypatch.setattr(rl_env.Checkpoint, "save", save_then_die)
+    root = tmp_path / "killed"
+    with pytest.raises(KeyboardInterrupt):
+        ex.run(sweep, prof, data_root=root, progress=False)
+    group = ex.shards(sweep, prof)
+    assert not list(root.rglob("*.csv")) and ex.checkpoint_path(group, root).exists()
+    resumed = ex.run(sweep, prof, data_root=root, progress=False)
+    assert not list(root.rglob("*.ckpt")) and not list(root.rglob("*.tmp"))
+    cols = [c for c in straight.columns if c not in ("train_seconds", "exec_seconds", "shard_wall_seconds",
+                                                     "started_utc")]
+    pd.testing.assert_frame_equal(resumed[cols], straight[cols], check_exact=True)
+    for s in group:
+        assert torch.load(s.path(root).with_suffix(".pt"), weights_only=True)["resumed"] == 1
+        assert torch.load(s.path(tmp_path / "straight").with_suffix(".pt"), weights_only=True)["resumed"] == 0

@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 import torch
 
-from paper_artifact.methods import a2c, ddpg, dqn, get
+from paper_artifact.methods import a2c, ddpg, dqn, get, rl_env
 from paper_artifact.nets import BatchedMLP
 from paper_artifact.methods.rl_env import (ReplayBuffer, RowAdam, ScenarioStreams, StopRule, VecEnv,
                                            discounted_returns, project_into_area)
@@ -466,3 +466,75 @@ def test_flushing_subnormals_changes_no_result(name, monkeypatch):
         assert torch.equal(x, y)
     # and the flag is cleared again afterwards: other methods run on IEEE arithmetic
     assert torch.tensor(1e-40) != 0
+
+
+# ---------------------------------------------------------------------------
+# interrupted training resumes from its checkpoint (rl_env.Checkpoint)
+# ---------------------------------------------------------------------------
+
+class _Killed(Exception):
+    pass
+
+
+class _KilledAfter(rl_env.Checkpoint):
+    """Saves every ``period``-th slot and dies right after its ``kill_at``-th save."""
+
+    def __init__(self, path, period, kill_at=None):
+        super().__init__(path, every=0.0)
+        self.period, self.kill_at, self.calls, self.saves = period, kill_at, 0, 0
+
+    def due(self):
+        self.calls += 1
+        return self.calls % self.period == 0
+
+    def save(self, state):
+        super().save(state)
+        self.saves += 1
+        if self.saves == self.kill_at:
+            raise _Killed
+
+
+@pytest.mark.parametrize("name", list(GROUPED))
+def test_killed_training_resumes_to_the_uninterrupted_result(name, tmp_path):
+    worlds = [EASY, EASY.replace(area_size=2 * EASY.area_size), EASY.replace(eta=0.5)]
+    settings = [(sample_scenarios(w, n, seed=3), w) for w, n in zip(worlds, (3, 2, 2))]
+    module = GROUPED[name]
+    budget = dict(SHORT, max_episodes=30, conv_tol=5.0, buffer_size=300)
+    straight = module.solve_settings(settings, seed=0, **budget)
+    path = tmp_path / "group.ckpt"
+    # killed twice: early (before the first agent stops) and late (after some have)
+    for kill_at in (3, 5):
+        with pytest.raises(_Killed):
+            module.solve_settings(settings, seed=0, checkpoint=_KilledAfter(path, 61, kill_at), **budget)
+        assert path.exists()
+    last = _KilledAfter(path, 61)
+    resumed = module.solve_settings(settings, seed=0, checkpoint=last, **budget)
+    assert last.resumed == 1 and last.saves > 0
+    assert len({int(e) for sol in straight for e in sol.metrics.episodes}) > 1   # rows stopped apart
+    for a, b in zip(resumed, straight):
+        cols = [c for c in a.metrics.columns if c not in ("train_seconds", "exec_seconds")]
+        pd.testing.assert_frame_equal(a.metrics[cols], b.metrics[cols], check_exact=True)
+        for k, v in b.trajectories.items():
+            assert torch.equal(a.trajectories[k], v), k
+        for k, v in b.history.items():
+            assert torch.equal(a.history[k].nan_to_num(-1.0), v.nan_to_num(-1.0)), k
+        for x, y in zip(a.policy.mlp.parameters(), b.policy.mlp.parameters()):
+            assert torch.equal(x, y)
+
+
+def test_a_checkpoint_of_another_run_is_not_resumed(tmp_path):
+    s = sample_scenarios(EASY, 2, seed=1)
+    path = tmp_path / "run.ckpt"
+    with pytest.raises(_Killed):
+        dqn.solve(s, EASY, seed=0, checkpoint=_KilledAfter(path, 5, 1), **SHORT)
+    other = rl_env.Checkpoint(path)
+    with pytest.warns(UserWarning, match="another run"):
+        fresh = dqn.solve(s, EASY, seed=1, checkpoint=other, **SHORT)    # another seed
+    assert other.resumed == 0
+    assert fresh.metrics.equals(dqn.solve(s, EASY, seed=1, **SHORT).metrics.assign(
+        train_seconds=fresh.metrics.train_seconds, exec_seconds=fresh.metrics.exec_seconds))
+    path.write_bytes(b"not a checkpoint")
+    with pytest.warns(UserWarning, match="unreadable checkpoint"):
+        dqn.solve(s, EASY, seed=1, checkpoint=rl_env.Checkpoint(path), **SHORT)
+    with pytest.raises(ValueError, match="Checkpoint.every"):
+        rl_env.Checkpoint(path, every=-1)

@@ -198,18 +198,20 @@ class DDPGLearner:
 
 
 def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0,
-          progress: bool = False, **budget) -> Solution:
+          progress: bool = False, checkpoint=None, **budget) -> Solution:
     """Train one DDPG agent per scenario and execute its deterministic actor.
 
     ``budget`` overrides ``DDPGConfig`` fields (e.g. ``max_episodes``).  Scenario ``i``'s
     result depends only on ``(seed, first + i)`` and its own layout.  ``history`` holds
     per-episode traces: return, slots, mean critic loss, noise scale at the episode's end.
+    ``checkpoint``: an ``rl_env.Checkpoint`` to save to and resume from.
     """
-    return solve_settings([(scenarios, world)], seed=seed, first=first, progress=progress, **budget)[0]
+    return solve_settings([(scenarios, world)], seed=seed, first=first, progress=progress,
+                          checkpoint=checkpoint, **budget)[0]
 
 
 def solve_settings(settings, *, seed: int, first: int = 0, progress: bool = False,
-                   **budget) -> list[Solution]:
+                   checkpoint=None, **budget) -> list[Solution]:
     """``solve`` for several settings at once, ``settings`` a list of ``(scenarios, world)``
     blocks of trials numbered from ``first`` whose worlds differ at most in area, noise
     and gain: their agents train in one lockstep vector environment (``rl_env.stack_settings``)
@@ -219,6 +221,6 @@ def solve_settings(settings, *, seed: int, first: int = 0, progress: bool = Fals
     scen, world, index = stack_settings(settings, first)
     learner = DDPGLearner(len(scen), world, cfg, seed=seed, first=index, dtype=scen.dtype)
     training = train_off_policy(learner, scen, world, cfg, seed=seed, first=index,
-                                progress=progress, desc="ddpg episodes")
+                                progress=progress, desc="ddpg episodes", checkpoint=checkpoint)
     return [score("ddpg", DDPGPolicy(t.final, w), s, w, t, first=first)
             for (s, w), t in zip(settings, training.split([len(s) for s, _ in settings]))]

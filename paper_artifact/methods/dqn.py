@@ -173,18 +173,20 @@ class DQNLearner:
 
 
 def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0,
-          progress: bool = False, **budget) -> Solution:
+          progress: bool = False, checkpoint=None, **budget) -> Solution:
     """Train one DQN agent per scenario and execute its greedy policy.
 
     ``budget`` overrides ``DQNConfig`` fields (e.g. ``max_episodes``).  Scenario ``i``'s
     result depends only on ``(seed, first + i)`` and its own layout.  ``history`` holds
     per-episode traces: return, slots, mean update loss, epsilon at the episode's end.
+    ``checkpoint``: an ``rl_env.Checkpoint`` to save to and resume from.
     """
-    return solve_settings([(scenarios, world)], seed=seed, first=first, progress=progress, **budget)[0]
+    return solve_settings([(scenarios, world)], seed=seed, first=first, progress=progress,
+                          checkpoint=checkpoint, **budget)[0]
 
 
 def solve_settings(settings, *, seed: int, first: int = 0, progress: bool = False,
-                   **budget) -> list[Solution]:
+                   checkpoint=None, **budget) -> list[Solution]:
     """``solve`` for several settings at once, ``settings`` a list of ``(scenarios, world)``
     blocks of trials numbered from ``first`` whose worlds differ at most in area, noise
     and gain: their agents train in one lockstep vector environment (``rl_env.stack_settings``)
@@ -194,6 +196,6 @@ def solve_settings(settings, *, seed: int, first: int = 0, progress: bool = Fals
     scen, world, index = stack_settings(settings, first)
     learner = DQNLearner(len(scen), world, cfg, seed=seed, first=index, dtype=scen.dtype)
     training = train_off_policy(learner, scen, world, cfg, seed=seed, first=index,
-                                progress=progress, desc="dqn episodes")
+                                progress=progress, desc="dqn episodes", checkpoint=checkpoint)
     return [score("dqn", DQNPolicy(t.final, w, cfg.num_headings), s, w, t, first=first)
             for (s, w), t in zip(settings, training.split([len(s) for s, _ in settings]))]

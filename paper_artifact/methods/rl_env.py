@@ -44,19 +44,25 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import hashlib
+import inspect
 import math
+import sys
 import time
+import warnings
 from dataclasses import dataclass, fields
+from pathlib import Path
 
 import numpy as np
 import torch
 
+from ..files import atomic_write
 from ..solution import Solution, mission_metrics
 from ..world import Scenarios, WorldConfig, closed_loop_rollout, obs_dim, observe, step, trial_indices
 
 __all__ = ["project_into_area", "InArea", "RowWorld", "stack_settings", "VecEnv", "ReplayBuffer", "ScenarioStreams", "StopRule",
            "RowAdam", "keep_rows", "store_rows", "discounted_returns", "validate_config", "make_env",
-           "make_rule", "Training", "train_off_policy", "score"]
+           "make_rule", "Training", "Checkpoint", "train_off_policy", "score"]
 
 
 # ---------------------------------------------------------------------------
@@ -515,6 +521,66 @@ def _flushing_denormals(enabled: bool):
             torch.set_flush_denormal(False)
 
 
+class Checkpoint:
+    """Where a long training run saves its whole state, every ``every`` seconds, and
+    resumes from.  A paper-budget DQN/DDPG group trains for hours; killed and restarted, it
+    goes on from its last save and ends with exactly the agents, rows and histories of an
+    uninterrupted run (tested).  Its ``train_seconds`` add up the saved runs' time, so the
+    work lost since the last save is not counted; ``resumed`` says how often that happened.
+
+    A save is only resumed by the same run: same learner, configuration, world, seed,
+    trials and layouts, and the same source of the modules that make a training step.
+    Anything else (say, a code change between the two) starts afresh with a warning."""
+
+    def __init__(self, path, every: float = 600.0):
+        if not (isinstance(every, (int, float)) and every >= 0):
+            raise ValueError(f"Checkpoint.every must be a number of seconds >= 0, got {every!r}")
+        self.path, self.every = Path(path), float(every)
+        self.resumed = 0
+        self._last = time.perf_counter()
+
+    def due(self) -> bool:
+        return time.perf_counter() - self._last >= self.every
+
+    def save(self, state: dict) -> None:
+        atomic_write(self.path, lambda tmp: torch.save(state, tmp))
+        self._last = time.perf_counter()
+
+    def load(self, fingerprint: str) -> dict | None:
+        self._last = time.perf_counter()
+        if not self.path.exists():
+            return None
+        try:
+            state = torch.load(self.path, weights_only=False)   # our own file: whole objects
+        except Exception as err:                                 # e.g. truncated by a full disk
+            warnings.warn(f"unreadable checkpoint {self.path} ({err}); training from the start")
+            return None
+        if state.get("fingerprint") != fingerprint:
+            warnings.warn(f"checkpoint {self.path} is of another run; training from the start")
+            return None
+        self.resumed += 1
+        return state
+
+    def clear(self) -> None:
+        self.path.unlink(missing_ok=True)
+
+
+def _fingerprint(learner, scenarios, world, cfg, seed, first) -> str:
+    """What a training run is a function of (see ``Checkpoint``)."""
+    h = hashlib.sha256()
+    base = world.base if isinstance(world, RowWorld) else world
+    h.update(repr((type(learner).__qualname__, cfg, base, int(seed),
+                   [int(i) for i in trial_indices(first, len(scenarios))])).encode())
+    tensors = [scenarios.users, scenarios.demand, scenarios.start]
+    if isinstance(world, RowWorld):
+        tensors += [getattr(world, f) for f in RowWorld.ROW_FIELDS]
+    for t in tensors:
+        h.update(t.contiguous().numpy().tobytes())
+    for name in sorted({__name__, type(learner).__module__, "paper_artifact.nets", "paper_artifact.world"}):
+        h.update(inspect.getsource(sys.modules[name]).encode())
+    return h.hexdigest()
+
+
 def make_env(scenarios, world, cfg) -> VecEnv:
     return VecEnv(scenarios, world, max_slots=cfg.max_slots, reward_scale=cfg.reward_scale,
                   success_bonus=cfg.success_bonus, oob_penalty=cfg.oob_penalty, cap_reward=cfg.cap_reward)
@@ -526,7 +592,7 @@ def make_rule(batch: int, cfg) -> StopRule:
 
 
 def train_off_policy(learner, scenarios, world, cfg, *, seed: int, first,
-                     progress: bool, desc: str) -> Training:
+                     progress: bool, desc: str, checkpoint: Checkpoint | None = None) -> Training:
     """The lockstep interaction loop of an off-policy learner, one update per slot.
     ``world`` and ``first`` may be a ``RowWorld`` and per-row trial indices (``stack_settings``).
 
@@ -534,13 +600,20 @@ def train_off_policy(learner, scenarios, world, cfg, *, seed: int, first,
     this slot's ``explore_width`` per-scenario random numbers), ``update(batch) -> loss
     [B]``, ``policy_net`` (the network that is kept), ``exploration`` ``[B]`` (epsilon or
     noise scale, for the history), ``updates`` ``[B]`` and ``keep(rows)``.
+    ``checkpoint``: save there now and then, and resume from there (``Checkpoint``).
     """
     with _flushing_denormals(FLUSH_DENORMALS):
         return _train_off_policy(learner, scenarios, world, cfg, seed=seed, first=first,
-                                 progress=progress, desc=desc)
+                                 progress=progress, desc=desc, checkpoint=checkpoint)
 
 
-def _train_off_policy(learner, scenarios, world, cfg, *, seed, first, progress, desc) -> Training:
+# the loop's state besides the learner (restored into the caller's learner object)
+_LOOP_STATE = ("env", "memory", "explore", "replay", "rule", "final", "rows", "out", "history",
+               "ep_loss", "steps", "obs")
+
+
+def _train_off_policy(learner, scenarios, world, cfg, *, seed, first, progress, desc,
+                      checkpoint) -> Training:
     B, dtype = len(scenarios), scenarios.dtype
     env = make_env(scenarios, world, cfg)
     memory = ReplayBuffer(B, cfg.buffer_size, obs_dim(world.num_users), learner.action_dim, dtype)
@@ -557,11 +630,26 @@ def _train_off_policy(learner, scenarios, world, cfg, *, seed, first, progress, 
                for k in ("return", "episode_slots", "loss", "exploration")}
     ep_loss = torch.zeros(B, dtype=torch.float64)
 
-    bar = _progress(cfg.max_episodes, progress, desc)
-    t0 = time.perf_counter()
     steps = 0
     obs = env.obs()
+    elapsed = 0.0
+    if checkpoint is not None:
+        fingerprint = _fingerprint(learner, scenarios, world, cfg, seed, first)
+        saved = checkpoint.load(fingerprint)
+        if saved is not None:
+            learner.__dict__.update(saved["learner"].__dict__)
+            (env, memory, explore, replay, rule, final, rows, out, history,
+             ep_loss, steps, obs) = (saved[k] for k in _LOOP_STATE)
+            elapsed = saved["elapsed"]
+    bar = _progress(cfg.max_episodes, progress, desc)
+    bar.update(int(rule.episodes.min()) if len(rows) else 0)
+    t0 = time.perf_counter() - elapsed
     while len(rows):
+        if checkpoint is not None and checkpoint.due():
+            state = dict(zip(_LOOP_STATE, (env, memory, explore, replay, rule, final, rows, out,
+                                           history, ep_loss, steps, obs)))
+            checkpoint.save({**state, "learner": learner, "fingerprint": fingerprint,
+                             "elapsed": time.perf_counter() - t0})
         action, speed, heading = learner.act(obs, explore.next())
         next_obs, reward, terminated, truncated = env.step(speed, heading)
         memory.add(obs, action, reward, next_obs, terminated)
