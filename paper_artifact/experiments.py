@@ -477,12 +477,16 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     exp = get_experiment(args.experiment)
     if args.values is not None:
-        by_text = {str(v): v for v in exp.values}
-        bad = [v for v in args.values if v not in by_text]
+        def match(text):             # "5" picks 5.0: compared as numbers
+            try:
+                return next(v for v in exp.values if float(v) == float(text))
+            except (ValueError, StopIteration):
+                return None
+        bad = [v for v in args.values if match(v) is None]
         if bad:
             raise SystemExit(f"--values {bad} are not values of {exp.name} ({exp.param}: "
                              f"{', '.join(map(str, exp.values))})")
-        exp = dataclasses.replace(exp, values=tuple(by_text[v] for v in args.values))
+        exp = dataclasses.replace(exp, values=tuple(match(v) for v in args.values))
     table = run(exp, args.profile, scheduler=args.scheduler, methods=args.methods,
                 workers=args.workers, group=args.group)
     print(table.groupby(["method", "value"], dropna=False).completion_slots.median().to_string())

@@ -254,3 +254,17 @@ def test_a_group_killed_mid_training_resumes_from_its_checkpoint(tmp_path, monke
     for s in group:
         assert torch.load(s.path(root).with_suffix(".pt"), weights_only=True)["resumed"] == 1
         assert torch.load(s.path(tmp_path / "straight").with_suffix(".pt"), weights_only=True)["resumed"] == 0
+
+
+def test_values_option_picks_settings_by_number(monkeypatch):
+    seen = []
+
+    def fake_run(exp, profile, **kw):
+        seen.append(exp.values)
+        return pd.DataFrame({"method": [], "value": [], "completion_slots": []})
+    monkeypatch.setattr(ex, "run", fake_run)
+    assert ex.main(["sweep_area", "--values", "5", "25.0"]) == 0
+    assert seen == [(5.0, 25.0)]
+    for bad in ("7", "big"):
+        with pytest.raises(SystemExit, match=rf"--values \['{bad}'\] are not values of sweep_area"):
+            ex.main(["sweep_area", "--values", bad])
