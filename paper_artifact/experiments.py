@@ -293,7 +293,8 @@ def run_group(group: list[Shard], progress: bool = False, checkpoint: Path | str
         sols = [module.solve(*blocks[0], **kwargs)]
     else:
         sols = module.solve_settings(blocks, **kwargs)
-    wall = time.perf_counter() - t0
+    # a resumed group's wall time includes the training time its checkpoint carried
+    wall = time.perf_counter() - t0 + (ckpt.restored_seconds if ckpt is not None else 0.0)
     out = []
     for shard, sol in zip(group, sols):
         table, artifacts = _result(shard, sol, wall / len(group), started)

@@ -251,6 +251,8 @@ def test_a_group_killed_mid_training_resumes_from_its_checkpoint(tmp_path, monke
     cols = [c for c in straight.columns if c not in ("train_seconds", "exec_seconds", "shard_wall_seconds",
                                                      "started_utc")]
     pd.testing.assert_frame_equal(resumed[cols], straight[cols], check_exact=True)
+    # the resumed group's wall time counts the training time its checkpoint carried
+    assert (resumed.shard_wall_seconds >= resumed.train_seconds * len(resumed) / len(group) * 0.999).all()
     for s in group:
         assert torch.load(s.path(root).with_suffix(".pt"), weights_only=True)["resumed"] == 1
         assert torch.load(s.path(tmp_path / "straight").with_suffix(".pt"), weights_only=True)["resumed"] == 0

@@ -509,7 +509,7 @@ def test_killed_training_resumes_to_the_uninterrupted_result(name, tmp_path):
         assert path.exists()
     last = _KilledAfter(path, 61)
     resumed = module.solve_settings(settings, seed=0, checkpoint=last, **budget)
-    assert last.resumed == 1 and last.saves > 0
+    assert last.resumed == 1 and last.saves > 0 and last.restored_seconds > 0
     assert len({int(e) for sol in straight for e in sol.metrics.episodes}) > 1   # rows stopped apart
     for a, b in zip(resumed, straight):
         cols = [c for c in a.metrics.columns if c not in ("train_seconds", "exec_seconds")]

@@ -526,7 +526,8 @@ class Checkpoint:
     resumes from.  A paper-budget DQN/DDPG group trains for hours; killed and restarted, it
     goes on from its last save and ends with exactly the agents, rows and histories of an
     uninterrupted run (tested).  Its ``train_seconds`` add up the saved runs' time, so the
-    work lost since the last save is not counted; ``resumed`` says how often that happened.
+    work lost since the last save is not counted; ``resumed`` says how often that happened
+    and ``restored_seconds`` how much training time the resumed save carried.
 
     A save is only resumed by the same run: same learner, configuration, world, seed,
     trials and layouts, and the same source of the modules that make a training step.
@@ -536,7 +537,7 @@ class Checkpoint:
         if not (isinstance(every, (int, float)) and every >= 0):
             raise ValueError(f"Checkpoint.every must be a number of seconds >= 0, got {every!r}")
         self.path, self.every = Path(path), float(every)
-        self.resumed = 0
+        self.resumed, self.restored_seconds = 0, 0.0
         self._last = time.perf_counter()
 
     def due(self) -> bool:
@@ -559,6 +560,7 @@ class Checkpoint:
             warnings.warn(f"checkpoint {self.path} is of another run; training from the start")
             return None
         self.resumed += 1
+        self.restored_seconds = float(state["elapsed"])
         return state
 
     def clear(self) -> None:
