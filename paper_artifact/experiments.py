@@ -288,7 +288,7 @@ def run_group(group: list[Shard], progress: bool = False, checkpoint: Path | str
     kwargs = dict(seed=first.seed, first=first.first, progress=progress, **first.options, **first.budget)
     ckpt = None
     if checkpoint is not None and "checkpoint" in inspect.signature(module.solve).parameters:
-        ckpt = kwargs["checkpoint"] = Checkpoint(checkpoint, every=CHECKPOINT_SECONDS)
+        ckpt = kwargs["checkpoint"] = Checkpoint(checkpoint, every=CHECKPOINT_SECONDS, tag=_git_commit())
     if len(group) == 1:
         sols = [module.solve(*blocks[0], **kwargs)]
     else:

@@ -525,10 +525,12 @@ def test_killed_training_resumes_to_the_uninterrupted_result(name, tmp_path):
 def test_a_checkpoint_of_another_run_is_not_resumed(tmp_path):
     s = sample_scenarios(EASY, 2, seed=1)
     path = tmp_path / "run.ckpt"
+    killed = _KilledAfter(path, 5, 1)
+    killed.tag = "abc123"
     with pytest.raises(_Killed):
-        dqn.solve(s, EASY, seed=0, checkpoint=_KilledAfter(path, 5, 1), **SHORT)
+        dqn.solve(s, EASY, seed=0, checkpoint=killed, **SHORT)
     other = rl_env.Checkpoint(path)
-    with pytest.warns(UserWarning, match="another run"):
+    with pytest.warns(UserWarning, match="tag 'abc123'.* is of another run"):
         fresh = dqn.solve(s, EASY, seed=1, checkpoint=other, **SHORT)    # another seed
     assert other.resumed == 0
     assert fresh.metrics.equals(dqn.solve(s, EASY, seed=1, **SHORT).metrics.assign(

@@ -531,12 +531,14 @@ class Checkpoint:
 
     A save is only resumed by the same run: same learner, configuration, world, seed,
     trials and layouts, and the same source of the modules that make a training step.
-    Anything else (say, a code change between the two) starts afresh with a warning."""
+    Anything else (say, a code change between the two) starts afresh with a warning that
+    names the save's ``tag`` (``experiments`` tags saves with the git commit, so a run can
+    be finished from a checkout of the code that began it)."""
 
-    def __init__(self, path, every: float = 600.0):
+    def __init__(self, path, every: float = 600.0, tag: str = ""):
         if not (isinstance(every, (int, float)) and every >= 0):
             raise ValueError(f"Checkpoint.every must be a number of seconds >= 0, got {every!r}")
-        self.path, self.every = Path(path), float(every)
+        self.path, self.every, self.tag = Path(path), float(every), tag
         self.resumed, self.restored_seconds = 0, 0.0
         self._last = time.perf_counter()
 
@@ -544,6 +546,7 @@ class Checkpoint:
         return time.perf_counter() - self._last >= self.every
 
     def save(self, state: dict) -> None:
+        state = {**state, "tag": self.tag}
         atomic_write(self.path, lambda tmp: torch.save(state, tmp))
         self._last = time.perf_counter()
 
@@ -557,14 +560,12 @@ class Checkpoint:
             warnings.warn(f"unreadable checkpoint {self.path} ({err}); training from the start")
             return None
         if state.get("fingerprint") != fingerprint:
-            warnings.warn(f"checkpoint {self.path} is of another run; training from the start")
+            warnings.warn(f"checkpoint {self.path} (tag {state.get('tag')!r}) is of another run or "
+                          f"other training code; training from the start")
             return None
         self.resumed += 1
         self.restored_seconds = float(state["elapsed"])
         return state
-
-    def clear(self) -> None:
-        self.path.unlink(missing_ok=True)
 
 
 def _fingerprint(learner, scenarios, world, cfg, seed, first) -> str:
