@@ -1,22 +1,30 @@
-"""DQN and DDPG training cost per agent-update: one setting alone against several settings
-trained together, with and without flushing subnormals.
+"""DQN and DDPG training cost per agent-update, before and after each exact speedup.
 
-    python benchmarks/bench_rl.py [--episodes 40] [--group 4] [--methods dqn ddpg] [--out FILE]
+    python benchmarks/bench_rl.py [--episodes 20] [--group 4] [--methods dqn ddpg] [--out FILE]
 
-For each method, the same ``group`` sweep settings (the default and the area sweep's next
-values) are trained for ``episodes`` episodes (10 paired trials each): once setting by
-setting and once all together (``solve_settings``), each both with subnormals flushed
-(``rl_env.FLUSH_DENORMALS``, the default) and with IEEE subnormals.  The four runs of a
-method alternate in one process so that they see the same machine load; their results are
-identical (the benchmark checks it), only their time differs.  The cost is reported per
-agent-update (one environment step plus one minibatch update of one agent), so runs of
-different lengths compare.  Late in a paper-budget run more Adam moments are subnormal than
-after a few dozen episodes, so the flush matters more there than measured here.  Results go
-to ``benchmarks/results/bench_rl.json``.
+For each method the same ``group`` sweep settings (the default and the area sweep's next
+values; 10 paired trials each) are trained for ``episodes`` episodes five ways, each
+adding one change to the one before:
+
+1. ``before``: each setting alone, the replay gather as two-tensor advanced indexing,
+   Adam's sqrt on the raw second moment, IEEE subnormals (the code before these changes);
+2. ``+ flat gather``: the replay minibatch as one ``index_select`` (``ReplayBuffer.sample``);
+3. ``+ Adam floor``: sqrt of the second moment floored at the smallest normal float
+   (``RowAdam``: it changes no bit, and sqrt is much slower on zeros and subnormals);
+4. ``+ flush subnormals``: FTZ/DAZ during training (``rl_env.FLUSH_DENORMALS``);
+5. ``+ settings together``: all settings in one vector environment (``solve_settings``).
+
+The runs of a method follow each other in one process, so that they see the same machine
+load, and they must all give the same agents (checked); only their time differs.  Cost is
+per agent-update (one environment step plus one minibatch update of one agent), so runs of
+different lengths compare.  Late in a paper-budget run more Adam moments are subnormal
+than after a few dozen episodes, so the flush matters more there than measured here.
+Results go to ``benchmarks/results/bench_rl.json``.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import time
@@ -33,22 +41,57 @@ from paper_artifact.world import WorldConfig, sample_scenarios  # noqa: E402
 METHODS = {"dqn": dqn, "ddpg": ddpg}
 
 
-def _run(module, settings, episodes, *, together: bool, flush: bool):
+def _advanced_index_sample(self, u):
+    """``ReplayBuffer.sample`` as it was: the same rows, gathered by advanced indexing."""
+    idx = self.indices(u)
+    x = self.data[torch.arange(self.data.shape[0]).unsqueeze(1), idx]
+    o, a = self.obs_dim, self.act_dim
+    return x[..., :o], x[..., o:o + a], x[..., o + a], x[..., o + a + 1:2 * o + a + 1], x[..., -1]
+
+
+ARMS = [  # (name, flat gather, Adam floor, flush subnormals, settings together)
+    ("before", False, False, False, False),
+    ("+ flat gather", True, False, False, False),
+    ("+ Adam floor", True, True, False, False),
+    ("+ flush subnormals", True, True, True, False),
+    ("+ settings together", True, True, True, True),
+]
+
+
+@contextlib.contextmanager
+def _arm(gather: bool, floor: bool, flush: bool):
+    sample, init, flag = rl_env.ReplayBuffer.sample, rl_env.RowAdam.__init__, rl_env.FLUSH_DENORMALS
+
+    def init_without_floor(self, *a, **kw):
+        init(self, *a, **kw)
+        self._v_floor = 0.0
+    if not gather:
+        rl_env.ReplayBuffer.sample = _advanced_index_sample
+    if not floor:
+        rl_env.RowAdam.__init__ = init_without_floor
     rl_env.FLUSH_DENORMALS = flush
-    t0 = time.perf_counter()
-    if together:
-        sols = module.solve_settings(settings, seed=0, max_episodes=episodes)
-    else:
-        sols = [module.solve(s, w, seed=0, max_episodes=episodes) for s, w in settings]
-    seconds = time.perf_counter() - t0
-    rl_env.FLUSH_DENORMALS = True
+    try:
+        yield
+    finally:
+        rl_env.ReplayBuffer.sample, rl_env.RowAdam.__init__, rl_env.FLUSH_DENORMALS = sample, init, flag
+
+
+def _run(module, settings, episodes, arm):
+    _, gather, floor, flush, together = arm
+    with _arm(gather, floor, flush):
+        t0 = time.perf_counter()
+        if together:
+            sols = module.solve_settings(settings, seed=0, max_episodes=episodes)
+        else:
+            sols = [module.solve(s, w, seed=0, max_episodes=episodes) for s, w in settings]
+        seconds = time.perf_counter() - t0
     updates = sum(int(sol.metrics.updates.sum()) for sol in sols)
     return seconds, updates, sols
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--episodes", type=int, default=40)
+    ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--group", type=int, default=4)
     ap.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS))
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "bench_rl.json"))
@@ -59,29 +102,24 @@ def main(argv=None) -> int:
     settings = [(sample_scenarios(w, 10, seed=0), w) for w in worlds]
     rows = []
     for name in args.methods:
-        runs = {}
-        for together in (False, True):
-            for flush in (False, True):
-                seconds, updates, sols = _run(METHODS[name], settings, args.episodes, together=together,
-                                              flush=flush)
-                runs[(together, flush)] = sols
-                rows.append({"method": name, "together": together, "flush_subnormals": flush,
-                             "seconds": seconds, "agent_updates": updates,
-                             "ms_per_agent_update": 1e3 * seconds / updates})
-                print(f"{name:5} {'together' if together else 'one by one':10} flush={flush!s:5} "
-                      f"{seconds:7.1f} s  {rows[-1]['ms_per_agent_update']:.3f} ms per agent-update", flush=True)
-        ref = runs[(False, False)]
-        for sols in runs.values():        # every way of running gives the same agents
-            for a, b in zip(sols, ref):
-                assert torch.equal(a.trajectories["positions"], b.trajectories["positions"])
-    base_cost = {r["method"]: r["ms_per_agent_update"] for r in rows
-                 if not r["together"] and not r["flush_subnormals"]}
+        ref = None
+        for arm in ARMS:
+            seconds, updates, sols = _run(METHODS[name], settings, args.episodes, arm)
+            ref = ref or sols
+            for a, b in zip(sols, ref):    # every way of running gives the same agents
+                assert torch.equal(a.trajectories["positions"], b.trajectories["positions"]), arm[0]
+                for x, y in zip(a.policy.mlp.parameters(), b.policy.mlp.parameters()):
+                    assert torch.equal(x, y), arm[0]
+            rows.append({"method": name, "arm": arm[0], "seconds": seconds, "agent_updates": updates,
+                         "ms_per_agent_update": 1e3 * seconds / updates})
+            print(f"{name:5} {arm[0]:22} {seconds:7.1f} s  {rows[-1]['ms_per_agent_update']:.3f} ms "
+                  f"per agent-update", flush=True)
+    before = {r["method"]: r["ms_per_agent_update"] for r in rows if r["arm"] == "before"}
     for r in rows:
-        r["speedup_vs_one_by_one_ieee"] = base_cost[r["method"]] / r["ms_per_agent_update"]
+        r["speedup_vs_before"] = before[r["method"]] / r["ms_per_agent_update"]
     payload = {"episodes": args.episodes, "settings": [w.area_size for w in worlds], "trials": 10,
                "rows": rows, **provenance()}
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write(out, lambda tmp: Path(tmp).write_text(json.dumps(payload, indent=2)))
     print(f"wrote {out}")
     return 0
