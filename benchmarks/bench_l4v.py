@@ -36,7 +36,8 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from paper_artifact.experiments import atomic_write, cpu_model  # noqa: E402
+from paper_artifact.experiments import cpu_model  # noqa: E402
+from paper_artifact.files import atomic_write  # noqa: E402
 from paper_artifact.methods import l4v  # noqa: E402
 from paper_artifact.nets import BatchedMLP, Tape  # noqa: E402
 from paper_artifact.world import (WorldConfig, closed_loop_rollout, obs_dim,  # noqa: E402
@@ -282,7 +283,6 @@ def main(argv=None):
           f"(CPU {mi['median_cpu_ms']:.2f} ms, {1e3 * mi['ms_per_slot']:.0f} us/slot; target <= 5 ms; "
           f"paper {PAPER_EXEC_MS:.0f} ms on GPU)")
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write(out, lambda tmp: Path(tmp).write_text(json.dumps(info, indent=1, default=float)))
     print(f"wrote {out}")
 

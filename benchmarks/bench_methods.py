@@ -21,7 +21,8 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from paper_artifact.experiments import atomic_write, provenance  # noqa: E402
+from paper_artifact.experiments import provenance  # noqa: E402
+from paper_artifact.files import atomic_write  # noqa: E402
 from paper_artifact.methods import get  # noqa: E402
 from paper_artifact.world import WorldConfig, sample_scenarios  # noqa: E402
 
@@ -65,7 +66,6 @@ def main(argv=None) -> int:
                      "loop_s": loop, "ratio": loop / batched})
         print(f"{name:6} {json.dumps(budget):28} {batched:10.2f} {loop:10.2f} {loop / batched:7.2f}")
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     payload = {"rows": rows, "threads": args.threads, "load_average": list(os.getloadavg()),
                **provenance()}
     atomic_write(out, lambda tmp: Path(tmp).write_text(json.dumps(payload, indent=1)))

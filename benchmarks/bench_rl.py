@@ -8,7 +8,7 @@ adding one change to the one before:
 
 1. ``before``: each setting alone, the replay gather as two-tensor advanced indexing,
    Adam's sqrt on the raw second moment, IEEE subnormals (the code before these changes);
-2. ``+ flat gather``: the replay minibatch as one ``index_select`` (``ReplayBuffer.sample``);
+2. ``+ flat gather``: the replay minibatch as one ``index_select`` (``ReplayBuffer.gather``);
 3. ``+ Adam floor``: sqrt of the second moment floored at the smallest normal float
    (``RowAdam``: it changes no bit, and sqrt is much slower on zeros and subnormals);
 4. ``+ flush subnormals``: FTZ/DAZ during training (``rl_env.FLUSH_DENORMALS``);
@@ -34,19 +34,17 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from paper_artifact.experiments import atomic_write, provenance  # noqa: E402
+from paper_artifact.experiments import provenance  # noqa: E402
+from paper_artifact.files import atomic_write  # noqa: E402
 from paper_artifact.methods import ddpg, dqn, rl_env  # noqa: E402
 from paper_artifact.world import WorldConfig, sample_scenarios  # noqa: E402
 
 METHODS = {"dqn": dqn, "ddpg": ddpg}
 
 
-def _advanced_index_sample(self, u):
-    """``ReplayBuffer.sample`` as it was: the same rows, gathered by advanced indexing."""
-    idx = self.indices(u)
-    x = self.data[torch.arange(self.data.shape[0]).unsqueeze(1), idx]
-    o, a = self.obs_dim, self.act_dim
-    return x[..., :o], x[..., o:o + a], x[..., o + a], x[..., o + a + 1:2 * o + a + 1], x[..., -1]
+def _advanced_index_gather(self, idx):
+    """``ReplayBuffer.gather`` as it was: the same rows, by two-tensor advanced indexing."""
+    return self.data[torch.arange(self.data.shape[0]).unsqueeze(1), idx]
 
 
 ARMS = [  # (name, flat gather, Adam floor, flush subnormals, settings together)
@@ -60,20 +58,20 @@ ARMS = [  # (name, flat gather, Adam floor, flush subnormals, settings together)
 
 @contextlib.contextmanager
 def _arm(gather: bool, floor: bool, flush: bool):
-    sample, init, flag = rl_env.ReplayBuffer.sample, rl_env.RowAdam.__init__, rl_env.FLUSH_DENORMALS
+    gather_, init, flag = rl_env.ReplayBuffer.gather, rl_env.RowAdam.__init__, rl_env.FLUSH_DENORMALS
 
     def init_without_floor(self, *a, **kw):
         init(self, *a, **kw)
         self._v_floor = 0.0
     if not gather:
-        rl_env.ReplayBuffer.sample = _advanced_index_sample
+        rl_env.ReplayBuffer.gather = _advanced_index_gather
     if not floor:
         rl_env.RowAdam.__init__ = init_without_floor
     rl_env.FLUSH_DENORMALS = flush
     try:
         yield
     finally:
-        rl_env.ReplayBuffer.sample, rl_env.RowAdam.__init__, rl_env.FLUSH_DENORMALS = sample, init, flag
+        rl_env.ReplayBuffer.gather, rl_env.RowAdam.__init__, rl_env.FLUSH_DENORMALS = gather_, init, flag
 
 
 def _run(module, settings, episodes, arm):

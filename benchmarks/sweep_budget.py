@@ -26,6 +26,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from paper_artifact import experiments as ex  # noqa: E402
+from paper_artifact.files import atomic_write  # noqa: E402
 
 
 def budget_table(profile: str = "paper", data_root=None, budget_hours: float = 2.0, cores: int = 2) -> pd.DataFrame:
@@ -70,7 +71,7 @@ def main(argv=None) -> int:
     payload = {"profile": args.profile, "budget_hours": args.budget_hours, "cores": args.cores,
                "rows": t.to_dict("records"),
                "total_one_core_s": total, **ex.provenance()}
-    ex.atomic_write(Path(args.out), lambda tmp: Path(tmp).write_text(json.dumps(payload, indent=2, default=float)))
+    atomic_write(Path(args.out), lambda tmp: Path(tmp).write_text(json.dumps(payload, indent=2, default=float)))
     return 0
 
 

@@ -25,7 +25,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from .experiments import ROOT, atomic_write
+from .experiments import ROOT
+from .files import atomic_write
 
 __all__ = ["Claim", "CLAIMS", "get", "measurement", "verdict", "report", "Near", "Points",
            "AllWithin", "Holds", "Ratio", "Ratios", "AtMost", "Protocol", "Unmeasured"]

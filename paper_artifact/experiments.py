@@ -40,7 +40,7 @@ from .world import WorldConfig, sample_scenarios
 
 __all__ = ["Profile", "PROFILES", "Experiment", "EXPERIMENTS", "Shard", "shards", "run",
            "run_shard", "run_group", "groups", "GROUP", "missing_shards", "load_artifacts",
-           "provenance", "record_measurements", "atomic_write", "checkpoint_path",
+           "provenance", "record_measurements", "checkpoint_path",
            "CHECKPOINT_SECONDS", "ROOT",
            "get_profile", "get_experiment", "SWEEPS", "ALL_METHODS"]
 

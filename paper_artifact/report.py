@@ -22,6 +22,7 @@ import pandas as pd
 
 from . import compute as cp
 from . import experiments as ex
+from .files import atomic_write
 from . import sweeps
 from .world import WorldConfig
 
@@ -153,7 +154,7 @@ def update(text: str, generated: dict) -> str:
 def write_readme(profile: str = "paper", readme=None) -> Path:
     readme = Path(readme) if readme is not None else ex.ROOT / "README.md"
     new = update(readme.read_text(), blocks(profile))
-    ex.atomic_write(readme, lambda tmp: Path(tmp).write_text(new))
+    atomic_write(readme, lambda tmp: Path(tmp).write_text(new))
     return readme
 
 

@@ -11,6 +11,7 @@ import pytest
 import torch
 
 from paper_artifact import experiments as ex
+from paper_artifact.files import atomic_write
 
 torch.set_num_threads(1)
 TINY = ex.Profile("test", trials=2, budgets={"l4v": {"max_updates": 3, "train_slots": 40}})
@@ -84,7 +85,7 @@ def test_atomic_write_leaves_nothing_behind(tmp_path):
         Path(tmp).write_text("half")
         raise RuntimeError("disk full")
     with pytest.raises(RuntimeError):
-        ex.atomic_write(target, boom)
+        atomic_write(target, boom)
     assert not target.exists() and not list(tmp_path.rglob("*"))[1:]
 
 

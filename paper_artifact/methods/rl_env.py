@@ -247,14 +247,17 @@ class ReplayBuffer:
     def indices(self, u: torch.Tensor) -> torch.Tensor:
         return (u * self.size).long().clamp_(max=self.size - 1)
 
+    def gather(self, idx: torch.Tensor) -> torch.Tensor:
+        """Transitions ``idx`` ``[B, batch]`` of each row, ``[B, batch, D]``: the same copy as
+        ``data[rows, idx]``, gathered from the flattened memory, which is about 5x faster
+        than two-tensor advanced indexing on CPU."""
+        B, C, D = self.data.shape
+        flat = (idx + C * torch.arange(B).unsqueeze(1)).view(-1)
+        return self.data.view(B * C, D).index_select(0, flat).view(B, -1, D)
+
     def sample(self, u: torch.Tensor):
         """``(obs, act, reward, next_obs, done)``, each ``[B, batch, ...]``."""
-        idx = self.indices(u)
-        B, C, D = self.data.shape
-        # a gather of whole transitions from the flattened memory: the same copy as
-        # ``data[rows, idx]``, about 5x faster than two-tensor advanced indexing on CPU
-        flat = (idx + C * torch.arange(B).unsqueeze(1)).view(-1)
-        x = self.data.view(B * C, D).index_select(0, flat).view(B, -1, D)
+        x = self.gather(self.indices(u))
         o, a = self.obs_dim, self.act_dim
         return x[..., :o], x[..., o:o + a], x[..., o + a], x[..., o + a + 1:2 * o + a + 1], x[..., -1]
 
