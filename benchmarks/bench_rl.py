@@ -15,7 +15,9 @@ adding one change to the one before:
 5. ``+ settings together``: all settings in one vector environment (``solve_settings``).
 
 The runs of a method follow each other in one process, so that they see the same machine
-load, and they must all give the same agents (checked); only their time differs.  Cost is
+load, and they must all give the same agents (checked: identical trajectories and weights,
+except that the flush may leave a parameter smaller than 1e-24 at another tiny value, e.g.
+0 for -1.5e-30; such parameters are counted); only their time differs.  Cost is
 per agent-update (one environment step plus one minibatch update of one agent), so runs of
 different lengths compare.  Late in a paper-budget run more Adam moments are subnormal
 than after a few dozen episodes, so the flush matters more there than measured here.
@@ -87,6 +89,24 @@ def _run(module, settings, episodes, arm):
     return seconds, updates, sols
 
 
+def _same_agents(sols, ref, arm) -> int:
+    """Every way of running gives the same agents: identical trajectories and weights, except
+    that the flush may leave a parameter below ``rl_env.FLUSH_EXACT_ABOVE`` in magnitude at
+    another tiny value (the bound argued at ``rl_env.FLUSH_DENORMALS``).  Returns how many
+    parameters differ that way."""
+    flush, tiny = arm[3], 0
+    for a, b in zip(sols, ref):
+        for k in a.trajectories:
+            assert torch.equal(a.trajectories[k], b.trajectories[k]), (arm[0], k)
+        for x, y in zip(a.policy.mlp.parameters(), b.policy.mlp.parameters()):
+            d = x != y
+            if d.any():
+                small = torch.maximum(x[d].abs(), y[d].abs()) < rl_env.FLUSH_EXACT_ABOVE
+                assert flush and bool(small.all()), (arm[0], x[d][~small], y[d][~small])
+                tiny += int(d.sum())
+    return tiny
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=20)
@@ -104,14 +124,12 @@ def main(argv=None) -> int:
         for arm in ARMS:
             seconds, updates, sols = _run(METHODS[name], settings, args.episodes, arm)
             ref = ref or sols
-            for a, b in zip(sols, ref):    # every way of running gives the same agents
-                assert torch.equal(a.trajectories["positions"], b.trajectories["positions"]), arm[0]
-                for x, y in zip(a.policy.mlp.parameters(), b.policy.mlp.parameters()):
-                    assert torch.equal(x, y), arm[0]
             rows.append({"method": name, "arm": arm[0], "seconds": seconds, "agent_updates": updates,
-                         "ms_per_agent_update": 1e3 * seconds / updates})
+                         "ms_per_agent_update": 1e3 * seconds / updates,
+                         "tiny_parameters_differing": _same_agents(sols, ref, arm)})
             print(f"{name:5} {arm[0]:22} {seconds:7.1f} s  {rows[-1]['ms_per_agent_update']:.3f} ms "
-                  f"per agent-update", flush=True)
+                  f"per agent-update  ({rows[-1]['tiny_parameters_differing']} tiny parameters "
+                  f"differ)", flush=True)
     before = {r["method"]: r["ms_per_agent_update"] for r in rows if r["arm"] == "before"}
     for r in rows:
         r["speedup_vs_before"] = before[r["method"]] / r["ms_per_agent_update"]

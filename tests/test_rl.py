@@ -452,7 +452,8 @@ def test_stacked_settings_must_share_everything_but_area_noise_and_gain():
 def test_flushing_subnormals_changes_no_result(name, monkeypatch):
     # training flushes subnormals to zero for speed (rl_env.FLUSH_DENORMALS); the results
     # must be those of IEEE arithmetic bit for bit (checked here on short runs, and on the
-    # committed full-length default shards by tests/test_regression.py -m slow)
+    # committed full-length default shards by tests/test_regression.py -m slow).  On longer
+    # runs a parameter below rl_env.FLUSH_EXACT_ABOVE may differ (benchmarks/bench_rl.py)
     from paper_artifact.methods import rl_env
     s = sample_scenarios(EASY, 3, seed=5)
     runs = {}

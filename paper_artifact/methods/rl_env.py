@@ -504,12 +504,19 @@ class Training:
 # Training runs with subnormal floats flushed to zero (FTZ/DAZ).  Adam's moments of the
 # parameters a minibatch no longer touches decay into the subnormal range and stay there
 # (0.9 m rounds back to m for the smallest ones), and every arithmetic op on a subnormal
-# costs a microcode assist: without the flush, Adam is most of a late DQN/DDPG step.  The
-# parameters cannot notice: a subnormal m moves a parameter by at most
-# lr * 1.2e-38 / eps = 1.2e-33, below half an ulp of any parameter above 2e-26, and a
-# subnormal v only enters sqrt(v) + eps, already far below eps.  tests/test_rl.py runs
-# DQN and DDPG with and without it and requires identical results.
+# costs a microcode assist: without the flush, Adam is most of a late DQN/DDPG step.
+# What it can change: a subnormal m moves a parameter by at most
+# lr / (1 - b1) * 1.2e-38 / eps = 2.4e-32 (critic lr 2e-3), below half an ulp of any
+# parameter above FLUSH_EXACT_ABOVE; a subnormal v only enters sqrt(v) + eps, far below
+# eps.  So the flush changes no parameter larger than that directly, but a parameter that
+# is itself tiny (a dead unit's bias sitting at 0) may end at 0 instead of, say, -1.5e-30
+# (seen once among 40 DDPG agents in benchmarks/bench_rl.py).  Subnormal activations and
+# gradients flushed to 0 are of the same scale.  Such differences are far too small to
+# move an action, and no row or trajectory has ever differed: tests/test_rl.py runs DQN
+# and DDPG with and without it and requires identical results, bench_rl requires identical
+# trajectories, and the full-length default shards came out identical (test_regression).
 FLUSH_DENORMALS = True
+FLUSH_EXACT_ABOVE = 1e-24
 
 
 @contextlib.contextmanager
