@@ -1,0 +1,59 @@
+"""The benchmarks keep working, and their checks that every arm computes the same thing can
+fail (their timings are not tested: they belong to benchmarks/results)."""
+import importlib.util
+import json
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+import torch
+
+from paper_artifact.methods import rl_env
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _load(name):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+bench_rl = _load("bench_rl")
+FLUSH = next(a for a in bench_rl.ARMS if a[3])
+NO_FLUSH = bench_rl.ARMS[0]
+
+
+def _sol(positions, *params):
+    mlp = SimpleNamespace(parameters=lambda: [torch.tensor(p) for p in params])
+    return SimpleNamespace(trajectories={"positions": torch.tensor(positions)},
+                           policy=SimpleNamespace(mlp=mlp))
+
+
+def test_same_agents_counts_only_tiny_parameters_moved_by_the_flush():
+    ref = [_sol([0.0, 1.0], [0.5, -1.5e-30])]
+    assert bench_rl._same_agents(ref, ref, NO_FLUSH) == 0
+    tiny = [_sol([0.0, 1.0], [0.5, 0.0])]             # the case bench_rl found in DDPG
+    assert bench_rl._same_agents(tiny, ref, FLUSH) == 1
+    with pytest.raises(AssertionError):               # only the flush may do that
+        bench_rl._same_agents(tiny, ref, NO_FLUSH)
+    big = [_sol([0.0, 1.0], [0.5 + 2 ** -20, -1.5e-30])]
+    with pytest.raises(AssertionError):               # a parameter above the bound moved
+        bench_rl._same_agents(big, ref, FLUSH)
+    moved = [_sol([0.0, 1.25], [0.5, -1.5e-30])]
+    with pytest.raises(AssertionError):               # a trajectory moved
+        bench_rl._same_agents(moved, ref, FLUSH)
+    assert rl_env.FLUSH_EXACT_ABOVE > 1.5e-30
+
+
+def test_bench_rl_runs_every_arm_and_writes_its_table(tmp_path):
+    out = tmp_path / "bench_rl.json"
+    assert bench_rl.main(["--episodes", "1", "--group", "1", "--methods", "dqn", "--out", str(out)]) == 0
+    rows = json.loads(out.read_text())["rows"]
+    assert [r["arm"] for r in rows] == [a[0] for a in bench_rl.ARMS]
+    assert all(r["agent_updates"] > 0 and r["seconds"] > 0 for r in rows)
+    assert rows[0]["speedup_vs_before"] == 1.0
+    # the arms restore the code they swapped out
+    assert rl_env.FLUSH_DENORMALS is True
+    assert rl_env.ReplayBuffer.gather is not bench_rl._advanced_index_gather
