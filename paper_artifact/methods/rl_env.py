@@ -506,8 +506,9 @@ class Training:
 # (0.9 m rounds back to m for the smallest ones), and every arithmetic op on a subnormal
 # costs a microcode assist: without the flush, Adam is most of a late DQN/DDPG step.
 # What it can change: a subnormal m moves a parameter by at most
-# lr / (1 - b1) * 1.2e-38 / eps = 2.4e-32 (critic lr 2e-3), below half an ulp of any
-# parameter above FLUSH_EXACT_ABOVE; a subnormal v only enters sqrt(v) + eps, far below
+# lr / (1 - b1) * 1.2e-38 / eps = 2.4e-32 (critic lr 2e-3), below half an ulp (x * 2^-24)
+# of any float32 parameter x above 2.4e-32 * 2^24 = 4e-25, which FLUSH_EXACT_ABOVE rounds up
+# to 1e-24; a subnormal v only enters sqrt(v) + eps, far below
 # eps.  So the flush changes no parameter larger than that directly, but a parameter that
 # is itself tiny (a dead unit's bias sitting at 0) may end at 0 instead of, say, -1.5e-30
 # (seen once among 40 DDPG agents in benchmarks/bench_rl.py).  Subnormal activations and
