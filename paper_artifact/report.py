@@ -130,10 +130,21 @@ def budget_table(path=None) -> str:
              f"{r['share_of_budget']:.0%}"] for r in rec["rows"]]
     total = rec["total_one_core_s"]
     rows.append(["all", "", "", "", "", f"{total / 3600:.1f}", f"{total / budget_s:.0%}"])
-    return markdown(rows, ["method", f"settings finished (of {rec['rows'][0]['settings']})",
+    body = markdown(rows, ["method", f"settings finished (of {rec['rows'][0]['settings']})",
                            "of them trained in a group", "measured (s)", "mean per setting (s)",
                            "whole sweep, one core (h)",
                            f"share of a {rec['budget_hours']:g}-hour, {rec['cores']}-core budget"])
+    # The verdict is derived here so the prose never carries a copied total that goes stale.
+    slow = sorted(rec["rows"], key=lambda r: r["estimated_sweep_s"])[-2:]
+    slow_s = sum(r["estimated_sweep_s"] for r in slow)
+    extrapolated = [LABELS[r["method"]] for r in rec["rows"] if r["estimate"] != "measured"]
+    return (f"{body}\n\nWhole sweep: {total / 3600:.1f} core-hours, {total / rec['cores'] / 3600:.1f} h on "
+            f"{rec['cores']} cores, against the {rec['budget_hours']:g}-hour target: "
+            f"**{'met' if total <= budget_s else 'not met'}**. "
+            f"{' and '.join(LABELS[r['method']] for r in reversed(slow))}, the two slowest, take "
+            f"{slow_s / 3600:.1f} core-hours ({slow_s / total:.0%}). "
+            + (f"Extrapolated from finished settings: {', '.join(extrapolated)}." if extrapolated
+               else "Every setting of every method is measured."))
 
 
 def blocks(profile: str = "paper", data_root=None) -> dict:

@@ -6,6 +6,7 @@ A claim without data is skipped (with the reason); a claim measured on incomplet
 outside its band is an expected failure that names the measured value.  The band is
 never widened: it comes from ``paper-claims.md``.
 """
+import json
 import re
 
 import pytest
@@ -119,3 +120,22 @@ def test_report_blocks_are_replaced_and_required():
     assert report.update(text, {"default": "new"}) == "a\n<!-- default:start -->\nnew\n<!-- default:end -->\nb"
     with pytest.raises(ValueError, match="no <!-- budget:start -->"):
         report.update(text, {"budget": "x"})
+
+
+def test_budget_block_states_its_own_verdict(tmp_path):
+    """The 'met / not met' line is derived from the budget record, never typed in the prose."""
+    def rec(l4v_s, ddpg_estimate):
+        rows = [dict(method=m, settings=17, finished=f, grouped=0, measured_s=s, mean_per_setting_s=s / f,
+                     estimated_sweep_s=s, share_of_budget=s / 14400, estimate=e)
+                for m, f, s, e in [("l4v", 17, l4v_s, "measured"), ("ga", 17, 100.0, "measured"),
+                                   ("ddpg", 16, 3600.0, ddpg_estimate)]]
+        path = tmp_path / "budget.json"
+        path.write_text(json.dumps(dict(budget_hours=2.0, cores=2, rows=rows,
+                                        total_one_core_s=sum(r["estimated_sweep_s"] for r in rows))))
+        return report.budget_table(path)
+
+    under = rec(3500.0, "measured")
+    assert "**met**" in under and "DDPG and L4V, the two slowest, take 2.0 core-hours (99%)" in under
+    assert "Every setting of every method is measured." in under
+    over = rec(14400.0, "extrapolated from 16")
+    assert "**not met**" in over and "Extrapolated from finished settings: DDPG." in over
