@@ -42,7 +42,7 @@ __all__ = ["Profile", "PROFILES", "Experiment", "EXPERIMENTS", "Shard", "shards"
            "run_shard", "run_group", "groups", "GROUP", "missing_shards", "load_artifacts",
            "provenance", "record_measurements", "checkpoint_path",
            "CHECKPOINT_SECONDS", "ROOT",
-           "get_profile", "get_experiment", "SWEEPS", "ALL_METHODS"]
+           "get_profile", "get_experiment", "SWEEPS", "POWER", "ALL_METHODS", "POWER_METHODS"]
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -94,9 +94,10 @@ class Experiment:
     values: tuple = ()
     world: dict = field(default_factory=dict)
     seed: int = 0
-    trials: int | None = None                        # None: the profile's
+    trials: int | None = None                        # None: the profile's (times trials_factor)
     options: dict = field(default_factory=dict)      # method -> extra solve() keywords
-    block: int | None = None                         # trials per shard (None: all)
+    block: int | None = None                         # trials per shard (None: the profile's trials)
+    trials_factor: int = 1                           # run this many times the profile's trials
 
     def settings(self):
         base = WorldConfig().replace(**self.world)
@@ -106,6 +107,7 @@ class Experiment:
 
 
 ALL_METHODS = ("l4v", "ga", "dqn", "a2c", "ddpg", "mpc", "tsp", "sca")
+POWER_METHODS = ("l4v", "ga", "mpc", "tsp", "sca")     # minutes per setting, not hours
 
 EXPERIMENTS = {
     "l4v_default": Experiment("l4v_default", methods=("l4v",)),
@@ -125,8 +127,20 @@ EXPERIMENTS = {
     # The compute table's "single scenario alone" solve times: every method on the first
     # default layout by itself (the batch-of-10 times come from baselines_default).
     "compute_single": Experiment("compute_single", methods=ALL_METHODS, trials=1),
+    # More power where it is cheap: at the default and both ends of each sweep, 40 further
+    # paired layouts (trials 10-49) for the methods that take minutes, not hours.  Shards are
+    # blocks of the profile's trials, so the first block of each is the broad sweep's own
+    # shard (same key) and only the new layouts are computed.  The claims keep their
+    # paper-protocol (10-layout) verdicts; these say whether they would stand with more data.
+    **{f"power_{name}": Experiment(f"power_{name}", methods=POWER_METHODS, param=param,
+                                   values=values, trials_factor=5)
+       for name, param, values in (("area", "area_size", (5.0, 10.0, 25.0)),
+                                   ("noise", "sigma2", (0.05, 0.25)),
+                                   ("density", "num_users", (2, 10)),
+                                   ("gain", "eta", (0.5, 2.5)))},
 }
 SWEEPS = ("sweep_area", "sweep_noise", "sweep_density", "sweep_gain")
+POWER = ("power_area", "power_noise", "power_density", "power_gain")
 
 
 def get_experiment(name: str) -> Experiment:
@@ -171,8 +185,10 @@ def shards(exp: Experiment, profile: Profile | str) -> list[Shard]:
     profile = get_profile(profile) if isinstance(profile, str) else profile
     for m in exp.methods:
         _methods.get(m)                                     # unknown method: fail before any work
-    n = exp.trials or profile.trials
-    block = exp.block or n
+    if isinstance(exp.trials_factor, bool) or not isinstance(exp.trials_factor, int) or exp.trials_factor < 1:
+        raise ValueError(f"trials_factor must be a positive integer, got {exp.trials_factor!r}")
+    n = exp.trials or profile.trials * exp.trials_factor
+    block = exp.block or min(n, profile.trials)
     out = []
     for m in exp.methods:
         for value, world in exp.settings():
