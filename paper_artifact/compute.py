@@ -33,8 +33,8 @@ import torch
 from .nets import BatchedMLP
 from .world import Scenarios, WorldConfig, closed_loop_rollout
 
-__all__ = ["executor", "time_execution", "execution_table", "EXECUTORS", "PAPER_TIMES", "compute_table",
-           "formatted", "measure_claims"]
+__all__ = ["executor", "time_execution", "execution_table", "recorded_execution", "EXECUTORS", "PAPER_TIMES",
+           "compute_table", "formatted", "measure_claims"]
 
 EXECUTORS = ("l4v", "ga", "dqn", "a2c", "ddpg", "mpc", "tsp", "sca")
 TRAINED = ("l4v", "ga", "dqn", "a2c", "ddpg")   # solve time is train_seconds
@@ -193,6 +193,23 @@ def execution_table(profile: str = "paper", data_root=None, repeats: int = 30) -
     cols = ["method", "median_slots", "exec_single_seconds", "exec_batch_seconds_per_scenario",
             "repeats", "solve_batch_seconds_per_scenario", "torch_threads"]
     return pd.DataFrame(out, columns=cols)
+
+
+def recorded_execution(profile: str = "paper", data_root=None) -> tuple[pd.DataFrame, dict] | None:
+    """The execution times ``tab_compute`` last recorded for ``profile`` (as
+    ``execution_table``'s columns that ``compute_table`` reads) and that record, or None.
+    A ``--no-compute`` render shows these instead of timing again: a timing is a
+    computation, and one taken on a busy machine would replace a careful one."""
+    from . import experiments as ex
+    import json
+    path = (Path(data_root) if data_root is not None else ex.ROOT / "data") / profile / "measured" / "tab_compute.json"
+    if not path.exists():
+        return None
+    rec = json.loads(path.read_text())
+    t = pd.DataFrame(rec["values"]["table"])
+    execution = t[t.exec_single_s.notna()].rename(columns={"exec_single_s": "exec_single_seconds",
+                                                           "exec_batch_s": "exec_batch_seconds_per_scenario"})
+    return execution[["method", "median_slots", "exec_single_seconds", "exec_batch_seconds_per_scenario"]], rec
 
 
 # ---------------------------------------------------------------------------

@@ -1,18 +1,31 @@
-"""Shared figure style: one look for every notebook, figures saved as PDF and PNG."""
+"""Shared figure style: one look for every notebook, figures saved as PDF and PNG.
+
+Figures are drawn at print size for an IEEE two-column paper (``COLUMN`` 3.5 in, ``TEXT``
+7.16 in wide, 7-8 pt text), with TrueType (Type 42) fonts in the PDF so that a journal's
+checker and a reader's PDF viewer get real, searchable glyphs.  Each method has a colour
+*and* a marker (``method_style``), so curves stay apart in greyscale print.
+"""
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import matplotlib
 
-matplotlib.use("Agg")  # notebooks and CI have no screen; inline display still works in Jupyter
+if "ipykernel" not in sys.modules:
+    # No kernel (pytest, scripts, CI): no screen either.  Inside a kernel (papermill, Jupyter)
+    # the inline backend is left alone, so plt.show() puts the figure into the notebook.
+    matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import seaborn as sns  # noqa: E402
 
 from .experiments import ROOT  # noqa: E402
 
-__all__ = ["style", "save", "METHOD_COLORS", "METHOD_LABELS", "draw_mission", "median_iqr"]
+__all__ = ["style", "save", "figure_metadata", "method_style", "METHOD_COLORS", "METHOD_LABELS",
+           "METHOD_MARKERS", "COLUMN", "TEXT", "draw_mission", "median_iqr"]
+
+COLUMN, TEXT = 3.5, 7.16  # IEEE column and text widths (inches)
 
 METHOD_LABELS = {"l4v": "L4V", "ga": "GA", "dqn": "DQN", "a2c": "A2C", "ddpg": "DDPG", "mpc": "MPC",
                  "tsp": "TSP", "sca": "SCA", "lower_bound": "lower bound"}
@@ -20,22 +33,47 @@ METHOD_LABELS = {"l4v": "L4V", "ga": "GA", "dqn": "DQN", "a2c": "A2C", "ddpg": "
 METHOD_COLORS = {"l4v": "tab:blue", "ga": "tab:orange", "dqn": "tab:green", "a2c": "tab:red",
                  "ddpg": "tab:purple", "mpc": "tab:brown", "tsp": "tab:gray", "sca": "tab:olive",
                  "lower_bound": "black"}
+# One filled marker per method; "x" is kept free for the released results' overlay.
+METHOD_MARKERS = {"l4v": "o", "ga": "s", "dqn": "^", "a2c": "v", "ddpg": "D", "mpc": "P",
+                  "tsp": "h", "sca": "*", "lower_bound": "_"}
+
+
+def method_style(method: str) -> dict:
+    """``color``, ``marker`` and ``label`` of a method, for ``ax.plot(..., **method_style(m))``."""
+    return {"color": METHOD_COLORS[method], "marker": METHOD_MARKERS[method], "label": METHOD_LABELS[method]}
 
 
 def style():
-    sns.set_theme(context="paper", style="whitegrid", font_scale=1.1)
-    plt.rcParams.update({"figure.dpi": 110, "savefig.dpi": 200, "savefig.bbox": "tight",
-                         "axes.titlesize": "medium", "legend.frameon": False})
+    sns.set_theme(context="paper", style="whitegrid")
+    plt.rcParams.update({
+        "figure.dpi": 130, "savefig.dpi": 300, "savefig.bbox": "tight",
+        "font.size": 8, "axes.titlesize": 8, "axes.labelsize": 8, "legend.fontsize": 7,
+        "xtick.labelsize": 7, "ytick.labelsize": 7, "lines.linewidth": 1.0, "lines.markersize": 3.5,
+        "legend.frameon": False, "pdf.fonttype": 42, "ps.fonttype": 42})
 
 
-def save(fig, name: str, profile: str, figures_root: Path | str | None = None) -> list[Path]:
-    """Write ``figures/<profile>/<name>.pdf`` and ``.png``; returns the paths."""
+def figure_metadata(name: str, profile: str, notebook: str | None = None) -> dict:
+    """What a figure file records about its making: the notebook, profile and commit."""
+    from .notebook import source_commit
+    made_by = f"notebooks/{notebook}.ipynb" if notebook else "paper_artifact (no notebook)"
+    return {"Title": name, "Subject": f"{made_by}, profile {profile}",
+            "Keywords": f"commit {source_commit()}", "Creator": f"paper_artifact.plots.save, matplotlib {matplotlib.__version__}"}
+
+
+def save(fig, name: str, profile: str, figures_root: Path | str | None = None, *,
+         notebook: str | None = None) -> list[Path]:
+    """Write ``figures/<profile>/<name>.pdf`` and ``.png`` with ``figure_metadata`` and no
+    creation date (the PDF is byte-stable for the same figure and commit); prints the paths,
+    so an executed notebook names the figures it saved.  Returns the paths."""
     root = Path(figures_root) if figures_root is not None else ROOT / "figures"
     out = root / profile
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / f"{name}.pdf", out / f"{name}.png"]
-    for p in paths:
-        fig.savefig(p, metadata={"CreationDate": None} if p.suffix == ".pdf" else None)
+    meta = figure_metadata(name, profile, notebook)
+    fig.savefig(paths[0], metadata={**meta, "CreationDate": None})
+    fig.savefig(paths[1], metadata=meta)
+    shown = [p.relative_to(ROOT) if p.is_relative_to(ROOT) else p for p in paths]
+    print("saved figure:", ", ".join(map(str, shown)))
     return paths
 
 

@@ -3,13 +3,17 @@
 Each notebook in ``NOTEBOOKS`` is executed by papermill on the project's own kernel
 with ``profile`` injected into its ``parameters`` cell; the executed copy is kept as
 ``notebooks/executed/<profile>/<name>.ipynb`` and ``.html`` so a reviewer can read it
-without running anything.  A failing notebook stops the run with a one-line message
-naming the notebook and the failing cell.
+without running anything.  The HTML loads nothing from the network (no CDN MathJax or
+require.js; the notebooks write math as plain text), and ``index.html`` beside it links
+every notebook, the figures each one saved and the claims report.  A failing notebook
+stops the run with a one-line message naming the notebook and the failing cell.
 """
 from __future__ import annotations
 
 import argparse
+import html
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -18,6 +22,14 @@ from .experiments import PROFILES, ROOT
 
 NOTEBOOKS = ("l4v_default", "fig_area_noise", "fig_density_gain", "tab_compute")
 KERNEL = "l4v-artifact"
+# nbconvert's lab template, less the scripts it fetches from a CDN (none of them is needed:
+# no widgets, no diagrams, and math is plain text), so a rendered page reads offline.
+_OFFLINE = """{%- extends 'lab/index.html.j2' -%}
+{%- block html_head_js_requirejs -%}{%- endblock html_head_js_requirejs -%}
+{%- block html_head_js_mathjax -%}{%- endblock html_head_js_mathjax -%}
+{%- block html_head_js_mermaidjs -%}{%- endblock html_head_js_mermaidjs -%}
+"""
+_SAVED = re.compile(r"^saved figure: (.*)$", re.M)   # what plots.save prints
 
 
 class _Parser(argparse.ArgumentParser):
@@ -29,6 +41,7 @@ class _Parser(argparse.ArgumentParser):
 def render(name: str, profile: str, *, notebooks_dir: Path | None = None, out_root: Path | None = None,
            scheduler: str | None = None, workers: int = 1, compute: bool = True,
            kernel: str = KERNEL) -> Path:
+    import jinja2
     import nbformat
     import papermill as pm
     from nbconvert import HTMLExporter
@@ -53,11 +66,61 @@ def render(name: str, profile: str, *, notebooks_dir: Path | None = None, out_ro
     meta["output_path"] = f"notebooks/executed/{profile}/{name}.ipynb"
     nbformat.write(nb, tmp)
     os.replace(tmp, out)
-    body, _ = HTMLExporter().from_notebook_node(nb)
+    exporter = HTMLExporter(extra_loaders=[jinja2.DictLoader({"offline.html.j2": _OFFLINE})],
+                            template_file="offline.html.j2")
+    body, _ = exporter.from_notebook_node(nb)
     html = out.with_suffix(".html.tmp")
     html.write_text(body)
     os.replace(html, out.with_suffix(".html"))
     return out
+
+
+def saved_figures(nb) -> list[tuple[int, list[str]]]:
+    """``[(cell index, [figure paths])]``: the figures each code cell of an executed
+    notebook saved, read from the lines ``plots.save`` prints."""
+    import nbformat
+    nb = nbformat.read(nb, as_version=4) if isinstance(nb, (str, Path)) else nb
+    out = []
+    for i, cell in enumerate(nb.cells):
+        text = "".join(o.get("text", "") for o in cell.get("outputs", []) if o.get("output_type") == "stream")
+        paths = [p.strip() for line in _SAVED.findall(text) for p in line.split(",")]
+        if paths:
+            out.append((i, paths))
+    return out
+
+
+def write_index(profile: str, *, out_root: Path | None = None, root: Path = ROOT) -> Path:
+    """``notebooks/executed/<profile>/index.html``: each rendered notebook (HTML, ipynb),
+    the figures it saved (PNG thumbnail, PDF) and the claims report."""
+    out_dir = Path(out_root or root / "notebooks" / "executed") / profile
+    claims = root / "CLAIMS.md" if profile == "paper" else root / "data" / profile / "CLAIMS.md"
+
+    def rel(p: Path) -> str:
+        return html.escape(os.path.relpath(p, out_dir))
+    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>L4V artifact: {profile} profile</title>"
+             "<style>body{font-family:sans-serif;max-width:60em;margin:2em auto}img{width:22em;"
+             "border:1px solid #ccc;margin:.3em}</style></head><body>",
+             f"<h1>L4V artifact: rendered notebooks, <code>{html.escape(profile)}</code> profile</h1>"]
+    if claims.exists():
+        parts.append(f"<p>Claim by claim: <a href='{rel(claims)}'>{html.escape(claims.name)}</a></p>")
+    for name in NOTEBOOKS:
+        nb = out_dir / f"{name}.ipynb"
+        if not nb.exists():
+            continue
+        parts.append(f"<h2>{name}</h2><p><a href='{name}.html'>{name}.html</a> · "
+                     f"<a href='{name}.ipynb'>{name}.ipynb</a> · source <a href='{rel(root / 'notebooks' / nb.name)}'>"
+                     f"notebooks/{name}.ipynb</a></p>")
+        for _, paths in saved_figures(nb):
+            for png in [root / p for p in paths if p.endswith(".png")]:
+                pdf = png.with_suffix(".pdf")
+                parts.append(f"<p><a href='{rel(png)}'><img src='{rel(png)}' alt='{png.stem}'></a><br>"
+                             f"<code>{png.stem}</code>: <a href='{rel(png)}'>PNG</a> · <a href='{rel(pdf)}'>PDF</a></p>")
+    parts.append("</body></html>\n")
+    path = out_dir / "index.html"
+    tmp = path.with_suffix(".html.tmp")
+    tmp.write_text("\n".join(parts))
+    os.replace(tmp, path)
+    return path
 
 
 def main(argv=None) -> int:
@@ -84,6 +147,7 @@ def main(argv=None) -> int:
     from . import claims  # the report is regenerated from whatever the notebooks recorded
     for path in claims.write_report(args.profile):
         print(f"claims report: {path.relative_to(ROOT)}")
+    print(f"index: {write_index(args.profile).relative_to(ROOT)}")
     if args.profile == "paper":  # the README reports the paper profile's tables
         from . import report
         print(f"result tables: {report.write_readme().relative_to(ROOT)}")

@@ -24,7 +24,7 @@ from .experiments import ROOT
 __all__ = ["PAPER_METHODS", "COMPARATORS", "EXTRA_METHODS", "SWEEP_PARAM", "PARAM_LABELS",
            "summarize", "pivot", "reduction", "lowest_everywhere", "monotone", "same_ordering",
            "measure_claims", "extra_evidence", "released_summary", "reference_dir", "plot_sweep",
-           "load", "median_table", "figure", "notebook_claims"]
+           "load", "median_table", "notebook_claims"]
 
 PAPER_METHODS = ("l4v", "ga", "dqn", "a2c", "ddpg", "mpc")
 COMPARATORS = ("ga", "dqn", "a2c", "ddpg", "mpc")
@@ -255,30 +255,35 @@ def released_summary(path: Path | str | None = None) -> pd.DataFrame | None:
 # ---------------------------------------------------------------------------
 
 def plot_sweep(ax_rate, ax_time, summary: pd.DataFrame, param: str, released: pd.DataFrame | None = None,
-               methods=PAPER_METHODS + EXTRA_METHODS):
+               methods=PAPER_METHODS + EXTRA_METHODS, cap: int | None = None):
     """Two panels of one sweep: average collection rate and completion time (log axis),
-    medians with inter-quartile bands, the certified lower bound as its own band, and the
-    released medians as "paper" markers (same colour, hollow)."""
+    medians with inter-quartile bands (each method its colour and marker), the certified
+    lower bound as its own band, the ``cap`` (the horizon: a failed mission counts as
+    ``cap`` slots) as a line, and the released medians as "x" markers in the method's colour."""
     from . import plots
     for m in [m for m in methods if m in set(summary.method)]:
         d = summary[summary.method == m].sort_values("value")
-        c, lab = plots.METHOD_COLORS[m], plots.METHOD_LABELS[m]
+        st = plots.method_style(m)
         ls = "--" if m in EXTRA_METHODS else "-"
         for ax, k in ((ax_rate, "rate"), (ax_time, "completion")):
-            ax.plot(d.value, d[f"{k}_median"], ls, marker="o", ms=3.5, color=c, label=lab)
-            ax.fill_between(d.value, d[f"{k}_q25"], d[f"{k}_q75"], color=c, alpha=0.12, lw=0)
+            ax.plot(d.value, d[f"{k}_median"], ls=ls, ms=3.5, **st)
+            ax.fill_between(d.value, d[f"{k}_q25"], d[f"{k}_q75"], color=st["color"], alpha=0.12, lw=0)
         if released is not None:
             p = released[(released.method == m) & (released.param == param)].sort_values("value")
             if len(p):
-                ax_rate.plot(p.value, p.rate_median, "x", color=c, ms=5, mew=1.2)
-                ax_time.plot(p.value, p.completion_median, "x", color=c, ms=5, mew=1.2)
+                ax_rate.plot(p.value, p.rate_median, "x", color=st["color"], ms=4.5, mew=1.0)
+                ax_time.plot(p.value, p.completion_median, "x", color=st["color"], ms=4.5, mew=1.0)
     lb = summary.drop_duplicates("value").sort_values("value")
     ax_time.fill_between(lb.value, lb.lower_bound_q25, lb.lower_bound_q75, color="0.2", alpha=0.18, lw=0,
                          label="certified lower bound (IQR)")
     ax_time.plot(lb.value, lb.lower_bound_median, ":", color="0.2", lw=1)
+    if cap is not None:
+        ax_time.axhline(cap, color="0.35", ls=(0, (5, 2)), lw=0.8, label=f"{cap}-slot cap")
     if released is not None:
-        ax_time.plot([], [], "x", color="0.3", label="paper (released medians)")
+        ax_time.plot([], [], "x", color="0.3", ms=4.5, mew=1.0, label="released results (median)")
     ax_time.set_yscale("log")
+    if cap is not None:
+        ax_time.set_ylim(top=cap * 1.3)   # the cap line clear of the frame
     # plain numbers at 1-2-5 steps read better than 2x10^1 on a slot axis
     from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter
     ax_time.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
@@ -309,30 +314,11 @@ def load(names, profile: str, *, scheduler=None, compute: bool = True, workers: 
 def median_table(table: pd.DataFrame, metric: str = "completion") -> pd.DataFrame:
     """``method x value`` cells "median [q25, q75]" for display."""
     s = summarize(table)
-    fmt = "{:.0f} [{:.0f}, {:.0f}]" if metric == "completion" else "{:.3f} [{:.3f}, {:.3f}]"
+    # {:g}: a median of 24.5 slots is 24.5, not 24
+    fmt = "{:g} [{:g}, {:g}]" if metric == "completion" else "{:.3f} [{:.3f}, {:.3f}]"
     s["cell"] = [fmt.format(a, b, c) for a, b, c in zip(s[f"{metric}_median"], s[f"{metric}_q25"], s[f"{metric}_q75"])]
     order = [m for m in PAPER_METHODS + EXTRA_METHODS if m in set(s.method)]
     return s.pivot(index="method", columns="value", values="cell").loc[order]
-
-
-def figure(results: dict, released: pd.DataFrame | None):
-    """The paper's four-panel figure for two sweeps: for each, collection rate then
-    completion time.  Returns the matplotlib figure."""
-    import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(1, 2 * len(results), figsize=(4.2 * 2 * len(results), 3.6))
-    letters = "abcdefgh"
-    for i, (name, (table, _)) in enumerate(results.items()):
-        param = SWEEP_PARAM[name]
-        ax_r, ax_t = axes[2 * i], axes[2 * i + 1]
-        if len(table):
-            plot_sweep(ax_r, ax_t, summarize(table), param, released)
-        what = PARAM_LABELS[param].split(" $")[0]
-        ax_r.set_title(f"({letters[2 * i]}) {what}: collection rate")
-        ax_t.set_title(f"({letters[2 * i + 1]}) {what}: completion time")
-    handles, labels = axes[1].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 6), bbox_to_anchor=(0.5, -0.12))
-    fig.tight_layout()
-    return fig
 
 
 def notebook_claims(results: dict) -> tuple[dict, pd.DataFrame]:

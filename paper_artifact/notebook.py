@@ -1,0 +1,130 @@
+"""What every rendered notebook shows around its content: where it came from, and tables
+that read well.
+
+* ``provenance(notebook, profile, compute)``: the opening block of a notebook (commit,
+  date, profile, machine, and whether it computed or only rendered committed results).
+* ``table(df, formats=..., labels=...)``: a table with a format per column, display labels
+  (L4V, sigma^2 as σ²) instead of code names, no index column and no truncated text.
+* ``claims_table(claims)``: the claims a notebook measured, with band and verdict.
+
+Math is written as plain text or Unicode (σ², η): the rendered HTML loads nothing from the
+network (``run.render``).
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import subprocess
+
+import pandas as pd
+
+from .experiments import ROOT
+from .plots import METHOD_LABELS
+
+__all__ = ["source_commit", "provenance", "provenance_text", "LABELS", "formatted", "table", "claims_table"]
+
+# Display labels for code names: methods, swept parameters, sweeps.
+LABELS = {**METHOD_LABELS, "area_size": "L", "sigma2": "σ²", "num_users": "K", "eta": "η",
+          "sweep_area": "service area L", "sweep_noise": "noise power σ²",
+          "sweep_density": "users K", "sweep_gain": "unit-distance gain η"}
+# The files whose change changes what a notebook computes or shows (the outputs it writes
+# are not among them, so rendering one notebook does not mark the next one as modified).
+_SOURCES = ("paper_artifact", ":(glob)notebooks/*.ipynb", "environment.lock")
+
+
+def source_commit() -> str:
+    """``HEAD``'s hash, with ``+modified`` when the package, the notebooks or the lock file
+    differ from it (``unknown`` outside a git checkout)."""
+    def git(*args):
+        return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, timeout=10).stdout.strip()
+    try:
+        sha = git("rev-parse", "HEAD")
+        dirty = git("status", "--porcelain", "--untracked-files=no", "--", *_SOURCES)
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return (sha or "unknown") + ("+modified" if sha and dirty else "")
+
+
+def provenance_text(notebook: str, profile: str, compute: bool) -> str:
+    """The provenance block as Markdown (``provenance`` displays it)."""
+    from .experiments import provenance as machine_provenance
+    p = machine_provenance()
+    mode = ("computed: shards missing under data/{0}/ were computed in this run" if compute else
+            "rendered from the committed results (`--no-compute`): nothing was computed; "
+            "missing shards are listed below").format(profile)
+    rows = [("notebook", f"`notebooks/{notebook}.ipynb`"), ("profile", f"`{profile}`"),
+            ("rendered", _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")),
+            ("commit", f"`{source_commit()}`"),
+            ("machine", f"{p['machine']}; Python {p['python']}, torch {p['torch']} "
+                        f"({p['torch_threads']} thread(s)), pandas {p['pandas']}"),
+            ("mode", mode)]
+    return "| provenance | |\n|---|---|\n" + "\n".join(f"| {k} | {v} |" for k, v in rows)
+
+
+def provenance(notebook: str, profile: str, compute: bool) -> None:
+    """Display the provenance block (the first output of every notebook)."""
+    from IPython.display import Markdown, display
+    display(Markdown(provenance_text(notebook, profile, compute)))
+
+
+def _default_format(series: pd.Series):
+    if pd.api.types.is_bool_dtype(series):
+        return lambda x: "yes" if x else "no"
+    if pd.api.types.is_integer_dtype(series):
+        return "{:d}"
+    if pd.api.types.is_float_dtype(series):
+        return "{:g}"      # 0.05 stays 0.05, 24.5 stays 24.5, 500 stays 500
+    return str
+
+
+def _cell(fmt, x) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "–"
+    if isinstance(fmt, str):
+        return fmt.format(x)
+    return fmt(x)
+
+
+def formatted(df: pd.DataFrame, formats: dict | None = None, labels: dict | None = None,
+              index: bool = False) -> pd.DataFrame:
+    """``df`` as strings: each column by ``formats[column]`` (a ``str.format`` pattern or a
+    function; by default ``{:g}`` for floats, ``{:d}`` for integers), code names replaced by
+    ``LABELS`` updated with ``labels`` (in the header and in text cells), NaN as "–".
+    ``index=True`` keeps the index as the first column."""
+    formats, names = formats or {}, {**LABELS, **(labels or {})}
+    df = df.reset_index() if index else df
+    unknown = set(formats) - set(df.columns)
+    if unknown:
+        raise ValueError(f"formats name no column of the table: {', '.join(map(str, sorted(unknown, key=str)))}; "
+                         f"columns: {', '.join(map(str, df.columns))}")
+    out = {}
+    for col in df.columns:
+        fmt = formats.get(col, _default_format(df[col]))
+        cells = [_cell(fmt, x) for x in df[col]]
+        if fmt is str:
+            cells = [names.get(c, c) for c in cells]
+        out[names.get(col, f"{col:g}" if isinstance(col, float) else str(col))] = cells
+    return pd.DataFrame(out)
+
+
+def table(df: pd.DataFrame, formats: dict | None = None, labels: dict | None = None, *,
+          index: bool = False, caption: str | None = None) -> None:
+    """Display ``formatted(df, formats, labels, index)`` (HTML and plain text), whole."""
+    from IPython.display import display
+    t = formatted(df, formats, labels, index)
+    html = t.to_html(index=False, escape=True, border=0, classes="dataframe")
+    text = t.to_string(index=False)
+    if caption:
+        html, text = f"<p><b>{caption}</b></p>\n{html}", f"{caption}\n{text}"
+    display({"text/html": html, "text/plain": text}, raw=True)
+
+
+def claims_table(claims: dict) -> None:
+    """The claims a notebook measured: the paper's value, ours, the pre-registered band and
+    the verdict (the same function as the claims report's)."""
+    from . import claims as registry
+    rows = [{"claim": k, "statement": registry.get(k).statement, "paper": registry.get(k).paper,
+             "measured here": v["summary"], "band": registry.get(k).band.describe(),
+             "verdict": registry.verdict(k, v), "missing": ", ".join(v["missing"])}
+            for k, v in claims.items()]
+    table(pd.DataFrame(rows))

@@ -1,0 +1,134 @@
+"""What a sweep notebook shows (``fig_area_noise``, ``fig_density_gain``): the figure and
+its tables, kept here so the notebooks stay thin.
+
+The figure has one row per sweep: collection rate, completion time, and how L4V's
+reduction against the strongest paper comparator compares with the paper's claim, with
+the claimed value and the pre-registered band taken from the claims registry (never
+retyped), so agreement or disagreement is visible at a glance.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from . import claims as registry
+from . import experiments as ex
+from . import notebook, plots, sweeps
+
+__all__ = ["REDUCTION_CLAIM", "plot_agreement", "figure", "show_medians", "show_reductions", "show_extra"]
+
+# The claim about L4V's reduction against the strongest comparator, per sweep (its band is
+# a Points or an AllWithin of the registry; tests check that measure_claims makes it).
+REDUCTION_CLAIM = {"sweep_area": "S2", "sweep_noise": "S6", "sweep_density": "S9", "sweep_gain": "S13"}
+
+
+def plot_agreement(ax, name: str, table: pd.DataFrame) -> str:
+    """L4V's reduction against the strongest paper comparator per setting (the comparator
+    named above each point), the paper's claimed value(s) and the pre-registered band of
+    the sweep's reduction claim.  Returns the claim's verdict on ``table``."""
+    claim = registry.get(REDUCTION_CLAIM[name])
+    band = claim.band
+    s = sweeps.summarize(table)
+    red = sweeps.reduction(s)
+    values = np.asarray(ex.get_experiment(name).values, dtype=float)
+    width = 0.4 * float(np.min(np.diff(values))) if len(values) > 1 else 1.0
+    if isinstance(band, registry.Points):
+        for i, (k, p) in enumerate(band.paper.items()):
+            x = float(k)
+            ax.bar(x, 2 * band.pp, bottom=p - band.pp, width=width, color="0.55", alpha=0.3, lw=0,
+                   label="pre-registered band" if i == 0 else None)
+            ax.plot([x - width / 2, x + width / 2], [p, p], color="k", lw=1.4,
+                    label="paper's claimed value" if i == 0 else None)
+    elif isinstance(band, registry.AllWithin):
+        ax.axhspan(band.lo - band.pp, band.hi + band.pp, color="0.55", alpha=0.3, lw=0, label="pre-registered band")
+        ax.axhspan(band.lo, band.hi, facecolor="none", edgecolor="k", lw=1.0, hatch="////", alpha=0.6,
+                   label="paper's claimed range")
+    else:
+        raise ValueError(f"claim {claim.id} has a {type(band).__name__} band; the agreement panel needs "
+                         "Points or AllWithin")
+    ax.axhline(0, color="0.3", lw=0.6)
+    st = plots.method_style("l4v")
+    st["label"] = "L4V vs strongest paper comparator"
+    ax.plot(red.value, red.reduction_pct, **st)
+    for v, r, who in zip(red.value, red.reduction_pct, red.strongest):
+        ax.annotate(plots.METHOD_LABELS[who], (v, r), textcoords="offset points", xytext=(0, 4),
+                    ha="center", fontsize=5.5, color="0.25")
+    measured = sweeps.measure_claims(name, table, ex.get_experiment(name).values)[claim.id]
+    verdict = registry.verdict(claim, measured)
+    ax.set_xticks(values)
+    ax.set_xlabel(sweeps.PARAM_LABELS[sweeps.SWEEP_PARAM[name]])
+    ax.set_ylabel("L4V reduction (%)")
+    return verdict
+
+
+def figure(results: dict, released: pd.DataFrame | None, profile: str):
+    """One row per sweep: (rate, completion time, agreement with the reduction claim).
+    Drawn at the IEEE text width.  Returns the matplotlib figure."""
+    import matplotlib.pyplot as plt
+    rows = len(results)
+    fig, axes = plt.subplots(rows, 3, figsize=(plots.TEXT, 2.05 * rows + 0.2), squeeze=False)
+    letters = iter("abcdefghijkl")
+    for (name, (table, _)), (ax_r, ax_t, ax_a) in zip(results.items(), axes):
+        param = sweeps.SWEEP_PARAM[name]
+        what = sweeps.PARAM_LABELS[param].split(" $")[0]
+        ax_r.set_title(f"({next(letters)}) {what}: collection rate")
+        ax_t.set_title(f"({next(letters)}) {what}: completion time")
+        letter = next(letters)
+        if not len(table):
+            ax_a.set_title(f"({letter}) {REDUCTION_CLAIM[name]}: no data")
+            continue
+        cap = ex.shards(ex.get_experiment(name), profile)[0].world.horizon
+        sweeps.plot_sweep(ax_r, ax_t, sweeps.summarize(table), param, released, cap=cap)
+        verdict = plot_agreement(ax_a, name, table)
+        ax_a.set_title(f"({letter}) claim {REDUCTION_CLAIM[name]}: {verdict}")
+    handles, labels = {}, {}
+    for ax in axes.flat:           # one legend for the figure, each entry once
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(lab, h)
+    fig.tight_layout(h_pad=0.8, w_pad=0.6)
+    fig.legend(list(handles.values()), list(handles), loc="upper center", ncol=6,
+               bbox_to_anchor=(0.5, 0.0), fontsize=6.5, handlelength=2.2, columnspacing=1.0)
+    return fig
+
+
+def _symbol(name: str) -> str:
+    return notebook.LABELS[sweeps.SWEEP_PARAM[name]]
+
+
+def show_medians(results: dict) -> None:
+    """Per sweep: median [IQR] completion time and average collection rate per method."""
+    for name, (table, _) in results.items():
+        if not len(table):
+            continue
+        for metric, what in (("completion", "completion time (slots)"), ("rate", "average collection rate")):
+            t = sweeps.median_table(table, metric)
+            t.index = t.index.map(plots.METHOD_LABELS)
+            t.columns = [f"{_symbol(name)} = {v:g}" for v in t.columns]
+            notebook.table(t.rename_axis("method"), index=True,
+                           caption=f"{notebook.LABELS[name]}: {what}, median [IQR]")
+
+
+def show_reductions(results: dict) -> None:
+    """Per sweep and setting: the strongest paper comparator and L4V's reduction against it."""
+    for name, (table, _) in results.items():
+        if not len(table):
+            continue
+        notebook.table(sweeps.reduction(sweeps.summarize(table)),
+                       formats={"reduction_pct": "{:+.1f} %"},
+                       labels={"value": _symbol(name), "strongest": "strongest comparator",
+                               "strongest_median": "its median (slots)", "l4v_median": "L4V median (slots)",
+                               "reduction_pct": "L4V reduction"},
+                       caption=notebook.LABELS[name])
+
+
+def show_extra(extra: pd.DataFrame) -> None:
+    """L4V against TSP and SCA per sweep and setting (negative: L4V slower)."""
+    if not len(extra):
+        return
+    for name, part in extra.groupby("sweep", sort=False):
+        notebook.table(part.drop(columns="sweep"),
+                       formats={"l4v_reduction_pct": "{:+.1f} %"},
+                       labels={"value": _symbol(name), "median": "its median (slots)",
+                               "l4v_median": "L4V median (slots)", "l4v_reduction_pct": "L4V reduction",
+                               "l4v_lower": "L4V faster"},
+                       caption=notebook.LABELS[name])
