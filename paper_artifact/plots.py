@@ -23,7 +23,7 @@ import seaborn as sns  # noqa: E402
 from .experiments import ROOT  # noqa: E402
 
 __all__ = ["style", "save", "figure_metadata", "method_style", "METHOD_COLORS", "METHOD_LABELS",
-           "METHOD_MARKERS", "COLUMN", "TEXT", "draw_mission", "median_iqr"]
+           "METHOD_MARKERS", "COLUMN", "TEXT", "plain_log_axis", "draw_mission", "median_iqr"]
 
 COLUMN, TEXT = 3.5, 7.16  # IEEE column and text widths (inches)
 
@@ -75,6 +75,15 @@ def save(fig, name: str, profile: str, figures_root: Path | str | None = None, *
     shown = [p.relative_to(ROOT) if p.is_relative_to(ROOT) else p for p in paths]
     print("saved figure:", ", ".join(map(str, shown)))
     return paths
+
+
+def plain_log_axis(axis) -> None:
+    """A log axis labelled 10, 20, 50, 100, ... (an ``ax.yaxis`` or ``ax.xaxis``): plain
+    numbers at 1-2-5 steps read better than 2x10^1, and no minor labels crowd the label."""
+    from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter
+    axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+    axis.set_major_formatter(ScalarFormatter())
+    axis.set_minor_formatter(NullFormatter())
 
 
 def median_iqr(x) -> tuple[float, float, float]:

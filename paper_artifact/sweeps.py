@@ -284,11 +284,7 @@ def plot_sweep(ax_rate, ax_time, summary: pd.DataFrame, param: str, released: pd
     ax_time.set_yscale("log")
     if cap is not None:
         ax_time.set_ylim(top=cap * 1.3)   # the cap line clear of the frame
-    # plain numbers at 1-2-5 steps read better than 2x10^1 on a slot axis
-    from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter
-    ax_time.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
-    ax_time.yaxis.set_major_formatter(ScalarFormatter())
-    ax_time.yaxis.set_minor_formatter(NullFormatter())
+    plots.plain_log_axis(ax_time.yaxis)
     for ax in (ax_rate, ax_time):
         ax.set_xlabel(PARAM_LABELS.get(param, param))
         ax.set_xticks(sorted(summary.value.unique()))
