@@ -355,14 +355,19 @@ def loglog_slope(k, y, k_min: int = 1) -> float:
 # Theorem 1 / claim P3: one full-gradient step
 # ---------------------------------------------------------------------------
 
-def descent_step_check(policy, scenario: Scenarios, world: WorldConfig, slots: int, zeta: float,
+def descent_step_check(policy, scenario: Scenarios, world: WorldConfig, slots: int, zeta,
                        noise: torch.Tensor | None = None):
     """One plain step ``theta - zeta grad J`` (the policy itself is left unchanged).
 
     Returns ``(J_before, J_after, zeta/2 ||grad||^2)``: Theorem 1's descent lemma says
-    ``J_after <= J_before - zeta/2 ||grad||^2`` whenever ``zeta <= 1/L_g`` locally."""
+    ``J_after <= J_before - zeta/2 ||grad||^2`` whenever ``zeta <= 1/L_g`` locally.  A
+    sequence of step sizes gives one such triple per step, from one gradient (the
+    explicit adjoint is the expensive part)."""
     grad, J0 = closed_loop_gradient(policy, scenario, world, slots, noise)
     theta = flat_parameters(policy)[0]
-    with torch.no_grad():
-        J1 = rollout_cost(policy, scenario, world, slots, noise, theta - zeta * grad)
-    return float(J0), float(J1), float(0.5 * zeta * grad.dot(grad))
+    out = []
+    for z in np.atleast_1d(np.asarray(zeta, dtype=float)):
+        with torch.no_grad():
+            J1 = rollout_cost(policy, scenario, world, slots, noise, theta - float(z) * grad)
+        out.append((float(J0), float(J1), float(0.5 * z * grad.dot(grad))))
+    return out[0] if np.ndim(zeta) == 0 else out

@@ -29,7 +29,8 @@ from .experiments import ROOT
 from .files import atomic_write
 
 __all__ = ["Claim", "CLAIMS", "get", "measurement", "verdict", "report", "Near", "Points",
-           "AllWithin", "Holds", "Ratio", "Ratios", "AtMost", "Protocol", "Unmeasured"]
+           "AllWithin", "Holds", "Ratio", "Ratios", "AtMost", "Protocol", "Unmeasured", "NearEach",
+           "Percent", "Below"]
 
 
 # ---------------------------------------------------------------------------
@@ -157,6 +158,52 @@ class Protocol:
 
 
 @dataclass(frozen=True)
+class NearEach:
+    """Several completion times (slots), each within ``Near``'s band of the paper's value."""
+    paper: dict
+
+    def check(self, v) -> bool:
+        return set(self.paper) <= set(v) and all(Near(p).check(v[k]) for k, p in self.paper.items())
+
+    def describe(self) -> str:
+        return "; ".join(f"{k}: {Near(p).describe()}" for k, p in self.paper.items())
+
+    def fails_already(self, v) -> bool:  # a value outside its band stays outside
+        return any(not Near(p).check(v[k]) for k, p in self.paper.items() if k in v)
+
+
+@dataclass(frozen=True)
+class Percent:
+    """One percentage within +-15 percentage points.  No ``fails_already``: a "largest
+    reduction" can still grow when a missing setting arrives."""
+    paper: float
+    pp: float = 15.0
+
+    def check(self, v) -> bool:
+        return abs(v - self.paper) <= self.pp
+
+    def describe(self) -> str:
+        return f"{self.paper - self.pp:g} to {self.paper + self.pp:g} %"
+
+
+@dataclass(frozen=True)
+class Below:
+    """Measured quantities each at most a limit the claim itself states (a growth order,
+    an inequality's slack, an agreement tolerance); ``what`` names the band's kind."""
+    limits: dict
+    what: str
+
+    def check(self, v) -> bool:
+        return set(self.limits) <= set(v) and all(v[k] <= p for k, p in self.limits.items())
+
+    def describe(self) -> str:
+        return f"{self.what}: " + "; ".join(f"{k} <= {p:g}" for k, p in self.limits.items())
+
+    def fails_already(self, v) -> bool:
+        return any(v[k] > p for k, p in self.limits.items() if k in v)
+
+
+@dataclass(frozen=True)
 class Unmeasured:
     """A claim of a later issue; its band is in paper-claims.md and is added here with
     the notebook that measures it."""
@@ -238,7 +285,8 @@ CLAIMS = [
 ]
 
 
-# The claims of later issues, registered with their band kind so the report lists them.
+# The claims of later issues, registered with their band kind so the report lists them
+# (``_WIRED`` below gives those measured since their band and notebook).
 _LATER = [
     ("A1", "VI-F", "Learned allocation cuts median completion time by 22 % (K=4) and 29 % (K=8) vs equal split",
      "22 % / 29 %", "percentage change +-15 pp"),
@@ -249,7 +297,7 @@ _LATER = [
      "median completion +-30 %"),
     ("E3", "VI-I", "Energy vs completion time lies on one line, R^2 = 1.000", "R^2 = 1.000", "fit statistic +-0.02"),
     ("E4", "VI-I", "The energy trend is not monotone in gamma", "not monotone", "monotone trend"),
-    ("V1", "VI-B", "Mission lengths on one shared instance: L4V 51, MPC 56, GA 118, DQN 201, DDPG 229, A2C 274",
+    ("V1", "VI-I", "Mission lengths on one shared instance: L4V 51, MPC 56, GA 118, DQN 201, DDPG 229, A2C 274",
      "51/56/118/201/229/274", "median completion +-30 %"),
     ("R1", "VI-J", "Channel mismatch nominal/mild/severe: medians 63/117/500; success 76/68/44 %; monotone",
      "63/117/500", "median +-30 %, success +-20 pp, monotone"),
@@ -275,7 +323,22 @@ _LATER = [
     ("H3", "abstract", "All 60 frozen-policy tests complete after pretraining on 1,600 layouts", "60/60",
      "rate +-20 pp"),
 ]
-CLAIMS += [Claim(i, w, s, p, Unmeasured(k)) for i, w, s, p, k in _LATER]
+# Claims of that list measured since: their band (the kind named above, made concrete),
+# notebook and figure.  P1's tolerance is torch.autograd.gradcheck's default rtol (the
+# standard test that an analytic gradient agrees with finite differences); P2's limits are
+# Proposition 2's orders; P3 is judged on the steps ``theory.JUDGED_RATIO`` calls small.
+_WIRED = {
+    "V1": (NearEach({"l4v": 51.0, "mpc": 56.0, "ga": 118.0, "dqn": 201.0, "ddpg": 229.0, "a2c": 274.0}),
+           "fig_traj", "fig_traj"),
+    "P1": (Below({"AD vs adjoint": 1e-3, "AD vs FD": 1e-3}, "agreement, relative difference"),
+           "l4v_default", None),
+    "P2": (Below({"product slope": 1.0, "co-state slope": 2.0, "slots above bound": 0},
+                 "growth order (log-log slope)"), "l4v_default", "l4v_default_prop2_growth"),
+    "P3": (Holds(), "l4v_default", "l4v_default_descent"),
+    "H1": (Percent(65.0), "fig_density_gain", None),
+    "H2": (AtMost({"l4v exec": 0.053}), "tab_compute", None),
+}
+CLAIMS += [Claim(i, w, s, p, *_WIRED.get(i, (Unmeasured(k),))) for i, w, s, p, k in _LATER]
 _BY_ID = {c.id: c for c in CLAIMS}
 
 
