@@ -90,12 +90,13 @@ class AllWithin:
 @dataclass(frozen=True)
 class Holds:
     """"At every setting" / "monotone": holds in every case counted (k of n)."""
+    what: str = "holds in every case"
 
     def check(self, v) -> bool:
         return v["of"] > 0 and v["holds"] == v["of"]
 
     def describe(self) -> str:
-        return "holds in every case"
+        return self.what
 
     def fails_already(self, v) -> bool:  # a counterexample stays one whatever is added
         return v["holds"] < v["of"]
@@ -334,7 +335,8 @@ _WIRED = {
            "l4v_default", None),
     "P2": (Below({"product slope": 1.0, "co-state slope": 2.0, "slots above bound": 0},
                  "growth order (log-log slope)"), "l4v_default", "l4v_default_prop2_growth"),
-    "P3": (Holds(), "l4v_default", "l4v_default_descent"),
+    "P3": (Holds("holds at every step with zeta ||grad J||^2 <= 1e-3 J, in every case"), "l4v_default",
+           "l4v_default_descent"),
     "H1": (Percent(65.0), "fig_density_gain", None),
     "H2": (AtMost({"l4v exec": 0.053}), "tab_compute", None),
 }

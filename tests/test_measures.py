@@ -206,3 +206,7 @@ def test_fig5_labels_each_path_with_its_mission_length(default_rows):
     plt.close(fig)
     assert trajfig.path_label("a2c", 500, 500) == "A2C: 500 slots (cap)"
     assert trajfig.path_label("tsp", 68, 500, 13.31) == "TSP: 68 slots, flies 13.3 [not in the paper]"
+
+
+def test_p3_band_states_the_judged_steps():
+    assert theory.JUDGED_RATIO == 1e-3 and "<= 1e-3 J" in claims.get("P3").band.describe()
