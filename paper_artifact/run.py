@@ -20,7 +20,7 @@ from pathlib import Path
 
 from .experiments import PROFILES, ROOT
 
-NOTEBOOKS = ("l4v_default", "fig_area_noise", "fig_density_gain", "tab_compute")
+NOTEBOOKS = ("l4v_default", "fig_area_noise", "fig_density_gain", "tab_compute", "fig_traj")
 KERNEL = "l4v-artifact"
 # nbconvert's lab template, less the scripts it fetches from a CDN (none of them is needed:
 # no widgets, no diagrams, and math is plain text), so a rendered page reads offline.
