@@ -6,6 +6,17 @@ Layers, each importing only those above it: ``world`` (the differentiable world 
 metrics), ``methods`` (one file per method), ``adjoint`` (the theory, executable),
 ``evaluate`` (timings), ``experiments`` (specs, profiles, shards), ``plots``, ``claims``.
 """
-from .world import WorldConfig, Scenarios, sample_scenarios  # noqa: F401
+import os as _os
+from pathlib import Path as _Path
+
+# The notebook runner names the checkout it runs for (L4V_ROOT); a kernel whose
+# environment resolves ``paper_artifact`` to another checkout (say, a virtual environment
+# installed from elsewhere) would compute into and render from that checkout's data.
+_expected = _os.environ.get("L4V_ROOT")
+if _expected and _Path(_expected).resolve() != _Path(__file__).resolve().parent.parent:
+    raise ImportError(f"paper_artifact was imported from {_Path(__file__).resolve().parent}, "
+                      f"but this run is for the checkout {_expected} (L4V_ROOT)")
+
+from .world import WorldConfig, Scenarios, sample_scenarios  # noqa: E402,F401
 
 __version__ = "0.1.0"

@@ -14,8 +14,15 @@ where ``m = {"value", "summary", "complete", "missing"}`` (see ``sweeps.measure_
   below its band, which more comparators can only lower): then ``not reproduced``;
 * ``no data``: nothing measured yet.
 
+A claim's measurement is read only from its own notebook's record,
+``data/<profile>/measured/<notebook>.json``; a file there that is no notebook's, a record
+that is not valid JSON, or one whose values no longer match the digest they were recorded
+with is an error naming the file.
+
 ``python -m paper_artifact.claims --profile paper`` writes the report (``CLAIMS.md`` and
 the README's claims section for the paper profile; ``data/<profile>/CLAIMS.md`` otherwise).
+``--check`` compares every claim's verdict and value with the committed baseline and
+``--update-baseline`` records today's as the new baseline (``guard.py``).
 """
 from __future__ import annotations
 
@@ -26,7 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .experiments import ROOT
-from .files import atomic_write
+from .files import atomic_write, json_digest
 
 __all__ = ["Claim", "CLAIMS", "get", "measurement", "verdict", "report", "Near", "Points",
            "AllWithin", "Holds", "Ratio", "Ratios", "AtMost", "Protocol", "Unmeasured"]
@@ -186,6 +193,7 @@ class Claim:
     band: object
     notebook: str | None = None
     figure: str | None = None
+    wall_clock: bool = False   # a time measured on the rendering machine (guard.py: judged by band)
 
 
 _AREA, _NOISE = "fig_area_noise", "fig_area_noise"
@@ -223,15 +231,15 @@ CLAIMS = [
     Claim("S15", "VI-A", "Default configuration (K=4, L=10): L4V median mission about 50 slots",
           "50 slots", Near(50.0), "l4v_default", "l4v_default_vs_bound"),
     Claim("T1", "VI-G", "L4V scenario optimisation 293 s; execution 53 ms", "293 s / 53 ms",
-          AtMost({"l4v solve": 293.0, "l4v exec": 0.053}), _C),
+          AtMost({"l4v solve": 293.0, "l4v exec": 0.053}), _C, wall_clock=True),
     Claim("T2", "VI-G", "GA solve 2369 s; DQN 887 s / 118 ms; A2C 2475 s / 131 ms; DDPG 3506 s / 111 ms; "
           "MPC solve 64 s", "see statement",
           AtMost({"ga solve": 2369.0, "dqn solve": 887.0, "dqn exec": 0.118, "a2c solve": 2475.0,
                   "a2c exec": 0.131, "ddpg solve": 3506.0, "ddpg exec": 0.111, "mpc solve": 64.0}),
-          _C),
+          _C, wall_clock=True),
     Claim("T3", "VI-G", "L4V execution is about 1.2e3 x faster than the MPC solve and 4.5e4 x faster than GA",
           "1.2e3 / 4.5e4", Ratios({"mpc solve / l4v exec": 1.2e3, "ga solve / l4v exec": 4.5e4}),
-          _C),
+          _C, wall_clock=True),
     Claim("T4", "VI-G", "Execution is the warmed median of 30 rollouts, scaled to the median mission length",
           "protocol", Protocol("measured with 30 warmed rollouts, scaled to the median mission length"),
           _C),
@@ -289,22 +297,49 @@ def get(claim_id: str) -> Claim:
 # measurements and verdicts
 # ---------------------------------------------------------------------------
 
-def _measured_files(profile: str, data_root: Path) -> list[Path]:
-    return sorted((data_root / profile / "measured").glob("*.json"))
+def notebooks() -> set:
+    """The notebooks that may record measurements: those rendered, and those claims name."""
+    from .run import NOTEBOOKS
+    return set(NOTEBOOKS) | {c.notebook for c in CLAIMS if c.notebook}
+
+
+def records(profile: str = "paper", *, data_root=None) -> dict:
+    """``{notebook: record}`` of ``data/<profile>/measured/``, each verified: a file that is
+    no notebook's record, invalid JSON, a record of another notebook or profile, or values
+    that differ from their digest raise ``ValueError`` naming the file."""
+    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    folder, known, out = data_root / profile / "measured", notebooks(), {}
+    for path in sorted(folder.glob("*")) if folder.is_dir() else []:
+        if path.name.endswith(".tmp"):      # a concurrent or interrupted write (files.clean_stale)
+            continue
+        name = path.relative_to(ROOT) if path.resolve().is_relative_to(ROOT) else path
+        if path.suffix != ".json" or path.stem not in known:
+            raise ValueError(f"{name}: not a notebook's record (measured/ holds <notebook>.json for "
+                             f"{', '.join(sorted(known))}); remove it")
+        try:
+            rec = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
+            raise ValueError(f"{name}: not valid JSON ({err})") from None
+        if not isinstance(rec, dict) or rec.get("notebook") != path.stem or rec.get("profile") != profile:
+            raise ValueError(f"{name}: records notebook {rec.get('notebook') if isinstance(rec, dict) else None!r}"
+                             f" of profile {rec.get('profile') if isinstance(rec, dict) else None!r}, "
+                             f"expected {path.stem!r} of {profile!r}")
+        if rec.get("values_sha256") != json_digest(rec.get("values")):
+            raise ValueError(f"{name}: its values do not match the digest they were recorded with "
+                             "(edited by hand?); re-render the notebook")
+        out[path.stem] = rec
+    return out
 
 
 def measurement(claim: Claim | str, profile: str = "paper", *, data_root=None) -> dict | None:
-    """The recorded measurement of ``claim`` (with the recording's provenance under
-    ``"provenance"``), or None."""
+    """The measurement of ``claim`` recorded by its own notebook (with the recording's
+    provenance under ``"provenance"``), or None."""
     claim = get(claim) if isinstance(claim, str) else claim
-    data_root = Path(data_root) if data_root is not None else ROOT / "data"
-    for path in _measured_files(profile, data_root):
-        rec = json.loads(path.read_text())
-        m = rec.get("values", {}).get("claims", {}).get(claim.id)
-        if m is not None:
-            prov = {k: v for k, v in rec.items() if k != "values"}
-            return {**m, "provenance": prov}
-    return None
+    rec = records(profile, data_root=data_root).get(claim.notebook)
+    m = None if rec is None else rec.get("values", {}).get("claims", {}).get(claim.id)
+    if m is None:
+        return None
+    return {**m, "provenance": {k: v for k, v in rec.items() if k != "values"}}
 
 
 def verdict(claim: Claim | str, m: dict | None) -> str:
@@ -333,6 +368,9 @@ def report(profile: str = "paper", *, data_root=None) -> str:
         v = verdict(c, m)
         counts[v] = counts.get(v, 0) + 1
         ours = "" if m is None else m.get("summary", json.dumps(m["value"]))
+        if m is not None and c.wall_clock:   # re-measured by whoever renders: say where
+            ours += (f" (execution timed on {m['provenance'].get('machine', 'an unrecorded machine')} "
+                     "when rendered; solve times from the shards' rows)")
         if m is not None and m.get("missing"):
             ours += f" (provisional; missing: {', '.join(m['missing'])})"
         src = "" if c.notebook is None else f"`{c.notebook}`" + (f" / `{c.figure}`" if c.figure else "")
@@ -377,12 +415,28 @@ def write_report(profile: str = "paper", *, data_root=None, root: Path | None = 
 
 
 def main(argv=None) -> int:
-    import argparse
+    from .cli import Parser
     from .experiments import PROFILES
-    ap = argparse.ArgumentParser(prog="python -m paper_artifact.claims")
+    from . import guard
+    ap = Parser(prog="python -m paper_artifact.claims")
     ap.add_argument("--profile", default="paper", choices=list(PROFILES))
+    what = ap.add_mutually_exclusive_group()
+    what.add_argument("--check", action="store_true",
+                      help="compare every claim's verdict and value with the committed baseline; exit 1 if any moved")
+    what.add_argument("--update-baseline", action="store_true",
+                      help="accept today's verdicts and values as the baseline (data/<profile>/claims-baseline.json)")
     args = ap.parse_args(argv)
-    for p in write_report(args.profile):
+    try:
+        if args.check:
+            found = guard.problems(args.profile)
+            for line in found:
+                print(line, file=sys.stderr)
+            print(f"{len(CLAIMS)} claims, {len(found)} moved from the baseline")
+            return 1 if found else 0
+        paths = [guard.update_baseline(args.profile)] if args.update_baseline else write_report(args.profile)
+    except ValueError as err:          # a damaged or unknown measured record: one line, nothing written
+        ap.exit(1, f"{ap.prog}: error: {' '.join(str(err).split())}\n")
+    for p in paths:
         print(p.relative_to(ROOT) if p.is_relative_to(ROOT) else p)
     return 0
 

@@ -23,28 +23,30 @@ import hashlib
 import inspect
 import json
 import os
-import platform
-import subprocess
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
 import torch
 
+from . import manifest as _manifest
 from . import methods as _methods
-from .files import atomic_write
+from . import provenance as _prov
+from .cli import check_scheduler
+from .files import atomic_write, canonical_json, clean_stale, json_digest
 from .methods.rl_env import Checkpoint, RowWorld
 from .world import WorldConfig, sample_scenarios
 
 __all__ = ["Profile", "PROFILES", "Experiment", "EXPERIMENTS", "Shard", "shards", "run",
            "run_shard", "run_group", "groups", "GROUP", "missing_shards", "load_artifacts",
-           "provenance", "record_measurements", "checkpoint_path",
+           "provenance", "record_measurements", "checkpoint_path", "check_run_args", "check_scheduler",
            "CHECKPOINT_SECONDS", "ROOT",
            "get_profile", "get_experiment", "SWEEPS", "POWER", "ALL_METHODS", "POWER_METHODS"]
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = _prov.ROOT
 
 
 @dataclass(frozen=True)
@@ -187,6 +189,8 @@ def shards(exp: Experiment, profile: Profile | str) -> list[Shard]:
         _methods.get(m)                                     # unknown method: fail before any work
     if isinstance(exp.trials_factor, bool) or not isinstance(exp.trials_factor, int) or exp.trials_factor < 1:
         raise ValueError(f"trials_factor must be a positive integer, got {exp.trials_factor!r}")
+    if isinstance(exp.seed, bool) or not isinstance(exp.seed, int) or exp.seed < 0:
+        raise ValueError(f"Experiment.seed must be a non-negative integer, got {exp.seed!r}")
     n = exp.trials or profile.trials * exp.trials_factor
     block = exp.block or min(n, profile.trials)
     out = []
@@ -203,38 +207,12 @@ def shards(exp: Experiment, profile: Profile | str) -> list[Shard]:
 # provenance and atomic writes
 # ---------------------------------------------------------------------------
 
-def _git_commit() -> str:
-    try:
-        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True,
-                             text=True, timeout=10).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
-                               capture_output=True, text=True, timeout=10).stdout.strip()
-        return (sha or "unknown") + ("-dirty" if dirty else "")
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
+cpu_model = _prov.cpu_model
 
 
 def provenance() -> dict:
-    import numpy
-    return {
-        "git_commit": _git_commit(),
-        "python": platform.python_version(),
-        "torch": torch.__version__,
-        "numpy": numpy.__version__,
-        "pandas": pd.__version__,
-        "machine": f"{cpu_model()} x{os.cpu_count()} ({platform.system()} {platform.machine()})",
-        "torch_threads": torch.get_num_threads(),
-    }
+    """Commit (captured when the package was imported), versions, machine, threads."""
+    return _prov.record()
 
 
 # ---------------------------------------------------------------------------
@@ -304,7 +282,7 @@ def run_group(group: list[Shard], progress: bool = False, checkpoint: Path | str
     kwargs = dict(seed=first.seed, first=first.first, progress=progress, **first.options, **first.budget)
     ckpt = None
     if checkpoint is not None and "checkpoint" in inspect.signature(module.solve).parameters:
-        ckpt = kwargs["checkpoint"] = Checkpoint(checkpoint, every=CHECKPOINT_SECONDS, tag=_git_commit())
+        ckpt = kwargs["checkpoint"] = Checkpoint(checkpoint, every=CHECKPOINT_SECONDS, tag=_prov.git_commit())
     if len(group) == 1:
         sols = [module.solve(*blocks[0], **kwargs)]
     else:
@@ -346,23 +324,51 @@ def _result(shard: Shard, sol, wall: float, started) -> tuple:
     return table, artifacts
 
 
-def _save(shard: Shard, data_root: Path, table: pd.DataFrame, artifacts: dict) -> None:
+def _save(shard: Shard, data_root: Path, table: pd.DataFrame, artifacts: dict, allow_dirty=False) -> None:
+    if shard.profile == "paper" and _prov.DIRTY and not allow_dirty:
+        raise RuntimeError(_DIRTY)     # run() refuses before any work; this is the last guard
     path = shard.path(data_root)
-    # artifacts first: a shard counts as finished once its CSV exists
+    data = table.to_csv(index=False, lineterminator="\n").encode()
+    # artifact, manifest entry, CSV: a shard counts as finished once its CSV exists and
+    # matches its entry, so a kill anywhere leaves it missing or unfinished (manifest.py)
     atomic_write(path.with_suffix(".pt"), lambda tmp: torch.save(artifacts, tmp))
-    atomic_write(path, lambda tmp: table.to_csv(tmp, index=False))
+    _manifest.record(shard, data_root, table, data)
+    atomic_write(path, lambda tmp: Path(tmp).write_bytes(data))
+
+
+_DIRTY = (f"refusing to write paper-profile shards from a dirty tree (commit {_prov.COMMIT[:12]} with "
+          "uncommitted changes to tracked files, as loaded): commit them, or pass --allow-dirty "
+          "(the rows then record the commit as '-dirty')")
 
 
 def missing_shards(exp: Experiment | str, profile: Profile | str, *, data_root=None) -> list[Shard]:
-    """The shards of ``exp`` under ``profile`` that have no finished result yet."""
+    """The shards of ``exp`` under ``profile`` that have no finished result yet (no CSV,
+    or an artifact that is missing or not the listed one); a damaged shard raises."""
     exp = get_experiment(exp) if isinstance(exp, str) else exp
     data_root = Path(data_root) if data_root is not None else ROOT / "data"
-    return [s for s in shards(exp, profile) if not s.path(data_root).exists()]
+    return [s for s in shards(exp, profile) if _manifest.check(s, data_root) != "finished"]
+
+
+def check_run_args(exp: Experiment, methods=None, workers=1, group=GROUP, scheduler=None) -> Experiment:
+    """Validate ``run``'s arguments before any work; returns ``exp`` limited to ``methods``."""
+    if methods is not None:
+        unknown = set(methods) - set(exp.methods)
+        if unknown:
+            raise ValueError(f"methods {sorted(unknown)} are not in experiment {exp.name!r}; "
+                             f"valid: {', '.join(exp.methods)}")
+        exp = dataclasses.replace(exp, methods=tuple(m for m in exp.methods if m in methods))
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    groups([], group)                       # a bad group size fails before any work
+    if scheduler is not None:
+        check_scheduler(scheduler)
+    return exp
 
 
 def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str | None = None,
         scheduler: str | None = None, progress: bool = True, methods=None,
-        compute: bool = True, workers: int = 1, group: int = GROUP) -> pd.DataFrame:
+        compute: bool = True, workers: int = 1, group: int = GROUP,
+        allow_dirty: bool | None = None) -> pd.DataFrame:
     """Run every unfinished shard of ``exp`` under ``profile`` and return all its rows.
 
     ``scheduler``: a Dask distributed scheduler address; shards then run on its workers
@@ -373,27 +379,40 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
     ``compute=False``: compute nothing, return the rows of the finished shards only
     (``missing_shards`` says what is absent), e.g. to render a partial paper run.
     ``group``: how many DQN/DDPG shards may train together (``groups``; 1: each alone);
-    the rows are the same either way."""
+    the rows are the same either way.  ``allow_dirty``: write paper-profile shards from a
+    tree with uncommitted changes (default: the ``L4V_ALLOW_DIRTY`` environment variable,
+    which ``run_all.sh --allow-dirty`` sets); otherwise that is refused before any work.
+
+    Every shard read is verified against the manifest (``manifest.py``); a damaged one
+    raises ``manifest.ShardError`` naming the file, also with ``compute=False``."""
     exp = get_experiment(exp) if isinstance(exp, str) else exp
-    if methods is not None:
-        unknown = set(methods) - set(exp.methods)
-        if unknown:
-            raise ValueError(f"methods {sorted(unknown)} are not in experiment {exp.name!r}; "
-                             f"valid: {', '.join(exp.methods)}")
-        exp = dataclasses.replace(exp, methods=tuple(m for m in exp.methods if m in methods))
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
-    groups([], group)                       # a bad group size fails before any work
+    exp = check_run_args(exp, methods, workers, group, scheduler if compute else None)
     profile = get_profile(profile) if isinstance(profile, str) else profile
     data_root = Path(data_root) if data_root is not None else ROOT / "data"
     todo_all = shards(exp, profile)
-    todo = [s for s in todo_all if not s.path(data_root).exists()]
+    state = {s.path(data_root): _manifest.check(s, data_root) for s in todo_all}
+    todo = [s for s in todo_all if state[s.path(data_root)] != "finished"]
     if not compute:
+        bad = [s for s in todo if state[s.path(data_root)] == "unfinished"]
+        if bad:
+            raise _manifest.ShardError(
+                f"shard {_manifest._name(bad[0].path(data_root))} has a verified table but its artifact "
+                f"{bad[0].path(data_root).with_suffix('.pt').name} is missing or not the listed one "
+                f"({len(bad)} such shard(s)); run with computing to recompute it")
         done = [_read(s, data_root) for s in todo_all if s not in todo]
         table = pd.concat(done, ignore_index=True) if done else pd.DataFrame()
         if len(table):
             table.insert(0, "experiment", exp.name)
         return table
+    if allow_dirty is None:
+        allow_dirty = os.environ.get("L4V_ALLOW_DIRTY") == "1"
+    if todo and profile.name == "paper" and _prov.DIRTY and not allow_dirty:
+        raise RuntimeError(_DIRTY)
+    for s in todo:
+        if state[s.path(data_root)] == "unfinished":
+            warnings.warn(f"recomputing {_manifest._name(s.path(data_root))}: its artifact is missing "
+                          f"or not the one the manifest lists")
+    clean_stale(data_root / profile.name)        # temporary files of interrupted writes
     from tqdm.auto import tqdm
     bar = tqdm(total=len(todo_all), initial=len(todo_all) - len(todo), desc=f"{exp.name} [{profile.name}]",
                unit="shard", disable=not progress)
@@ -416,7 +435,7 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
                                      pure=False): g for g in units}
             for fut in as_completed(futures):
                 for s, (table, artifacts) in zip(futures[fut], fut.result()):
-                    _save(s, data_root, table, artifacts)
+                    _save(s, data_root, table, artifacts, allow_dirty)
                     bar.update(1)
                 checkpoint_path(futures[fut], data_root).unlink(missing_ok=True)
     else:
@@ -424,7 +443,7 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
             bar.set_postfix_str(f"{g[0].method} {' '.join(s.setting for s in g)}")
             ckpt = checkpoint_path(g, data_root)
             for s, (table, artifacts) in zip(g, run_group(g, progress=progress, checkpoint=ckpt)):
-                _save(s, data_root, table, artifacts)
+                _save(s, data_root, table, artifacts, allow_dirty)
                 bar.update(1)
             ckpt.unlink(missing_ok=True)     # only once every shard of the group is saved
     bar.close()
@@ -434,7 +453,7 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
 
 
 def _read(shard: Shard, data_root: Path) -> pd.DataFrame:
-    t = pd.read_csv(shard.path(data_root), keep_default_na=False, na_values=[""])
+    t = _manifest.verified_table(shard, data_root)
     # The param/value columns are the shard's own setting (a shared shard may have been
     # computed for another experiment whose varied parameter had another name).
     t["param"], t["value"] = shard.param or "", shard.value
@@ -448,8 +467,12 @@ def load_artifacts(exp: Experiment | str, profile: Profile | str, *, data_root=N
     data_root = Path(data_root) if data_root is not None else ROOT / "data"
     out = {}
     for s in shards(exp, profile):
-        if not s.path(data_root).exists():     # unfinished (a partial run): absent from the dict
+        status = _manifest.check(s, data_root)
+        if status == "missing":                # a partial run: absent from the dict
             continue
+        if status != "finished":
+            raise _manifest.ShardError(f"shard {_manifest._name(s.path(data_root))}: its artifact is missing "
+                                       "or not the one the manifest lists")
         art = torch.load(s.path(data_root).with_suffix(".pt"), weights_only=True)
         prev = out.get((s.method, s.value))
         if prev is None:
@@ -470,7 +493,9 @@ def record_measurements(name: str, profile: str, values: dict, *, data_root=None
     """Store the numbers a notebook measured (for the claims report), with provenance."""
     data_root = Path(data_root) if data_root is not None else ROOT / "data"
     path = data_root / profile / "measured" / f"{name}.json"
-    payload = {"notebook": name, "profile": profile, "values": values,
+    values = canonical_json(values)
+    # the digest binds every value to its summary text: an edited record no longer verifies
+    payload = {"notebook": name, "profile": profile, "values": values, "values_sha256": json_digest(values),
                "recorded_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
                **provenance()}
     atomic_write(path, lambda tmp: Path(tmp).write_text(json.dumps(payload, indent=2, default=float)))
@@ -480,17 +505,19 @@ def record_measurements(name: str, profile: str, values: dict, *, data_root=None
 def main(argv=None) -> int:
     """``python -m paper_artifact.experiments EXPERIMENT --profile P``: compute shards
     without a notebook (e.g. in the background, before rendering)."""
-    import argparse
-    ap = argparse.ArgumentParser(prog="python -m paper_artifact.experiments")
+    from .cli import Parser, positive_int
+    ap = Parser(prog="python -m paper_artifact.experiments")
     ap.add_argument("experiment", choices=sorted(EXPERIMENTS))
     ap.add_argument("--profile", default="paper", choices=list(PROFILES))
-    ap.add_argument("--scheduler", default=None)
+    ap.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
     ap.add_argument("--methods", nargs="+", default=None, help="only these methods")
-    ap.add_argument("--workers", type=int, default=1, help="local worker processes (one per core)")
-    ap.add_argument("--group", type=int, default=GROUP,
+    ap.add_argument("--workers", type=positive_int, default=1, help="local worker processes (one per core)")
+    ap.add_argument("--group", type=positive_int, default=GROUP,
                     help="DQN/DDPG shards trained together (1: each alone); same rows either way")
     ap.add_argument("--values", nargs="+", default=None,
                     help="only these values of the varied parameter (e.g. to split a sweep over processes)")
+    ap.add_argument("--allow-dirty", action="store_true",
+                    help="write paper-profile shards from a tree with uncommitted changes (recorded)")
     args = ap.parse_args(argv)
     exp = get_experiment(args.experiment)
     if args.values is not None:
@@ -501,11 +528,17 @@ def main(argv=None) -> int:
                 return None
         bad = [v for v in args.values if match(v) is None]
         if bad:
-            raise SystemExit(f"--values {bad} are not values of {exp.name} ({exp.param}: "
-                             f"{', '.join(map(str, exp.values))})")
+            ap.error(f"--values {bad} are not values of {exp.name} ({exp.param}: "
+                     f"{', '.join(map(str, exp.values))})")
         exp = dataclasses.replace(exp, values=tuple(match(v) for v in args.values))
-    table = run(exp, args.profile, scheduler=args.scheduler, methods=args.methods,
-                workers=args.workers, group=args.group)
+    try:                            # every argument is checked before any work starts
+        exp = check_run_args(exp, args.methods, args.workers, args.group, args.scheduler)
+        if args.profile == "paper" and _prov.DIRTY and not args.allow_dirty and missing_shards(exp, args.profile):
+            raise RuntimeError(_DIRTY)
+    except (ValueError, RuntimeError) as err:
+        ap.error(str(err))
+    table = run(exp, args.profile, scheduler=args.scheduler, workers=args.workers, group=args.group,
+                allow_dirty=args.allow_dirty)
     print(table.groupby(["method", "value"], dropna=False).completion_slots.median().to_string())
     return 0
 

@@ -2,18 +2,21 @@
 from __future__ import annotations
 
 import os
+import re
 import tempfile
+import time
 from pathlib import Path
 
-__all__ = ["atomic_write"]
+__all__ = ["atomic_write", "clean_stale", "sha256_file", "canonical_json", "json_digest"]
 
 
 def atomic_write(path: Path, write) -> None:
     """``write(tmp)`` a temporary file in the same folder, then rename it to ``path``: a
-    reader never sees a half-written result and an interrupted run leaves no partial file."""
+    reader never sees a half-written result and an interrupted run leaves no partial file
+    (a kill -9 leaves the temporary file, named with the writer's pid: ``clean_stale``)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f"{path.name}.{os.getpid()}.", suffix=".tmp")
     os.close(fd)
     try:
         write(tmp)
@@ -23,3 +26,61 @@ def atomic_write(path: Path, write) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+# <name>.<pid>.<random>.tmp (atomic_write) and .<notebook>.<pid>.partial.ipynb (run.render)
+_PID = re.compile(r"\.(\d+)\.[^.]*\.tmp$|\.(\d+)\.partial\.ipynb$")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def clean_stale(folder: Path, max_age_s: float = 3600.0) -> list[Path]:
+    """Remove the temporary files that interrupted writes left under ``folder``: those
+    whose writer (the pid in the name) is gone, and unnamed ones (older code) not touched
+    for ``max_age_s``.  A concurrent run's files are left alone: its pid is alive."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    removed = []
+    for p in [*folder.rglob("*.tmp"), *folder.rglob(".*.partial.ipynb")]:
+        m = _PID.search(p.name)
+        pid = int(m.group(1) or m.group(2)) if m else None
+        try:
+            stale = (not _alive(pid)) if pid is not None else time.time() - p.stat().st_mtime > max_age_s
+            if stale:
+                p.unlink()
+                removed.append(p)
+        except FileNotFoundError:       # finished (renamed) or removed by another run meanwhile
+            pass
+    return removed
+
+
+def sha256_file(path: Path) -> str:
+    import hashlib
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def canonical_json(values):
+    """``values`` as JSON will read them back (numpy numbers as floats), so a digest of
+    what is written equals the digest of what is read."""
+    import json
+    return json.loads(json.dumps(values, default=float))
+
+
+def json_digest(values) -> str:
+    """SHA-256 of ``values`` (already canonical) in one fixed serialisation."""
+    import hashlib
+    import json
+    return hashlib.sha256(json.dumps(values, sort_keys=True).encode()).hexdigest()

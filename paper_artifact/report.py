@@ -11,7 +11,6 @@ rendering; ``tests/test_claims.py`` checks that the committed README is current.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import re
@@ -114,8 +113,14 @@ def compute_table(profile: str = "paper", data_root=None) -> str:
     t = cp.formatted(pd.DataFrame(rec["values"]["table"]))
     t["method"] = t.method.map(LABELS)
     body = markdown(t.values.tolist(), list(t.columns))
-    return (f"{body}\n\nmachine: {rec['machine']}, torch {rec['torch']}, {rec['torch_threads']} thread(s); "
-            f"recorded {rec['recorded_utc']} at commit {rec['git_commit'][:12]}")
+    # Two machines can be behind one table: solve times are the shards' (computed once,
+    # committed), execution times are re-measured by whoever renders tab_compute.
+    rows = [ex.run(n, profile, data_root=data_root, compute=False, progress=False)
+            for n in ("baselines_default", "compute_single")]
+    solved_on = sorted({m for r in rows if len(r) for m in r.machine})
+    return (f"{body}\n\nsolve columns: from the shards' rows, computed on {', '.join(solved_on) or '-'}; "
+            f"execution columns: timed when `tab_compute` was rendered, on {rec['machine']}, torch {rec['torch']}, "
+            f"{rec['torch_threads']} thread(s); recorded {rec['recorded_utc']} at commit {rec['git_commit'][:12]}")
 
 
 def budget_table(path=None) -> str:
@@ -162,19 +167,26 @@ def update(text: str, generated: dict) -> str:
     return text
 
 
-def write_readme(profile: str = "paper", readme=None) -> Path:
+def write_readme(profile: str = "paper", readme=None, generated: dict | None = None, data_root=None) -> Path:
+    """Replace the README's generated blocks (``generated``: from ``blocks``, computed
+    earlier; every shard they read is verified, so a damaged one writes nothing)."""
     readme = Path(readme) if readme is not None else ex.ROOT / "README.md"
-    new = update(readme.read_text(), blocks(profile))
+    new = update(readme.read_text(), generated if generated is not None else blocks(profile, data_root))
     atomic_write(readme, lambda tmp: Path(tmp).write_text(new))
     return readme
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m paper_artifact.report")
+    from .cli import Parser
+    ap = Parser(prog="python -m paper_artifact.report")
     ap.add_argument("--profile", default="paper", choices=["paper"],
                     help="the README reports the paper profile only")
     args = ap.parse_args(argv)
-    print(write_readme(args.profile).relative_to(ex.ROOT))
+    try:
+        path = write_readme(args.profile)
+    except ValueError as err:        # a damaged shard (manifest.ShardError) or record: nothing written
+        ap.exit(1, f"{ap.prog}: error: {' '.join(str(err).split())}\n")
+    print(path.relative_to(ex.ROOT))
     return 0
 
 

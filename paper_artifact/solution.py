@@ -72,9 +72,21 @@ def mission_metrics(scenarios: Scenarios, world: WorldConfig, roll: Rollout, *,
     })[METRIC_COLUMNS]
 
 
-def check_budget(method: str, given: dict, valid) -> None:
-    """Unknown budget keywords are an error that lists the valid ones."""
+def check_budget(method: str, given: dict, config) -> None:
+    """Budget keywords for ``config`` (a config dataclass, or the valid names): unknown
+    names are an error that lists the valid ones; a value for an ``int`` field must be a
+    whole number (2.5 updates or True episodes are refused here, not deep in torch)."""
+    import dataclasses
+    import numbers
+    fields = {f.name: f for f in dataclasses.fields(config)} if dataclasses.is_dataclass(config) else {}
+    valid = list(fields) or list(config)
     unknown = set(given) - set(valid)
     if unknown:
         raise ValueError(f"{method}: unknown budget keyword(s) {sorted(unknown)}; "
                          f"valid: {', '.join(sorted(valid))}")
+    for name, value in given.items():
+        t = fields[name].type if name in fields else ""
+        kind = t if isinstance(t, str) else getattr(t, "__name__", str(t))
+        if kind in ("int", "int | None", "Optional[int]") and not (value is None and "None" in kind):
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+                raise ValueError(f"{method}: budget {name} must be an integer, got {value!r}")

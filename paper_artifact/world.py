@@ -38,6 +38,10 @@ __all__ = [
 # Configuration
 # ---------------------------------------------------------------------------
 
+MAX_USERS = 1000        # see WorldConfig.__post_init__
+MAX_HORIZON = 100_000
+
+
 @dataclass(frozen=True)
 class WorldConfig:
     """The paper's symbols; defaults are its default configuration (Sec. VI-A).
@@ -73,6 +77,18 @@ class WorldConfig:
                 raise ValueError(f"WorldConfig.{name} must be an integer, got {value!r}")
         if self.num_users < 1:
             raise ValueError(f"WorldConfig.num_users must be >= 1, got {self.num_users}")
+        # Upper bounds that keep one scenario's rollout in memory: a rollout holds the
+        # backlog [horizon + 1, N] of every scenario, and MAX_USERS x MAX_HORIZON floats is
+        # 0.4 GB; beyond them a typo (10**9 users) would fail later as an allocation error.
+        if self.num_users > MAX_USERS:
+            raise ValueError(f"WorldConfig.num_users must be <= {MAX_USERS} (a rollout stores "
+                             f"[horizon+1, num_users] per scenario), got {self.num_users}")
+        if self.horizon > MAX_HORIZON:
+            raise ValueError(f"WorldConfig.horizon must be <= {MAX_HORIZON} slots (a rollout stores "
+                             f"[horizon+1, num_users] per scenario; the paper's cap is 500), got {self.horizon}")
+        if not self.success_tol < 1:   # demand is 2-4 per user: a tolerance of 1 per user is no test
+            raise ValueError(f"WorldConfig.success_tol must be < 1 (success: backlog < success_tol * "
+                             f"num_users, demand 2-4 per user), got {self.success_tol}")
         for name in ("area_size", "eta", "sigma2", "tau", "v_max", "delta", "nu",
                      "horizon", "success_tol"):
             value = getattr(self, name)
@@ -179,6 +195,10 @@ class Scenarios:
 def _trial_rng(seed: int, index: int, stream: str) -> np.random.Generator:
     # A counter-based seed: trial i's numbers depend on (seed, stream, i) only, so a
     # trial can be re-run alone and a batch can grow without changing old trials.
+    for name, v in (("seed", seed), ("trial index", index)):
+        # int(1.5) would silently be seed 1: only whole numbers are seeds
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+            raise ValueError(f"{name} must be a non-negative integer, got {v!r}")
     return np.random.default_rng([int(seed), _STREAMS[stream], int(index)])
 
 

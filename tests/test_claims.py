@@ -7,11 +7,13 @@ outside its band is an expected failure that names the measured value.  The band
 never widened: it comes from ``paper-claims.md``.
 """
 import json
+import os
 import re
+from pathlib import Path
 
 import pytest
 
-from paper_artifact import claims, experiments, report, run, sweeps
+from paper_artifact import claims, experiments, guard, report, run, sweeps
 from paper_artifact.claims import AllWithin, AtMost, Holds, Near, Points, Ratio, Ratios
 
 
@@ -72,11 +74,20 @@ def test_registry_holds_every_claim_of_paper_claims_md():
 
 
 def _measured(claim_id):
-    return claims.measurement(claim_id, "paper")
+    return claims.measurement(claim_id, "paper", data_root=DATA)
+
+
+# the committed data, or a copy with a planted change (test_a_planted_change_fails_the_suite)
+DATA = Path(os.environ.get("L4V_TEST_DATA_ROOT", experiments.ROOT / "data"))
 
 
 @pytest.mark.parametrize("claim_id", [c.id for c in claims.CLAIMS])
 def test_claim(claim_id):
+    """A claim's verdict and value must be the committed baseline's (guard.py): a claim
+    that leaves its band, or whose value moves, fails here by name.  Then a claim that
+    is not reproduced is reported as such (xfail), never as a pass."""
+    moved = guard.problems("paper", data_root=DATA, ids=[claim_id])
+    assert not moved, "\n".join(moved)
     c = claims.get(claim_id)
     m = _measured(claim_id)
     if m is None:

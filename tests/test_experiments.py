@@ -1,5 +1,6 @@
 """Shards, the result cache, resumption, provenance, Dask, and the smoke pipeline."""
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -62,7 +63,7 @@ def test_interrupted_run_keeps_finished_shards_and_resumes(tmp_path, monkeypatch
     monkeypatch.setattr(ex, "run_group", flaky)
     with pytest.raises(KeyboardInterrupt):
         ex.run(EXP, TINY, data_root=tmp_path, progress=False)
-    done = sorted(tmp_path.rglob("*.csv"))
+    done = sorted(tmp_path.rglob("*__trials*.csv"))
     assert len(done) == 2 and not list(tmp_path.rglob("*.tmp"))
     monkeypatch.setattr(ex, "run_group", real)
     before = {p: p.stat().st_mtime_ns for p in done}
@@ -259,7 +260,7 @@ def test_a_group_killed_mid_training_resumes_from_its_checkpoint(tmp_path, monke
         assert torch.load(s.path(tmp_path / "straight").with_suffix(".pt"), weights_only=True)["resumed"] == 0
 
 
-def test_values_option_picks_settings_by_number(monkeypatch):
+def test_values_option_picks_settings_by_number(monkeypatch, capsys):
     seen = []
 
     def fake_run(exp, profile, **kw):
@@ -269,5 +270,6 @@ def test_values_option_picks_settings_by_number(monkeypatch):
     assert ex.main(["sweep_area", "--values", "5", "25.0"]) == 0
     assert seen == [(5.0, 25.0)]
     for bad in ("7", "big"):
-        with pytest.raises(SystemExit, match=rf"--values \['{bad}'\] are not values of sweep_area"):
+        with pytest.raises(SystemExit):
             ex.main(["sweep_area", "--values", bad])
+        assert re.search(rf"--values \['{bad}'\] are not values of sweep_area", capsys.readouterr().err)

@@ -41,7 +41,7 @@ from __future__ import annotations
 import copy
 import math
 import time
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 
 import torch
 import torch.nn.functional as F
@@ -140,7 +140,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     result depends only on ``(seed, first + i)`` and its own layout.  ``history`` holds
     per-episode traces: return, slots, loss and its actor / critic / entropy terms.
     """
-    check_budget("a2c", budget, [f.name for f in fields(A2CConfig)])
+    check_budget("a2c", budget, A2CConfig)
     scenarios.check_world(world)
     cfg = replace(A2CConfig(), **budget)
     B, N, dtype = len(scenarios), world.num_users, scenarios.dtype

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 
 import torch
 
@@ -216,7 +216,7 @@ def solve_settings(settings, *, seed: int, first: int = 0, progress: bool = Fals
     blocks of trials numbered from ``first`` whose worlds differ at most in area, noise
     and gain: their agents train in one lockstep vector environment (``rl_env.stack_settings``)
     and each setting's ``Solution`` is exactly the one ``solve`` returns for it alone."""
-    check_budget("ddpg", budget, [f.name for f in fields(DDPGConfig)])
+    check_budget("ddpg", budget, DDPGConfig)
     cfg = replace(DDPGConfig(), **budget)
     scen, world, index = stack_settings(settings, first)
     learner = DDPGLearner(len(scen), world, cfg, seed=seed, first=index, dtype=scen.dtype)

@@ -283,7 +283,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     ``budget`` overrides ``GAConfig`` fields (e.g. ``max_generations``, ``population``).
     Scenario ``i``'s result depends only on ``(seed, first + i)`` and its own layout.
     """
-    check_budget("ga", budget, [f.name for f in fields(GAConfig)])
+    check_budget("ga", budget, GAConfig)
     scenarios.check_world(world)
     cfg = replace(GAConfig(), **budget)
     B, P, G, dtype = len(scenarios), cfg.population, world.horizon, scenarios.dtype

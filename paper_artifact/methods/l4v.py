@@ -211,7 +211,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     normals ``[B, T, N, 3]``) fixes the channel draw used both in training and evaluation.
     Scenario ``i``'s result depends only on ``(seed, first + i)`` and its own layout.
     """
-    check_budget("l4v", budget, [f.name for f in fields(L4VConfig)])
+    check_budget("l4v", budget, L4VConfig)
     if loss not in LOSS_PRESETS:
         raise ValueError(f"l4v: unknown loss preset {loss!r}; valid: {', '.join(LOSS_PRESETS)}")
     scenarios.check_world(world)

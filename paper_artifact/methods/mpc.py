@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 
 import torch
 
@@ -160,7 +160,7 @@ class MPCController:
 def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0,
           noise: torch.Tensor | None = None, progress: bool = False, **budget) -> Solution:
     """Run the MPC controller on every scenario (all solved together) and score it."""
-    check_budget("mpc", budget, [f.name for f in fields(MPCConfig)])
+    check_budget("mpc", budget, MPCConfig)
     scenarios.check_world(world)
     cfg = replace(MPCConfig(), **budget)
     B = len(scenarios)

@@ -46,6 +46,8 @@ import contextlib
 import copy
 import hashlib
 import inspect
+import io
+import json
 import math
 import sys
 import time
@@ -556,9 +558,21 @@ class Checkpoint:
     def due(self) -> bool:
         return time.perf_counter() - self._last >= self.every
 
+    # The file is one JSON line (fingerprint, tag) and then the pickled state: the state
+    # holds whole objects (the learner) and needs a full unpickle, which runs code, so the
+    # fingerprint is checked on the JSON line first and a file of another run is never unpickled.
+    MAGIC = b"l4v-checkpoint 1 "
+
     def save(self, state: dict) -> None:
-        state = {**state, "tag": self.tag}
-        atomic_write(self.path, lambda tmp: torch.save(state, tmp))
+        head = json.dumps({"fingerprint": state.get("fingerprint"), "tag": self.tag}).encode()
+        buf = io.BytesIO()
+        torch.save({**state, "tag": self.tag}, buf)
+
+        def write(tmp):
+            with open(tmp, "wb") as f:
+                f.write(self.MAGIC + head + b"\n")
+                f.write(buf.getbuffer())
+        atomic_write(self.path, write)
         self._last = time.perf_counter()
 
     def load(self, fingerprint: str) -> dict | None:
@@ -566,13 +580,22 @@ class Checkpoint:
         if not self.path.exists():
             return None
         try:
-            state = torch.load(self.path, weights_only=False)   # our own file: whole objects
+            with open(self.path, "rb") as f:
+                line = f.readline(1 << 16)
+                if not line.startswith(self.MAGIC):
+                    raise ValueError("not a checkpoint of this code")
+                head = json.loads(line[len(self.MAGIC):])
+                if head.get("fingerprint") != fingerprint:
+                    warnings.warn(f"checkpoint {self.path} (tag {head.get('tag')!r}) is of another run or "
+                                  f"other training code; training from the start")
+                    return None
+                state = torch.load(io.BytesIO(f.read()), weights_only=False)  # ours: fingerprint matched
         except Exception as err:                                 # e.g. truncated by a full disk
             warnings.warn(f"unreadable checkpoint {self.path} ({err}); training from the start")
             return None
         if state.get("fingerprint") != fingerprint:
-            warnings.warn(f"checkpoint {self.path} (tag {state.get('tag')!r}) is of another run or "
-                          f"other training code; training from the start")
+            warnings.warn(f"checkpoint {self.path} is inconsistent (its state is of another run); "
+                          f"training from the start")
             return None
         self.resumed += 1
         self.restored_seconds = float(state["elapsed"])

@@ -61,7 +61,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 
 import cvxpy as cp
 import numpy as np
@@ -179,7 +179,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
           noise: torch.Tensor | None = None, progress: bool = False, **budget) -> Solution:
     """SCA from the TSP start for every scenario (a loop of per-scenario SOCPs), the best
     iterate of each executed on the world model."""
-    check_budget("sca", budget, [f.name for f in fields(SCAConfig)])
+    check_budget("sca", budget, SCAConfig)
     scenarios.check_world(world)
     cfg = replace(SCAConfig(), **budget)
     B, N, H = len(scenarios), world.num_users, world.horizon

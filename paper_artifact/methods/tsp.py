@@ -42,7 +42,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 import torch
@@ -212,7 +212,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
           noise: torch.Tensor | None = None, progress: bool = False, **budget) -> Solution:
     """Plan and execute the TSP tour for every scenario.  The method is deterministic:
     ``seed`` is accepted for the common interface and unused."""
-    check_budget("tsp", budget, [f.name for f in fields(TSPConfig)])
+    check_budget("tsp", budget, TSPConfig)
     cfg = replace(TSPConfig(), **budget)
     B = len(scenarios)
     t0 = time.perf_counter()

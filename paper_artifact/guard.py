@@ -1,0 +1,104 @@
+"""The claims guard: every claim's verdict and value against a committed baseline, so a
+regression (a verdict that changes, a value that moves) fails the test suite by name.
+
+``data/<profile>/claims-baseline.json`` holds, per claim, the verdict, the value and the
+summary of the report it was taken from (``python -m paper_artifact.claims
+--update-baseline``: the one command that accepts today's report as the new baseline, e.g.
+after a claim gets its first data).  ``problems`` then lists, per claim:
+
+* a verdict that differs from the baseline's (``no data`` -> a verdict included);
+* a value that differs by more than ``REL_TOL`` (relative; values are computed from the
+  committed rows, so only float formatting may differ);
+* a claim missing from the baseline, or a baseline claim the registry no longer has.
+
+Wall-clock claims (``Claim.wall_clock``) are re-measured by whoever renders them: their
+values are never compared, and their verdicts (judged by the pre-registered band) only
+when the rendering machine is the baseline's, which is recorded beside each of them.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from . import claims as _claims
+from .files import atomic_write
+from .provenance import ROOT
+
+__all__ = ["REL_TOL", "baseline_path", "current", "problems", "update_baseline"]
+
+REL_TOL = 1e-9
+
+
+def baseline_path(profile: str = "paper", data_root=None) -> Path:
+    return (Path(data_root) if data_root is not None else ROOT / "data") / profile / "claims-baseline.json"
+
+
+def current(profile: str = "paper", *, data_root=None) -> dict:
+    """``{claim: {verdict, value, summary, machine}}`` of today's measurements."""
+    out = {}
+    for c in _claims.CLAIMS:
+        m = _claims.measurement(c, profile, data_root=data_root)
+        out[c.id] = {"verdict": _claims.verdict(c, m), "value": None if m is None else m.get("value"),
+                     "summary": None if m is None else m.get("summary"),
+                     "machine": None if m is None else m["provenance"].get("machine")}
+    return out
+
+
+def update_baseline(profile: str = "paper", *, data_root=None, path=None) -> Path:
+    path = Path(path) if path is not None else baseline_path(profile, data_root)
+    body = {"profile": profile, "rel_tol": REL_TOL, "claims": current(profile, data_root=data_root)}
+    atomic_write(path, lambda tmp: Path(tmp).write_text(json.dumps(body, indent=1, sort_keys=True) + "\n"))
+    return path
+
+
+def _moved(old, new, tol: float) -> bool:
+    """Whether ``new`` differs from ``old`` beyond ``tol`` (numbers) or at all (anything else)."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        return set(old) != set(new) or any(_moved(old[k], new[k], tol) for k in old)
+    if isinstance(old, list) and isinstance(new, list):
+        return len(old) != len(new) or any(_moved(a, b, tol) for a, b in zip(old, new))
+    num = (int, float)
+    if isinstance(old, num) and isinstance(new, num) and not isinstance(old, bool) and not isinstance(new, bool):
+        if math.isnan(old) or math.isnan(new):
+            return not (math.isnan(old) and math.isnan(new))
+        return not math.isclose(old, new, rel_tol=tol, abs_tol=tol)
+    return old != new
+
+
+def _short(value) -> str:
+    text = json.dumps(value, sort_keys=True)
+    return text if len(text) <= 200 else text[:197] + "..."
+
+
+def problems(profile: str = "paper", *, data_root=None, path=None, ids=None) -> list[str]:
+    """One line per difference from the baseline (empty: no regression)."""
+    path = Path(path) if path is not None else baseline_path(profile, data_root)
+    if not path.exists():
+        return [f"no claims baseline at {path} (create it: python -m paper_artifact.claims "
+                f"--profile {profile} --update-baseline)"]
+    try:
+        base = json.loads(path.read_text())["claims"]
+    except (json.JSONDecodeError, KeyError, TypeError) as err:
+        return [f"{path}: not a claims baseline ({err})"]
+    now = current(profile, data_root=data_root)
+    fix = f"if intended: python -m paper_artifact.claims --profile {profile} --update-baseline"
+    out = []
+    for cid in ids or sorted(set(base) | set(now)):
+        b, n = base.get(cid), now.get(cid)
+        if n is None:
+            out.append(f"{cid}: in the baseline but not in the claims registry ({fix})")
+            continue
+        if b is None:
+            out.append(f"{cid}: not in the baseline; now {n['verdict']} ({fix})")
+            continue
+        wall = _claims.get(cid).wall_clock
+        if wall and "no data" not in (b["verdict"], n["verdict"]) and b.get("machine") != n["machine"]:
+            continue                # another machine's timing: judged by its band, not compared
+        if b["verdict"] != n["verdict"]:
+            out.append(f"{cid}: verdict changed from {b['verdict']} to {n['verdict']} "
+                       f"(value {_short(b['value'])} -> {_short(n['value'])}; {fix})")
+        elif not wall and _moved(b["value"], n["value"], REL_TOL):
+            out.append(f"{cid}: value moved from {_short(b['value'])} to {_short(n['value'])} "
+                       f"(tolerance {REL_TOL:g} relative; {fix})")
+    return out

@@ -1,0 +1,287 @@
+"""The manifest of finished shards, and the verification of every shard that is read.
+
+``data/<profile>/manifest.csv`` lists every finished shard: its file, shard key,
+experiment, method, setting, first trial, row count, the SHA-256 of its CSV and of its
+``.pt`` artifact, the commit it was computed at and its wall time.  A shard is
+
+* ``missing``: no CSV (never computed, or interrupted before its CSV was renamed into place);
+* ``unfinished``: its CSV verifies but its artifact is missing, unreadable or not the one
+  the manifest lists (a run recomputes it; rendering without computing refuses it);
+* ``finished``: CSV and artifact both match the manifest;
+
+and reading it is an error (``ShardError``, naming the file and what differs) when its CSV
+does not match: other row count, scenario indices or shard key, other content (a cut or
+edited row), or no manifest entry at all (a shard from older code or copied in; adopt it
+with ``python -m paper_artifact.manifest --profile P --add-missing``, which verifies what it
+can first).
+
+A shard is written as artifact, then manifest entry, then CSV (``record`` sits between the
+two): killed anywhere, the shard is missing or unfinished, never unlisted.  The manifest is
+rewritten whole (atomically) under an exclusive lock, so concurrent runs on one file system
+never lose each other's entries; Dask workers never write it, the submitting process does.
+
+    python -m paper_artifact.manifest --profile paper --check        # verify every shard
+    python -m paper_artifact.manifest --profile paper --add-missing  # adopt unlisted finished shards
+"""
+from __future__ import annotations
+
+import contextlib
+import csv
+import fcntl
+import hashlib
+import io
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+from .files import atomic_write, sha256_file
+from .provenance import ROOT
+
+__all__ = ["ShardError", "COLUMNS", "manifest_path", "entries", "check", "verified_table",
+           "record", "add_missing", "verify_all"]
+
+COLUMNS = ["file", "key", "experiment", "method", "setting", "first", "rows", "csv_sha256",
+           "pt_sha256", "commit", "wall_seconds"]
+
+
+class ShardError(ValueError):
+    """A shard on disk that does not match its manifest entry (or has none)."""
+
+
+def manifest_path(data_root: Path, profile: str) -> Path:
+    return Path(data_root) / profile / "manifest.csv"
+
+
+def _name(path: Path) -> str:
+    path = Path(path).resolve()
+    return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
+
+
+def _rel(shard, data_root: Path) -> str:
+    """A shard's name in the manifest: its path under ``data/<profile>/shards``."""
+    p = shard.path(data_root)
+    return f"{p.parent.name}/{p.name}"
+
+
+_CACHE: dict = {}
+
+
+def entries(data_root: Path, profile: str) -> dict:
+    """``{file: entry}`` of the manifest (empty if there is none yet)."""
+    path = manifest_path(data_root, profile)
+    try:
+        st = path.stat()
+    except FileNotFoundError:
+        return {}
+    stamp, slot = (st.st_mtime_ns, st.st_size), ("manifest", str(path))
+    if _CACHE.get(slot, (None,))[0] != stamp:
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+        if rows and set(rows[0]) != set(COLUMNS):
+            raise ShardError(f"{_name(path)}: columns {sorted(rows[0])}, expected {COLUMNS}")
+        _CACHE[slot] = (stamp, {r["file"]: r for r in rows})
+    return _CACHE[slot][1]
+
+
+def _pt_sha(path: Path) -> str | None:
+    """SHA-256 of an artifact, cached by (path, size, mtime) within this process."""
+    try:
+        st = path.stat()
+    except FileNotFoundError:
+        return None
+    stamp = (str(path), st.st_size, st.st_mtime_ns)
+    if stamp not in _CACHE:
+        _CACHE[stamp] = sha256_file(path)
+    return _CACHE[stamp]
+
+
+def _problems(shard, table: pd.DataFrame) -> list[str]:
+    """How a shard's rows differ from what its spec says they are."""
+    out = []
+    if len(table) != shard.n:
+        out.append(f"{len(table)} rows, its shard has {shard.n}")
+    want = list(range(shard.first, shard.first + shard.n))
+    got = table["scenario"].tolist() if "scenario" in table else None
+    if got != want:
+        out.append(f"scenario indices {got if got is None or len(got) < 12 else str(got[:12])[:-1] + ', ...]'}, "
+                   f"expected {shard.first}-{shard.first + shard.n - 1}")
+    keys = set(table["shard_key"].astype(str)) if "shard_key" in table else set()
+    if keys != {shard.key}:
+        out.append(f"shard_key {sorted(keys)}, expected {shard.key}")
+    return out
+
+
+def _parse(data: bytes, name: str) -> pd.DataFrame:
+    try:
+        return pd.read_csv(io.BytesIO(data), keep_default_na=False, na_values=[""])
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
+        raise ShardError(f"shard {name} is unreadable: {str(err).strip()}") from None
+
+
+def verified_table(shard, data_root: Path) -> pd.DataFrame:
+    """The rows of a shard whose CSV exists, verified against the manifest and its spec."""
+    path = shard.path(data_root)
+    name = _name(path)
+    e = entries(data_root, shard.profile).get(_rel(shard, data_root))
+    if e is None:
+        raise ShardError(f"shard {name} has no entry in {_name(manifest_path(data_root, shard.profile))} "
+                         f"(adopt it with: python -m paper_artifact.manifest --profile {shard.profile} "
+                         f"--add-missing)")
+    data = path.read_bytes()
+    table = _parse(data, name)
+    problems = _problems(shard, table)
+    if int(e["rows"]) != len(table):
+        problems.append(f"{len(table)} rows, the manifest lists {e['rows']}")
+    sha = hashlib.sha256(data).hexdigest()
+    if sha != e["csv_sha256"]:
+        problems.append(f"content checksum {sha[:12]}, the manifest lists {e['csv_sha256'][:12]}")
+    if problems:
+        raise ShardError(f"shard {name} is damaged: " + "; ".join(problems))
+    return table
+
+
+def check(shard, data_root: Path) -> str:
+    """``missing``, ``unfinished`` or ``finished`` (see the module docstring); a damaged
+    or unlisted CSV raises ``ShardError``."""
+    path = shard.path(data_root)
+    if not path.exists():
+        return "missing"
+    verified_table(shard, data_root)
+    e = entries(data_root, shard.profile)[_rel(shard, data_root)]
+    return "finished" if _pt_sha(path.with_suffix(".pt")) == e["pt_sha256"] else "unfinished"
+
+
+def _entry(shard, data_root: Path, table: pd.DataFrame, csv_bytes: bytes, pt_sha: str) -> dict:
+    return {"file": _rel(shard, data_root), "key": shard.key, "experiment": shard.experiment,
+            "method": shard.method, "setting": shard.setting, "first": shard.first, "rows": len(table),
+            "csv_sha256": hashlib.sha256(csv_bytes).hexdigest(), "pt_sha256": pt_sha,
+            "commit": str(table["git_commit"].iloc[0]) if "git_commit" in table and len(table) else "",
+            "wall_seconds": repr(float(table["shard_wall_seconds"].iloc[0]))
+            if "shard_wall_seconds" in table and len(table) else ""}
+
+
+@contextlib.contextmanager
+def _locked(data_root: Path, profile: str):
+    lock = Path(data_root) / profile / ".manifest.lock"
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock, "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def _add(data_root: Path, profile: str, new: list[dict]) -> None:
+    with _locked(data_root, profile):
+        _CACHE.pop(("manifest", str(manifest_path(data_root, profile))), None)  # re-read under the lock
+        rows = {**entries(data_root, profile), **{e["file"]: e for e in new}}
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, COLUMNS, lineterminator="\n")
+        w.writeheader()
+        w.writerows(rows[k] for k in sorted(rows))
+        atomic_write(manifest_path(data_root, profile), lambda tmp: Path(tmp).write_text(buf.getvalue()))
+
+
+def record(shard, data_root: Path, table: pd.DataFrame, csv_bytes: bytes) -> None:
+    """List a shard whose artifact is written and whose CSV is about to be."""
+    _add(data_root, shard.profile, [_entry(shard, data_root, table, csv_bytes,
+                                           _pt_sha(shard.path(data_root).with_suffix(".pt")))])
+
+
+def _known(profile: str, data_root: Path) -> dict:
+    """``{file: shard}`` for every shard of every experiment of this code under ``profile``."""
+    from . import experiments as ex
+    out = {}
+    for exp in ex.EXPERIMENTS.values():
+        for s in ex.shards(exp, profile):
+            out.setdefault(_rel(s, data_root), s)
+    return out
+
+
+def add_missing(profile: str, data_root: Path | None = None) -> tuple[list[str], list[str]]:
+    """Adopt finished shards that have no manifest entry (e.g. written by code before the
+    manifest): each must be a shard of this code's experiments, with the rows, scenario
+    indices and shard key its spec says, and an artifact that loads.  Returns
+    ``(added, refused)``; ``refused`` says why for each."""
+    import torch
+    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    listed, known = entries(data_root, profile), _known(profile, data_root)
+    added, refused, new = [], [], []
+    for path in sorted((data_root / profile / "shards").glob("*/*.csv")):
+        rel = f"{path.parent.name}/{path.name}"
+        if rel in listed:
+            continue
+        shard = known.get(rel)
+        if shard is None:
+            refused.append(f"{_name(path)}: no experiment of this code has this shard")
+            continue
+        data = path.read_bytes()
+        try:
+            table = _parse(data, _name(path))
+        except ShardError as err:
+            refused.append(str(err))
+            continue
+        problems = _problems(shard, table)
+        try:
+            torch.load(path.with_suffix(".pt"), weights_only=True)
+        except Exception as err:  # missing, cut, not a torch file
+            problems.append(f"artifact unreadable ({type(err).__name__})")
+        if problems:
+            refused.append(f"{_name(path)}: " + "; ".join(problems))
+            continue
+        new.append(_entry(shard, data_root, table, data, _pt_sha(path.with_suffix(".pt"))))
+        added.append(_name(path))
+    if new:
+        _add(data_root, profile, new)
+    return added, refused
+
+
+def verify_all(profile: str, data_root: Path | None = None) -> list[str]:
+    """Every problem with the shards of ``profile``: damaged, unlisted, unfinished, or
+    listed but absent."""
+    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    known, listed, out = _known(profile, data_root), entries(data_root, profile), []
+    for path in sorted((data_root / profile / "shards").glob("*/*.csv")):
+        shard = known.get(f"{path.parent.name}/{path.name}")
+        if shard is None:
+            out.append(f"{_name(path)}: no experiment of this code has this shard")
+            continue
+        try:
+            if check(shard, data_root) == "unfinished":
+                out.append(f"{_name(path.with_suffix('.pt'))}: artifact missing or not the one the manifest lists")
+        except ShardError as err:
+            out.append(str(err))
+    for rel in listed:
+        if not (data_root / profile / "shards" / rel).exists():
+            out.append(f"{rel}: listed in the manifest, no such file")
+    return out
+
+
+def main(argv=None) -> int:
+    from .cli import Parser
+    from .experiments import PROFILES
+    ap = Parser(prog="python -m paper_artifact.manifest",
+                                 description="Verify the shards of a profile against its manifest.")
+    ap.add_argument("--profile", default="paper", choices=list(PROFILES))
+    ap.add_argument("--add-missing", action="store_true",
+                    help="adopt finished shards that have no manifest entry (after verifying them)")
+    args = ap.parse_args(argv)
+    if args.add_missing:
+        added, refused = add_missing(args.profile)
+        for a in added:
+            print(f"added: {a}")
+        for r in refused:
+            print(f"refused: {r}", file=sys.stderr)
+        print(f"{len(added)} added, {len(refused)} refused")
+        return 1 if refused else 0
+    problems = verify_all(args.profile)
+    for p in problems:
+        print(p, file=sys.stderr)
+    print(f"{len(entries(ROOT / 'data', args.profile))} shards listed; {len(problems)} problem(s)")
+    return 1 if problems else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,318 @@
+"""Planted faults: each must fail loudly, naming the file and what differs.
+
+Shards (``manifest.py``): a CSV cut mid-row, a deleted row, an edited value, an unlisted
+shard, a missing artifact.  Measurements (``claims.records``): a stray file, bad JSON, an
+edited value.  The claims guard (``guard.py``): a planted change fails the suite.  The
+kernel (``run.render``): a foreign checkout first on the path.  Provenance: a dirty tree.
+"""
+import dataclasses
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import torch
+
+from paper_artifact import claims, files, guard, manifest, provenance, report, run
+from paper_artifact import experiments as ex
+
+torch.set_num_threads(1)
+ROOT = Path(__file__).resolve().parent.parent
+TINY = ex.Profile("test", trials=2, budgets={"l4v": {"max_updates": 2, "train_slots": 20}})
+EXP = ex.Experiment("tiny", methods=("l4v",), param="area_size", values=(3.0, 4.0), world={"num_users": 2})
+
+
+@pytest.fixture(scope="module")
+def computed(tmp_path_factory):
+    root = tmp_path_factory.mktemp("data")
+    ex.run(EXP, TINY, data_root=root, progress=False)
+    return root
+
+
+@pytest.fixture
+def data(computed, tmp_path):
+    """A fresh copy of a finished tiny run (2 shards of 2 rows each)."""
+    shutil.copytree(computed, tmp_path / "data")
+    return tmp_path / "data"
+
+
+def _csv(data):
+    return ex.shards(EXP, TINY)[0].path(data)
+
+
+def test_a_finished_run_verifies_and_lists_every_shard(data):
+    listed = manifest.entries(data, "test")
+    assert len(listed) == 2 and all(int(e["rows"]) == 2 for e in listed.values())
+    for s in ex.shards(EXP, TINY):
+        assert manifest.check(s, data) == "finished"
+    assert len(ex.run(EXP, TINY, data_root=data, compute=False, progress=False)) == 4
+
+
+def _damaged(data, match, compute=False):
+    with pytest.raises(manifest.ShardError, match=match) as err:
+        ex.run(EXP, TINY, data_root=data, compute=compute, progress=False)
+    assert _csv(data).name in str(err.value)            # names the file
+    return str(err.value)
+
+
+def test_a_shard_cut_mid_row_is_refused(data):
+    raw = _csv(data).read_bytes()
+    _csv(data).write_bytes(raw[: len(raw) - 40])
+    _damaged(data, "damaged|unreadable")
+    _damaged(data, "damaged|unreadable", compute=True)   # never silently recomputed over
+
+
+def test_a_deleted_row_is_refused(data):
+    lines = _csv(data).read_text().splitlines(keepends=True)
+    _csv(data).write_text("".join(lines[:-1]))
+    msg = _damaged(data, "1 rows, its shard has 2")
+    assert "the manifest lists 2" in msg and "scenario indices" in msg
+
+
+def test_an_edited_value_is_refused(data):
+    t = pd.read_csv(_csv(data))
+    t.loc[0, "completion_slots"] += 1
+    t.to_csv(_csv(data), index=False)
+    _damaged(data, "content checksum")
+
+
+def test_an_unlisted_shard_is_refused_until_adopted(data, monkeypatch):
+    monkeypatch.setitem(ex.PROFILES, "test", TINY)
+    path = manifest.manifest_path(data, "test")
+    lines = path.read_text().splitlines(keepends=True)
+    path.write_text("".join(ln for ln in lines if _csv(data).name not in ln))
+    _damaged(data, "no entry in .*--add-missing")
+    # the tiny experiment is not one of the code's, so --add-missing refuses to adopt it ...
+    added, refused = manifest.add_missing("test", data)
+    assert added == [] and "no experiment of this code" in refused[0]
+
+
+def test_add_missing_adopts_a_verified_shard_of_the_code(tmp_path, monkeypatch):
+    monkeypatch.setitem(ex.EXPERIMENTS, "tiny", EXP)
+    monkeypatch.setitem(ex.PROFILES, "test", TINY)
+    ex.run(EXP, TINY, data_root=tmp_path, progress=False)
+    path = manifest.manifest_path(tmp_path, "test")
+    before = path.read_text()
+    path.unlink()                                          # shards as older code left them
+    bad = ex.shards(EXP, TINY)[1].path(tmp_path)
+    bad.with_suffix(".pt").write_bytes(b"cut")             # ... one with a broken artifact
+    added, refused = manifest.add_missing("test", tmp_path)
+    assert len(added) == 1 and len(refused) == 1 and "artifact unreadable" in refused[0]
+    assert path.read_text().splitlines()[1] in before.splitlines()   # the same entry as when written
+
+
+def test_a_missing_or_bad_artifact_is_not_finished(data):
+    s = ex.shards(EXP, TINY)[0]
+    pt = s.path(data).with_suffix(".pt")
+    pt.unlink()
+    assert manifest.check(s, data) == "unfinished" and ex.missing_shards(EXP, TINY, data_root=data) == [s]
+    _damaged(data, "artifact .* is missing")                 # rendering without computing refuses it
+    with pytest.raises(manifest.ShardError, match="artifact"):
+        ex.load_artifacts(EXP, TINY, data_root=data)
+    with pytest.warns(UserWarning, match="recomputing"):
+        ex.run(EXP, TINY, data_root=data, progress=False)  # a run repairs it
+    assert manifest.check(s, data) == "finished"
+    pt.write_bytes(pt.read_bytes()[:-10])                  # cut: unreadable
+    assert manifest.check(s, data) == "unfinished"
+
+
+def test_report_writes_nothing_from_a_damaged_shard(data, tmp_path, monkeypatch):
+    monkeypatch.setitem(ex.PROFILES, "test", TINY)
+    monkeypatch.setattr(report, "SWEEP_TITLES", {})
+    monkeypatch.setattr(ex, "get_experiment", lambda name: EXP)   # the default table reads EXP
+    readme = tmp_path / "README.md"
+    readme.write_text("".join(f"<!-- {b}:start -->\nold\n<!-- {b}:end -->\n" for b in report.BLOCKS))
+    _csv(data).write_text(_csv(data).read_text().replace("l4v", "L4V", 1))
+    before = readme.read_text()
+    with pytest.raises(manifest.ShardError, match="damaged"):
+        report.write_readme("test", readme, data_root=data)
+    assert readme.read_text() == before
+
+
+def test_the_committed_paper_shards_match_their_manifest():
+    """Every committed shard, as committed (checksums of CSV and artifact)."""
+    assert manifest.verify_all("paper") == []
+    assert len(manifest.entries(ROOT / "data", "paper")) >= 144
+
+
+def test_concurrent_manifest_writers_lose_no_entry(tmp_path):
+    """Processes adding entries at once: every one is listed (the lock and atomic rewrite)."""
+    code = ("import sys; from paper_artifact import manifest as m; from pathlib import Path\n"
+            "for i in range(20): m._add(Path(sys.argv[1]), 'test', [dict(file=f'x/{sys.argv[2]}-{i}.csv', "
+            "**{c: '' for c in m.COLUMNS if c != 'file'})])")
+    procs = [subprocess.Popen([sys.executable, "-c", code, str(tmp_path), str(k)], cwd=ROOT) for k in range(3)]
+    assert all(p.wait(timeout=120) == 0 for p in procs)
+    assert len(manifest.entries(tmp_path, "test")) == 60
+
+
+# --- measurements and the claims guard -------------------------------------------------
+
+@pytest.fixture
+def measured(tmp_path):
+    dst = tmp_path / "paper" / "measured"
+    shutil.copytree(ROOT / "data" / "paper" / "measured", dst)
+    shutil.copy(guard.baseline_path(), tmp_path / "paper" / "claims-baseline.json")
+    return tmp_path
+
+
+def test_a_stray_measured_file_is_an_error(measured):
+    stray = measured / "paper" / "measured" / "aaa.json"    # sorts first
+    rec = json.loads((measured / "paper" / "measured" / "l4v_default.json").read_text())
+    rec["values"]["claims"]["S15"]["value"] = 99.0
+    stray.write_text(json.dumps(rec))
+    with pytest.raises(ValueError, match="aaa.json: not a notebook's record"):
+        claims.measurement("S15", "paper", data_root=measured)
+
+
+def test_bad_json_names_its_file(measured):
+    (measured / "paper" / "measured" / "tab_compute.json").write_text('{"notebook": ')
+    with pytest.raises(ValueError, match="tab_compute.json: not valid JSON"):
+        claims.report("paper", data_root=measured)
+
+
+def test_a_hand_edited_value_is_an_error(measured):
+    path = measured / "paper" / "measured" / "l4v_default.json"
+    path.write_text(path.read_text().replace('"value": 48.0', '"value": 70.0'))
+    with pytest.raises(ValueError, match="l4v_default.json: its values do not match the digest"):
+        claims.measurement("S15", "paper", data_root=measured)
+
+
+def _plant(root, notebook, claim_id, value, summary="planted"):
+    """Re-record ``notebook`` with one claim's value changed (a valid record: digest and all)."""
+    rec = json.loads((root / "paper" / "measured" / f"{notebook}.json").read_text())
+    vals = rec["values"]
+    vals["claims"][claim_id] = {**vals["claims"].get(claim_id, {"complete": True, "missing": []}),
+                                "value": value, "summary": summary}
+    ex.record_measurements(notebook, "paper", vals, data_root=root)
+
+
+def test_the_guard_names_a_moved_value_and_a_changed_verdict(measured):
+    assert guard.problems("paper", data_root=measured) == []
+    _plant(measured, "l4v_default", "S15", 48.5)               # still reproduced, value moved
+    assert guard.problems("paper", data_root=measured) == [
+        "S15: value moved from 48.0 to 48.5 (tolerance 1e-09 relative; if intended: "
+        "python -m paper_artifact.claims --profile paper --update-baseline)"]
+    _plant(measured, "l4v_default", "S15", 70.0)               # out of its band
+    (p,) = guard.problems("paper", data_root=measured)
+    assert p.startswith("S15: verdict changed from reproduced to not reproduced (value 48.0 -> 70.0")
+    guard.update_baseline("paper", data_root=measured)          # accepted: the guard passes again
+    assert guard.problems("paper", data_root=measured) == []
+
+
+def test_a_claim_that_gets_data_fails_until_the_baseline_is_updated(measured, monkeypatch):
+    # H3 ("no data" in the baseline) gets a notebook and a band, as a later issue will give it
+    h3 = dataclasses.replace(claims.get("H3"), notebook="l4v_default", band=claims.Near(50.0))
+    monkeypatch.setattr(claims, "CLAIMS", [h3 if c.id == "H3" else c for c in claims.CLAIMS])
+    monkeypatch.setitem(claims._BY_ID, "H3", h3)
+    _plant(measured, "l4v_default", "H3", 48.0)
+    assert guard.problems("paper", data_root=measured) == [
+        "H3: verdict changed from no data to reproduced (value null -> 48.0; if intended: "
+        "python -m paper_artifact.claims --profile paper --update-baseline)"]
+    guard.update_baseline("paper", data_root=measured)
+    assert guard.problems("paper", data_root=measured) == []
+
+
+def test_wall_clock_claims_on_another_machine_are_judged_by_band_only(measured):
+    path = measured / "paper" / "measured" / "tab_compute.json"
+    rec = json.loads(path.read_text())
+    rec["machine"] = "a faster machine"
+    rec["values"]["claims"]["T1"]["value"]["l4v exec"] = 0.001
+    rec["values_sha256"] = files.json_digest(rec["values"])
+    path.write_text(json.dumps(rec))
+    assert guard.problems("paper", data_root=measured) == []
+    assert "timed on a faster machine" in claims.report("paper", data_root=measured)
+    rec["values"]["claims"]["T4"]["value"]["followed"] = False    # T4 is no timing: compared
+    rec["values_sha256"] = files.json_digest(rec["values"])
+    path.write_text(json.dumps(rec))
+    assert [p[:2] for p in guard.problems("paper", data_root=measured)] == ["T4"]
+
+
+def test_a_planted_change_fails_the_suite(measured):
+    _plant(measured, "fig_area_noise", "S3", {"a2c": 10.9, "ddpg": 30.0})
+    r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                        "tests/test_claims.py::test_claim"], cwd=ROOT, capture_output=True, text=True,
+                       env={**os.environ, "L4V_TEST_DATA_ROOT": str(measured)}, timeout=600)
+    assert r.returncode == 1, r.stdout[-2000:]
+    assert "1 failed" in r.stdout and "S3: verdict changed from reproduced to not reproduced" in r.stdout
+    assert '"ddpg": 10.8' in r.stdout or "ddpg" in r.stdout
+
+
+# --- provenance, the kernel's checkout, stale temporary files --------------------------
+
+def test_paper_shards_refuse_a_dirty_tree_before_any_work(tmp_path, monkeypatch):
+    paper = ex.Profile("paper", trials=1, budgets=TINY.budgets)
+    exp = ex.Experiment("tiny", methods=("l4v",), world={"num_users": 2, "area_size": 3.0})
+    monkeypatch.setattr(provenance, "DIRTY", True)
+    monkeypatch.setattr(ex, "run_group", lambda *a, **k: (_ for _ in ()).throw(AssertionError("computed")))
+    with pytest.raises(RuntimeError, match="dirty tree .* --allow-dirty"):
+        ex.run(exp, paper, data_root=tmp_path, progress=False)
+    monkeypatch.undo()
+    monkeypatch.setattr(provenance, "DIRTY", True)
+    table = ex.run(exp, paper, data_root=tmp_path, progress=False, allow_dirty=True)
+    assert table.git_commit.str.endswith("-dirty").all()       # the row records it
+    assert manifest.entries(tmp_path, "paper").popitem()[1]["commit"].endswith("-dirty")
+
+
+def test_the_commit_is_the_one_loaded_not_the_one_at_writing(tmp_path):
+    """Captured at import: a commit made while a run computes is not credited with it."""
+    code = ("import subprocess, paper_artifact.provenance as p\n"
+            "before = p.git_commit()\n"
+            "subprocess.run(['git', 'commit', '-q', '--allow-empty', '-m', 'later'], check=True)\n"
+            "print(before == p.git_commit() and p.COMMIT != subprocess.run(['git', 'rev-parse', 'HEAD'], "
+            "capture_output=True, text=True).stdout.strip())")
+    repo = tmp_path / "repo"
+    shutil.copytree(ROOT / "paper_artifact", repo / "paper_artifact", ignore=shutil.ignore_patterns("__pycache__"))
+    env = {**os.environ, "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t",
+           "GIT_COMMITTER_EMAIL": "t@t", "PYTHONPATH": str(repo)}
+    for cmd in (["git", "init", "-q"], ["git", "add", "."], ["git", "commit", "-q", "-m", "first"]):
+        subprocess.run(cmd, cwd=repo, check=True, env=env)
+    r = subprocess.run([sys.executable, "-c", code], cwd=repo, env=env, capture_output=True, text=True)
+    assert r.stdout.strip() == "True", r.stderr[-1000:]
+    (repo / "untracked.txt").write_text("x")                   # untracked files are not dirty
+    r = subprocess.run([sys.executable, "-c", "import paper_artifact.provenance as p; print(p.DIRTY)"],
+                       cwd=repo, env=env, capture_output=True, text=True)
+    assert r.stdout.strip() == "False"
+
+
+def test_the_kernel_imports_this_checkout_not_a_foreign_one(tmp_path, monkeypatch):
+    """A virtual environment installed from another checkout: simulated by a foreign
+    ``paper_artifact`` first on the kernel's path.  The runner still makes the kernel
+    import this checkout's package."""
+    import nbformat
+    foreign = tmp_path / "foreign" / "paper_artifact"
+    foreign.mkdir(parents=True)
+    (foreign / "__init__.py").write_text("FOREIGN = True\n")
+    monkeypatch.setenv("PYTHONPATH", str(foreign.parent))
+    nb = nbformat.v4.new_notebook()
+    params = nbformat.v4.new_code_cell('profile = "smoke"')
+    params.metadata["tags"] = ["parameters"]
+    nb.cells = [params, nbformat.v4.new_code_cell(
+        "import paper_artifact, pathlib\n"
+        "pathlib.Path('where.txt').write_text(paper_artifact.__file__)")]
+    nb.metadata["kernelspec"] = {"name": run.KERNEL, "display_name": "L4V artifact", "language": "python"}
+    nbformat.write(nb, tmp_path / "where.ipynb")
+    run.render("where", "smoke", notebooks_dir=tmp_path)
+    assert Path((tmp_path / "where.txt").read_text()) == ROOT / "paper_artifact" / "__init__.py"
+    assert os.environ["PYTHONPATH"] == str(foreign.parent)     # this process's environment is restored
+
+
+def test_a_foreign_package_refuses_to_import_for_this_checkout(tmp_path):
+    env = {**os.environ, "L4V_ROOT": str(tmp_path)}
+    r = subprocess.run([sys.executable, "-c", "import paper_artifact"], cwd=ROOT, env=env,
+                       capture_output=True, text=True)
+    assert r.returncode != 0 and f"this run is for the checkout {tmp_path}" in r.stderr
+
+
+def test_stale_temporary_files_are_removed_at_the_next_start(tmp_path):
+    dead = 2 ** 22 + 12345                                      # above the kernel's pid_max default
+    stale = [tmp_path / f"a.csv.{dead}.x1y2.tmp", tmp_path / "sub" / f".nb.{dead}.partial.ipynb"]
+    mine = tmp_path / f"b.csv.{os.getpid()}.abc.tmp"           # a live writer's: kept
+    for p in [*stale, mine]:
+        p.parent.mkdir(exist_ok=True)
+        p.write_text("half")
+    assert sorted(files.clean_stale(tmp_path)) == sorted(stale)
+    assert mine.exists() and not any(p.exists() for p in stale)
