@@ -7,7 +7,7 @@ import torch
 
 from paper_artifact.methods import get, l4v
 from paper_artifact.nets import BatchedMLP, MaskedAdam, clip_grad_norm_per_scenario
-from paper_artifact.world import WorldConfig, sample_scenarios
+from paper_artifact.world import WorldConfig, obs_dim, sample_scenarios
 
 torch.set_num_threads(1)
 from .easy import EASY, assert_common_guarantees
@@ -32,7 +32,18 @@ def test_same_seed_same_result_and_trial_independence(easy_solution):
     s, sol = easy_solution
     again = l4v.solve(s, EASY, seed=0, max_updates=60)
     assert torch.equal(sol.trajectories["positions"], again.trajectories["positions"])
-    # scenario 1 solved alone (first=1) is bit-identical to scenario 1 inside the batch
+    # Scenario 1 solved alone (first=1) starts bit-identical to scenario 1 inside the batch
+    # (layout, initial weights: they depend on (seed, trial) only) ...
+    alone_net = BatchedMLP(1, obs_dim(EASY.num_users), 2, seed=0, first=1)
+    batch_net = BatchedMLP(len(s), obs_dim(EASY.num_users), 2, seed=0, first=0)
+    for a, b in zip(alone_net.state_dict().values(), batch_net.state_dict().values()):
+        assert torch.equal(a[0], b[1])
+    assert torch.equal(sample_scenarios(EASY, 1, 0, first=1).users, sample_scenarios(EASY, 3, 0).users[1:2])
+    # ... but its float32 training is not bit-identical: elementwise kernels round a value
+    # differently depending on where it falls in a vectorised block, i.e. on the batch size,
+    # so after some updates the two runs differ in the last bits.  On these easy layouts the
+    # missions still agree to the slot (on the paper's default layout 0 at the paper
+    # budget they do not: 87 slots in the batch, 88 alone; README, Conventions).
     alone = l4v.solve(s[1], EASY, seed=0, first=1, max_updates=60)
     assert torch.allclose(alone.trajectories["positions"][0], sol.trajectories["positions"][1], atol=1e-5)
     assert alone.metrics.completion_slots[0] == sol.metrics.completion_slots[1]
