@@ -26,6 +26,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from paper_artifact import experiments as ex  # noqa: E402
+from paper_artifact import manifest  # noqa: E402
 from paper_artifact.files import atomic_write  # noqa: E402
 
 
@@ -40,8 +41,8 @@ def budget_table(profile: str = "paper", data_root=None, budget_hours: float = 2
     rows = []
     for m in ex.ALL_METHODS:
         mine = [s for (mm, _), s in seen.items() if mm == m]
-        finished = [s for s in mine if s.path(data_root).exists()]
-        done = [pd.read_csv(s.path(data_root)).shard_wall_seconds.iloc[0] for s in finished]
+        finished = [s for s in mine if manifest.check(s, data_root) == "finished"]   # verified
+        done = [manifest.verified_table(s, data_root).shard_wall_seconds.iloc[0] for s in finished]
         # a shard trained in a group (DQN/DDPG) records its share of the group's wall time
         grouped = sum("group" in torch.load(s.path(data_root).with_suffix(".pt"), weights_only=True)
                       for s in finished)

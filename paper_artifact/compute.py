@@ -176,9 +176,9 @@ def execution_table(profile: str = "paper", data_root=None, repeats: int = 30) -
     # baselines_default has one shard (all trials) per method
     for s in ex.shards(ex.get_experiment("baselines_default"), profile):
         path = s.path(data_root)
-        if not path.exists() or not path.with_suffix(".pt").exists():
+        if ex._manifest.check(s, data_root) != "finished":   # a damaged shard raises
             continue
-        table = pd.read_csv(path, keep_default_na=False, na_values=[""])   # as experiments._read
+        table = ex._manifest.verified_table(s, data_root)
         artifacts = torch.load(path.with_suffix(".pt"), weights_only=True)
         scen = ex.sample_scenarios(s.world, s.n, s.seed, first=s.first)
         slots = max(1, math.floor(float(table.completion_slots.median()) + 0.5))

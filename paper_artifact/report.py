@@ -105,11 +105,10 @@ def sweep_tables(profile: str = "paper", data_root=None) -> str:
 
 def compute_table(profile: str = "paper", data_root=None) -> str:
     """The compute table as ``tab_compute`` measured and recorded it."""
-    data_root = Path(data_root) if data_root is not None else ex.ROOT / "data"
-    path = data_root / profile / "measured" / "tab_compute.json"
-    if not path.exists():
+    from .claims import records         # the verified record (its digest, its own file)
+    rec = records(profile, data_root=data_root).get("tab_compute")
+    if rec is None:
         return "_`tab_compute` has not been rendered for this profile yet._"
-    rec = json.loads(path.read_text())
     t = cp.formatted(pd.DataFrame(rec["values"]["table"]))
     t["method"] = t.method.map(LABELS)
     body = markdown(t.values.tolist(), list(t.columns))
