@@ -42,7 +42,7 @@ __all__ = ["Profile", "PROFILES", "Experiment", "EXPERIMENTS", "Shard", "shards"
            "run_shard", "run_group", "groups", "GROUP", "missing_shards", "load_artifacts",
            "provenance", "record_measurements", "checkpoint_path",
            "CHECKPOINT_SECONDS", "ROOT",
-           "get_profile", "get_experiment", "SWEEPS", "POWER", "ALL_METHODS", "POWER_METHODS"]
+           "get_profile", "get_experiment", "SWEEPS", "POWER", "RELEASED_GA_SWEEPS", "ALL_METHODS", "POWER_METHODS"]
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -140,6 +140,15 @@ EXPERIMENTS = {
                                    ("gain", "eta", (0.5, 2.5)))},
 }
 SWEEPS = ("sweep_area", "sweep_noise", "sweep_density", "sweep_gain")
+# The broad sweep once more with GA as the paper ran it: the released fitness channel and
+# elitism (``GAConfig(fidelity="released")``), scored on the shared world model as every
+# method is, plus the released GA's own evaluation formula as an extra column
+# (``released_eval_slots``).  So every S-claim can be judged against GA as run here and
+# against GA as released (the attribution issue).
+RELEASED_GA = {"ga": {"fidelity": "released", "released_scoring": True}}
+EXPERIMENTS.update({f"released_ga_{name[6:]}": dataclasses.replace(
+    EXPERIMENTS[name], name=f"released_ga_{name[6:]}", methods=("ga",), options=RELEASED_GA) for name in SWEEPS})
+RELEASED_GA_SWEEPS = tuple(f"released_ga_{name[6:]}" for name in SWEEPS)
 POWER = ("power_area", "power_noise", "power_density", "power_gain")
 
 

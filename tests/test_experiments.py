@@ -271,3 +271,15 @@ def test_values_option_picks_settings_by_number(monkeypatch):
     for bad in ("7", "big"):
         with pytest.raises(SystemExit, match=rf"--values \['{bad}'\] are not values of sweep_area"):
             ex.main(["sweep_area", "--values", bad])
+
+
+def test_released_ga_sweeps_are_the_broad_sweep_with_released_ga():
+    # the same 17 settings as the broad sweep, GA only, with the released options in the
+    # shard's key (so they never collide with the artifact's GA shards)
+    for name in ex.SWEEPS:
+        sweep, rel = ex.get_experiment(name), ex.get_experiment(f"released_ga_{name[6:]}")
+        assert rel.methods == ("ga",) and (rel.param, rel.values) == (sweep.param, sweep.values)
+        ga_sweep = {s.setting: s for s in ex.shards(sweep, "paper") if s.method == "ga"}
+        for s in ex.shards(rel, "paper"):
+            assert s.options == {"fidelity": "released", "released_scoring": True}
+            assert s.key != ga_sweep[s.setting].key and s.world == ga_sweep[s.setting].world

@@ -205,3 +205,94 @@ def test_speed_batched_vs_loops():
           f"(ratio {t_loop / t_batched:.2f}); fitness batched {per_s_batched:.0f}/s vs per-individual "
           f"loop {per_s_plain:.0f}/s (ratio {per_s_batched / per_s_plain:.0f})")
     assert per_s_batched > 20 * per_s_plain
+
+
+# --- released-faithful options (the attribution study) ------------------------------
+
+def _tour_plans(world, users, M, gen):
+    """Random plans, half of them flying a tour of the users (so both outcomes occur)."""
+    genes = random_plans(M, world.horizon, world.v_max, gen)
+    for i in range(0, M, 2):
+        speed = world.v_max * (0.4 + i / (2 * M))
+        to0 = users[0] / users[0].norm()
+        n0 = int(users[0].norm() / speed)
+        genes[i, :n0] = speed * to0
+        to1 = (users[1] - users[0]) / (users[1] - users[0]).norm()
+        genes[i, n0:] = world.v_max * to1
+    return genes
+
+
+@pytest.mark.parametrize("evaluation", [False, True])
+def test_released_fitness_equals_a_literal_loop_of_the_released_formula(evaluation):
+    world = WorldConfig(num_users=2, area_size=30.0)
+    users = torch.tensor([[12.0, 9.0], [-6.0, -11.0]], dtype=torch.float64)
+    demand = torch.tensor([3.5, 2.5], dtype=torch.float64)
+    M = 16
+    genes = _tour_plans(world, users, M, torch.Generator().manual_seed(3))
+    start = torch.zeros(M, 2, dtype=torch.float64)
+    channel = ga.RELEASED_EVALUATION if evaluation else ga.GAConfig(fidelity="released").channel
+    f, T = ga.fitness(genes, users.expand(M, -1, -1), demand.expand(M, -1), start, world, channel=channel)
+    ref = [ga.fitness_reference_released(genes[i], users, demand, world, evaluation=evaluation) for i in range(M)]
+    assert T.tolist() == [r[1] for r in ref]
+    assert (T < world.horizon).any() and (T == world.horizon).any()
+    torch.testing.assert_close(f, torch.tensor([r[0] for r in ref], dtype=torch.float64), rtol=1e-9, atol=1e-6)
+    # and it is a different channel from the shared one
+    f_shared, T_shared = ga.fitness(genes, users.expand(M, -1, -1), demand.expand(M, -1), start, world)
+    assert not torch.equal(T, T_shared)
+
+
+def test_each_released_switch_changes_only_its_own_part():
+    # one plan hovering 0.5 from user 0: the rates under each switch follow its formula alone
+    world = WorldConfig(num_users=1)
+    rel = torch.tensor([[[0.3, 0.4]]], dtype=torch.float64)          # distance 0.5, d^2 = 0.25
+    base = float(ga.FitnessChannel().rate(rel, world))
+    assert base == float(torch.log1p(torch.tensor(world.eta / (world.sigma2 * 0.25), dtype=torch.float64)))
+    assert float(ga.FitnessChannel(log2=True).rate(rel, world)) == pytest.approx(base / math.log(2), rel=1e-12)
+    assert float(ga.FitnessChannel(sigma2=False).rate(rel, world)) == pytest.approx(math.log1p(world.eta / 0.25))
+    near = torch.tensor([[[0.0, 0.01]]], dtype=torch.float64)        # inside both clamps
+    assert float(ga.FitnessChannel().rate(near, world)) == pytest.approx(math.log1p(world.eta / (world.sigma2 * world.delta)))
+    assert float(ga.FitnessChannel(distance_clamp=1e-3).rate(near, world)) == \
+        pytest.approx(math.log1p(world.eta / (world.sigma2 * 1e-4)))
+    # pre-move: slot 0 is served at the start, so a plan that moves away at once still
+    # gets one slot of the start's rate; per-user done is looser than the total test
+    cfg = ga.GAConfig(fidelity="released")
+    assert cfg.channel == ga.FitnessChannel(True, False, 1e-3, True, True) and cfg.elitism == "best"
+    assert ga.GAConfig().channel.shared and ga.GAConfig().elitism == "worst"
+
+
+def test_premove_and_per_user_done_switches():
+    world = WorldConfig(num_users=2)
+    users = torch.tensor([[[0.0, 0.0], [0.0, 0.0]]], dtype=torch.float64)   # both at the start
+    thr = world.done_threshold
+    rate = float(ga.FitnessChannel().rate(torch.tensor([[[0.0, 0.0]]], dtype=torch.float64), world))
+    # two slots at the peak rate (inside the delta clamp: q[0] and q[1] = 0.2 away) suffice;
+    # flying straight away, the post-move rule serves slot 1 at q[2] = 0.4 away, below the peak
+    demand = torch.full((1, 2), 2 * world.tau * rate - thr / 4, dtype=torch.float64)
+    away = torch.zeros(1, world.horizon, 2, dtype=torch.float64)
+    away[..., 0] = world.v_max
+    start = torch.zeros(1, 2, dtype=torch.float64)
+    _, T_post = ga.fitness(away, users, demand, start, world)
+    _, T_pre = ga.fitness(away, users, demand, start, world, channel=ga.FitnessChannel(premove=True))
+    assert int(T_pre) == 2 and int(T_post) > 2
+    # per-user done: 1.5 thr left in total, but each user below thr counts as done
+    hover = torch.zeros(1, world.horizon, 2, dtype=torch.float64)
+    demand = torch.full((1, 2), 3 * world.tau * rate + 0.75 * thr, dtype=torch.float64)
+    _, T_total = ga.fitness(hover, users, demand, start, world)
+    _, T_user = ga.fitness(hover, users, demand, start, world, channel=ga.FitnessChannel(per_user_done=True))
+    assert int(T_user) == 3 and int(T_total) == 4
+
+
+def test_released_preset_and_scoring_run_and_add_only_their_column(easy):
+    rel = ga.solve(EASY, WORLD, seed=0, fidelity="released", released_scoring=True, **SMALL)
+    assert "released_eval_slots" in rel.metrics and "released_eval_slots" not in easy.metrics
+    assert set(easy.metrics.columns) == set(rel.metrics.columns) - {"released_eval_slots"}
+    # the released evaluation is a re-simulation of the executed plan with its formula
+    ref = [ga.fitness_reference_released(rel.policy[i], EASY.users[i], EASY.demand[i], WORLD, evaluation=True)[1]
+           for i in range(len(EASY))]
+    assert rel.metrics.released_eval_slots.tolist() == ref
+    with pytest.raises(ValueError, match="fidelity"):
+        ga.GAConfig(fidelity="paper")
+    with pytest.raises(ValueError, match="elitism"):
+        ga.GAConfig(elitism="middle")
+    with pytest.raises(ValueError, match="fitness_distance_clamp"):
+        ga.GAConfig(fitness_distance_clamp=0.0)

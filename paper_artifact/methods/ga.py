@@ -53,6 +53,27 @@ Deviations from the released code
   it); ``metrics.fitness_evaluations`` counts them, ``metrics.updates`` = generations run.
 - Timing: ``train_seconds`` is the batch's wall clock (initial population included, as in
   the released ``time.time()`` interval) divided by the number of trials.
+
+Released-faithful options (off by default; for the attribution study)
+---------------------------------------------------------------------
+Each deviation of the fitness channel and of elitism above is a switch of ``GAConfig``, so
+its effect can be measured alone; ``fidelity="released"`` turns every one on:
+
+- ``fitness_log2``: the rate in bits, ``log2(1 + snr)``, instead of nats;
+- ``fitness_sigma2=False``: the released fitness drops sigma^2 from the SNR;
+- ``fitness_distance_clamp=1e-3``: clamp the distance (not the squared distance) below at
+  1e-3, i.e. ``max(|q - w|, 1e-3)^2`` instead of ``max(|q - w|^2, delta)``;
+- ``fitness_premove``: serve slot ``t`` at the pre-move position ``q[t]`` (slot 0 at the start);
+- ``fitness_per_user_done``: success when every user has ``d_i <= success_tol * N`` (not the
+  total), and the ``penalty * unfinished`` term whenever the total left exceeds it;
+- ``elitism="best"``: the hall-of-fame individual overwrites the best offspring.
+
+``released_scoring=True`` adds the column ``released_eval_slots``: the executed plan
+re-simulated with the released GA's own evaluation formula (log2, with sigma^2, distance
+clamp 1e-3, pre-move, per-user done test, the cap), which is how the paper's GA numbers were
+made.  Scoring never changes otherwise: ``completion_slots`` and every other column are
+``mission_metrics`` on the shared world model.  (The released preset leaves it off: scoring
+is a separate arm of the attribution study.)
 """
 from __future__ import annotations
 
@@ -66,7 +87,8 @@ import torch
 from ..solution import Solution, check_budget, mission_metrics
 from ..world import Scenarios, WorldConfig, completion_slots, rollout, service_rate, trial_generator
 
-__all__ = ["GAConfig", "solve", "fitness", "fitness_reference", "smart_init", "crossover",
+__all__ = ["GAConfig", "FitnessChannel", "RELEASED", "RELEASED_EVALUATION", "solve", "fitness",
+           "fitness_reference", "fitness_reference_released", "smart_init", "crossover",
            "crossover_sources", "mutate", "Draws", "draw"]
 
 
@@ -87,11 +109,32 @@ class GAConfig:
     init_noise: float = 0.05         # released smart init: U(+-0.05) per coordinate
     penalty: float = 20000.0         # released fitness: T^2 + 20000 * unfinished
     patience: int | None = None      # optional early stop (None: run every generation)
+    # released-faithful switches (module docstring); the defaults are the shared channel
+    fidelity: str = "artifact"                   # "released": every switch below on
+    fitness_log2: bool = False                   # released: log2
+    fitness_sigma2: bool = True                  # released: no sigma^2 in the fitness
+    fitness_distance_clamp: float | None = None  # released: 1e-3 on the distance
+    fitness_premove: bool = False                # released: served at q[t]
+    fitness_per_user_done: bool = False          # released: every d_i <= success_tol N
+    elitism: str = "worst"                       # released: "best" (overwrites the best offspring)
+    released_scoring: bool = False               # add released_eval_slots
 
     def __post_init__(self):
+        if self.fidelity not in ("artifact", "released"):
+            raise ValueError(f"GAConfig.fidelity must be 'artifact' or 'released', got {self.fidelity!r}")
+        if self.elitism not in ("worst", "best"):
+            raise ValueError(f"GAConfig.elitism must be 'worst' or 'best', got {self.elitism!r}")
+        if self.fidelity == "released":  # the preset: every released switch on
+            for k, v in RELEASED.items():
+                object.__setattr__(self, k, v)
         for f in fields(self):
             v = getattr(self, f.name)
-            if f.name == "mutation_decay":
+            if f.name in ("fidelity", "elitism"):
+                continue
+            if f.name == "fitness_distance_clamp" and v is None:
+                continue
+            if f.name in ("mutation_decay", "fitness_log2", "fitness_sigma2", "fitness_premove",
+                          "fitness_per_user_done", "released_scoring"):
                 if not isinstance(v, bool):
                     raise ValueError(f"GAConfig.{f.name} must be a bool, got {v!r}")
                 continue
@@ -103,8 +146,49 @@ class GAConfig:
                 raise ValueError(f"GAConfig.{f.name} must be {'an integer' if integer else 'a number'}, "
                                  f"got {v!r}")
             if v < 0 or (integer and v < 1) or (f.name.endswith("_prob") and v > 1) \
-                    or (f.name == "population" and v < 2):
+                    or (f.name == "population" and v < 2) or (f.name == "fitness_distance_clamp" and v <= 0):
                 raise ValueError(f"GAConfig.{f.name} has an invalid value {v!r}")
+
+    @property
+    def channel(self) -> "FitnessChannel":
+        return FitnessChannel(self.fitness_log2, self.fitness_sigma2, self.fitness_distance_clamp,
+                              self.fitness_premove, self.fitness_per_user_done)
+
+
+# The released GA's fitness channel and elitism (released-code notes, Sec. 3).
+RELEASED = dict(fitness_log2=True, fitness_sigma2=False, fitness_distance_clamp=1e-3,
+                fitness_premove=True, fitness_per_user_done=True, elitism="best")
+
+
+@dataclass(frozen=True)
+class FitnessChannel:
+    """The channel a plan is scored on inside the GA (the defaults: the world model's)."""
+
+    log2: bool = False
+    sigma2: bool = True
+    distance_clamp: float | None = None
+    premove: bool = False
+    per_user_done: bool = False
+
+    @property
+    def shared(self) -> bool:
+        return self == FitnessChannel()
+
+    def rate(self, rel: torch.Tensor, world: WorldConfig) -> torch.Tensor:
+        if self.shared:   # exactly the world model's rate (same rounding)
+            return service_rate(None, None, None, None, world, rel=rel)
+        dist2 = (rel * rel).sum(-1)
+        dist2 = dist2.clamp(min=world.delta) if self.distance_clamp is None \
+            else dist2.sqrt().clamp(min=self.distance_clamp) ** 2
+        path = dist2 if world.nu == 2.0 else dist2 ** (world.nu / 2.0)
+        snr = world.eta / ((world.sigma2 if self.sigma2 else 1.0) * path)
+        return torch.log2(1 + snr) if self.log2 else torch.log1p(snr)
+
+
+# The released GA's evaluation formula: log2 with sigma^2, distance clamp 1e-3, pre-move,
+# every user done (released_scoring).
+RELEASED_EVALUATION = FitnessChannel(log2=True, sigma2=True, distance_clamp=1e-3, premove=True,
+                                     per_user_done=True)
 
 
 # ---------------------------------------------------------------------------
@@ -115,10 +199,11 @@ _CHUNK = 32  # slots per block: plans that finished in a block are not rolled fu
 
 
 def fitness(genes: torch.Tensor, users: torch.Tensor, demand: torch.Tensor, start: torch.Tensor,
-            world: WorldConfig, penalty: float = GAConfig.penalty):
+            world: WorldConfig, penalty: float = GAConfig.penalty, channel: FitnessChannel = FitnessChannel()):
     """Fitness ``T^2 + penalty * unfinished`` of ``M`` plans ``genes [M,G,2]`` (each row
     with its own ``users [M,N,2]``, ``demand [M,N]``, ``start [M,2]``).  Returns the
     float64 fitness ``[M]`` and the completion slot ``T [M]`` (``G`` if unfinished).
+    ``channel``: the released switches (``FitnessChannel``); the default is the world model.
 
     The slots are rolled in blocks: within a block positions are a cumulative sum of the
     genes, the rate is ``world.service_rate`` at the post-move positions, and the backlog
@@ -136,14 +221,20 @@ def fitness(genes: torch.Tensor, users: torch.Tensor, demand: torch.Tensor, star
     w = torch.view_as_complex(users.contiguous())                                       # [M,N]
     served = torch.zeros_like(demand)        # tau * sum of rates so far, per user
     for t0 in range(0, G, _CHUNK):
-        path = torch.cat((q.unsqueeze(1), steps[rows, t0:t0 + _CHUNK]), 1).cumsum(1)[:, 1:]
-        rel = torch.view_as_real(w[rows].unsqueeze(1) - path.unsqueeze(-1))              # [m,c,N,2]
-        rate = service_rate(None, None, None, None, world, rel=rel)  # q, users: given by rel
+        path = torch.cat((q.unsqueeze(1), steps[rows, t0:t0 + _CHUNK]), 1).cumsum(1)
+        at = path[:, :-1] if channel.premove else path[:, 1:]   # served before / after the move
+        path = path[:, 1:]
+        rel = torch.view_as_real(w[rows].unsqueeze(1) - at.unsqueeze(-1))                # [m,c,N,2]
+        rate = channel.rate(rel, world)
         got = served.unsqueeze(1) + world.tau * rate.cumsum(1)
-        total = (demand[rows].unsqueeze(1) - got).clamp(min=0.0).sum(-1)           # [m, c]
-        done = total < thr
+        left = (demand[rows].unsqueeze(1) - got).clamp(min=0.0)                           # [m,c,N]
+        total = left.sum(-1)                                                              # [m,c]
+        done = (left <= thr).all(-1) if channel.per_user_done else total < thr
         hit = done.any(1)
         T[rows[hit]] = t0 + 1 + torch.argmax(done[hit].to(torch.int8), 1)
+        if channel.per_user_done and bool(hit.any()):  # released: penalised whenever total > tol
+            at_T = total[hit].gather(1, (T[rows[hit]] - 1 - t0).unsqueeze(1)).squeeze(1)
+            unfinished[rows[hit]] = torch.where(at_T > thr, at_T, torch.zeros_like(at_T)).double()
         if t0 + _CHUNK >= G:
             unfinished[rows[~hit]] = total[~hit, -1].double()
         rows, q, served = rows[~hit], path[~hit, -1], got[~hit, -1]
@@ -168,6 +259,31 @@ def fitness_reference(genes: torch.Tensor, users: torch.Tensor, demand: torch.Te
         if float(d.sum()) < world.done_threshold:
             return float((t + 1) ** 2), t + 1
     return float(G ** 2 + penalty * float(d.sum())), G
+
+
+def fitness_reference_released(genes: torch.Tensor, users: torch.Tensor, demand: torch.Tensor,
+                               world: WorldConfig, penalty: float = GAConfig.penalty,
+                               evaluation: bool = False):
+    """The released GA's fitness (``evaluation``: its evaluation formula), literally as the
+    released-code notes describe it: one plan from the origin, a Python loop over slots,
+    served at the pre-move position, ``log2(1 + eta / max(dist, 1e-3)^2)`` (evaluation:
+    with sigma^2), delivery capped at the backlog, done when every ``d_i <= 1e-3 N``.
+    The reference the batched ``fitness(channel=...)`` is tested against.  Returns (fitness, T)."""
+    p = torch.zeros(2, dtype=genes.dtype)
+    d = demand.clone()
+    thr = world.done_threshold
+    G = genes.shape[0]
+    T = G
+    for t in range(G):
+        dist = torch.sqrt(((users - p) ** 2).sum(-1)).clamp(min=1e-3)
+        rate = torch.log2(1 + world.eta / ((world.sigma2 if evaluation else 1.0) * dist ** 2))
+        d = d - torch.minimum(rate * world.tau, d)
+        p = p + genes[t]
+        if bool((d <= thr).all()):
+            T = t + 1
+            break
+    unfinished = float(d.clamp(min=0).sum())
+    return float(T ** 2 + (penalty * unfinished if unfinished > thr else 0.0)), T
 
 
 # ---------------------------------------------------------------------------
@@ -273,7 +389,7 @@ def draw(gens: list[torch.Generator], P: int, G: int, mutpb: float, cfg: GAConfi
 
 def _evaluate(genes, scen, rows_scen, world, cfg):
     return fitness(genes, scen.users[rows_scen], scen.demand[rows_scen], scen.start[rows_scen], world,
-                   cfg.penalty)
+                   cfg.penalty, cfg.channel)
 
 
 def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0,
@@ -339,7 +455,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
         up = idx[better]
         hof[up], hof_fit[up], hof_slots[up] = off[rows[better], b[better]], f_off[rows[better], b[better]], \
             s_off[rows[better], b[better]]
-        worst = f_off.argmax(1)
+        worst = f_off.argmax(1) if cfg.elitism == "worst" else b   # released: the best is overwritten
         off[rows, worst], f_off[rows, worst], s_off[rows, worst] = hof[idx], hof_fit[idx], hof_slots[idx]
         if A == B:
             pop, fit, slots = off, f_off, s_off
@@ -367,6 +483,10 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     metrics = mission_metrics(scenarios, world, roll, train_seconds=train_seconds,
                               exec_seconds=exec_seconds, updates=updates, first=first)
     metrics["fitness_evaluations"] = evaluations.numpy()
+    if cfg.released_scoring:   # the released GA's own evaluation of the executed plan
+        _, t_rel = fitness(hof, scenarios.users, scenarios.demand, scenarios.start, world, cfg.penalty,
+                           RELEASED_EVALUATION)
+        metrics["released_eval_slots"] = t_rel.numpy()
     n = int(updates.max())
     return Solution(method="ga", metrics=metrics, trajectories=_frozen(roll, speed, heading, world),
                     history={"best_fitness": hist_fit[:, :n], "best_slots": hist_slots[:, :n]},
