@@ -86,7 +86,7 @@ def figure(results: dict, released: pd.DataFrame | None, profile: str):
         for h, lab in zip(*ax.get_legend_handles_labels()):
             handles.setdefault(lab, h)
     fig.tight_layout(h_pad=0.8, w_pad=0.6)
-    fig.legend(list(handles.values()), list(handles), loc="upper center", ncol=6,
+    fig.legend(list(handles.values()), list(handles), loc="upper center", ncol=5,
                bbox_to_anchor=(0.5, 0.0), fontsize=6.5, handlelength=2.2, columnspacing=1.0)
     return fig
 
