@@ -92,6 +92,7 @@ def small_multiples(table: pd.DataFrame, artifacts: dict, scenarios, world, *, h
     import matplotlib.pyplot as plt
     piv = per_layout(table)
     trials = list(piv.index)
+    ncol = min(ncol, len(trials))
     nrow = -(-len(trials) // ncol)
     fig, axes = plt.subplots(nrow, ncol, figsize=(3.0 * ncol, 3.2 * nrow), squeeze=False)
     others = [m for m in COMPARATORS if m in piv.columns]
@@ -107,6 +108,8 @@ def small_multiples(table: pd.DataFrame, artifacts: dict, scenarios, world, *, h
     handles = [plt.Line2D([], [], color=plots.METHOD_COLORS[m], ls="--" if m in EXTRA_METHODS else "-",
                           label=plots.METHOD_LABELS[m] + (" (not in the paper)" if m in EXTRA_METHODS else ""))
                for m in METHODS if m in piv.columns]
-    fig.legend(handles=handles, loc="lower center", ncol=len(handles), bbox_to_anchor=(0.5, -0.03), fontsize=9)
-    fig.tight_layout(rect=(0, 0.03, 1, 1))
+    rows = 1 if ncol >= 4 else 2                    # a narrow figure (few layouts) takes two legend rows
+    fig.legend(handles=handles, loc="lower center", ncol=-(-len(handles) // rows), fontsize=9,
+               bbox_to_anchor=(0.5, -0.03 if rows == 1 else -0.1))
+    fig.tight_layout(rect=(0, 0.03 * rows, 1, 1))
     return fig
