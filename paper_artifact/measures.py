@@ -129,7 +129,8 @@ def largest_reduction(results: dict) -> dict:
     best = red.loc[red.reduction_pct.idxmax()]
     return claim(float(best.reduction_pct),
                  f"largest {best.reduction_pct:.0f} % at {best.param}={best.value:g} (L4V {best.l4v_median:g} vs "
-                 f"{best.strongest.upper()} {best.strongest_median:g} slots) over {len(red)} settings of {red.param.nunique()} sweeps", missing)
+                 f"{best.strongest.upper()} {best.strongest_median:g} slots) over {len(red)} settings of "
+                 f"{red.param.nunique()} sweeps", missing)
 
 
 @_measure("H2")

@@ -154,7 +154,8 @@ def test_smoke_profile_renders_end_to_end(tmp_path):
                        capture_output=True, text=True, timeout=1500)
     assert r.returncode == 0, r.stderr[-2000:]
     for name in ("l4v_default_training", "l4v_default_trajectories", "l4v_default_vs_bound",
-                 "l4v_default_prop2_growth", "fig_area_noise", "fig_density_gain"):
+                 "l4v_default_prop2_growth", "l4v_default_descent", "fig_area_noise", "fig_density_gain",
+                 "fig_traj", "fig_traj_largest_gap", "fig_traj_all"):
         for ext in ("pdf", "png"):
             assert (ROOT / "figures" / "smoke" / f"{name}.{ext}").stat().st_size > 1000
     html = ROOT / "notebooks" / "executed" / "smoke" / "l4v_default.html"
@@ -163,11 +164,11 @@ def test_smoke_profile_renders_end_to_end(tmp_path):
     measured = json.loads((ROOT / "data" / "smoke" / "measured" / "l4v_default.json").read_text())
     assert measured["values"]["any_trial_beats_lower_bound"] is False
     assert measured["values"]["grad_check_max_rel_ad_vs_adjoint"] < 1e-8
-    for name in ("fig_area_noise", "fig_density_gain", "tab_compute"):
+    for name in ("fig_area_noise", "fig_density_gain", "tab_compute", "fig_traj"):
         assert (ROOT / "notebooks" / "executed" / "smoke" / f"{name}.html").stat().st_size > 10_000
     # every claim of this issue is measured, on complete data (smoke runs every method)
     from paper_artifact import claims
-    for cid in [f"S{k}" for k in range(1, 16)] + ["T1", "T2", "T3", "T4"]:
+    for cid in [f"S{k}" for k in range(1, 16)] + ["T1", "T2", "T3", "T4", "P1", "P2", "P3", "H1", "H2", "V1"]:
         m = claims.measurement(cid, "smoke")
         assert m is not None and m["complete"], (cid, m)
     report = (ROOT / "data" / "smoke" / "CLAIMS.md").read_text()
