@@ -34,6 +34,7 @@ import pandas as pd
 import torch
 
 from . import methods as _methods
+from . import runlog
 from .files import atomic_write
 from .methods.rl_env import Checkpoint, RowWorld
 from .world import WorldConfig, sample_scenarios
@@ -287,7 +288,8 @@ def checkpoint_path(group: list[Shard], data_root: Path) -> Path:
     return group[0].path(data_root).parent / f"group-{tag}.ckpt"
 
 
-def run_group(group: list[Shard], progress: bool = False, checkpoint: Path | str | None = None):
+def run_group(group: list[Shard], progress: bool = False, checkpoint: Path | str | None = None,
+              log: Path | str | None = None):
     """Solve the shards of one group (``groups``) in one run; returns each shard's
     ``(table, artifacts)``, identical to ``run_shard``'s but for the timing columns:
     ``shard_wall_seconds`` is the shard's share of the group's wall time and
@@ -295,7 +297,9 @@ def run_group(group: list[Shard], progress: bool = False, checkpoint: Path | str
     group (``group``: its shard keys).  ``progress``: the method's own progress bar (its
     episodes, updates or generations, with an ETA).  ``checkpoint``: a file for methods
     that can resume (DQN, DDPG) to save their training to and resume from; the artifacts
-    then count the resumptions (``resumed``).  Pure in its inputs, like ``run_shard``."""
+    then count the resumptions (``resumed``).  ``log``: the run log to note the start in
+    (``runlog``).  Pure in its inputs, like ``run_shard``, but for that line."""
+    runlog.write(log, "start", group)
     started = _dt.datetime.now(_dt.timezone.utc)
     t0 = time.perf_counter()
     first = group[0]
@@ -388,6 +392,7 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
     data_root = Path(data_root) if data_root is not None else ROOT / "data"
     todo_all = shards(exp, profile)
     todo = [s for s in todo_all if not s.path(data_root).exists()]
+    log = data_root / profile.name / "run.log"     # runlog: each shard's start, end, wall time
     if not compute:
         done = [_read(s, data_root) for s in todo_all if s not in todo]
         table = pd.concat(done, ignore_index=True) if done else pd.DataFrame()
@@ -398,6 +403,7 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
     bar = tqdm(total=len(todo_all), initial=len(todo_all) - len(todo), desc=f"{exp.name} [{profile.name}]",
                unit="shard", disable=not progress)
     units = groups(todo, group)
+    n_done = len(todo_all) - len(todo)      # for the run log (the bar counts nothing when disabled)
     if todo and (scheduler or workers > 1):
         from dask.distributed import Client, LocalCluster, as_completed
         with contextlib.ExitStack() as stack:
@@ -412,25 +418,42 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
                     dashboard_address=None, env={"OMP_NUM_THREADS": "1"}))
                 client = stack.enter_context(Client(cluster))
             # local workers share this file system and can checkpoint; remote ones may not
+            # and write the run log's start lines; a remote one's start is not seen here
             futures = {client.submit(run_group, g, checkpoint=None if scheduler else checkpoint_path(g, data_root),
-                                     pure=False): g for g in units}
+                                     log=None if scheduler else log, pure=False): g for g in units}
+            if scheduler:
+                runlog.write(log, "queued", todo)
             for fut in as_completed(futures):
-                for s, (table, artifacts) in zip(futures[fut], fut.result()):
+                for s, (table, artifacts) in zip(futures[fut], _logged(fut.result, futures[fut], log)):
                     _save(s, data_root, table, artifacts)
                     bar.update(1)
+                    n_done += 1
+                    runlog.write(log, "end", [s], wall=table.shard_wall_seconds.iloc[0], done=n_done, total=len(todo_all))
                 checkpoint_path(futures[fut], data_root).unlink(missing_ok=True)
     else:
         for g in units:
             bar.set_postfix_str(f"{g[0].method} {' '.join(s.setting for s in g)}")
             ckpt = checkpoint_path(g, data_root)
-            for s, (table, artifacts) in zip(g, run_group(g, progress=progress, checkpoint=ckpt)):
+            for s, (table, artifacts) in zip(g, _logged(lambda: run_group(g, progress=progress, checkpoint=ckpt,
+                                                                          log=log), g, log)):
                 _save(s, data_root, table, artifacts)
                 bar.update(1)
+                n_done += 1
+                runlog.write(log, "end", [s], wall=table.shard_wall_seconds.iloc[0], done=n_done, total=len(todo_all))
             ckpt.unlink(missing_ok=True)     # only once every shard of the group is saved
     bar.close()
     table = pd.concat([_read(s, data_root) for s in todo_all], ignore_index=True)
     table.insert(0, "experiment", exp.name)
     return table
+
+
+def _logged(solve, group, log):
+    """``solve()``, noting a failure (or an interruption) of ``group`` in the run log."""
+    try:
+        return solve()
+    except BaseException as err:
+        runlog.write(log, "failed", group, note=f"{type(err).__name__}: {err}".splitlines()[0][:200])
+        raise
 
 
 def _read(shard: Shard, data_root: Path) -> pd.DataFrame:

@@ -1,13 +1,14 @@
-"""The README's result tables, generated from the result tables of this code.
+"""The result tables of the README and ``docs/``, generated from the result tables of this code.
 
     python -m paper_artifact.report [--profile paper]
 
 Each table replaces the text between ``<!-- NAME:start -->`` and ``<!-- NAME:end -->`` in
-``README.md`` (``default``, ``sweeps``, ``compute``, ``budget``), so no number in them is
+the file ``BLOCKS`` names (``default`` in ``README.md``, ``sweeps`` and ``compute`` in
+``docs/results.md``, ``budget`` in ``docs/performance.md``), so no number in them is
 typed by hand: the default-layout comparison and the four sweep tables come from the
 finished shards, the compute table from what ``tab_compute`` recorded, the budget table
 from ``benchmarks/results/sweep_budget.json``.  ``run_all.sh --profile paper`` calls it after
-rendering; ``tests/test_claims.py`` checks that the committed README is current.
+rendering; ``tests/test_claims.py`` checks that the committed files are current.
 """
 from __future__ import annotations
 
@@ -27,7 +28,7 @@ from . import sweeps
 from .world import WorldConfig
 
 __all__ = ["BLOCKS", "markdown", "default_table", "sweep_tables", "compute_table", "budget_table",
-           "blocks", "update", "write_readme"]
+           "blocks", "update", "files", "write_all"]
 
 LABELS = {"l4v": "L4V", "ga": "GA", "dqn": "DQN", "a2c": "A2C", "ddpg": "DDPG", "mpc": "MPC",
           "tsp": "TSP", "sca": "SCA"}
@@ -36,7 +37,9 @@ SWEEP_TITLES = {"sweep_area": ("L", "Service-area side L (Fig. area/noise a, b)"
                 "sweep_noise": ("sigma^2", "Noise power sigma^2 (Fig. area/noise c, d)"),
                 "sweep_density": ("K", "Users K (Fig. density/gain a, b)"),
                 "sweep_gain": ("eta", "Unit-distance gain eta (Fig. density/gain c, d)")}
-BLOCKS = ("default", "sweeps", "compute", "budget")
+# each generated block and the file (relative to the repository) it lives in
+BLOCKS = {"default": "README.md", "sweeps": "docs/results.md", "compute": "docs/results.md",
+          "budget": "docs/performance.md"}
 
 
 def markdown(rows: list[list], header: list) -> str:
@@ -157,16 +160,31 @@ def update(text: str, generated: dict) -> str:
     for name, body in generated.items():
         pattern = re.compile(rf"(<!-- {name}:start -->\n).*?(<!-- {name}:end -->)", re.S)
         if not pattern.search(text):
-            raise ValueError(f"README.md has no <!-- {name}:start --> ... <!-- {name}:end --> block")
+            raise ValueError(f"no <!-- {name}:start --> ... <!-- {name}:end --> block in the file")
         text = pattern.sub(lambda m: m.group(1) + body + "\n" + m.group(2), text)
     return text
 
 
-def write_readme(profile: str = "paper", readme=None) -> Path:
-    readme = Path(readme) if readme is not None else ex.ROOT / "README.md"
-    new = update(readme.read_text(), blocks(profile))
-    atomic_write(readme, lambda tmp: Path(tmp).write_text(new))
-    return readme
+def files(profile: str = "paper", root=None) -> dict:
+    """``{path: its text with every generated block current}`` for the files of ``BLOCKS``."""
+    root = Path(root) if root is not None else ex.ROOT
+    generated = blocks(profile)
+    out = {}
+    for name, rel in BLOCKS.items():
+        path = root / rel
+        try:
+            out[path] = update(out.get(path) or path.read_text(), {name: generated[name]})
+        except ValueError as err:
+            raise ValueError(f"{rel}: {err}") from None
+    return out
+
+
+def write_all(profile: str = "paper", root=None) -> list[Path]:
+    """Rewrite the generated blocks of ``README.md`` and ``docs/`` (all or nothing)."""
+    new = files(profile, root)           # every block is built before any file is written
+    for path, text in new.items():
+        atomic_write(path, lambda tmp, text=text: Path(tmp).write_text(text))
+    return list(new)
 
 
 def main(argv=None) -> int:
@@ -174,7 +192,8 @@ def main(argv=None) -> int:
     ap.add_argument("--profile", default="paper", choices=["paper"],
                     help="the README reports the paper profile only")
     args = ap.parse_args(argv)
-    print(write_readme(args.profile).relative_to(ex.ROOT))
+    for path in write_all(args.profile):
+        print(path.relative_to(ex.ROOT))
     return 0
 
 

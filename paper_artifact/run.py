@@ -5,6 +5,12 @@ with ``profile`` injected into its ``parameters`` cell; the executed copy is kep
 ``notebooks/executed/<profile>/<name>.ipynb`` and ``.html`` so a reviewer can read it
 without running anything.  A failing notebook stops the run with a one-line message
 naming the notebook and the failing cell.
+
+Before a notebook runs, its experiments (``EXPERIMENTS_OF``) are computed here, in this
+process, so their progress bars (shards done of total, the method's own episodes or
+updates, with an ETA) reach the terminal instead of disappearing inside the kernel; the
+notebook then finds every shard cached.  ``data/<profile>/run.log`` records each shard's
+start, end and wall time (``runlog``).
 """
 from __future__ import annotations
 
@@ -14,10 +20,15 @@ import sys
 import time
 from pathlib import Path
 
+from . import experiments as ex
 from .experiments import PROFILES, ROOT
 
 NOTEBOOKS = ("l4v_default", "fig_area_noise", "fig_density_gain", "tab_compute")
 KERNEL = "l4v-artifact"
+# the experiments each notebook reads (a test checks this against the notebooks' sources)
+EXPERIMENTS_OF = {"l4v_default": ("l4v_default",), "fig_area_noise": ("sweep_area", "sweep_noise"),
+                  "fig_density_gain": ("sweep_density", "sweep_gain"),
+                  "tab_compute": ("baselines_default", "compute_single")}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -75,6 +86,9 @@ def main(argv=None) -> int:
     for name in args.only:
         t0 = time.perf_counter()
         try:
+            if args.compute:
+                for exp in EXPERIMENTS_OF.get(name, ()):
+                    ex.run(exp, args.profile, scheduler=args.scheduler, workers=args.workers)
             out = render(name, args.profile, scheduler=args.scheduler, workers=args.workers,
                          compute=args.compute)
         except RuntimeError as err:
@@ -84,9 +98,10 @@ def main(argv=None) -> int:
     from . import claims  # the report is regenerated from whatever the notebooks recorded
     for path in claims.write_report(args.profile):
         print(f"claims report: {path.relative_to(ROOT)}")
-    if args.profile == "paper":  # the README reports the paper profile's tables
+    if args.profile == "paper":  # the README and docs/ report the paper profile's tables
         from . import report
-        print(f"result tables: {report.write_readme().relative_to(ROOT)}")
+        for path in report.write_all():
+            print(f"result tables: {path.relative_to(ROOT)}")
     return 0
 
 

@@ -13,7 +13,6 @@ provisional: the claims report never gives it a verdict.
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +32,7 @@ SWEEP_PARAM = {"sweep_area": "area_size", "sweep_noise": "sigma2", "sweep_densit
                "sweep_gain": "eta"}
 PARAM_LABELS = {"area_size": "service-area side $L$", "sigma2": r"noise power $\sigma^2$",
                 "num_users": "users $K$", "eta": r"unit-distance gain $\eta$"}
-# the released code's names (released-code-notes.md: dso is L4V, sigma is sigma^2, h_unit is eta)
+# the released code's names (reference/README.md: dso is L4V, sigma is sigma^2, h_unit is eta)
 _RELEASED_METHOD = {"dso": "l4v", "ga": "ga", "dqn": "dqn", "a2c": "a2c", "ddpg": "ddpg"}
 _RELEASED_PARAM = {"area_size": "area_size", "sigma": "sigma2", "num_users": "num_users", "h_unit": "eta"}
 
@@ -228,17 +227,19 @@ def extra_evidence(table: pd.DataFrame) -> pd.DataFrame:
 
 
 # ---------------------------------------------------------------------------
-# the paper's released results (quoted, never copied into this repository)
+# the paper's released results: their per-setting medians and quartiles, shipped with
+# attribution in reference/ (the per-trial files are not copied: no licence)
 # ---------------------------------------------------------------------------
 
 def reference_dir() -> Path:
-    """``$L4V_REFERENCE`` or the ``shared/reference`` folder beside the checkout."""
-    return Path(os.environ.get("L4V_REFERENCE", ROOT.parent / "shared" / "reference"))
+    """The repository's ``reference/`` folder (released medians, pre-registration record)."""
+    return ROOT / "reference"
 
 
 def released_summary(path: Path | str | None = None) -> pd.DataFrame | None:
-    """The paper's released medians per method and setting, in this project's names, or
-    None when the file is absent (the figures then say the overlay is skipped)."""
+    """The paper's released medians per method and setting, in this project's names
+    (``reference/released_summary.csv``), or None when ``path`` is absent (the figures then
+    say the overlay is skipped)."""
     path = Path(path) if path is not None else reference_dir() / "released_summary.csv"
     if not path.exists():
         return None

@@ -4,14 +4,14 @@ committed paper-profile measurements.
 A claim without data is skipped (with the reason); a claim measured on incomplete data
 (a method or setting missing) is skipped naming what is missing; a claim measured and
 outside its band is an expected failure that names the measured value.  The band is
-never widened: it comes from ``paper-claims.md``.
+never widened: it comes from ``reference/preregistration.md``.
 """
 import json
 import re
 
 import pytest
 
-from paper_artifact import claims, experiments, report, run, sweeps
+from paper_artifact import claims, experiments, report, run
 from paper_artifact.claims import AllWithin, AtMost, Holds, Near, Points, Ratio, Ratios
 
 
@@ -64,11 +64,13 @@ def test_registry_holds_every_claim_of_paper_claims_md():
     for i in [f"S{k}" for k in range(1, 16)] + ["T1", "T2", "T3", "T4"]:
         c = claims.get(i)
         assert c.notebook in run.NOTEBOOKS, f"{i}: its notebook {c.notebook!r} is not rendered"
-    md = sweeps.reference_dir() / "paper-claims.md"
-    if not md.exists():
-        pytest.skip("paper-claims.md not found beside the checkout (set L4V_REFERENCE)")
-    listed = set(re.findall(r"^- ([A-Z]\d+) ", md.read_text(), flags=re.M))
-    assert listed and listed == set(ids)
+    # every claim of the pre-registration record is in the registry, and nothing else is;
+    # its last section, the artifact's own hypotheses (X1-X3), is not a claim of the paper
+    text = (experiments.ROOT / "reference" / "preregistration.md").read_text()
+    paper_part, own = text.split("## The artifact's own hypotheses")
+    listed = set(re.findall(r"^- ([A-Z]\d+) ", paper_part, flags=re.M))
+    assert len(listed) == 38 and listed == set(ids)
+    assert set(re.findall(r"^- ([A-Z]\d+) ", own, flags=re.M)) == {"X1", "X2", "X3"}
 
 
 def _measured(claim_id):
@@ -106,13 +108,36 @@ def test_report_for_another_profile_never_touches_the_committed_one(tmp_path):
 
 
 def test_readme_result_tables_are_current():
-    """The README's result tables are generated (``python -m paper_artifact.report``) from
-    the committed shards and measurements; a hand-edited or stale table fails."""
-    if sweeps.released_summary() is None:   # the default table quotes the released medians
-        pytest.skip("shared/reference/released_summary.csv not found (set L4V_REFERENCE)")
+    """The result tables of the README and docs/ are generated (``python -m
+    paper_artifact.report``) from the committed shards and measurements; a hand-edited or
+    stale table fails, and so does a block that went missing from its file."""
+    assert {p.relative_to(experiments.ROOT).as_posix() for p in report.files("paper")} == \
+        {"README.md", "docs/results.md", "docs/performance.md"}
+    for path, text in report.files("paper").items():
+        assert text == path.read_text(), f"{path.name}: result tables are stale: run python -m paper_artifact.report"
+
+
+def test_readme_claims_tally_is_current():
     text = (experiments.ROOT / "README.md").read_text()
-    assert report.update(text, report.blocks("paper")) == text, \
-        "README result tables are stale: run python -m paper_artifact.report"
+    assert f"<!-- claims:start -->\n{claims.tally('paper')}<!-- claims:end -->" in text, \
+        "README claims tally is stale: run python -m paper_artifact.claims --profile paper"
+    counts = re.findall(r"\*\*(\d+) ", claims.tally("paper"))
+    assert sum(map(int, counts)) == len(claims.CLAIMS)
+
+
+def test_result_blocks_move_with_their_files(tmp_path):
+    (tmp_path / "docs").mkdir()
+    for rel in set(report.BLOCKS.values()):
+        names = [n for n, r in report.BLOCKS.items() if r == rel]
+        (tmp_path / rel).write_text("".join(f"x\n<!-- {n}:start -->\nold\n<!-- {n}:end -->\n" for n in names))
+    written = report.write_all("paper", root=tmp_path)
+    assert len(written) == 3 and "old" not in (tmp_path / "docs" / "results.md").read_text()
+    assert "| L4V | 48 (41.25-55.75) | 10/10 |" in (tmp_path / "README.md").read_text()
+    (tmp_path / "docs" / "performance.md").write_text("no block here\n")
+    before = (tmp_path / "README.md").read_text()
+    with pytest.raises(ValueError, match="docs/performance.md: no <!-- budget:start -->"):
+        report.write_all("paper", root=tmp_path)
+    assert (tmp_path / "README.md").read_text() == before     # all or nothing
 
 
 def test_report_blocks_are_replaced_and_required():

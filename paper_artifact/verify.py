@@ -1,0 +1,187 @@
+"""Spot-check a committed number: recompute chosen shards and diff them row by row.
+
+    python -m paper_artifact.verify baselines_default --method tsp sca mpc
+    python -m paper_artifact.verify sweep_area --method l4v --values 5
+
+The chosen shards of ``EXPERIMENT`` (``--method``, and ``--values`` of its varied
+parameter) are recomputed with the current code into a scratch data folder (a temporary
+directory, removed afterwards unless ``--scratch DIR``), then compared with the committed
+ones under ``data/<profile>/``: every row, every column, exactly, and the saved
+trajectories, training traces and policy weights (``.pt``), exactly.  Columns that record
+when, where and how long a shard ran (``EXCLUDED``: wall and training seconds, start time,
+commit, machine, versions, thread count) are expected to differ and are not compared.
+Prints ``equal`` or ``DIFFERS`` per shard, with each difference (column, trial, committed
+and recomputed value); exits 1 if any shard differs.
+
+The recomputation runs on as many torch threads as the committed rows record (1 for every
+committed shard), because a float sum's order, and so its last bits, can depend on it.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+import torch
+
+from . import experiments as ex
+
+__all__ = ["EXCLUDED", "select", "diff_rows", "diff_artifacts", "verify", "main"]
+
+EXCLUDED = ("shard_wall_seconds", "train_seconds", "exec_seconds", "started_utc", "git_commit",
+            "python", "torch", "numpy", "pandas", "machine", "torch_threads")
+# in the .pt: which group a DQN/DDPG shard trained in, and how often it resumed (each
+# agent trains exactly as alone, tested), so a shard recomputed alone may differ there
+ARTIFACTS_EXCLUDED = ("group", "resumed")
+SHOW = 10  # differences printed per shard
+
+
+def select(exp: ex.Experiment, methods=None, values=None) -> ex.Experiment:
+    """``exp`` restricted to ``methods`` and to ``values`` of its varied parameter
+    (compared as numbers: ``"5"`` picks ``5.0``); a name or value not in it is an error."""
+    if methods:
+        bad = [m for m in methods if m not in exp.methods]
+        if bad:
+            raise ValueError(f"--method {' '.join(bad)}: not in {exp.name} (methods: {', '.join(exp.methods)})")
+        exp = dataclasses.replace(exp, methods=tuple(methods))
+    if values:
+        if exp.param is None:
+            raise ValueError(f"--values: {exp.name} varies no parameter (it has one setting)")
+
+        def match(text):
+            try:
+                return next(v for v in exp.values if float(v) == float(text))
+            except (ValueError, StopIteration):
+                return None
+        bad = [v for v in values if match(v) is None]
+        if bad:
+            raise ValueError(f"--values {' '.join(map(str, bad))}: not values of {exp.name} "
+                             f"({exp.param}: {', '.join(map(str, exp.values))})")
+        exp = dataclasses.replace(exp, values=tuple(match(v) for v in values))
+    return exp
+
+
+def _read(path: Path) -> pd.DataFrame:
+    return pd.read_csv(path, keep_default_na=False, na_values=[""])
+
+
+def _same(a, b) -> bool:
+    return a == b or (pd.isna(a) and pd.isna(b))
+
+
+def diff_rows(old: pd.DataFrame, new: pd.DataFrame) -> list[str]:
+    """Every difference between two shard tables, outside ``EXCLUDED``, as text."""
+    cols_old, cols_new = [c for c in old if c not in EXCLUDED], [c for c in new if c not in EXCLUDED]
+    out = [f"column {c}: only in the committed shard" for c in cols_old if c not in cols_new]
+    out += [f"column {c}: only in the recomputed shard" for c in cols_new if c not in cols_old]
+    if len(old) != len(new):
+        return out + [f"rows: {len(old)} committed, {len(new)} recomputed"]
+    trial = old["scenario"] if "scenario" in old else pd.Series(range(len(old)))
+    for c in [c for c in cols_old if c in cols_new]:
+        for i, (a, b) in enumerate(zip(old[c], new[c])):
+            if not _same(a, b):
+                out.append(f"column {c}, trial {trial.iloc[i]}: committed {a!r}, recomputed {b!r}")
+    return out
+
+
+def diff_artifacts(old: dict, new: dict) -> list[str]:
+    """Every saved tensor (trajectories, training traces, weights) that is not bit-equal."""
+    out = []
+    for part in sorted((set(old) | set(new)) - set(ARTIFACTS_EXCLUDED)):
+        a, b = old.get(part), new.get(part)
+        if not isinstance(a, dict) or not isinstance(b, dict):
+            if a != b:
+                out.append(f"{part}: committed {a!r}, recomputed {b!r}")
+            continue
+        for k in sorted(set(a) | set(b)):
+            x, y = a.get(k), b.get(k)
+            if x is None or y is None:
+                out.append(f"{part}.{k}: only in the {'recomputed' if x is None else 'committed'} shard")
+            elif x.shape != y.shape:
+                out.append(f"{part}.{k}: shape {tuple(x.shape)} committed, {tuple(y.shape)} recomputed")
+            elif not bool(((x == y) | (x.isnan() & y.isnan()) if x.is_floating_point() else (x == y)).all()):
+                gap = (x.double() - y.double()).abs().nan_to_num(float("inf")).max().item()
+                out.append(f"{part}.{k}: not bit-equal (largest difference {gap:.3g})")
+    return out
+
+
+@dataclass
+class Result:
+    shard: ex.Shard
+    differences: list = field(default_factory=list)
+
+    @property
+    def equal(self) -> bool:
+        return not self.differences
+
+
+def verify(exp, profile: str = "paper", *, methods=None, values=None, data_root=None, scratch=None,
+           workers: int = 1, progress: bool = True) -> list[Result]:
+    """Recompute the chosen committed shards of ``exp`` into ``scratch`` (default: a
+    temporary directory) and compare them with those under ``data_root`` (default: the
+    repository's ``data/``)."""
+    exp = select(ex.get_experiment(exp) if isinstance(exp, str) else exp, methods, values)
+    data_root = Path(data_root) if data_root is not None else ex.ROOT / "data"
+    chosen = ex.shards(exp, profile)
+    absent = [s for s in chosen if not s.path(data_root).exists()]
+    if absent:
+        raise ValueError(f"no committed shard to verify against for {', '.join(f'{s.method} {s.setting}' for s in absent)}"
+                         f" under {data_root / profile}")
+    threads = {int(t) for s in chosen for t in _read(s.path(data_root)).torch_threads}
+    if len(threads) != 1:
+        raise ValueError(f"the chosen shards ran on different thread counts {sorted(threads)}; verify them one by one")
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads.pop())
+    try:
+        with tempfile.TemporaryDirectory(prefix="l4v-verify-") as tmp:
+            root = Path(scratch) if scratch is not None else Path(tmp)
+            ex.run(exp, profile, data_root=root, workers=workers, progress=progress)
+            out = []
+            for s in chosen:
+                old, new = s.path(data_root), s.path(root)
+                d = diff_rows(_read(old), _read(new))
+                d += diff_artifacts(torch.load(old.with_suffix(".pt"), weights_only=True),
+                                    torch.load(new.with_suffix(".pt"), weights_only=True))
+                out.append(Result(s, d))
+            return out
+    finally:
+        torch.set_num_threads(before)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m paper_artifact.verify",
+                                 description="Recompute committed shards and diff them row by row.")
+    ap.add_argument("experiment", choices=sorted(ex.EXPERIMENTS))
+    ap.add_argument("--method", nargs="+", default=None, help="only these methods (default: all of the experiment)")
+    ap.add_argument("--values", nargs="+", default=None, help="only these values of the varied parameter")
+    ap.add_argument("--profile", default="paper", choices=list(ex.PROFILES))
+    ap.add_argument("--data", default=None, help="the committed data folder (default: the repository's data/)")
+    ap.add_argument("--scratch", default=None, help="keep the recomputed shards here (default: a temporary folder)")
+    ap.add_argument("--workers", type=int, default=1, help="local worker processes (one per core)")
+    args = ap.parse_args(argv)
+    try:
+        results = verify(args.experiment, args.profile, methods=args.method, values=args.values,
+                         data_root=args.data, scratch=args.scratch, workers=args.workers)
+    except ValueError as err:
+        print(f"verify: error: {err}", file=sys.stderr)
+        return 2
+    for r in results:
+        s = r.shard
+        print(f"{s.method} {s.setting} trials {s.first}-{s.first + s.n - 1} ({s.path(Path('data')).name}): "
+              + ("equal" if r.equal else f"DIFFERS in {len(r.differences)} place(s)"))
+        for line in r.differences[:SHOW]:
+            print(f"    {line}")
+        if len(r.differences) > SHOW:
+            print(f"    ... and {len(r.differences) - SHOW} more")
+    n_eq = sum(r.equal for r in results)
+    print(f"{n_eq} of {len(results)} shards equal (rows, trajectories, training traces and weights; "
+          f"not compared, as they record when, where and how long a shard ran: {', '.join(EXCLUDED)})")
+    return 0 if n_eq == len(results) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,87 @@
+"""``python -m paper_artifact.verify``: recomputed shards are diffed row by row against
+the committed ones; a planted difference is found, named, and fails the exit code."""
+import pandas as pd
+import pytest
+import torch
+
+from paper_artifact import experiments as ex, verify
+
+torch.set_num_threads(1)
+ARGS = ["baselines_default", "--method", "tsp", "mpc", "--profile", "smoke"]
+
+
+@pytest.fixture(scope="module")
+def committed(tmp_path_factory):
+    """A stand-in for the committed data folder: the smoke shards of TSP and MPC."""
+    root = tmp_path_factory.mktemp("committed")
+    ex.run("baselines_default", "smoke", data_root=root, methods=["tsp", "mpc"], progress=False)
+    return root
+
+
+def _shard(root, method):
+    s = next(s for s in ex.shards(ex.get_experiment("baselines_default"), "smoke") if s.method == method)
+    return s.path(root)
+
+
+def test_recomputed_shards_are_equal(committed, capsys):
+    assert verify.main(ARGS + ["--data", str(committed)]) == 0
+    out = capsys.readouterr().out
+    assert out.count(": equal") == 2 and "2 of 2 shards equal" in out
+    assert "shard_wall_seconds" in out          # says what it did not compare
+
+
+def test_a_planted_difference_is_reported_and_fails(committed, tmp_path, capsys):
+    import shutil
+    shutil.copytree(committed, tmp_path / "data")
+    path = _shard(tmp_path / "data", "mpc")
+    t = pd.read_csv(path)
+    old = int(t.loc[1, "completion_slots"])
+    t.loc[1, "completion_slots"] = old + 7
+    t["shard_wall_seconds"] = 123.0             # a timing column: expected to differ, not reported
+    t.to_csv(path, index=False)
+    assert verify.main(ARGS + ["--data", str(tmp_path / "data")]) == 1
+    out = capsys.readouterr().out
+    assert "tsp base trials 0-2" in out and ": equal" in out
+    assert "mpc base trials 0-2" in out and "DIFFERS in 1 place(s)" in out
+    assert f"column completion_slots, trial {t.loc[1, 'scenario']}: committed {old + 7}, recomputed {old}" in out
+    assert "1 of 2 shards equal" in out
+
+
+def test_a_changed_trajectory_is_reported(committed, tmp_path):
+    import shutil
+    shutil.copytree(committed, tmp_path / "data")
+    pt = _shard(tmp_path / "data", "tsp").with_suffix(".pt")
+    art = torch.load(pt, weights_only=True)
+    art["trajectories"]["positions"][0, 3, 0] += 0.5
+    torch.save(art, pt)
+    res = verify.verify("baselines_default", "smoke", methods=["tsp"], data_root=tmp_path / "data", progress=False)
+    assert [r.equal for r in res] == [False]
+    assert len(res[0].differences) == 1
+    assert res[0].differences[0].startswith("trajectories.positions: not bit-equal (largest difference 0.5)")
+
+
+@pytest.mark.parametrize("args, message", [
+    (["baselines_default", "--values", "5"], "baselines_default varies no parameter"),
+    (["sweep_area", "--values", "7"], "--values 7: not values of sweep_area"),
+    (["sweep_area", "--method", "ppo"], "--method ppo: not in sweep_area"),
+])
+def test_bad_selection_is_one_line_error(args, message, capsys):
+    assert verify.main(args) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and message in err
+
+
+def test_nothing_committed_to_verify_against(tmp_path, capsys):
+    assert verify.main(ARGS + ["--data", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "no committed shard to verify against for tsp base, mpc base" in err
+    assert not list(tmp_path.iterdir())          # nothing computed, nothing written
+
+
+def test_diff_rows_names_column_trial_and_values():
+    a = pd.DataFrame({"scenario": [0, 1], "x": [1.0, float("nan")], "machine": ["a", "b"]})
+    b = pd.DataFrame({"scenario": [0, 1], "x": [1.0, float("nan")], "machine": ["c", "d"]})
+    assert verify.diff_rows(a, b) == []                              # NaN = NaN; machine excluded
+    assert verify.diff_rows(a, b.assign(x=[2.0, float("nan")])) == ["column x, trial 0: committed 1.0, recomputed 2.0"]
+    assert verify.diff_rows(a, b.iloc[:1]) == ["rows: 2 committed, 1 recomputed"]
+    assert verify.diff_rows(a, b.assign(y=1)) == ["column y: only in the recomputed shard"]
