@@ -34,7 +34,7 @@ __all__ = ["Claim", "CLAIMS", "get", "measurement", "verdict", "report", "tally"
 
 
 # ---------------------------------------------------------------------------
-# bands (the kinds of paper-claims.md)
+# bands (the kinds of reference/preregistration.md)
 # ---------------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -159,7 +159,7 @@ class Protocol:
 
 @dataclass(frozen=True)
 class Unmeasured:
-    """A claim of a later issue; its band is in paper-claims.md and is added here with
+    """A claim of a later issue; its band is in reference/preregistration.md and is added here with
     the notebook that measures it."""
     kind: str
 
