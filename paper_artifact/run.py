@@ -8,6 +8,12 @@ require.js; the notebooks write math as plain text), and ``index.html`` beside i
 every notebook, the figures each one saved and the claims report.  A failing notebook
 stops the run with a one-line message naming the notebook and the failing cell.
 
+Before a notebook runs, its experiments (``EXPERIMENTS_OF``) are computed here, in this
+process, so their progress bars (shards done of total, the method's own episodes or
+updates, with an ETA) reach the terminal instead of disappearing inside the kernel; the
+notebook then finds every shard cached.  ``data/<profile>/run.log`` records each shard's
+start, end and wall time (``runlog``).
+
 The kernel imports the package of the checkout it runs for, whatever its environment
 would resolve (a virtual environment shared with, or installed from, another checkout):
 the runner puts this checkout first on its ``PYTHONPATH`` and names it in ``L4V_ROOT``,
@@ -22,6 +28,7 @@ import sys
 import time
 from pathlib import Path
 
+from . import experiments as ex
 from .cli import Parser, check_scheduler, positive_int
 from .experiments import PROFILES, ROOT
 from .files import atomic_write, clean_stale
@@ -36,6 +43,12 @@ _OFFLINE = """{%- extends 'lab/index.html.j2' -%}
 {%- block html_head_js_mermaidjs -%}{%- endblock html_head_js_mermaidjs -%}
 """
 _SAVED = re.compile(r"^saved figure: (.*)$", re.M)   # what plots.save prints
+
+# the experiments each notebook reads (a test checks this against the notebooks' sources)
+EXPERIMENTS_OF = {"l4v_default": ("l4v_default",), "fig_area_noise": ("sweep_area", "sweep_noise"),
+                  "fig_density_gain": ("sweep_density", "sweep_gain"),
+                  "tab_compute": ("baselines_default", "compute_single"),
+                  "fig_traj": ("baselines_default",)}
 
 
 def kernel_env(allow_dirty: bool = False) -> dict:
@@ -158,6 +171,10 @@ def main(argv=None) -> int:
     for name in args.only:
         t0 = time.perf_counter()
         try:
+            if args.compute:
+                for exp in EXPERIMENTS_OF.get(name, ()):
+                    ex.run(exp, args.profile, scheduler=args.scheduler, workers=args.workers,
+                           allow_dirty=args.allow_dirty)
             out = render(name, args.profile, scheduler=args.scheduler, workers=args.workers,
                          compute=args.compute, allow_dirty=args.allow_dirty)
         except RuntimeError as err:
@@ -171,8 +188,9 @@ def main(argv=None) -> int:
         for path in claims.write_report(args.profile):
             print(f"claims report: {path.relative_to(ROOT)}")
         print(f"index: {write_index(args.profile).relative_to(ROOT)}")
-        if tables is not None:       # the README reports the paper profile's tables
-            print(f"result tables: {report.write_readme(generated=tables).relative_to(ROOT)}")
+        if tables is not None:       # the README and docs/ report the paper profile's tables
+            for path in report.write_all(generated=tables):
+                print(f"result tables: {path.relative_to(ROOT)}")
     except ValueError as err:        # a damaged shard or measurement: nothing is written from it
         print(f"run_all.sh: error: {' '.join(str(err).split())}", file=sys.stderr)
         return 1
