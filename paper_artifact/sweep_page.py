@@ -81,7 +81,7 @@ def figure(results: dict, released: pd.DataFrame | None, profile: str):
         sweeps.plot_sweep(ax_r, ax_t, sweeps.summarize(table), param, released, cap=cap)
         verdict = plot_agreement(ax_a, name, table)
         ax_a.set_title(f"({letter}) claim {REDUCTION_CLAIM[name]}: {verdict}")
-    handles, labels = {}, {}
+    handles = {}
     for ax in axes.flat:           # one legend for the figure, each entry once
         for h, lab in zip(*ax.get_legend_handles_labels()):
             handles.setdefault(lab, h)

@@ -3,9 +3,7 @@ provenance and read offline; tables are formatted per column; figures carry thei
 provenance, TrueType fonts, and the agreement panel takes the paper's claims from the
 registry."""
 import itertools
-import json
 import re
-from pathlib import Path
 
 import matplotlib
 import nbformat
