@@ -33,6 +33,7 @@ from pathlib import Path
 import pandas as pd
 import torch
 
+from . import experiments_alloc_energy as _fig4
 from . import methods as _methods
 from .files import atomic_write
 from .methods.rl_env import Checkpoint, RowWorld
@@ -94,7 +95,10 @@ class Experiment:
     values: tuple = ()
     world: dict = field(default_factory=dict)
     seed: int = 0
-    trials: int | None = None                        # None: the profile's (times trials_factor)
+    trials: int | dict | None = None                 # None: the profile's (times trials_factor);
+                                                     # a dict: per profile name
+    arms: dict = field(default_factory=dict)         # arm name -> {method: solve() keywords}, added
+                                                     # to ``options``; every arm runs every method
     options: dict = field(default_factory=dict)      # method -> extra solve() keywords
     block: int | None = None                         # trials per shard (None: the profile's trials)
     trials_factor: int = 1                           # run this many times the profile's trials
@@ -138,6 +142,7 @@ EXPERIMENTS = {
                                    ("noise", "sigma2", (0.05, 0.25)),
                                    ("density", "num_users", (2, 10)),
                                    ("gain", "eta", (0.5, 2.5)))},
+    **_fig4.specs(Experiment),        # Fig. 4: allocation under fading, the energy weight
 }
 SWEEPS = ("sweep_area", "sweep_noise", "sweep_density", "sweep_gain")
 POWER = ("power_area", "power_noise", "power_density", "power_gain")
@@ -162,6 +167,7 @@ class Shard:
     n: int
     budget: dict
     options: dict
+    arm: str = ""          # not part of the key: the options say what the arm is
 
     @property
     def key(self) -> str:
@@ -187,15 +193,18 @@ def shards(exp: Experiment, profile: Profile | str) -> list[Shard]:
         _methods.get(m)                                     # unknown method: fail before any work
     if isinstance(exp.trials_factor, bool) or not isinstance(exp.trials_factor, int) or exp.trials_factor < 1:
         raise ValueError(f"trials_factor must be a positive integer, got {exp.trials_factor!r}")
-    n = exp.trials or profile.trials * exp.trials_factor
+    n = exp.trials.get(profile.name) if isinstance(exp.trials, dict) else exp.trials
+    n = n or profile.trials * exp.trials_factor
     block = exp.block or min(n, profile.trials)
+    arms = exp.arms or {"": {}}
     out = []
-    for m in exp.methods:
-        for value, world in exp.settings():
-            for first in range(0, n, block):
-                out.append(Shard(exp.name, profile.name, m, exp.param, value, world, exp.seed, first,
-                                 min(block, n - first), dict(profile.budgets.get(m, {})),
-                                 dict(exp.options.get(m, {}))))
+    for arm, arm_options in arms.items():
+        for m in exp.methods:
+            for value, world in exp.settings():
+                for first in range(0, n, block):
+                    out.append(Shard(exp.name, profile.name, m, exp.param, value, world, exp.seed, first,
+                                     min(block, n - first), dict(profile.budgets.get(m, {})),
+                                     {**exp.options.get(m, {}), **arm_options.get(m, {})}, arm))
     return out
 
 
@@ -327,6 +336,7 @@ def _result(shard: Shard, sol, wall: float, started) -> tuple:
     table.insert(0, "method", shard.method)
     table.insert(1, "param", shard.param or "")
     table.insert(2, "value", shard.value if shard.value is not None else "")
+    table.insert(3, "arm", shard.arm)
     for k, v in {**dataclasses.asdict(shard.world)}.items():
         table[f"world.{k}"] = v
     table["profile"] = shard.profile
@@ -438,12 +448,15 @@ def _read(shard: Shard, data_root: Path) -> pd.DataFrame:
     # The param/value columns are the shard's own setting (a shared shard may have been
     # computed for another experiment whose varied parameter had another name).
     t["param"], t["value"] = shard.param or "", shard.value
+    if shard.arm or "arm" in t:     # likewise the arm: the experiment's name for these options
+        t["arm"] = shard.arm
     return t
 
 
 def load_artifacts(exp: Experiment | str, profile: Profile | str, *, data_root=None) -> dict:
     """``{(method, value): artifacts}`` of finished shards (trajectories, training traces);
-    blocks of the same setting are concatenated along the scenario axis."""
+    blocks of the same setting are concatenated along the scenario axis.  An experiment
+    with ``arms`` is keyed ``(method, value, arm)``."""
     exp = get_experiment(exp) if isinstance(exp, str) else exp
     data_root = Path(data_root) if data_root is not None else ROOT / "data"
     out = {}
@@ -451,9 +464,10 @@ def load_artifacts(exp: Experiment | str, profile: Profile | str, *, data_root=N
         if not s.path(data_root).exists():     # unfinished (a partial run): absent from the dict
             continue
         art = torch.load(s.path(data_root).with_suffix(".pt"), weights_only=True)
-        prev = out.get((s.method, s.value))
+        key = (s.method, s.value, s.arm) if exp.arms else (s.method, s.value)
+        prev = out.get(key)
         if prev is None:
-            out[(s.method, s.value)] = art
+            out[key] = art
         else:
             for part in ("trajectories", "history", "policy_state"):
                 for k, v in art.get(part, {}).items():
@@ -506,7 +520,8 @@ def main(argv=None) -> int:
         exp = dataclasses.replace(exp, values=tuple(match(v) for v in args.values))
     table = run(exp, args.profile, scheduler=args.scheduler, methods=args.methods,
                 workers=args.workers, group=args.group)
-    print(table.groupby(["method", "value"], dropna=False).completion_slots.median().to_string())
+    by = ["method", "arm", "value"] if exp.arms else ["method", "value"]
+    print(table.groupby(by, dropna=False).completion_slots.median().to_string())
     return 0
 
 

@@ -17,7 +17,7 @@ from .world import Rollout, Scenarios, WorldConfig, completion_lower_bound, comp
 __all__ = ["Solution", "mission_metrics", "METRIC_COLUMNS", "check_budget"]
 
 METRIC_COLUMNS = [
-    "scenario", "completion_slots", "success", "lower_bound", "delivered", "avg_rate",
+    "scenario", "rollout", "completion_slots", "success", "lower_bound", "delivered", "avg_rate",
     "energy", "path_length", "max_step", "train_seconds", "exec_seconds", "updates",
     "batch_size",
 ]
@@ -40,8 +40,13 @@ class Solution:
 
 def mission_metrics(scenarios: Scenarios, world: WorldConfig, roll: Rollout, *,
                     train_seconds, exec_seconds, updates, noise=None,
-                    first: int = 0) -> pd.DataFrame:
-    """Per-scenario metrics of executed rollouts (``roll`` covers at least the mission)."""
+                    first: int = 0, rollout: int = 0, allocation: str = "equal") -> pd.DataFrame:
+    """Per-scenario metrics of executed rollouts (``roll`` covers at least the mission).
+
+    ``noise`` is the channel draw the rollouts were executed on (``rollout`` numbers it
+    among a trial's evaluation draws).  ``allocation="free"`` for a method that allocates
+    the radio itself: a user can then receive up to N times the equal-split rate, and only
+    the free-allocation lower bound is a bound."""
     T = completion_slots(roll.backlog, world)                     # [B]
     B, Tp1 = roll.positions.shape[:2]
     steps = torch.linalg.vector_norm(roll.positions[:, 1:] - roll.positions[:, :-1], dim=-1)
@@ -57,9 +62,10 @@ def mission_metrics(scenarios: Scenarios, world: WorldConfig, roll: Rollout, *,
 
     return pd.DataFrame({
         "scenario": torch.arange(first, first + B).numpy(),
+        "rollout": rollout,
         "completion_slots": T.numpy(),
         "success": (roll.backlog[:, 1:world.horizon + 1].sum(-1) < world.done_threshold).any(1).numpy(),
-        "lower_bound": completion_lower_bound(scenarios, world, noise=noise).numpy(),
+        "lower_bound": completion_lower_bound(scenarios, world, noise=noise, allocation=allocation).numpy(),
         "delivered": delivered.numpy(),
         "avg_rate": (delivered / T.double()).numpy(),
         "energy": energy.numpy(),

@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 __all__ = [
-    "WorldConfig", "Scenarios", "sample_scenarios", "sample_channel_noise",
+    "WorldConfig", "Scenarios", "sample_scenarios", "sample_channel_noise", "evaluation_draws",
     "fading", "service_rate", "step", "observe", "obs_dim", "Rollout", "rollout",
     "closed_loop_rollout", "completion_slots", "trial_indices", "completion_lower_bound",
     "propulsion_power", "energy_per_slot", "ROTARY_WING",
@@ -96,6 +96,10 @@ class WorldConfig:
     @property
     def deterministic_channel(self) -> bool:
         return self.kappa == 0 and math.isinf(self.rician_k)
+
+    def mean_channel(self) -> "WorldConfig":
+        """The same world with xi = 1: what a planner that does not sample the fading plans on."""
+        return self.replace(kappa=0.0, rician_k=math.inf)
 
     @property
     def done_threshold(self) -> float:
@@ -182,7 +186,10 @@ def _trial_rng(seed: int, index: int, stream: str) -> np.random.Generator:
     return np.random.default_rng([int(seed), _STREAMS[stream], int(index)])
 
 
-_STREAMS = {"layout": 0, "channel": 1, "policy": 2, "method": 3, "observation": 4}
+# "channel" holds the held-out evaluation draws, "channel_train" the draws that training or
+# planning may sample: disjoint streams, so no evaluation draw is ever seen before scoring.
+_STREAMS = {"layout": 0, "channel": 1, "policy": 2, "method": 3, "observation": 4,
+            "channel_train": 5}
 
 
 def trial_indices(first, n: int) -> list[int]:
@@ -222,12 +229,34 @@ def sample_scenarios(world: WorldConfig, n: int, seed: int, *, first: int = 0,
 
 
 def sample_channel_noise(world: WorldConfig, n: int, slots: int, seed: int, *, first: int = 0,
-                         dtype=torch.float32) -> torch.Tensor:
+                         dtype=torch.float32, stream: str = "channel",
+                         draw: int | None = None) -> torch.Tensor:
     """Standard normals ``[n, slots, N, 3]`` (eps, eps_r, eps_i of eq. fading), one
-    stream per trial so that trial ``first + i`` depends only on ``(seed, first + i)``."""
-    eps = np.stack([_trial_rng(seed, first + i, "channel").standard_normal((slots, world.num_users, 3))
-                    for i in range(n)])
+    stream per trial so that trial ``first + i`` depends only on ``(seed, first + i)``.
+
+    ``stream="channel"`` is the held-out evaluation stream, ``"channel_train"`` the one
+    training and planning may use.  ``draw`` numbers further independent draws of a trial
+    (evaluation rollout ``r``, training update ``e``): ``(seed, trial, stream, draw)``;
+    ``draw=None`` is the original single draw of the evaluation stream."""
+    if stream not in ("channel", "channel_train"):
+        raise ValueError(f"sample_channel_noise: stream must be 'channel' or 'channel_train', got {stream!r}")
+
+    def rng(index):
+        if draw is None:
+            return _trial_rng(seed, index, stream)
+        return np.random.default_rng([int(seed), _STREAMS[stream], int(index), int(draw)])
+
+    eps = np.stack([rng(i).standard_normal((slots, world.num_users, 3))
+                    for i in trial_indices(first, n)])
     return torch.as_tensor(eps, dtype=dtype)
+
+
+def evaluation_draws(world: WorldConfig, n: int, rollouts: int, seed: int, *, first: int = 0,
+                     dtype=torch.float32) -> torch.Tensor:
+    """The held-out evaluation draws ``[n, R, horizon, N, 3]``: rollout ``r`` of trial ``i``
+    is ``(seed, i, "channel", r)``, the same for every arm and method scored on it."""
+    return torch.stack([sample_channel_noise(world, n, world.horizon, seed, first=first, dtype=dtype,
+                                             draw=r) for r in range(rollouts)], 1)
 
 
 # ---------------------------------------------------------------------------
@@ -237,9 +266,14 @@ def sample_channel_noise(world: WorldConfig, n: int, slots: int, seed: int, *, f
 def fading(eps: torch.Tensor | None, world: WorldConfig) -> torch.Tensor | None:
     """Eq. (fading): log-normal shadowing times a Rician power gain, reparameterised
     from standard normals ``eps[..., 3]``.  Returns None (xi = 1) for the
-    deterministic channel so that callers skip the multiplication entirely."""
-    if world.deterministic_channel or eps is None:
+    deterministic channel so that callers skip the multiplication entirely.  A stochastic
+    channel needs its draw: without one it is an error, not silently xi = 1."""
+    if world.deterministic_channel:
         return None
+    if eps is None:
+        raise ValueError(f"the world has a stochastic channel (kappa={world.kappa}, "
+                         f"rician_k={world.rician_k}) but no channel noise was given; pass noise, "
+                         "or plan on world.mean_channel()")
     xi = torch.exp(world.kappa * eps[..., 0])
     if not math.isinf(world.rician_k):
         K = world.rician_k

@@ -106,7 +106,8 @@ def test_allocation_head_and_paper_loss_run():
     s = sample_scenarios(w, 2, seed=0)
     from paper_artifact.world import sample_channel_noise
     noise = sample_channel_noise(w, 2, w.horizon, seed=0)
-    sol = l4v.solve(s, w, seed=0, max_updates=5, learn_allocation=True, loss="paper", noise=noise)
+    sol = l4v.solve(s, w, seed=0, max_updates=5, learn_allocation=True, loss="paper", noise=noise,
+                    train_noise="fixed")
     alloc = sol.trajectories["alloc"]
     assert alloc.shape == (2, w.horizon, 2)
     assert torch.allclose(alloc.sum(-1), torch.ones(2, w.horizon))

@@ -47,7 +47,13 @@ def test_committed_default_shard_is_reproduced(method, one_thread):
     table.to_csv(buf, index=False)         # written and read back exactly as _save / _read do
     buf.seek(0)
     fresh = _read(buf)
-    assert list(fresh.columns) == list(committed.columns)
+    # Columns added since the committed shards were computed, with the value that an old
+    # shard implies: its one rollout, and no arm.
+    added = {"rollout": 0, "arm": ""}
+    assert [c for c in fresh.columns if c not in added] == list(committed.columns)
+    for c, v in added.items():
+        if c in fresh and c not in committed:
+            assert (fresh[c].isna() if v == "" else fresh[c] == v).all(), c
     keep = [c for c in committed.columns if c not in UNCOMPARED]
     pd.testing.assert_frame_equal(fresh[keep], committed[keep], check_exact=True)
     # and the saved trajectories, bit for bit

@@ -71,9 +71,10 @@ def test_default_scenarios_and_noise():
     assert (m.completion_slots <= m.start_completion).all() and (m.max_step <= w.v_max + 1e-6).all()
     wn = EASY.replace(rician_k=3.0, kappa=0.5)
     noise = sample_channel_noise(wn, 2, wn.horizon, seed=1)
+    # planned on the mean channel, scored on the draw: no success or improvement is
+    # promised on it (start_completion is the TSP start's on the mean channel)
     m = sca.solve(EASY_SCENARIOS[:2], wn, seed=0, noise=noise, max_iters=3).metrics
-    assert m.success.all() and (m.completion_slots >= m.lower_bound).all()
-    assert (m.completion_slots <= m.start_completion).all()
+    assert (m.completion_slots >= m.lower_bound).all()
 
 
 def test_budget_errors():

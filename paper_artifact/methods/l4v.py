@@ -25,12 +25,13 @@ import math
 import time
 from dataclasses import dataclass, fields, replace
 
+import pandas as pd
 import torch
 
 from ..nets import BatchedMLP, MaskedAdam, Tape, clip_grad_norm_per_scenario
 from ..solution import Solution, check_budget, mission_metrics
-from ..world import (Scenarios, WorldConfig, closed_loop_rollout, energy_per_slot, fading, obs_dim,
-                     observe, step)
+from ..world import (Scenarios, WorldConfig, closed_loop_rollout, energy_per_slot, evaluation_draws,
+                     fading, obs_dim, observe, sample_channel_noise, service_rate, step, trial_indices)
 
 __all__ = ["L4VConfig", "LOSS_PRESETS", "solve", "L4VPolicy", "train_one_eager"]
 
@@ -51,13 +52,14 @@ class L4VConfig:
     conv_tol: float = 1e-3            # released rule: |L_e - L_{e-1}| < tol ...
     conv_patience: int = 5            # ... for this many consecutive updates
     learn_allocation: bool = False    # softmax OFDMA allocation head (Sec. VI-F)
+    heuristic_allocation: bool = False  # sanity arm: a ∝ R_i(q[t]) 1[d_i > 0], not learned
     train_slots: int | None = None    # rollout length in training (None: world.horizon)
     c_v: float = 1.0                  # speed conversion of the energy model
 
     def __post_init__(self):
         for f in fields(self):
             v = getattr(self, f.name)
-            if f.name in ("normalize_by_demand", "learn_allocation"):
+            if f.name in ("normalize_by_demand", "learn_allocation", "heuristic_allocation"):
                 if not isinstance(v, bool):
                     raise ValueError(f"L4VConfig.{f.name} must be a bool, got {v!r}")
                 continue
@@ -68,6 +70,12 @@ class L4VConfig:
             if v < 0 or (f.name in ("lr", "grad_clip", "max_updates", "conv_patience", "train_slots")
                          and v <= 0):
                 raise ValueError(f"L4VConfig.{f.name} has an invalid value {v!r}")
+        if self.learn_allocation and self.heuristic_allocation:
+            raise ValueError("L4VConfig: learn_allocation and heuristic_allocation are exclusive")
+
+    @property
+    def allocates(self) -> bool:
+        return self.learn_allocation or self.heuristic_allocation
 
 
 LOSS_PRESETS = {
@@ -78,10 +86,15 @@ LOSS_PRESETS = {
 
 class L4VPolicy:
     """The deterministic policy head on a ``BatchedMLP``: heading ``pi tanh(z)``, speed
-    ``v_max sigmoid``, optional allocation ``softmax`` over users."""
+    ``v_max sigmoid``, optional allocation ``softmax`` over users (``learn_allocation``),
+    or the one-line rule ``a_i ∝ R_i 1[d_i > 0]`` (``heuristic``): each unfinished user's
+    share in proportion to its equal-split, mean-channel rate at the current position,
+    the sanity arm that tells whether *learning* the allocation beats a rule."""
 
-    def __init__(self, mlp: BatchedMLP, world: WorldConfig, learn_allocation: bool):
+    def __init__(self, mlp: BatchedMLP, world: WorldConfig, learn_allocation: bool,
+                 heuristic: bool = False):
         self.mlp, self.world, self.learn_allocation = mlp, world, learn_allocation
+        self.heuristic = heuristic
 
     def act(self, obs: torch.Tensor, forward=None) -> dict:
         out = (forward or self.mlp)(obs)
@@ -90,9 +103,21 @@ class L4VPolicy:
              "speed": self.world.v_max * torch.sigmoid(out[..., 1])}
         if self.learn_allocation:
             a["alloc"] = torch.softmax(out[..., 2:], -1)
+        elif self.heuristic:
+            a["alloc"] = heuristic_allocation(obs, self.world)
         return a
 
     __call__ = act
+
+
+def heuristic_allocation(obs: torch.Tensor, world: WorldConfig) -> torch.Tensor:
+    """``a_i ∝ R_i(q) 1[d_i > 0]`` from the observation ``[q, w - q, d]`` (the policy does
+    not see the fading, so ``R_i`` is the xi = 1 rate); all users finished: equal split."""
+    N = world.num_users
+    rel, d = obs[..., 2:2 + 2 * N].unflatten(-1, (N, 2)), obs[..., 2 + 2 * N:]
+    w = service_rate(None, None, None, None, world, rel=rel) * (d > 0)
+    total = w.sum(-1, keepdim=True)
+    return torch.where(total > 0, w / total.clamp(min=1e-30), torch.full_like(w, 1.0 / N))
 
 
 def training_loss(policy: L4VPolicy, forward, scenarios: Scenarios, world: WorldConfig,
@@ -201,29 +226,69 @@ class _Segment:
         return out
 
 
+TRAIN_NOISE = ("resample", "fixed")
+
+
 def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0,
-          loss: str = "released", noise: torch.Tensor | None = None, progress: bool = False,
-          **budget) -> Solution:
-    """Train one L4V policy per scenario and execute it.
+          loss: str = "released", noise: torch.Tensor | None = None, train_noise: str | None = None,
+          eval_rollouts: int = 1, progress: bool = False, **budget) -> Solution:
+    """Train one L4V policy per scenario and execute it, frozen.
 
     ``budget`` overrides ``L4VConfig`` fields (e.g. ``max_updates``).  ``loss`` picks a
-    preset of the extra loss terms (``"released"`` or ``"paper"``).  ``noise`` (standard
-    normals ``[B, T, N, 3]``) fixes the channel draw used both in training and evaluation.
+    preset of the extra loss terms (``"released"`` or ``"paper"``).
     Scenario ``i``'s result depends only on ``(seed, first + i)`` and its own layout.
+
+    Under a stochastic channel training and evaluation draws are separate:
+
+    * ``train_noise="resample"``: a fresh draw per update from ``(seed, trial,
+      "channel_train", update)`` (the paper's pathwise gradient: for each draw the gradient
+      of that draw's loss is exact);
+    * ``train_noise="fixed"``: training on evaluation draw 0 itself, i.e. clairvoyant; kept
+      only as a labelled sensitivity arm;
+    * evaluation: ``eval_rollouts`` held-out draws ``(seed, trial, "channel", r)``
+      (``world.evaluation_draws``), the same for every arm, or ``noise`` (``[B,T,N,3]`` or
+      ``[B,R,T,N,3]``) if given.  The metrics then have one row per (scenario, rollout)
+      and the trajectories a rollout axis after the scenario axis when ``R > 1``.
+
+    A deterministic world ignores all three (one rollout, xi = 1).
     """
     check_budget("l4v", budget, [f.name for f in fields(L4VConfig)])
     if loss not in LOSS_PRESETS:
         raise ValueError(f"l4v: unknown loss preset {loss!r}; valid: {', '.join(LOSS_PRESETS)}")
+    if train_noise is not None and train_noise not in TRAIN_NOISE:
+        raise ValueError(f"l4v: train_noise must be one of {TRAIN_NOISE} or None, got {train_noise!r}")
+    if isinstance(eval_rollouts, bool) or not isinstance(eval_rollouts, int) or eval_rollouts < 1:
+        raise ValueError(f"l4v: eval_rollouts must be a positive integer, got {eval_rollouts!r}")
     scenarios.check_world(world)
     cfg = replace(L4VConfig(), **{**LOSS_PRESETS[loss], **budget})
     B, N, dtype = len(scenarios), world.num_users, scenarios.dtype
+    trials = trial_indices(first, B)
+    eval_noise = None
+    if not world.deterministic_channel:
+        if train_noise is None:
+            raise ValueError("l4v: the world has a stochastic channel: train_noise must be 'resample' "
+                             "(a fresh training draw per update) or 'fixed' (train on the evaluation draw)")
+        if noise is None:
+            eval_noise = evaluation_draws(world, B, eval_rollouts, seed, first=trials, dtype=dtype)
+        else:
+            eval_noise = noise if noise.dim() == 5 else noise.unsqueeze(1)
     mlp = BatchedMLP(B, obs_dim(N), 2 + (N if cfg.learn_allocation else 0), seed=seed, first=first,
                      dtype=dtype)
-    policy = L4VPolicy(mlp, world, cfg.learn_allocation)
+    policy = L4VPolicy(mlp, world, cfg.learn_allocation, cfg.heuristic_allocation)
     # (W1, b1, W2, b2, ...): the order in which ``grads`` is assembled below
     opt = MaskedAdam([p for pair in zip(mlp.weights, mlp.biases) for p in pair],
                      lr=cfg.lr, weight_decay=cfg.weight_decay)
-    xi = fading(noise, world)
+    fixed_xi = fading(eval_noise[:, 0], world) if train_noise == "fixed" and eval_noise is not None else None
+    train_slots = cfg.train_slots or world.horizon
+
+    def train_xi(idx):
+        if eval_noise is None:
+            return None
+        if train_noise == "fixed":
+            return fixed_xi[idx]
+        eps = sample_channel_noise(world, len(idx), train_slots, seed, first=[trials[i] for i in idx.tolist()],
+                                   dtype=dtype, stream="channel_train", draw=e)
+        return fading(eps, world)
 
     active = torch.ones(B, dtype=torch.bool)
     prev = torch.full((B,), math.inf, dtype=torch.float64)
@@ -241,8 +306,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
         Ws = [W.detach()[idx].requires_grad_() for W in mlp.weights]
         bs = [b.detach()[idx].requires_grad_() for b in mlp.biases]
         tape = Tape(Ws, bs)
-        sub_xi = None if xi is None else xi[idx]
-        loss_i, executed = training_loss(policy, tape.forward, scenarios[idx], world, cfg, sub_xi)
+        loss_i, executed = training_loss(policy, tape.forward, scenarios[idx], world, cfg, train_xi(idx))
         loss_i.sum().backward()
         dWs, dbs = tape.grads()
         grads = [g for pair in zip(dWs, dbs) for g in pair]
@@ -266,16 +330,24 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     bar.close()
     train_seconds = (time.perf_counter() - t0) / B
 
-    t1 = time.perf_counter()
-    with torch.no_grad():
-        roll, acts = closed_loop_rollout(policy, scenarios, world, noise=noise)
-    exec_seconds = (time.perf_counter() - t1) / B
-    metrics = mission_metrics(scenarios, world, roll, train_seconds=train_seconds,
-                              exec_seconds=exec_seconds, updates=updates, noise=noise, first=first)
-    metrics["converged_at"] = converged_at.numpy()
+    R = 1 if eval_noise is None else eval_noise.shape[1]
+    tables, trajs = [], []
+    for r in range(R):
+        eps = None if eval_noise is None else eval_noise[:, r]
+        t1 = time.perf_counter()
+        with torch.no_grad():
+            roll, acts = closed_loop_rollout(policy, scenarios, world, noise=eps)
+        exec_seconds = (time.perf_counter() - t1) / B
+        m = mission_metrics(scenarios, world, roll, train_seconds=train_seconds, exec_seconds=exec_seconds,
+                            updates=updates, noise=eps, first=first, rollout=r,
+                            allocation="free" if cfg.allocates else "equal")
+        m["converged_at"] = converged_at.numpy()
+        tables.append(m)
+        trajs.append({"positions": roll.positions, "backlog": roll.backlog, **acts})
+    metrics = pd.concat(tables).sort_values(["scenario", "rollout"], kind="stable").reset_index(drop=True)
+    trajectories = trajs[0] if R == 1 else {k: torch.stack([t[k] for t in trajs], 1) for k in trajs[0]}
     return Solution(
-        method="l4v", metrics=metrics,
-        trajectories={"positions": roll.positions, "backlog": roll.backlog, **acts},
+        method="l4v", metrics=metrics, trajectories=trajectories,
         history={"loss": hist_loss[:, :int(updates.max())], "train_slots": hist_slots[:, :int(updates.max())]},
         policy=policy)
 

@@ -32,9 +32,9 @@ choice below is ours, made where the paper's one-sentence description is silent)
     reach ``v_max`` itself), every slot of the window the same.  Later solves are warm
     started from the shifted previous plan.
   * The Adam moments are reset at every solve (a fresh 25-step optimiser per slot).
-  * With ``noise`` (a fixed fading draw, as in ``l4v``) the window model uses that same
-    draw, so planning and execution see the same channel (noise past its end is
-    padded with its last slot).
+  * Under fading the window model plans on the mean channel (xi = 1,
+    ``world.mean_channel()``), never on the evaluation draw ``noise``; only the executed
+    closed loop (which re-plans from the observed state every slot) sees that draw.
   * Timing: MPC has no training phase; its whole compute happens online, so
     ``train_seconds = 0`` and ``exec_seconds`` = total closed-loop time (all solves plus
     execution) / B, the per-instance solve time the paper's compute table reports.
@@ -164,7 +164,9 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     scenarios.check_world(world)
     cfg = replace(MPCConfig(), **budget)
     B = len(scenarios)
-    controller = MPCController(scenarios, world, cfg, noise)
+    # The window model plans on the mean channel, never on the evaluation draw ``noise``,
+    # which only the executed closed loop sees.
+    controller = MPCController(scenarios, world.mean_channel(), cfg)
     policy = _with_progress(controller, world.horizon, progress)
     t0 = time.perf_counter()
     with torch.no_grad():

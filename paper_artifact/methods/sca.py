@@ -50,8 +50,9 @@ below is ours):
     iteration, because DPP compile time grows about quadratically in ``T*N``.
     Stacking the scenarios into one block-separable problem was measured 4.4x slower (3 default scenarios, 5 iterations: 7.7 s against 1.7 s, with ~1 GB of
     memory for the compiled DPP problem; 10 scenarios ran out of memory).
-  * With ``noise`` (a fixed fading draw, as in ``l4v``) the surrogate and the scoring
-    use that same draw (``c_ti`` includes ``xi_i[t]``).
+  * Under fading the TSP start, the surrogate and the choice of the best iterate all use
+    the mean channel (xi = 1, ``world.mean_channel()``); the evaluation draw ``noise`` is
+    used only to score the chosen plan, executed open-loop.
   * Timing: ``train_seconds = 0``; ``exec_seconds`` = per-instance solve time (its
     share of the batched TSP start and of the batched scoring, plus its own SCA loop);
     ``updates`` = number of convex subproblems solved.
@@ -68,7 +69,7 @@ import numpy as np
 import torch
 
 from ..solution import Solution, check_budget, mission_metrics
-from ..world import Scenarios, WorldConfig, completion_slots, fading
+from ..world import Scenarios, WorldConfig, completion_slots
 from . import tsp
 
 __all__ = ["SCAConfig", "SCAProblem", "solve", "rate_lower_bound", "positions_to_controls"]
@@ -184,13 +185,14 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     cfg = replace(SCAConfig(), **budget)
     B, N, H = len(scenarios), world.num_users, world.horizon
     t0 = time.perf_counter()
-    speed0, heading0, _, _ = tsp.plan(scenarios, world, noise=noise)
-    start_roll, _ = tsp.execute_plan(scenarios, world, speed0, heading0, noise)
+    plan_world = world.mean_channel()          # never the evaluation draw
+    speed0, heading0, _, _ = tsp.plan(scenarios, plan_world)
+    start_roll, _ = tsp.execute_plan(scenarios, plan_world, speed0, heading0)
     T_tsp = completion_slots(start_roll.backlog, world)
     tsp_done = start_roll.backlog[:, 1:].sum(-1).lt(world.done_threshold).any(1)
     shared = (time.perf_counter() - t0) / B
 
-    xi = fading(None if noise is None else noise.double(), world)
+    xi = None
     users = scenarios.users.double().numpy()
     demand = scenarios.demand.double().numpy()
     start = scenarios.start.double().numpy()
@@ -240,8 +242,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     speed, heading = positions_to_controls(plans, scenarios.start[rows].double(), world.v_max)
     dtype = scenarios.dtype
     sub = scenarios[rows]
-    roll, _ = tsp.execute_plan(sub, world, speed.to(dtype), heading.to(dtype),
-                               None if noise is None else noise[rows])
+    roll, _ = tsp.execute_plan(sub, plan_world, speed.to(dtype), heading.to(dtype))
     slots = completion_slots(roll.backlog, world).double()
     area = roll.backlog[:, 1:].double().sum((1, 2))
     score = slots * 1e6 + area / area.max().clamp(min=1e-12)             # lexicographic

@@ -30,8 +30,11 @@ Deviations from the released code (the released code has no TSP planner):
     detours for service on the way), flight at v_max, hover until the user's own
     backlog is exactly zero (backlogs are clipped at 0, so it does reach zero).
   * Approach stops at the clamp disk (see above); documented, switchable.
-  * With ``noise`` (a fixed fading draw, as in ``l4v``) the plan is made on that same
-    draw, so planning and execution see the same channel.
+  * Under fading, the plan is made on the mean channel (xi = 1, ``world.mean_channel()``),
+    never on the evaluation draw ``noise``; the tour is then executed as its feedback rule
+    (fly to the next unfinished user, hover until its backlog is zero) on the evaluation
+    draw, which sees only the current state.  (Open-loop execution of the mean-channel plan
+    would stop hovering too early in every fade.)
   * Timing: the planner has no training phase; the per-instance planning time (order
     plus plan rollout, batch time / B) is reported as ``exec_seconds`` (the paper's
     compute table reports solve time of planners in its execution/solve column),
@@ -163,9 +166,9 @@ class TSPPolicy:
         return {"speed": speed, "heading": torch.atan2(vec[:, 1], vec[:, 0])}
 
 
-def plan(scenarios: Scenarios, world: WorldConfig, *, noise: torch.Tensor | None = None,
+def plan(scenarios: Scenarios, world: WorldConfig, *,
          hover_inside_clamp: bool = True, max_exact_users: int = 16):
-    """The TSP plan: ``(speed, heading [B, horizon], order [B,K], tour_length [B])``."""
+    """The TSP plan on the mean channel: ``(speed, heading [B, horizon], order [B,K], tour_length [B])``."""
     scenarios.check_world(world)
     K = world.num_users
     if K > max_exact_users:
@@ -175,7 +178,7 @@ def plan(scenarios: Scenarios, world: WorldConfig, *, noise: torch.Tensor | None
     order = torch.as_tensor(order)
     policy = TSPPolicy(order, world, hover_inside_clamp)
     with torch.no_grad():
-        _, acts = closed_loop_rollout(policy, scenarios, world, noise=noise)
+        _, acts = closed_loop_rollout(policy, scenarios, world.mean_channel())
     return acts["speed"], acts["heading"], order, torch.as_tensor(length)
 
 
@@ -216,9 +219,14 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     cfg = replace(TSPConfig(), **budget)
     B = len(scenarios)
     t0 = time.perf_counter()
-    speed, heading, order, length = plan(scenarios, world, noise=noise, **asdict(cfg))
+    speed, heading, order, length = plan(scenarios, world, **asdict(cfg))
     plan_seconds = (time.perf_counter() - t0) / B
-    roll, acts = execute_plan(scenarios, world, speed, heading, noise)
+    if world.deterministic_channel:
+        roll, acts = execute_plan(scenarios, world, speed, heading)
+    else:
+        with torch.no_grad():
+            roll, acts = closed_loop_rollout(TSPPolicy(order, world, cfg.hover_inside_clamp),
+                                             scenarios, world, noise=noise)
     metrics = mission_metrics(scenarios, world, roll, train_seconds=0.0, exec_seconds=plan_seconds,
                               updates=0, noise=noise, first=first)
     metrics["tour_length"] = length.numpy()
