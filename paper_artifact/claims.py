@@ -240,15 +240,6 @@ CLAIMS = [
 
 # The claims of later issues, registered with their band kind so the report lists them.
 _LATER = [
-    ("A1", "VI-F", "Learned allocation cuts median completion time by 22 % (K=4) and 29 % (K=8) vs equal split",
-     "22 % / 29 %", "percentage change +-15 pp"),
-    ("A2", "VI-F", "Improvement in 4 of 5 pairs at each K; one K=4 learned run reaches the cap; one K=8 pair regresses",
-     "4/5, 4/5", "counts as stated"),
-    ("E1", "VI-I", "At gamma=1e-4, 4 of 5 instances improve vs gamma=0", "4 of 5", "counts as stated"),
-    ("E2", "VI-I", "Medians move from 40 to 36 slots and from 674 to 606 energy units", "40->36, 674->606",
-     "median completion +-30 %"),
-    ("E3", "VI-I", "Energy vs completion time lies on one line, R^2 = 1.000", "R^2 = 1.000", "fit statistic +-0.02"),
-    ("E4", "VI-I", "The energy trend is not monotone in gamma", "not monotone", "monotone trend"),
     ("V1", "VI-B", "Mission lengths on one shared instance: L4V 51, MPC 56, GA 118, DQN 201, DDPG 229, A2C 274",
      "51/56/118/201/229/274", "median completion +-30 %"),
     ("R1", "VI-J", "Channel mismatch nominal/mild/severe: medians 63/117/500; success 76/68/44 %; monotone",
@@ -276,6 +267,9 @@ _LATER = [
      "rate +-20 pp"),
 ]
 CLAIMS += [Claim(i, w, s, p, Unmeasured(k)) for i, w, s, p, k in _LATER]
+from .claims_fig4 import FIG4_CLAIMS  # noqa: E402  (its bands build on the ones above)
+_at = next(i for i, c in enumerate(CLAIMS) if c.id == "V1")   # the order of paper-claims.md
+CLAIMS[_at:_at] = [Claim(*c) for c in FIG4_CLAIMS]
 _BY_ID = {c.id: c for c in CLAIMS}
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from .experiments import PROFILES, ROOT
 
-NOTEBOOKS = ("l4v_default", "fig_area_noise", "fig_density_gain", "tab_compute")
+NOTEBOOKS = ("l4v_default", "fig_area_noise", "fig_density_gain", "tab_compute", "fig_alloc_energy")
 KERNEL = "l4v-artifact"
 
 

@@ -170,6 +170,11 @@ def test_smoke_profile_renders_end_to_end(tmp_path):
     for cid in [f"S{k}" for k in range(1, 16)] + ["T1", "T2", "T3", "T4"]:
         m = claims.measurement(cid, "smoke")
         assert m is not None and m["complete"], (cid, m)
+    for name in ("fig_alloc_energy", "fig_alloc_energy_extra"):       # Fig. 4, every panel
+        assert (ROOT / "figures" / "smoke" / f"{name}.png").stat().st_size > 1000
+    for cid in ("A1", "A2", "E1", "E2", "E3", "E4"):
+        m = claims.measurement(cid, "smoke")
+        assert m is not None and m["complete"], (cid, m)
     report = (ROOT / "data" / "smoke" / "CLAIMS.md").read_text()
     assert report.count("| S") == 15 and "no data" in report      # later issues' claims: no data yet
 

@@ -1,0 +1,351 @@
+"""Fig. 4: learned allocation under fading (A1, A2) and the energy weight gamma (E1-E4).
+
+Measures (one function per claim id) and the figures of ``fig_alloc_energy.ipynb``, from
+the rows of the experiments in ``experiments_alloc_energy``.  Pairs are (trial, evaluation
+draw): both arms of a pair share the layout, the initial trunk, the training draws and the
+evaluation draw.  The paper's protocol is one point per trial, evaluation draw r = 0; the
+25-rollout (r = 0-4) and 25-layout versions are supplementary.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import torch
+from scipy import stats
+
+from . import experiments as ex
+from .experiments_alloc_energy import C_V_CALIBRATED, GAMMAS
+from .world import ROTARY_WING, WorldConfig, propulsion_power
+
+__all__ = ["load", "missing_text", "pairs", "pair_summary", "bootstrap_reduction", "measure_A1",
+           "measure_A2", "energy_points", "measure_E1", "measure_E2", "measure_E3", "measure_E4",
+           "control_arm", "power_facts", "characteristic_speeds", "calibrated_points",
+           "notebook_claims", "figure", "figure_extra"]
+
+HORIZON = WorldConfig().horizon
+
+
+def load(names, profile: str, **kw) -> dict:
+    from .sweeps import load as _load
+    return _load(names, profile, **kw)
+
+
+def missing_text(missing) -> str:
+    return ", ".join(sorted({f"{s.arm} {s.setting} trials {s.first}-{s.first + s.n - 1}" for s in missing}))
+
+
+def _claim(value, text, missing):
+    return {"value": value, "summary": text, "complete": not missing, "missing": missing}
+
+
+# ---------------------------------------------------------------------------
+# A1, A2: learned allocation vs equal split
+# ---------------------------------------------------------------------------
+
+def pairs(table: pd.DataFrame, a: str = "learned", b: str = "equal", rollouts=(0,)) -> pd.DataFrame:
+    """One row per (K, trial, rollout) present in both arms: ``slots_a, slots_b, energy_*, success_*``."""
+    if not len(table):
+        return pd.DataFrame()
+    t = table[table.rollout.isin(rollouts)]
+    cols = ["value", "scenario", "rollout", "completion_slots", "energy", "success", "lower_bound"]
+    left, right = t[t.arm == a][cols], t[t.arm == b][cols]
+    p = left.merge(right, on=["value", "scenario", "rollout"], suffixes=("_a", "_b"))
+    p["change_pct"] = 100.0 * (p.completion_slots_a / p.completion_slots_b - 1.0)
+    return p.rename(columns={"value": "K"})
+
+
+def _reduction(sa, sb) -> float:
+    return 100.0 * (1.0 - np.median(sa) / np.median(sb))
+
+
+def pair_summary(p: pd.DataFrame) -> pd.DataFrame:
+    """Per K: medians, the reduction 100 (1 - med_a / med_b), the median paired change,
+    improved / regressed / tied counts and the runs at the cap of each arm."""
+    rows = []
+    for K, g in p.groupby("K"):
+        rows.append({"K": K, "pairs": len(g), "median a": g.completion_slots_a.median(),
+                     "median b": g.completion_slots_b.median(),
+                     "reduction %": _reduction(g.completion_slots_a, g.completion_slots_b),
+                     "median paired change %": g.change_pct.median(),
+                     "improved": int((g.completion_slots_a < g.completion_slots_b).sum()),
+                     "regressed": int((g.completion_slots_a > g.completion_slots_b).sum()),
+                     "tied": int((g.completion_slots_a == g.completion_slots_b).sum()),
+                     "capped a": int((~g.success_a.astype(bool)).sum()),
+                     "capped b": int((~g.success_b.astype(bool)).sum()),
+                     "median energy a": g.energy_a.median(), "median energy b": g.energy_b.median()})
+    return pd.DataFrame(rows)
+
+
+def bootstrap_reduction(p: pd.DataFrame, n_resamples: int = 2000, seed: int = 0) -> pd.DataFrame:
+    """Per K: the paired bootstrap 95 % interval of the median reduction (pairs resampled)."""
+    rows = []
+    for K, g in p.groupby("K"):
+        a, b = g.completion_slots_a.to_numpy(float), g.completion_slots_b.to_numpy(float)
+        ci = stats.bootstrap((a, b), lambda x, y: _reduction(x, y), paired=True, vectorized=False,
+                             n_resamples=n_resamples, method="percentile",
+                             random_state=np.random.default_rng(seed)).confidence_interval
+        rows.append({"K": K, "pairs": len(g), "reduction %": _reduction(a, b),
+                     "95 % low": ci.low, "95 % high": ci.high})
+    return pd.DataFrame(rows)
+
+
+def _alloc_missing(missing, arms=("learned", "equal")):
+    return [f"{s.arm} {s.setting}" for s in missing if s.arm in arms]
+
+
+def measure_A1(table: pd.DataFrame, missing) -> dict:
+    s = pair_summary(pairs(table))
+    value = {f"K={int(r.K)}": float(r["reduction %"]) for _, r in s.iterrows()}
+    text = "; ".join(f"{k}: {v:.0f} %" for k, v in value.items()) or "no pairs"
+    return _claim(value, "median reduction " + text, _alloc_missing(missing))
+
+
+def measure_A2(table: pd.DataFrame, missing) -> dict:
+    s = pair_summary(pairs(table))
+    value = {}
+    for _, r in s.iterrows():
+        K = int(r.K)
+        value.update({f"improved K={K}": int(r.improved), f"regressed K={K}": int(r.regressed),
+                      f"learned capped K={K}": int(r["capped a"])})
+    n = "/".join(str(int(x)) for x in s.pairs) if len(s) else "0"
+    text = "; ".join(f"{k} {v}" for k, v in value.items()) or "no pairs"
+    return _claim(value, f"{text} (of {n} pairs)", _alloc_missing(missing))
+
+
+# ---------------------------------------------------------------------------
+# E1-E4: the energy weight
+# ---------------------------------------------------------------------------
+
+def _gamma(arm: str) -> float:
+    return float(arm.split("=")[1].split(",")[0])
+
+
+def energy_points(table: pd.DataFrame) -> pd.DataFrame:
+    """One row per (arm, instance): gamma, completion, energy, updates, converged_at,
+    and the paired % changes against gamma = 0."""
+    if not len(table):
+        return pd.DataFrame()
+    t = table[["arm", "scenario", "completion_slots", "energy", "success", "updates", "converged_at"]].copy()
+    t["gamma"] = t.arm.map(_gamma)
+    t["control"] = t.arm.str.contains("conv_tol")
+    base = t[t.arm == "gamma=0"].set_index("scenario")
+    t["slots change %"] = 100 * (t.completion_slots / t.scenario.map(base.completion_slots) - 1)
+    t["energy change %"] = 100 * (t.energy / t.scenario.map(base.energy) - 1)
+    return t
+
+
+def _sweep(points):
+    return points[~points.control] if len(points) else points
+
+
+def _energy_missing(missing):
+    return [f"{s.arm}" for s in missing if "conv_tol" not in s.arm]
+
+
+def measure_E1(points: pd.DataFrame, missing) -> dict:
+    p = _sweep(points)
+    pair = p[p.arm.isin(["gamma=0", "gamma=0.0001"])].pivot(index="scenario", columns="arm",
+                                                            values="completion_slots").dropna()
+    if pair.shape[1] < 2:
+        return _claim({}, "gamma=1e-4 or gamma=0 missing", _energy_missing(missing) or ["gamma=0.0001"])
+    n = int((pair["gamma=0.0001"] < pair["gamma=0"]).sum())
+    return _claim({"improved at 1e-4": n, "of": len(pair)}, f"{n} of {len(pair)} improve at gamma=1e-4",
+                  [m for m in _energy_missing(missing) if m in ("gamma=0", "gamma=0.0001")])
+
+
+def measure_E2(points: pd.DataFrame, missing) -> dict:
+    p = _sweep(points)
+    value = {}
+    for g, label in ((0.0, "gamma=0"), (1e-4, "gamma=1e-4")):
+        q = p[p.gamma == g]
+        if len(q):
+            value[f"slots {label}"] = float(q.completion_slots.median())
+            value[f"energy {label}"] = float(q.energy.median())
+    text = ", ".join(f"{k} {v:.4g}" for k, v in value.items())
+    return _claim(value, "medians " + text, [m for m in _energy_missing(missing)
+                                              if m in ("gamma=0", "gamma=0.0001")])
+
+
+def measure_E3(points: pd.DataFrame, missing) -> dict:
+    p = _sweep(points)
+    if len(p) < 3:
+        return _claim(float("nan"), "too few points", _energy_missing(missing) or ["all"])
+    fit = stats.linregress(p.completion_slots.astype(float), p.energy)
+    return _claim(float(fit.rvalue ** 2),
+                  f"R^2 = {fit.rvalue ** 2:.6f} over {len(p)} points; energy = {fit.slope:.4f} x slots "
+                  f"+ {fit.intercept:.3g}", _energy_missing(missing))
+
+
+def measure_E4(points: pd.DataFrame, missing) -> dict:
+    p = _sweep(points)
+    med = p.groupby("gamma").completion_slots.median().sort_index()
+    d = np.diff(med.to_numpy())
+    mono = bool((d >= 0).all() or (d <= 0).all())
+    return _claim({"monotone": mono, "medians": {f"{g:g}": float(v) for g, v in med.items()}},
+                  ("monotone" if mono else "not monotone") + " in gamma: medians "
+                  + " / ".join(f"{v:g}" for v in med), _energy_missing(missing))
+
+
+def control_arm(points: pd.DataFrame) -> pd.DataFrame:
+    """Per instance: gamma = 0, gamma = 1e-4 and the control gamma = 0 with conv_tol = 0
+    (full budget): completion and updates.  If the control matches gamma = 1e-4's gains,
+    gamma acts through the convergence rule (longer training), not the loss gradient."""
+    if not len(points):
+        return pd.DataFrame()
+    arms = ["gamma=0", "gamma=0.0001", "gamma=0, conv_tol=0"]
+    p = points[points.arm.isin(arms)]
+    out = p.pivot(index="scenario", columns="arm", values=["completion_slots", "updates"])
+    return out.reindex(columns=[(m, a) for m in ("completion_slots", "updates") for a in arms if a in set(p.arm)])
+
+
+def power_facts(world: WorldConfig | None = None, c_v: float = 1.0) -> dict:
+    """P(v) tau over [0, v_max], its range, and the energy gradient scale gamma tau P'(v)."""
+    world = world or WorldConfig()
+    v = torch.linspace(0, world.v_max, 2001, dtype=torch.float64, requires_grad=True)
+    e = propulsion_power(v, c_v) * world.tau
+    (g,) = torch.autograd.grad(propulsion_power(v, c_v).sum(), v)
+    e = e.detach()
+    return {"c_v": c_v, "energy/slot min": float(e.min()), "energy/slot max": float(e.max()),
+            "range %": float(100 * (e.max() - e.min()) / e.min()),
+            "dP/dv at v_max": float(g[-1]), "gamma tau |P'| max at 1e-4": float(1e-4 * world.tau * g.abs().max())}
+
+
+def characteristic_speeds() -> dict:
+    """The rotary-wing model's maximum-endurance (min P) and maximum-range (min P / V) speeds, m/s."""
+    V = torch.linspace(0.1, 40, 40000, dtype=torch.float64)
+    P = propulsion_power(V)
+    return {"hover W": float(propulsion_power(torch.zeros(1, dtype=torch.float64))[0]),
+            "max-endurance m/s": float(V[P.argmin()]), "max-range m/s": float(V[(P / V).argmin()]),
+            "min P W": float(P.min()), "constants": dict(ROTARY_WING)}
+
+
+def calibrated_points(profile: str, c_v: float = C_V_CALIBRATED) -> pd.DataFrame:
+    """The calibrated sweep: per (arm, instance) completion and the energy at speed scale
+    ``c_v`` (from the executed trajectories: sum over mission slots of P(c_v |dq|) tau)."""
+    exp = ex.get_experiment("energy_calibrated")
+    arts = ex.load_artifacts(exp, profile)
+    if not arts:
+        return pd.DataFrame()
+    table = ex.run(exp, profile, compute=False, progress=False)
+    rows, tau = [], WorldConfig().tau
+    for (_, _, arm), art in arts.items():
+        pos = art["trajectories"]["positions"].double()
+        t = table[table.arm == arm].sort_values("scenario")
+        steps = torch.linalg.vector_norm(pos[:, 1:] - pos[:, :-1], dim=-1)
+        T = torch.as_tensor(t.completion_slots.to_numpy())
+        live = torch.arange(steps.shape[1])[None] < T[:, None]
+        energy = (propulsion_power(steps, c_v) * tau * live).sum(1)
+        for i, (s, slots) in enumerate(zip(t.scenario, t.completion_slots)):
+            rows.append({"arm": arm, "gamma": _gamma(arm), "scenario": s, "completion_slots": slots,
+                         "energy_calibrated": float(energy[i]),
+                         "mean speed m/s": float(c_v * steps[i][live[i]].mean() / 1.0)})
+    return pd.DataFrame(rows)
+
+
+def notebook_claims(alloc_table, alloc_missing, points, energy_missing) -> dict:
+    return {"A1": measure_A1(alloc_table, alloc_missing), "A2": measure_A2(alloc_table, alloc_missing),
+            "E1": measure_E1(points, energy_missing), "E2": measure_E2(points, energy_missing),
+            "E3": measure_E3(points, energy_missing), "E4": measure_E4(points, energy_missing)}
+
+
+# ---------------------------------------------------------------------------
+# figures
+# ---------------------------------------------------------------------------
+
+def _paired(ax, p, col, ylabel, cap=None):
+    """Every pair as a line from equal split to learned, per K side by side."""
+    for j, (K, g) in enumerate(p.groupby("K")):
+        x0, x1 = 2.5 * j, 2.5 * j + 1
+        for _, r in g.iterrows():
+            up = r[f"{col}_a"] > r[f"{col}_b"]
+            ax.plot([x0, x1], [r[f"{col}_b"], r[f"{col}_a"]], color="tab:red" if up else "tab:blue",
+                    marker="o", lw=1, alpha=0.8)
+        ax.text((x0 + x1) / 2, 1.02, f"K = {K}", transform=ax.get_xaxis_transform(), ha="center")
+    ticks = [x for j in range(p.K.nunique()) for x in (2.5 * j, 2.5 * j + 1)]
+    ax.set_xticks(ticks, ["equal", "learned"] * p.K.nunique())
+    if cap is not None:
+        ax.axhline(cap, color="0.5", ls=":", lw=1)
+        ax.text(ticks[-1] + 0.3, cap, "cap", va="center", color="0.4", fontsize=8)
+    ax.set_ylabel(ylabel)
+
+
+def figure(alloc_pairs: pd.DataFrame, points: pd.DataFrame):
+    """The paper's four panels: (a) completion and (b) energy per pair, learned vs equal
+    (red: the learned run is worse); (c) energy vs completion over every (instance, gamma)
+    with the line fit; (d) the paired % change against gamma = 0 (median and IQR)."""
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 4, figsize=(17, 3.8))
+    if len(alloc_pairs):
+        _paired(axes[0], alloc_pairs, "completion_slots", "completion time (slots)", cap=HORIZON)
+        axes[0].set_yscale("log")
+        _paired(axes[1], alloc_pairs, "energy", "flight energy (J)")
+        axes[1].set_yscale("log")
+    axes[0].set_title("(a) allocation: completion time", pad=16)
+    axes[1].set_title("(b) allocation: energy", pad=16)
+    p = _sweep(points)
+    ax = axes[2]
+    if len(p):
+        for g, q in p.groupby("gamma"):
+            ax.scatter(q.completion_slots, q.energy, label=f"$\\gamma$={g:g}", s=22)
+        if len(p) >= 3:
+            fit = stats.linregress(p.completion_slots.astype(float), p.energy)
+            x = np.linspace(p.completion_slots.min(), p.completion_slots.max(), 10)
+            ax.plot(x, fit.intercept + fit.slope * x, color="k", lw=1,
+                    label=f"fit: {fit.slope:.3f} x slots, $R^2$={fit.rvalue ** 2:.5f}")
+        ax.legend(fontsize=7)
+    ax.set_xlabel("completion time (slots)")
+    ax.set_ylabel("energy (J)")
+    ax.set_title("(c) energy vs completion time")
+    ax = axes[3]
+    if len(p):
+        s = p[p.gamma > 0].groupby("gamma")[["slots change %", "energy change %"]]
+        med, lo, hi = s.median(), s.quantile(0.25), s.quantile(0.75)
+        x = np.arange(len(med))
+        for k, (col, off) in enumerate((("slots change %", -0.1), ("energy change %", 0.1))):
+            ax.errorbar(x + off, med[col], yerr=[med[col] - lo[col], hi[col] - med[col]], fmt="o",
+                        capsize=3, label=col.replace(" change %", ""))
+        ax.set_xticks(x, [f"{g:g}" for g in med.index])
+        ax.axhline(0, color="0.5", lw=0.8)
+        ax.legend(fontsize=8)
+    ax.set_xlabel("$\\gamma$")
+    ax.set_ylabel("paired change vs $\\gamma$=0 (%)")
+    ax.set_title("(d) change against $\\gamma$ = 0 (median, IQR)")
+    fig.tight_layout()
+    return fig
+
+
+def figure_extra(power_pairs: pd.DataFrame, heuristic_pairs: pd.DataFrame, calibrated: pd.DataFrame):
+    """Beyond the paper: (a) the 25-layout contrast's paired changes per K with the
+    bootstrap interval of the median reduction; (b) learned vs the one-line heuristic;
+    (c) the calibrated-speed sweep: energy at c_v vs completion per gamma."""
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
+    ax = axes[0]
+    if len(power_pairs):
+        for j, (K, g) in enumerate(power_pairs.groupby("K")):
+            ax.scatter(np.full(len(g), j) + np.linspace(-0.2, 0.2, len(g)), g.change_pct, s=12, alpha=0.7)
+        b = bootstrap_reduction(power_pairs)
+        for j, r in b.reset_index(drop=True).iterrows():
+            ax.errorbar(j + 0.35, -r["reduction %"], yerr=[[r["95 % high"] - r["reduction %"]],
+                                                           [r["reduction %"] - r["95 % low"]]],
+                        fmt="D", color="k", capsize=3)
+        ax.set_xticks(range(len(b)), [f"K = {k} ({n} pairs)" for k, n in zip(b.K, b.pairs)])
+        ax.axhline(0, color="0.5", lw=0.8)
+    ax.set_ylabel("learned vs equal, paired change (%)")
+    ax.set_title("(a) 25 layouts: paired changes; -reduction, 95 % CI")
+    ax = axes[1]
+    if len(heuristic_pairs):
+        _paired(ax, heuristic_pairs, "completion_slots", "completion time (slots)", cap=HORIZON)
+        ax.set_xticks(ax.get_xticks(), ["heuristic", "learned"] * heuristic_pairs.K.nunique())
+        ax.set_yscale("log")
+    ax.set_title("(b) learned vs the rule a ∝ R·1[d > 0]", pad=16)
+    ax = axes[2]
+    if len(calibrated):
+        for g, q in calibrated.groupby("gamma"):
+            ax.scatter(q.completion_slots, q.energy_calibrated, label=f"$\\gamma$={g:g}", s=22)
+        ax.legend(fontsize=7)
+    ax.set_xlabel("completion time (slots)")
+    ax.set_ylabel(f"energy at c_v = {C_V_CALIBRATED:g} (J)")
+    ax.set_title(f"(c) calibrated speed: v_max = {0.2 * C_V_CALIBRATED:g} m/s")
+    fig.tight_layout()
+    return fig
