@@ -267,9 +267,9 @@ _LATER = [
      "rate +-20 pp"),
 ]
 CLAIMS += [Claim(i, w, s, p, Unmeasured(k)) for i, w, s, p, k in _LATER]
-from .claims_fig4 import FIG4_CLAIMS  # noqa: E402  (its bands build on the ones above)
+from .claims_fig4 import fig4_claims  # noqa: E402
 _at = next(i for i, c in enumerate(CLAIMS) if c.id == "V1")   # the order of paper-claims.md
-CLAIMS[_at:_at] = [Claim(*c) for c in FIG4_CLAIMS]
+CLAIMS[_at:_at] = [Claim(*c) for c in fig4_claims(Points)]
 _BY_ID = {c.id: c for c in CLAIMS}
 
 
