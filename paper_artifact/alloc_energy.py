@@ -278,7 +278,7 @@ def figure(alloc_pairs: pd.DataFrame, points: pd.DataFrame):
     if len(alloc_pairs):
         _paired(axes[0], alloc_pairs, "completion_slots", "completion time (slots)", cap=HORIZON)
         axes[0].set_yscale("log")
-        _paired(axes[1], alloc_pairs, "energy", "flight energy (J)")
+        _paired(axes[1], alloc_pairs, "energy", "flight energy")
         axes[1].set_yscale("log")
     axes[0].set_title("(a) allocation: completion time", pad=16)
     axes[1].set_title("(b) allocation: energy", pad=16)
@@ -294,7 +294,7 @@ def figure(alloc_pairs: pd.DataFrame, points: pd.DataFrame):
                     label=f"fit: {fit.slope:.3f} x slots, $R^2$={fit.rvalue ** 2:.5f}")
         ax.legend(fontsize=7)
     ax.set_xlabel("completion time (slots)")
-    ax.set_ylabel("energy (J)")
+    ax.set_ylabel("energy (sum of P tau)")
     ax.set_title("(c) energy vs completion time")
     ax = axes[3]
     if len(p):
@@ -345,7 +345,7 @@ def figure_extra(power_pairs: pd.DataFrame, heuristic_pairs: pd.DataFrame, calib
             ax.scatter(q.completion_slots, q.energy_calibrated, label=f"$\\gamma$={g:g}", s=22)
         ax.legend(fontsize=7)
     ax.set_xlabel("completion time (slots)")
-    ax.set_ylabel(f"energy at c_v = {C_V_CALIBRATED:g} (J)")
+    ax.set_ylabel(f"energy at c_v = {C_V_CALIBRATED:g}")
     ax.set_title(f"(c) calibrated speed: v_max = {0.2 * C_V_CALIBRATED:g} m/s")
     fig.tight_layout()
     return fig
