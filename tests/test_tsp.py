@@ -99,7 +99,8 @@ def test_unknown_budget_key_and_too_many_users():
         tsp.solve(sample_scenarios(w, 1, seed=0), w, seed=0, max_exact_users=2)
 
 
-def test_noise_is_used_for_planning_and_execution():
+def test_noise_is_the_evaluation_draw():
+    # planned on the mean channel, executed as the feedback rule on the draw (test_stochastic)
     w = WorldConfig(num_users=2, area_size=4.0, rician_k=3.0, kappa=0.5)
     s = sample_scenarios(w, 2, seed=3)
     from paper_artifact.world import sample_channel_noise
