@@ -232,7 +232,7 @@ def calibrated_points(profile: str, c_v: float = C_V_CALIBRATED) -> pd.DataFrame
         pos = art["trajectories"]["positions"].double()
         t = table[table.arm == arm].sort_values("scenario")
         steps = torch.linalg.vector_norm(pos[:, 1:] - pos[:, :-1], dim=-1)
-        T = torch.as_tensor(t.completion_slots.to_numpy())
+        T = torch.as_tensor(t.completion_slots.to_numpy().copy())
         live = torch.arange(steps.shape[1])[None] < T[:, None]
         energy = (propulsion_power(steps, c_v) * tau * live).sum(1)
         for i, (s, slots) in enumerate(zip(t.scenario, t.completion_slots)):
