@@ -62,7 +62,7 @@ def pair_summary(p: pd.DataFrame) -> pd.DataFrame:
     """Per K: medians, the reduction 100 (1 - med_a / med_b), the median paired change,
     improved / regressed / tied counts and the runs at the cap of each arm."""
     rows = []
-    for K, g in p.groupby("K"):
+    for K, g in (p.groupby("K") if len(p) else []):
         rows.append({"K": K, "pairs": len(g), "median a": g.completion_slots_a.median(),
                      "median b": g.completion_slots_b.median(),
                      "reduction %": _reduction(g.completion_slots_a, g.completion_slots_b),
@@ -79,7 +79,7 @@ def pair_summary(p: pd.DataFrame) -> pd.DataFrame:
 def bootstrap_reduction(p: pd.DataFrame, n_resamples: int = 2000, seed: int = 0) -> pd.DataFrame:
     """Per K: the paired bootstrap 95 % interval of the median reduction (pairs resampled)."""
     rows = []
-    for K, g in p.groupby("K"):
+    for K, g in (p.groupby("K") if len(p) else []):
         a, b = g.completion_slots_a.to_numpy(float), g.completion_slots_b.to_numpy(float)
         ci = stats.bootstrap((a, b), lambda x, y: _reduction(x, y), paired=True, vectorized=False,
                              n_resamples=n_resamples, method="percentile",
@@ -142,7 +142,13 @@ def _energy_missing(missing):
     return [f"{s.arm}" for s in missing if "conv_tol" not in s.arm]
 
 
+def _no_points(missing, value=None):
+    return _claim({} if value is None else value, "no finished arm", _energy_missing(missing) or ["all"])
+
+
 def measure_E1(points: pd.DataFrame, missing) -> dict:
+    if not len(points):
+        return _no_points(missing)
     p = _sweep(points)
     pair = p[p.arm.isin(["gamma=0", "gamma=0.0001"])].pivot(index="scenario", columns="arm",
                                                             values="completion_slots").dropna()
@@ -154,6 +160,8 @@ def measure_E1(points: pd.DataFrame, missing) -> dict:
 
 
 def measure_E2(points: pd.DataFrame, missing) -> dict:
+    if not len(points):
+        return _no_points(missing)
     p = _sweep(points)
     value = {}
     for g, label in ((0.0, "gamma=0"), (1e-4, "gamma=1e-4")):
@@ -167,6 +175,8 @@ def measure_E2(points: pd.DataFrame, missing) -> dict:
 
 
 def measure_E3(points: pd.DataFrame, missing) -> dict:
+    if not len(points):
+        return _no_points(missing, float("nan"))
     p = _sweep(points)
     if len(p) < 3:
         return _claim(float("nan"), "too few points", _energy_missing(missing) or ["all"])
@@ -177,6 +187,8 @@ def measure_E3(points: pd.DataFrame, missing) -> dict:
 
 
 def measure_E4(points: pd.DataFrame, missing) -> dict:
+    if not len(points):
+        return _no_points(missing, {"monotone": None})
     p = _sweep(points)
     med = p.groupby("gamma").completion_slots.median().sort_index()
     d = np.diff(med.to_numpy())

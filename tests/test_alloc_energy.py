@@ -96,3 +96,11 @@ def test_fig4_experiments_are_paired_and_keep_keys():
     assert arms["learned"]["learn_allocation"] and "learn_allocation" not in arms["equal"]
     assert arms["equal"]["train_noise"] == "resample" and arms["equal, fixed draw"]["train_noise"] == "fixed"
     assert np.isclose(0.2 * ae.C_V_CALIBRATED, 20.0)
+
+
+def test_no_finished_shard_is_reported_not_guessed():
+    gone = [type("S", (), {"arm": a, "setting": "num_users=4"})() for a in ("learned", "gamma=0")]
+    empty = pd.DataFrame()
+    claims_ = ae.notebook_claims(empty, gone, ae.energy_points(empty), gone)
+    assert all(not m["complete"] and claims.verdict(k, m) == "incomplete" for k, m in claims_.items())
+    assert ae.pair_summary(ae.pairs(empty)).empty and ae.control_arm(empty).empty
