@@ -33,7 +33,7 @@ from .cli import Parser, check_scheduler, positive_int
 from .experiments import PROFILES, ROOT
 from .files import atomic_write, clean_stale
 
-NOTEBOOKS = ("l4v_default", "fig_area_noise", "fig_density_gain", "tab_compute", "fig_traj")
+NOTEBOOKS = ("l4v_default", "fig_area_noise", "fig_density_gain", "tab_compute", "fig_alloc_energy", "fig_traj")
 KERNEL = "l4v-artifact"
 # nbconvert's lab template, less the scripts it fetches from a CDN (none of them is needed:
 # no widgets, no diagrams, and math is plain text), so a rendered page reads offline.
@@ -48,7 +48,8 @@ _SAVED = re.compile(r"^saved figure: (.*)$", re.M)   # what plots.save prints
 EXPERIMENTS_OF = {"l4v_default": ("l4v_default",), "fig_area_noise": ("sweep_area", "sweep_noise"),
                   "fig_density_gain": ("sweep_density", "sweep_gain"),
                   "tab_compute": ("baselines_default", "compute_single"),
-                  "fig_traj": ("baselines_default",)}
+                  "fig_traj": ("baselines_default",),
+                  "fig_alloc_energy": ("energy_gamma", "energy_calibrated", "alloc_paired", "alloc_power")}
 
 
 def kernel_env(allow_dirty: bool = False) -> dict:
