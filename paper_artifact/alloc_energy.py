@@ -14,7 +14,7 @@ import torch
 from scipy import stats
 
 from . import experiments as ex
-from .experiments_alloc_energy import C_V_CALIBRATED, GAMMAS
+from .experiments_alloc_energy import C_V_CALIBRATED
 from .world import ROTARY_WING, WorldConfig, propulsion_power
 
 __all__ = ["load", "missing_text", "pairs", "pair_summary", "bootstrap_reduction", "measure_A1",

@@ -38,6 +38,9 @@ EXCLUDED = ("shard_wall_seconds", "train_seconds", "exec_seconds", "started_utc"
 # agent trains exactly as alone, tested), so a shard recomputed alone may differ there
 ARTIFACTS_EXCLUDED = ("group", "resumed")
 SHOW = 10  # differences printed per shard
+# Columns added since the older committed shards were computed, with the value such a shard
+# implies (its one rollout, no arm): a recomputed shard carrying exactly that is not a difference.
+ADDED = {"rollout": 0, "arm": ""}
 
 
 def select(exp: ex.Experiment, methods=None, values=None) -> ex.Experiment:
@@ -77,7 +80,9 @@ def diff_rows(old: pd.DataFrame, new: pd.DataFrame) -> list[str]:
     """Every difference between two shard tables, outside ``EXCLUDED``, as text."""
     cols_old, cols_new = [c for c in old if c not in EXCLUDED], [c for c in new if c not in EXCLUDED]
     out = [f"column {c}: only in the committed shard" for c in cols_old if c not in cols_new]
-    out += [f"column {c}: only in the recomputed shard" for c in cols_new if c not in cols_old]
+    implied = [c for c in cols_new if c not in cols_old and c in ADDED
+               and all(_same(x, ADDED[c]) or (ADDED[c] == "" and pd.isna(x)) for x in new[c])]
+    out += [f"column {c}: only in the recomputed shard" for c in cols_new if c not in cols_old and c not in implied]
     if len(old) != len(new):
         return out + [f"rows: {len(old)} committed, {len(new)} recomputed"]
     trial = old["scenario"] if "scenario" in old else pd.Series(range(len(old)))
