@@ -339,7 +339,9 @@ _WIRED = {
     "H1": (Percent(65.0), "fig_density_gain", None),
     "H2": (AtMost({"l4v exec": 0.053}), "tab_compute", None),
 }
-CLAIMS += [Claim(i, w, s, p, *_WIRED.get(i, (Unmeasured(k),))) for i, w, s, p, k in _LATER]
+_WALL_CLOCK = {"H2"}   # re-measured on whoever renders: judged by band only (guard.py)
+CLAIMS += [Claim(i, w, s, p, *_WIRED.get(i, (Unmeasured(k),)), wall_clock=i in _WALL_CLOCK)
+           for i, w, s, p, k in _LATER]
 from .claims_fig4 import fig4_claims  # noqa: E402
 _at = next(i for i, c in enumerate(CLAIMS) if c.id == "V1")   # the order of paper-claims.md
 CLAIMS[_at:_at] = [Claim(*c) for c in fig4_claims(Points)]

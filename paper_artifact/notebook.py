@@ -18,7 +18,6 @@ import subprocess
 
 import pandas as pd
 
-from .experiments import ROOT
 from .plots import METHOD_LABELS
 
 __all__ = ["source_commit", "provenance", "provenance_text", "LABELS", "formatted", "table", "claims_table"]
@@ -27,22 +26,16 @@ __all__ = ["source_commit", "provenance", "provenance_text", "LABELS", "formatte
 LABELS = {**METHOD_LABELS, "area_size": "L", "sigma2": "σ²", "num_users": "K", "eta": "η",
           "sweep_area": "service area L", "sweep_noise": "noise power σ²",
           "sweep_density": "users K", "sweep_gain": "unit-distance gain η"}
-# The files whose change changes what a notebook computes or shows (the outputs it writes
-# are not among them, so rendering one notebook does not mark the next one as modified).
-_SOURCES = ("paper_artifact", ":(glob)notebooks/*.ipynb", "environment.lock")
-
-
 def source_commit() -> str:
     """``HEAD``'s hash, with ``+modified`` when the package, the notebooks or the lock file
-    differ from it (``unknown`` outside a git checkout)."""
-    def git(*args):
-        return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, timeout=10).stdout.strip()
+    differ from it now (``provenance.SOURCES``; ``unknown`` outside a git checkout)."""
+    from . import provenance
     try:
-        sha = git("rev-parse", "HEAD")
-        dirty = git("status", "--porcelain", "--untracked-files=no", "--", *_SOURCES)
+        dirty = provenance.sources_dirty()
     except (OSError, subprocess.SubprocessError):
         return "unknown"
-    return (sha or "unknown") + ("+modified" if sha and dirty else "")
+    sha = provenance.COMMIT
+    return sha + ("+modified" if sha != "unknown" and dirty else "")
 
 
 def provenance_text(notebook: str, profile: str, compute: bool) -> str:

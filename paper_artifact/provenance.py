@@ -1,8 +1,11 @@
 """Provenance, captured once: the commit and whether the tree is dirty are read when the
 package is imported, i.e. when the code that computes was loaded, not when a result is
 written hours later (a commit made in between would otherwise be credited with results
-it did not compute).  Untracked files do not make the tree dirty: only tracked files can
-change what the package computes.
+it did not compute).  Only the files that decide what is computed make the tree dirty
+(``SOURCES``: the package, the notebooks' sources, the lock and the project file); the
+outputs a run writes (shards, measured records, figures, executed notebooks, the generated
+blocks of the README) do not, so rendering one notebook does not mark the next as dirty.
+Untracked files never do.
 """
 from __future__ import annotations
 
@@ -11,18 +14,24 @@ import platform
 import subprocess
 from pathlib import Path
 
-__all__ = ["ROOT", "COMMIT", "DIRTY", "git_commit", "cpu_model", "record"]
+__all__ = ["ROOT", "SOURCES", "COMMIT", "DIRTY", "git_commit", "sources_dirty", "cpu_model", "record"]
 
 ROOT = Path(__file__).resolve().parent.parent
+SOURCES = ("paper_artifact", ":(glob)notebooks/*.ipynb", "environment.lock", "pyproject.toml")
+
+
+def sources_dirty(root: Path = ROOT) -> bool:
+    """Do tracked ``SOURCES`` differ from ``HEAD``?"""
+    out = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", *SOURCES], cwd=root,
+                         capture_output=True, text=True, timeout=10).stdout.strip()
+    return bool(out)
 
 
 def _git_state() -> tuple[str, bool]:
     try:
         sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True,
                              text=True, timeout=10).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
-                               capture_output=True, text=True, timeout=10).stdout.strip()
-        return sha or "unknown", bool(dirty)
+        return sha or "unknown", sources_dirty()
     except (OSError, subprocess.SubprocessError):
         return "unknown", False
 
@@ -31,7 +40,7 @@ COMMIT, DIRTY = _git_state()
 
 
 def git_commit() -> str:
-    """The commit the loaded code came from, ``-dirty`` if tracked files differed from it."""
+    """The commit the loaded code came from, ``-dirty`` if its ``SOURCES`` differed from it."""
     return COMMIT + ("-dirty" if DIRTY else "")
 
 

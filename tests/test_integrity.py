@@ -316,3 +316,26 @@ def test_stale_temporary_files_are_removed_at_the_next_start(tmp_path):
         p.write_text("half")
     assert sorted(files.clean_stale(tmp_path)) == sorted(stale)
     assert mine.exists() and not any(p.exists() for p in stale)
+
+
+def test_only_the_sources_make_the_tree_dirty(tmp_path):
+    """A run's own outputs (tracked shards, records, figures) do not mark the next import
+    dirty; a change to the package does."""
+    repo = tmp_path / "repo"
+    shutil.copytree(ROOT / "paper_artifact", repo / "paper_artifact", ignore=shutil.ignore_patterns("__pycache__"))
+    (repo / "data").mkdir()
+    (repo / "data" / "record.json").write_text("{}")
+    env = {**os.environ, "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t",
+           "GIT_COMMITTER_EMAIL": "t@t", "PYTHONPATH": str(repo)}
+    for cmd in (["git", "init", "-q"], ["git", "add", "."], ["git", "commit", "-q", "-m", "first"]):
+        subprocess.run(cmd, cwd=repo, check=True, env=env)
+
+    def dirty():
+        r = subprocess.run([sys.executable, "-c", "import paper_artifact.provenance as p; print(p.DIRTY)"],
+                           cwd=repo, env=env, capture_output=True, text=True)
+        return r.stdout.strip()
+    (repo / "data" / "record.json").write_text('{"rendered": 1}')     # an output, tracked
+    assert dirty() == "False"
+    with open(repo / "paper_artifact" / "world.py", "a") as f:          # the code
+        f.write("\n# changed\n")
+    assert dirty() == "True"
