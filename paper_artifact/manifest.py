@@ -112,9 +112,13 @@ def _problems(shard, table: pd.DataFrame) -> list[str]:
     return out
 
 
+# Hex strings that read as numbers (a key "1009353624e2" is 1.0e11 to pandas) stay text.
+TEXT_COLUMNS = {"shard_key": str, "git_commit": str}
+
+
 def _parse(data: bytes, name: str) -> pd.DataFrame:
     try:
-        return pd.read_csv(io.BytesIO(data), keep_default_na=False, na_values=[""])
+        return pd.read_csv(io.BytesIO(data), keep_default_na=False, na_values=[""], dtype=TEXT_COLUMNS)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
         raise ShardError(f"shard {name} is unreadable: {str(err).strip()}") from None
 

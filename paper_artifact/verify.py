@@ -69,7 +69,8 @@ def select(exp: ex.Experiment, methods=None, values=None) -> ex.Experiment:
 
 
 def _read(path: Path) -> pd.DataFrame:
-    return pd.read_csv(path, keep_default_na=False, na_values=[""])
+    from .manifest import TEXT_COLUMNS
+    return pd.read_csv(path, keep_default_na=False, na_values=[""], dtype=TEXT_COLUMNS)
 
 
 def _same(a, b) -> bool:

@@ -339,3 +339,10 @@ def test_only_the_sources_make_the_tree_dirty(tmp_path):
     with open(repo / "paper_artifact" / "world.py", "a") as f:          # the code
         f.write("\n# changed\n")
     assert dirty() == "True"
+
+
+def test_a_key_that_looks_like_a_number_is_read_as_text():
+    # a hex key such as "1009353624e2" parses as 1.0e11 unless it is read as text
+    from paper_artifact.manifest import _parse
+    t = _parse(b"scenario,shard_key,git_commit\n0,1009353624e2,1234e5\n", "x.csv")
+    assert t.shard_key.tolist() == ["1009353624e2"] and t.git_commit.tolist() == ["1234e5"]
