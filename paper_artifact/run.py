@@ -46,7 +46,8 @@ _SAVED = re.compile(r"^saved figure: (.*)$", re.M)   # what plots.save prints
 
 # the experiments each notebook reads (a test checks this against the notebooks' sources)
 EXPERIMENTS_OF = {"l4v_default": ("l4v_default",), "fig_area_noise": ("sweep_area", "sweep_noise"),
-                  "fig_density_gain": ("sweep_density", "sweep_gain"),
+                  # H1 spans all four sweeps: the density/gain notebook reads area and noise too
+                  "fig_density_gain": ("sweep_density", "sweep_gain", "sweep_area", "sweep_noise"),
                   "tab_compute": ("baselines_default", "compute_single"),
                   "fig_traj": ("baselines_default",),
                   "fig_alloc_energy": ("energy_gamma", "energy_calibrated", "alloc_paired", "alloc_power")}

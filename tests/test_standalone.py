@@ -20,10 +20,10 @@ _PROBE = r"""
 import os, sys, tempfile
 opened = set()
 sys.addaudithook(lambda ev, args: opened.add(str(args[0])) if ev == "open" and isinstance(args[0], (str, bytes, os.PathLike)) else None)
-from paper_artifact import claims, report, sweeps
+from paper_artifact import claims, report, sweep_page, sweeps
 assert sweeps.released_summary() is not None
 claims.report("paper"); report.blocks("paper")
-fig = sweeps.figure(sweeps.load(["sweep_area"], "paper", compute=False), sweeps.released_summary())
+fig = sweep_page.figure(sweeps.load(["sweep_area"], "paper", compute=False), sweeps.released_summary(), "paper")
 root = os.path.realpath(sys.argv[1])
 allowed = [root, sys.prefix, sys.base_prefix, sys.exec_prefix, tempfile.gettempdir(),
            "/proc", "/sys", "/dev", "/etc", "/usr", "/lib"]
