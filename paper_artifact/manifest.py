@@ -99,13 +99,19 @@ def _pt_sha(path: Path) -> str | None:
 def _problems(shard, table: pd.DataFrame) -> list[str]:
     """How a shard's rows differ from what its spec says they are."""
     out = []
-    if len(table) != shard.n:
-        out.append(f"{len(table)} rows, its shard has {shard.n}")
-    want = list(range(shard.first, shard.first + shard.n))
+    # a stochastic shard has one row per (trial, held-out evaluation rollout)
+    rollouts = int(shard.options.get("eval_rollouts", 1))
+    if len(table) != shard.n * rollouts:
+        out.append(f"{len(table)} rows, its shard has {shard.n * rollouts}"
+                   + (f" ({shard.n} trials x {rollouts} rollouts)" if rollouts > 1 else ""))
+    want = [i for i in range(shard.first, shard.first + shard.n) for _ in range(rollouts)]
     got = table["scenario"].tolist() if "scenario" in table else None
     if got != want:
         out.append(f"scenario indices {got if got is None or len(got) < 12 else str(got[:12])[:-1] + ', ...]'}, "
-                   f"expected {shard.first}-{shard.first + shard.n - 1}")
+                   f"expected {shard.first}-{shard.first + shard.n - 1}"
+                   + (f", each {rollouts} times" if rollouts > 1 else ""))
+    if rollouts > 1 and ("rollout" not in table or table["rollout"].tolist() != list(range(rollouts)) * shard.n):
+        out.append(f"rollout indices, expected 0-{rollouts - 1} for each trial")
     keys = set(table["shard_key"].astype(str)) if "shard_key" in table else set()
     if keys != {shard.key}:
         out.append(f"shard_key {sorted(keys)}, expected {shard.key}")

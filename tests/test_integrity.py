@@ -346,3 +346,14 @@ def test_a_key_that_looks_like_a_number_is_read_as_text():
     from paper_artifact.manifest import _parse
     t = _parse(b"scenario,shard_key,git_commit\n0,1009353624e2,1234e5\n", "x.csv")
     assert t.shard_key.tolist() == ["1009353624e2"] and t.git_commit.tolist() == ["1234e5"]
+
+
+def test_a_stochastic_shard_has_one_row_per_trial_and_rollout():
+    import pandas as pd
+    from paper_artifact.manifest import _problems
+    shard = next(s for s in ex.shards(ex.get_experiment("alloc_paired"), "smoke"))
+    R = shard.options["eval_rollouts"]
+    good = pd.DataFrame({"scenario": [i for i in range(shard.n) for _ in range(R)],
+                         "rollout": list(range(R)) * shard.n, "shard_key": shard.key})
+    assert _problems(shard, good) == []
+    assert _problems(shard, good.iloc[:-1]) and _problems(shard, good.assign(rollout=0))
