@@ -9,11 +9,11 @@ import pytest
 import torch
 
 from paper_artifact import experiments as ex
+from paper_artifact.verify import ADDED, EXCLUDED
 
 # Wall-clock times and where/when/with what the shard was computed: the only columns
-# allowed to differ between two runs of the same shard.
-UNCOMPARED = ["train_seconds", "exec_seconds", "shard_wall_seconds", "started_utc", "git_commit",
-              "python", "torch", "numpy", "pandas", "machine", "torch_threads"]
+# allowed to differ between two runs of the same shard (the same list verify uses).
+UNCOMPARED = list(EXCLUDED)
 FAST = ("tsp", "sca", "mpc")
 SHARDS = {s.method: s for s in ex.shards(ex.get_experiment("baselines_default"), "paper")}
 
@@ -49,7 +49,7 @@ def test_committed_default_shard_is_reproduced(method, one_thread):
     fresh = _read(buf)
     # Columns added since the committed shards were computed, with the value that an old
     # shard implies: its one rollout, and no arm.
-    added = {"rollout": 0, "arm": ""}
+    added = ADDED
     assert [c for c in fresh.columns if c not in added] == list(committed.columns)
     for c, v in added.items():
         if c in fresh and c not in committed:
