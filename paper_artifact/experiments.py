@@ -33,6 +33,7 @@ import pandas as pd
 import torch
 
 from . import experiments_alloc_energy as _fig4
+from . import experiments_stress as _stress
 from . import manifest as _manifest
 from . import methods as _methods
 from . import provenance as _prov
@@ -105,6 +106,8 @@ class Experiment:
     options: dict = field(default_factory=dict)      # method -> extra solve() keywords
     block: int | None = None                         # trials per shard (None: the profile's trials)
     trials_factor: int = 1                           # run this many times the profile's trials
+    needs: tuple = ()                                # experiments run first (e.g. those that train
+                                                     # the policies a deployment executes)
 
     def settings(self):
         base = WorldConfig().replace(**self.world)
@@ -146,6 +149,7 @@ EXPERIMENTS = {
                                    ("density", "num_users", (2, 10)),
                                    ("gain", "eta", (0.5, 2.5)))},
     **_fig4.specs(Experiment),        # Fig. 4: allocation under fading, the energy weight
+    **_stress.specs(Experiment),      # Fig. 6 a, b, f: frozen deployment, the smoothness weight
 }
 SWEEPS = ("sweep_area", "sweep_noise", "sweep_density", "sweep_gain")
 # The broad sweep once more with GA as the paper ran it: the released fitness channel and
@@ -285,7 +289,7 @@ def checkpoint_path(group: list[Shard], data_root: Path) -> Path:
 
 
 def run_group(group: list[Shard], progress: bool = False, checkpoint: Path | str | None = None,
-              log: Path | str | None = None):
+              log: Path | str | None = None, pretrained: dict | None = None):
     """Solve the shards of one group (``groups``) in one run; returns each shard's
     ``(table, artifacts)``, identical to ``run_shard``'s but for the timing columns:
     ``shard_wall_seconds`` is the shard's share of the group's wall time and
@@ -294,7 +298,8 @@ def run_group(group: list[Shard], progress: bool = False, checkpoint: Path | str
     episodes, updates or generations, with an ETA).  ``checkpoint``: a file for methods
     that can resume (DQN, DDPG) to save their training to and resume from; the artifacts
     then count the resumptions (``resumed``).  ``log``: the run log to note the start in
-    (``runlog``).  Pure in its inputs, like ``run_shard``, but for that line."""
+    (``runlog``).  ``pretrained``: the trained policies deployment shards execute
+    (``experiments_stress.pretrained``).  Pure in its inputs, like ``run_shard``, but for that line."""
     runlog.write(log, "start", group)
     started = _dt.datetime.now(_dt.timezone.utc)
     t0 = time.perf_counter()
@@ -305,7 +310,9 @@ def run_group(group: list[Shard], progress: bool = False, checkpoint: Path | str
     ckpt = None
     if checkpoint is not None and "checkpoint" in inspect.signature(module.solve).parameters:
         ckpt = kwargs["checkpoint"] = Checkpoint(checkpoint, every=CHECKPOINT_SECONDS, tag=_prov.git_commit())
-    if len(group) == 1:
+    if _stress.deploys(first):       # frozen deployment of trained policies or a planner (Fig. 6)
+        sols = [_stress.solve(first, *blocks[0], pretrained=pretrained, **kwargs)]
+    elif len(group) == 1:
         sols = [module.solve(*blocks[0], **kwargs)]
     else:
         sols = module.solve_settings(blocks, **kwargs)
@@ -412,6 +419,10 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
     exp = check_run_args(exp, methods, workers, group, scheduler if compute else None)
     profile = get_profile(profile) if isinstance(profile, str) else profile
     data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    if compute:
+        for name in exp.needs:     # e.g. the training of the policies a deployment executes
+            run(name, profile, data_root=data_root, scheduler=scheduler, progress=progress, workers=workers,
+                group=group, allow_dirty=allow_dirty)
     todo_all = shards(exp, profile)
     state = {s.path(data_root): _manifest.check(s, data_root) for s in todo_all}
     todo = [s for s in todo_all if state[s.path(data_root)] != "finished"]
@@ -441,6 +452,7 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
     bar = tqdm(total=len(todo_all), initial=len(todo_all) - len(todo), desc=f"{exp.name} [{profile.name}]",
                unit="shard", disable=not progress)
     units = groups(todo, group)
+    trained = _stress.pretrained(todo, data_root)
     n_done = len(todo_all) - len(todo)      # for the run log (the bar counts nothing when disabled)
     if todo and (scheduler or workers > 1):
         from dask.distributed import Client, LocalCluster, as_completed
@@ -458,7 +470,7 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
             # local workers share this file system and can checkpoint; remote ones may not
             # and write the run log's start lines; a remote one's start is not seen here
             futures = {client.submit(run_group, g, checkpoint=None if scheduler else checkpoint_path(g, data_root),
-                                     log=None if scheduler else log, pure=False): g for g in units}
+                                     log=None if scheduler else log, pretrained=trained, pure=False): g for g in units}
             if scheduler:
                 runlog.write(log, "queued", todo)
             for fut in as_completed(futures):
@@ -473,7 +485,7 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
             bar.set_postfix_str(f"{g[0].method} {' '.join(s.setting for s in g)}")
             ckpt = checkpoint_path(g, data_root)
             for s, (table, artifacts) in zip(g, _logged(lambda: run_group(g, progress=progress, checkpoint=ckpt,
-                                                                          log=log), g, log)):
+                                                                          log=log, pretrained=trained), g, log)):
                 _save(s, data_root, table, artifacts, allow_dirty)
                 bar.update(1)
                 n_done += 1

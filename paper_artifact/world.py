@@ -378,8 +378,13 @@ def rollout(scenarios: Scenarios, world: WorldConfig, speed: torch.Tensor, headi
 
 def closed_loop_rollout(policy, scenarios: Scenarios, world: WorldConfig, *,
                         slots: int | None = None, noise: torch.Tensor | None = None,
-                        stop_when_done: bool = True) -> tuple[Rollout, dict]:
+                        stop_when_done: bool = True, observe_fn=None) -> tuple[Rollout, dict]:
     """Roll a feedback policy ``policy(obs [B,3N+2]) -> dict(speed, heading[, alloc])``.
+
+    ``observe_fn(t, q, rel, d, prev) -> obs`` replaces the true observation ``observe(q,
+    rel, d)`` as the policy's input (``prev``: the previous slot's observation, None at
+    ``t = 0``), e.g. ``faults.ObservationFaults``; it is given the true state and acts on
+    the policy input only: the dynamics, the service and the success test keep the truth.
 
     After a scenario succeeds it is frozen (it no longer moves or changes), so the
     returned arrays hold the final state from its completion slot onwards.  With
@@ -395,8 +400,10 @@ def closed_loop_rollout(policy, scenarios: Scenarios, world: WorldConfig, *,
     rel = users - q.unsqueeze(-2)
     done = torch.zeros(len(scenarios), dtype=torch.bool)
     qs, ds, rs, acts = [q], [d], [], {}
+    obs = None
     for t in range(T):
-        a = policy(observe(q, rel, d))
+        obs = observe(q, rel, d) if observe_fn is None else observe_fn(t, q, rel, d, obs)
+        a = policy(obs)
         live = (~done).to(q.dtype)
         speed = a["speed"] * live  # a finished mission hovers and is no longer served
         q_new, d_new, r, rel_new = step(q, d, users, speed, a["heading"], world, a.get("alloc"),

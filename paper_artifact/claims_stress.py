@@ -1,0 +1,60 @@
+"""The bands of Fig. 6's deployment claims (R1, R2, R6), transcribed from ``paper-claims.md``
+(fixed before any result existed): each median completion within ``Near``'s band (+-30 %;
+a paper value at the 500 cap needs >= 450), each success rate within +-20 percentage
+points, each stated change within +-15 points, and the stated monotone trend.
+``claims.py`` adds them to the registry; ``stress.py`` measures them.  Nothing here imports
+``claims`` (which may run as ``__main__``): its ``Near`` is passed in."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+__all__ = ["Panel", "stress_claims"]
+
+RATE_PP, CHANGE_PP = 20.0, 15.0
+
+
+@dataclass(frozen=True)
+class Panel:
+    """A stress panel: ``median`` (slots), ``success %`` and ``change %`` per condition, and
+    flags; reproduced when every part is inside its band.  ``near``: claims.Near."""
+    near: type
+    median: dict
+    success: dict
+    change: dict = field(default_factory=dict)
+    flags: dict = field(default_factory=dict)
+
+    def _parts(self):
+        yield "median", self.median, lambda p, x: self.near(p).check(x)
+        yield "success %", self.success, lambda p, x: abs(x - p) <= RATE_PP
+        yield "change %", self.change, lambda p, x: abs(x - p) <= CHANGE_PP
+
+    def check(self, v) -> bool:
+        for key, paper, ok in self._parts():
+            got = v.get(key, {})
+            if not set(paper) <= set(got) or not all(ok(p, got[k]) for k, p in paper.items()):
+                return False
+        return all(v.get(k) is expected for k, expected in self.flags.items())
+
+    def describe(self) -> str:
+        parts = ["medians " + "; ".join(f"{k}: {self.near(p).describe()}" for k, p in self.median.items()),
+                 "success " + "; ".join(f"{k}: {p - RATE_PP:g} to {p + RATE_PP:g} %" for k, p in self.success.items())]
+        if self.change:
+            parts.append("; ".join(f"{k}: {p - CHANGE_PP:g} to {p + CHANGE_PP:g} %" for k, p in self.change.items()))
+        parts += [f"{k} is {e}" for k, e in self.flags.items()]
+        return " | ".join(parts)
+
+
+_NB = "fig_stress"
+
+
+def stress_claims(Near) -> dict:
+    """``{id: (band, notebook, figure)}``, the form of ``claims._WIRED``."""
+    return {
+        "R1": (Panel(Near, {"nominal": 63.0, "mild": 117.0, "severe": 500.0},
+                     {"nominal": 76.0, "mild": 68.0, "severe": 44.0}, flags={"monotone": True}), _NB, _NB),
+        "R2": (Panel(Near, {"nominal": 57.0, "location bias": 56.0, "masking": 49.0, "both": 49.0},
+                     {"nominal": 80.0, "location bias": 84.0, "masking": 88.0, "both": 92.0}), _NB, _NB),
+        "R6": (Panel(Near, {"beta=0": 60.0, "beta=0.0025": 67.0, "beta=0.01": 67.0, "beta=0.04": 57.0},
+                     {"beta=0": 84.0, "beta=0.0025": 72.0, "beta=0.01": 80.0, "beta=0.04": 92.0},
+                     change={"TV at beta=0.01 vs 0": -32.0}), _NB, _NB),
+    }
