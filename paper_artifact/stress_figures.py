@@ -77,14 +77,17 @@ def figure_extra(deploy25: pd.DataFrame, planners: pd.DataFrame):
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
     ax = axes[0]
     arms = PAPER_CONDITIONS["R1"] + PAPER_CONDITIONS["R2"][1:] + ("AAV-position bias",)
-    paper = {**PAPER["R2"]["success %"], **PAPER["R1"]["success %"]}
-    iv = seed_intervals(deploy25, arms, paper=paper)
+    iv = seed_intervals(deploy25, arms)
     if len(iv):
         x = np.arange(len(iv))
         ax.errorbar(x, iv["success %"], yerr=[iv["success %"] - iv["success 95 % low"],
                                                iv["success 95 % high"] - iv["success %"]],
                     fmt="o", capsize=3, color="tab:blue", label=f"measured, {iv.seeds.iloc[0]} seeds")
-        ax.plot(x, [paper.get(c, np.nan) for c in iv.condition], "x", color="tab:red", label="paper")
+        for k, (claim, marker) in enumerate((("R1", "x"), ("R2", "+"), ("R6", "1"))):
+            rate = {**PAPER[claim]["success %"], **({"nominal": PAPER["R6"]["success %"]["beta=0.01"]}
+                                                    if claim == "R6" else {})}
+            ax.plot(x, [rate.get(c, np.nan) for c in iv.condition], marker, color="tab:red", ls="",
+                    label=f"paper ({claim}{', its nominal' if claim == 'R6' else ''})")
         ax.set_xticks(x, [c.replace(" ", "\n", 1) for c in iv.condition], fontsize=6)
         ax.legend(fontsize=6)
     ax.set_ylabel("success (%)")
