@@ -574,6 +574,8 @@ def main(argv=None) -> int:
                     help="DQN/DDPG shards trained together (1: each alone); same rows either way")
     ap.add_argument("--values", nargs="+", default=None,
                     help="only these values of the varied parameter (e.g. to split a sweep over processes)")
+    ap.add_argument("--arms", nargs="+", default=None,
+                    help="only these arms (e.g. to leave an arm another process is computing)")
     ap.add_argument("--allow-dirty", action="store_true",
                     help="write paper-profile shards from a tree with uncommitted changes (recorded)")
     args = ap.parse_args(argv)
@@ -589,6 +591,11 @@ def main(argv=None) -> int:
             ap.error(f"--values {bad} are not values of {exp.name} ({exp.param}: "
                      f"{', '.join(map(str, exp.values))})")
         exp = dataclasses.replace(exp, values=tuple(match(v) for v in args.values))
+    if args.arms is not None:
+        bad = [a for a in args.arms if a not in exp.arms]
+        if bad:
+            ap.error(f"--arms {bad} are not arms of {exp.name} ({', '.join(exp.arms) or 'it has none'})")
+        exp = dataclasses.replace(exp, arms={a: exp.arms[a] for a in args.arms})
     try:                            # every argument is checked before any work starts
         exp = check_run_args(exp, args.methods, args.workers, args.group, args.scheduler)
         if args.profile == "paper" and _prov.DIRTY and not args.allow_dirty and missing_shards(exp, args.profile):

@@ -77,6 +77,8 @@ CLI = [
      "--group: must be a positive integer, got '2.5'"),
     ("exp-values", ex.main, ["sweep_area", "--profile", "smoke", "--values", "7"],
      "--values ['7'] are not values of sweep_area"),
+    ("exp-arms", ex.main, ["energy_gamma", "--profile", "smoke", "--arms", "gamma=7"],
+     "--arms ['gamma=7'] are not arms of energy_gamma"),
     ("exp-scheduler-http", ex.main, ["l4v_default", "--profile", "smoke", "--scheduler", "{http}"],
      "is not a Dask scheduler"),
     ("claims-profile", claims.main, ["--profile", "bogus"], "invalid choice: 'bogus'"),

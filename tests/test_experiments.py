@@ -286,6 +286,20 @@ def test_values_option_picks_settings_by_number(monkeypatch, capsys):
         assert re.search(rf"--values \['{bad}'\] are not values of sweep_area", capsys.readouterr().err)
 
 
+def test_arms_option_keeps_only_the_named_arms(monkeypatch, capsys):
+    seen = []
+
+    def fake_run(exp, profile, **kw):
+        seen.append(tuple(exp.arms))
+        return pd.DataFrame({"method": [], "arm": [], "value": [], "completion_slots": []})
+    monkeypatch.setattr(ex, "run", fake_run)
+    assert ex.main(["energy_gamma", "--profile", "smoke", "--arms", "gamma=0.001", "gamma=0"]) == 0
+    assert seen == [("gamma=0.001", "gamma=0")]
+    with pytest.raises(SystemExit):
+        ex.main(["energy_gamma", "--profile", "smoke", "--arms", "gamma=7"])
+    assert "--arms ['gamma=7'] are not arms of energy_gamma" in capsys.readouterr().err
+
+
 def test_released_ga_sweeps_are_the_broad_sweep_with_released_ga():
     # the same 17 settings as the broad sweep, GA only, with the released options in the
     # shard's key (so they never collide with the artifact's GA shards)
