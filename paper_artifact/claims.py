@@ -32,7 +32,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from .experiments import ROOT
+from .files import ROOT
 from .files import atomic_write, json_digest
 
 __all__ = ["Claim", "CLAIMS", "get", "measurement", "verdict", "report", "tally", "Near", "Points",

@@ -24,97 +24,36 @@ from __future__ import annotations
 import math
 import statistics
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import pandas as pd
 import torch
 
-from .nets import BatchedMLP
+from . import methods as _methods
+from .files import ROOT
 from .world import Scenarios, WorldConfig, closed_loop_rollout
 
-__all__ = ["executor", "time_execution", "execution_table", "recorded_execution", "EXECUTORS", "PAPER_TIMES",
+__all__ = ["executor", "time_execution", "execution_table", "recorded_execution", "PAPER_TIMES",
            "compute_table", "formatted", "measure_claims"]
-
-EXECUTORS = ("l4v", "ga", "dqn", "a2c", "ddpg", "mpc", "tsp", "sca")
-TRAINED = ("l4v", "ga", "dqn", "a2c", "ddpg")   # solve time is train_seconds
-ONLINE = ("mpc", "sca", "tsp")                  # no training: solve time is exec_seconds
-
-
-def _mlp_from_state(state: dict, rows) -> BatchedMLP:
-    """A ``BatchedMLP`` holding rows ``rows`` of a saved ``state_dict`` (layer sizes read
-    from the state itself, so any architecture saved by ``run_shard`` fits)."""
-    state = {k: v if rows is None else v[rows] for k, v in state.items()}
-    Ws = [state[f"weights.{k}"] for k in range(sum(k.startswith("weights.") for k in state))]
-    mlp = BatchedMLP(Ws[0].shape[0], Ws[0].shape[1], Ws[-1].shape[2], seed=0,
-                     hidden=tuple(W.shape[2] for W in Ws[:-1]), dtype=Ws[0].dtype)
-    mlp.load_state_dict(state)      # the random initialisation is overwritten entirely
-    return mlp
-
-
-class _Replay:
-    """Execute a stored plan: slot ``t``'s call returns the stored controls of slot ``t``
-    (what ``tsp.execute_plan`` / ga's rollout flew).  Stateful: one instance per rollout."""
-
-    def __init__(self, speed: torch.Tensor, heading: torch.Tensor):
-        self.speed, self.heading, self.t = speed, heading, 0
-
-    def __call__(self, obs: torch.Tensor) -> dict:
-        t = self.t
-        self.t += 1
-        return {"speed": self.speed[:, t], "heading": self.heading[:, t]}
 
 
 def executor(method: str, artifacts: dict, scenarios: Scenarios, world: WorldConfig, rows=None,
              *, budget: dict | None = None, seed: int = 0, first: int = 0):
     """The policy ``obs -> {"speed", "heading"}`` that ``method`` executes, rebuilt from a
     shard's ``artifacts`` for ``scenarios[rows]`` (``scenarios``: the shard's whole batch,
-    row-aligned with the artifacts; ``rows=None``: all of them).
+    row-aligned with the artifacts; ``rows=None``: all of them) by the method's own
+    ``execute`` (its description in ``methods``).
 
     ``budget``: the shard's config overrides (its ``budget`` column; e.g. ``inner_steps``
     for MPC or ``num_headings``), applied to the method's default config.  ``seed`` and
-    ``first``: the shard's, used only by A2C, whose evaluation *samples* its actions from
-    the per-scenario ``"evaluate"`` stream exactly as ``rl_env.score`` runs it (argmax only
-    with ``eval_greedy=True``).  Executors are stateful (slot counters, MPC's warm start,
-    A2C's stream): build a fresh one for every rollout.
+    ``first``: the shard's, used by a method whose execution draws random numbers (A2C
+    samples its actions from the per-scenario ``"evaluate"`` stream, as its scoring ran
+    it).  Executors are stateful (slot counters, MPC's warm start, A2C's stream): build a
+    fresh one for every rollout.
     """
-    from .methods import a2c, ddpg, dqn, l4v, mpc
-    from .methods.rl_env import InArea, ScenarioStreams
-
-    if method not in EXECUTORS:
-        raise ValueError(f"unknown method {method!r}; valid: {', '.join(EXECUTORS)}")
-    budget = dict(budget or {})
+    m = _methods.get(method)
     idx = None if rows is None else torch.as_tensor(rows, dtype=torch.long).reshape(-1)
-    if method in ("ga", "sca", "tsp"):
-        traj = artifacts["trajectories"]
-        pick = (lambda x: x) if idx is None else (lambda x: x[idx])
-        return _Replay(pick(traj["speed"]), pick(traj["heading"]))
-    if method == "mpc":
-        return mpc.MPCController(scenarios if idx is None else scenarios[idx], world,
-                                 replace(mpc.MPCConfig(), **budget))
-    net = _mlp_from_state(artifacts["policy_state"], idx)
-    if method == "l4v":
-        return l4v.L4VPolicy(net, world, learn_allocation=net.dims[-1] > 2)
-    if method == "ddpg":
-        return InArea(ddpg.DDPGPolicy(net, world), world)
-    if method == "dqn":
-        cfg = replace(dqn.DQNConfig(), **budget)
-        _check_heads(method, net, cfg.num_headings)
-        return InArea(dqn.DQNPolicy(net, world, cfg.num_headings), world)
-    cfg = replace(a2c.A2CConfig(), **budget)                       # a2c
-    _check_heads(method, net, cfg.num_headings + 1)                # logits, then the value
-    stream = None
-    if not cfg.eval_greedy:   # rl_env.score's stream: scenario first + r owns row r's draws
-        n = len(scenarios) if idx is None else int(idx.max()) + 1
-        stream = ScenarioStreams(seed, first, n, 1, "evaluate", block=world.horizon, dtype=scenarios.dtype)
-        if idx is not None:
-            stream.keep(idx)
-    return InArea(a2c.A2CPolicy(net, world, cfg.num_headings, stream), world)
-
-
-def _check_heads(method, net, expected):
-    if net.dims[-1] != expected:
-        raise ValueError(f"{method}: policy_state has {net.dims[-1]} outputs, config expects {expected}")
+    return m.execute(artifacts, scenarios, world, idx, budget=dict(budget or {}), seed=seed, first=first)
 
 
 def time_execution(method: str, artifacts: dict, scenarios: Scenarios, world: WorldConfig, *,
@@ -171,7 +110,7 @@ def execution_table(profile: str = "paper", data_root=None, repeats: int = 30) -
     methods, whose ``train_seconds`` is 0) and ``torch_threads``."""
     from . import experiments as ex
 
-    data_root = Path(data_root) if data_root is not None else ex.ROOT / "data"
+    data_root = Path(data_root) if data_root is not None else ROOT / "data"
     out = []
     # baselines_default has one shard (all trials) per method
     for s in ex.shards(ex.get_experiment("baselines_default"), profile):
@@ -200,9 +139,8 @@ def recorded_execution(profile: str = "paper", data_root=None) -> tuple[pd.DataF
     ``execution_table``'s columns that ``compute_table`` reads) and that record, or None.
     A ``--no-compute`` render shows these instead of timing again: a timing is a
     computation, and one taken on a busy machine would replace a careful one."""
-    from . import experiments as ex
     import json
-    path = (Path(data_root) if data_root is not None else ex.ROOT / "data") / profile / "measured" / "tab_compute.json"
+    path = (Path(data_root) if data_root is not None else ROOT / "data") / profile / "measured" / "tab_compute.json"
     if not path.exists():
         return None
     rec = json.loads(path.read_text())
@@ -216,15 +154,16 @@ def recorded_execution(profile: str = "paper", data_root=None) -> tuple[pd.DataF
 # the compute table and its claims (what tab_compute.ipynb shows)
 # ---------------------------------------------------------------------------
 
-# The paper's compute table (seconds per scenario; its own GPU machine): solve, execution.
-PAPER_TIMES = {"l4v": (293.0, 0.053), "ga": (2369.0, None), "dqn": (887.0, 0.118),
-               "a2c": (2475.0, 0.131), "ddpg": (3506.0, 0.111), "mpc": (64.0, None)}
+# The paper's compute table (seconds per scenario; its own GPU machine): solve, execution,
+# from each method's description (``paper_times``).
+PAPER_TIMES = _methods.Attribute("paper_times")
 
 
 def _solve(rows: pd.DataFrame) -> pd.Series:
     """Per-scenario solve time of result rows: training for the trained methods, the
     online or planning time for the others."""
-    return rows.train_seconds.where(rows.method.isin(TRAINED), rows.exec_seconds)
+    trained = [m.name for m in _methods.registered() if m.trained]
+    return rows.train_seconds.where(rows.method.isin(trained), rows.exec_seconds)
 
 
 def compute_table(default: pd.DataFrame, single: pd.DataFrame, execution: pd.DataFrame) -> pd.DataFrame:
@@ -237,7 +176,7 @@ def compute_table(default: pd.DataFrame, single: pd.DataFrame, execution: pd.Dat
     solo, batch = med(single), med(default)
     ex_ = execution.set_index("method") if len(execution) else pd.DataFrame()
     rows = []
-    for m in EXECUTORS:
+    for m in _methods.names():
         if m not in batch.index and m not in solo.index:
             continue
         paper_solve, paper_exec = PAPER_TIMES.get(m, (None, None))
@@ -304,8 +243,8 @@ def measure_claims(table: pd.DataFrame, *, repeats: int) -> dict:
             ratios[f"{m} solve / l4v exec"] = s / l4v_exec
     out["T3"] = {"value": ratios, "summary": "; ".join(f"{k} = {v:.3g}" for k, v in ratios.items()),
                  "complete": not missing, "missing": missing}
-    timed = [m for m in EXECUTORS if not math.isnan(val(m, "exec_single_s"))]
-    absent = [m for m in EXECUTORS if m not in timed]
+    timed = [m for m in _methods.names() if not math.isnan(val(m, "exec_single_s"))]
+    absent = [m for m in _methods.names() if m not in timed]
     out["T4"] = {"value": {"followed": repeats == 30, "repeats": repeats, "methods": timed},
                  "summary": f"warmed median of {repeats} rollouts of the median mission length, {len(timed)} methods",
                  "complete": not absent, "missing": absent}

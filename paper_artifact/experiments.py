@@ -38,7 +38,7 @@ from . import methods as _methods
 from . import provenance as _prov
 from . import runlog
 from .cli import check_scheduler
-from .files import atomic_write, canonical_json, clean_stale, json_digest
+from .files import ROOT, atomic_write, canonical_json, clean_stale, json_digest
 from .methods.rl_env import Checkpoint, RowWorld
 from .world import WorldConfig, sample_scenarios
 
@@ -48,7 +48,6 @@ __all__ = ["Profile", "PROFILES", "Experiment", "EXPERIMENTS", "Shard", "shards"
            "CHECKPOINT_SECONDS", "ROOT",
            "get_profile", "get_experiment", "SWEEPS", "POWER", "RELEASED_GA_SWEEPS", "ALL_METHODS", "POWER_METHODS"]
 
-ROOT = _prov.ROOT
 
 
 @dataclass(frozen=True)
@@ -59,24 +58,17 @@ class Profile:
 
 
 # Budgets left out mean the method's own defaults, which are the paper's.  The smoke
-# and quick budgets only shorten the search; they never change what is optimised.
+# and quick budgets (each method's ``budgets``) only shorten the search; they never change
+# what is optimised.  quick: every panel of every figure, 5 trials per setting, in 11 minutes
+# on the 2-core machine with --workers 2 (652 s measured end to end, target at most 20); the
+# curves are noisier and the learners shorter-trained than in the paper profile.  Sized from
+# a timed quick run: per setting about l4v 74 s at 150 updates, ddpg 42 s and dqn 28 s at 15
+# episodes, a2c 21 s at 100 episodes, ga 13 s at 200 generations (one core each).  L4V's
+# median training rollout at 80 updates is 58 slots on the paper's default layouts (53 at
+# 150, 48 at the paper's 2000; its training traces).
 PROFILES = {
-    "smoke": Profile("smoke", trials=3, budgets={
-        "l4v": {"max_updates": 40}, "ga": {"max_generations": 20}, "mpc": {"inner_steps": 5},
-        "sca": {"max_iters": 3}, "dqn": {"max_episodes": 2}, "a2c": {"max_episodes": 3},
-        "ddpg": {"max_episodes": 2}}),
-    # quick: every panel of every figure, 5 trials per setting (17 settings x 8 methods), in
-    # 11 minutes on the 2-core machine with --workers 2 (652 s measured end to end, target
-    # at most 20); the curves are noisier and the learners shorter-trained than in the
-    # paper profile.  Sized from a timed quick run:
-    # per setting about l4v 74 s at 150 updates, ddpg 42 s and dqn 28 s at 15 episodes,
-    # a2c 21 s at 100 episodes, ga 13 s at 200 generations (one core each).  L4V's median
-    # training rollout at 80 updates is 58 slots on the paper's default layouts (53 at 150,
-    # 48 at the paper's 2000; its training traces).
-    "quick": Profile("quick", trials=5, budgets={
-        "l4v": {"max_updates": 80}, "ga": {"max_generations": 150}, "mpc": {"inner_steps": 10},
-        "sca": {"max_iters": 5}, "dqn": {"max_episodes": 8}, "a2c": {"max_episodes": 60},
-        "ddpg": {"max_episodes": 8}}),
+    "smoke": Profile("smoke", trials=3, budgets=_methods.budgets_of("smoke")),
+    "quick": Profile("quick", trials=5, budgets=_methods.budgets_of("quick")),
     "paper": Profile("paper", trials=10, budgets={}),
 }
 
@@ -113,8 +105,9 @@ class Experiment:
         return [(v, base.replace(**{self.param: v})) for v in self.values]
 
 
-ALL_METHODS = ("l4v", "ga", "dqn", "a2c", "ddpg", "mpc", "tsp", "sca")
-POWER_METHODS = ("l4v", "ga", "mpc", "tsp", "sca")     # minutes per setting, not hours
+# read from the method registry when used, so a registered method is in every experiment
+ALL_METHODS = _methods.selection("all")
+POWER_METHODS = _methods.selection("fast")      # minutes per setting, not hours
 
 EXPERIMENTS = {
     "l4v_default": Experiment("l4v_default", methods=("l4v",)),
@@ -252,7 +245,7 @@ def groups(todo: list[Shard], size: int = GROUP) -> list[list[Shard]]:
         raise ValueError(f"group size must be a positive integer, got {size!r}")
     out, open_ = [], {}
     for s in todo:
-        if size == 1 or not hasattr(_methods.get(s.method), "solve_settings"):
+        if size == 1 or _methods.get(s.method).solve_settings is None:
             out.append([s])
             continue
         shared = {k: v for k, v in dataclasses.asdict(s.world).items() if k not in RowWorld.ROW_FIELDS}
@@ -300,15 +293,15 @@ def run_group(group: list[Shard], progress: bool = False, checkpoint: Path | str
     t0 = time.perf_counter()
     first = group[0]
     blocks = [(sample_scenarios(s.world, s.n, s.seed, first=s.first), s.world) for s in group]
-    module = _methods.get(first.method)
+    method = _methods.get(first.method)
     kwargs = dict(seed=first.seed, first=first.first, progress=progress, **first.options, **first.budget)
     ckpt = None
-    if checkpoint is not None and "checkpoint" in inspect.signature(module.solve).parameters:
+    if checkpoint is not None and "checkpoint" in inspect.signature(method.solve).parameters:
         ckpt = kwargs["checkpoint"] = Checkpoint(checkpoint, every=CHECKPOINT_SECONDS, tag=_prov.git_commit())
     if len(group) == 1:
-        sols = [module.solve(*blocks[0], **kwargs)]
+        sols = [method.solve(*blocks[0], **kwargs)]
     else:
-        sols = module.solve_settings(blocks, **kwargs)
+        sols = method.solve_settings(blocks, **kwargs)
     # a resumed group's wall time includes the training time its checkpoint carried
     wall = time.perf_counter() - t0 + (ckpt.restored_seconds if ckpt is not None else 0.0)
     out = []

@@ -1,4 +1,5 @@
-"""Writing results so that nothing half-written is ever left behind."""
+"""Where the repository is (``ROOT``), and writing results so that nothing half-written is
+ever left behind."""
 from __future__ import annotations
 
 import os
@@ -7,7 +8,10 @@ import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["atomic_write", "clean_stale", "sha256_file", "canonical_json", "json_digest"]
+__all__ = ["ROOT", "atomic_write", "clean_stale", "sha256_file", "canonical_json", "json_digest"]
+
+# the repository (this checkout): data/, figures/, notebooks/, reference/ live under it
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def atomic_write(path: Path, write) -> None:

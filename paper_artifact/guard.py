@@ -23,7 +23,7 @@ from pathlib import Path
 
 from . import claims as _claims
 from .files import atomic_write
-from .provenance import ROOT
+from .files import ROOT
 
 __all__ = ["REL_TOL", "baseline_path", "current", "problems", "update_baseline"]
 

@@ -36,7 +36,7 @@ from pathlib import Path
 import pandas as pd
 
 from .files import atomic_write, sha256_file
-from .provenance import ROOT
+from .files import ROOT
 
 __all__ = ["ShardError", "COLUMNS", "manifest_path", "entries", "check", "verified_table",
            "record", "add_missing", "verify_all"]

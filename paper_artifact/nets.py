@@ -78,6 +78,17 @@ class BatchedMLP(torch.nn.Module):
                 h = torch.relu(h)
         return h.squeeze(1) if squeeze else h
 
+    @classmethod
+    def from_state(cls, state: dict, rows=None) -> "BatchedMLP":
+        """The networks ``rows`` (None: all) of a saved ``state_dict``, layer sizes read from
+        the state itself, so any architecture a shard saved fits (``compute``'s executors)."""
+        state = {k: v if rows is None else v[rows] for k, v in state.items()}
+        Ws = [state[f"weights.{k}"] for k in range(sum(k.startswith("weights.") for k in state))]
+        mlp = cls(Ws[0].shape[0], Ws[0].shape[1], Ws[-1].shape[2], seed=0,
+                  hidden=tuple(W.shape[2] for W in Ws[:-1]), dtype=Ws[0].dtype)
+        mlp.load_state_dict(state)      # the random initialisation is overwritten entirely
+        return mlp
+
     def select(self, idx: torch.Tensor) -> "BatchedMLP":
         """A detached copy holding the networks ``idx`` (for evaluation of a subset)."""
         new = object.__new__(BatchedMLP)

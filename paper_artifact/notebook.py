@@ -15,6 +15,7 @@ from __future__ import annotations
 import datetime as _dt
 import math
 import subprocess
+from collections import ChainMap
 
 import pandas as pd
 
@@ -22,10 +23,13 @@ from .plots import METHOD_LABELS
 
 __all__ = ["source_commit", "provenance", "provenance_text", "LABELS", "formatted", "table", "claims_table"]
 
-# Display labels for code names: methods, swept parameters, sweeps.
-LABELS = {**METHOD_LABELS, "area_size": "L", "sigma2": "σ²", "num_users": "K", "eta": "η",
-          "sweep_area": "service area L", "sweep_noise": "noise power σ²",
-          "sweep_density": "users K", "sweep_gain": "unit-distance gain η"}
+# Display labels for code names: swept parameters, sweeps, and methods (their labels read
+# from the method registry on use).
+LABELS = ChainMap({"area_size": "L", "sigma2": "σ²", "num_users": "K", "eta": "η",
+                   "sweep_area": "service area L", "sweep_noise": "noise power σ²",
+                   "sweep_density": "users K", "sweep_gain": "unit-distance gain η"}, METHOD_LABELS)
+
+
 def source_commit() -> str:
     """``HEAD``'s hash, with ``+modified`` when the package, the notebooks or the lock file
     differ from it now (``provenance.SOURCES``; ``unknown`` outside a git checkout)."""

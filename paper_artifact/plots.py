@@ -20,22 +20,21 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import seaborn as sns  # noqa: E402
 
-from .experiments import ROOT  # noqa: E402
+from . import methods as _methods  # noqa: E402
+from .files import ROOT  # noqa: E402
 
 __all__ = ["style", "save", "figure_metadata", "method_style", "METHOD_COLORS", "METHOD_LABELS",
            "METHOD_MARKERS", "COLUMN", "TEXT", "plain_log_axis", "draw_mission", "median_iqr"]
 
 COLUMN, TEXT = 3.5, 7.16  # IEEE column and text widths (inches)
 
-METHOD_LABELS = {"l4v": "L4V", "ga": "GA", "dqn": "DQN", "a2c": "A2C", "ddpg": "DDPG", "mpc": "MPC",
-                 "tsp": "TSP", "sca": "SCA", "lower_bound": "lower bound"}
-# The released plotting colours for the paper's five methods, then distinct extra hues.
-METHOD_COLORS = {"l4v": "tab:blue", "ga": "tab:orange", "dqn": "tab:green", "a2c": "tab:red",
-                 "ddpg": "tab:purple", "mpc": "tab:brown", "tsp": "tab:gray", "sca": "tab:olive",
-                 "lower_bound": "black"}
-# One filled marker per method; "x" is kept free for the released results' overlay.
-METHOD_MARKERS = {"l4v": "o", "ga": "s", "dqn": "^", "a2c": "v", "ddpg": "D", "mpc": "P",
-                  "tsp": "h", "sca": "*", "lower_bound": "_"}
+# Each method's label, colour and marker come from its description (``methods``): the
+# released plotting colours for the paper's five methods, then distinct extra hues; one
+# filled marker per method, "x" kept free for the released results' overlay.
+_LOWER_BOUND = {"label": "lower bound", "color": "black", "marker": "_"}
+METHOD_LABELS = _methods.Attribute("label", {"lower_bound": _LOWER_BOUND["label"]})
+METHOD_COLORS = _methods.Attribute("color", {"lower_bound": _LOWER_BOUND["color"]})
+METHOD_MARKERS = _methods.Attribute("marker", {"lower_bound": _LOWER_BOUND["marker"]})
 
 
 def method_style(method: str) -> dict:

@@ -14,9 +14,10 @@ import platform
 import subprocess
 from pathlib import Path
 
+from .files import ROOT
+
 __all__ = ["ROOT", "SOURCES", "COMMIT", "DIRTY", "git_commit", "sources_dirty", "cpu_model", "record"]
 
-ROOT = Path(__file__).resolve().parent.parent
 SOURCES = ("paper_artifact", ":(glob)notebooks/*.ipynb", "environment.lock", "pyproject.toml")
 
 

@@ -22,16 +22,16 @@ import pandas as pd
 
 from . import compute as cp
 from . import experiments as ex
-from .files import atomic_write
+from . import methods as _methods
 from . import sweeps
+from .files import ROOT, atomic_write
 from .world import WorldConfig
 
 __all__ = ["BLOCKS", "markdown", "default_table", "sweep_tables", "compute_table", "budget_table",
            "blocks", "update", "files", "write_all"]
 
-LABELS = {"l4v": "L4V", "ga": "GA", "dqn": "DQN", "a2c": "A2C", "ddpg": "DDPG", "mpc": "MPC",
-          "tsp": "TSP", "sca": "SCA"}
-METHODS = sweeps.PAPER_METHODS + sweeps.EXTRA_METHODS
+LABELS = _methods.Attribute("label")     # every method's display label, from the registry
+METHODS = _methods.METHODS               # every registered method, in display order
 SWEEP_TITLES = {"sweep_area": ("L", "Service-area side L (Fig. area/noise a, b)"),
                 "sweep_noise": ("sigma^2", "Noise power sigma^2 (Fig. area/noise c, d)"),
                 "sweep_density": ("K", "Users K (Fig. density/gain a, b)"),
@@ -127,7 +127,7 @@ def compute_table(profile: str = "paper", data_root=None) -> str:
 
 def budget_table(path=None) -> str:
     """Each method's share of the broad sweep's budget (``benchmarks/sweep_budget.py``)."""
-    path = Path(path) if path is not None else ex.ROOT / "benchmarks" / "results" / "sweep_budget.json"
+    path = Path(path) if path is not None else ROOT / "benchmarks" / "results" / "sweep_budget.json"
     if not path.exists():
         return "_`benchmarks/sweep_budget.py` has not been run yet._"
     rec = json.loads(path.read_text())
@@ -173,7 +173,7 @@ def write_readme(profile: str = "paper", readme=None, generated: dict | None = N
     """Replace every generated block in one file (``readme``; ``generated``: from
     ``blocks``, computed earlier; every shard they read is verified, so a damaged one
     writes nothing)."""
-    readme = Path(readme) if readme is not None else ex.ROOT / "README.md"
+    readme = Path(readme) if readme is not None else ROOT / "README.md"
     new = update(readme.read_text(), generated if generated is not None else blocks(profile, data_root))
     atomic_write(readme, lambda tmp: Path(tmp).write_text(new))
     return readme
@@ -182,7 +182,7 @@ def write_readme(profile: str = "paper", readme=None, generated: dict | None = N
 def files(profile: str = "paper", root=None, generated: dict | None = None) -> dict:
     """``{path: its text with every generated block current}`` for the files of ``BLOCKS``
     (``generated``: from ``blocks``, computed earlier)."""
-    root = Path(root) if root is not None else ex.ROOT
+    root = Path(root) if root is not None else ROOT
     generated = generated if generated is not None else blocks(profile)
     out = {}
     for name, rel in BLOCKS.items():
@@ -214,7 +214,7 @@ def main(argv=None) -> int:
     except ValueError as err:        # a damaged shard (manifest.ShardError) or record: nothing written
         ap.exit(1, f"{ap.prog}: error: {' '.join(str(err).split())}\n")
     for path in paths:
-        print(path.relative_to(ex.ROOT))
+        print(path.relative_to(ROOT))
     return 0
 
 

@@ -18,22 +18,24 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .experiments import ROOT
+from . import methods as _methods
+from .files import ROOT
 
 __all__ = ["PAPER_METHODS", "COMPARATORS", "EXTRA_METHODS", "SWEEP_PARAM", "PARAM_LABELS",
            "summarize", "pivot", "reduction", "lowest_everywhere", "monotone", "same_ordering",
            "measure_claims", "extra_evidence", "released_summary", "reference_dir", "plot_sweep",
            "load", "median_table", "notebook_claims"]
 
-PAPER_METHODS = ("l4v", "ga", "dqn", "a2c", "ddpg", "mpc")
-COMPARATORS = ("ga", "dqn", "a2c", "ddpg", "mpc")
-EXTRA_METHODS = ("tsp", "sca")
+# from the method registry, read when used (a registered method is in them)
+PAPER_METHODS = _methods.selection("paper")
+COMPARATORS = _methods.selection("comparators")
+EXTRA_METHODS = _methods.selection("extra")
 SWEEP_PARAM = {"sweep_area": "area_size", "sweep_noise": "sigma2", "sweep_density": "num_users",
                "sweep_gain": "eta"}
 PARAM_LABELS = {"area_size": "service-area side $L$", "sigma2": r"noise power $\sigma^2$",
                 "num_users": "users $K$", "eta": r"unit-distance gain $\eta$"}
-# the released code's names (reference/README.md: dso is L4V, sigma is sigma^2, h_unit is eta)
-_RELEASED_METHOD = {"dso": "l4v", "ga": "ga", "dqn": "dqn", "a2c": "a2c", "ddpg": "ddpg"}
+# the released code's names (reference/README.md: sigma is sigma^2, h_unit is eta; a
+# method's is its ``released_name``, e.g. dso for L4V)
 _RELEASED_PARAM = {"area_size": "area_size", "sigma": "sigma2", "num_users": "num_users", "h_unit": "eta"}
 
 
@@ -244,8 +246,9 @@ def released_summary(path: Path | str | None = None) -> pd.DataFrame | None:
     if not path.exists():
         return None
     r = pd.read_csv(path)
-    r = r[r.method.isin(_RELEASED_METHOD) & r.param.isin(_RELEASED_PARAM)].copy()
-    r["method"] = r.method.map(_RELEASED_METHOD)
+    ours = {m.released_name: m.name for m in _methods.registered() if m.released_name}
+    r = r[r.method.isin(ours) & r.param.isin(_RELEASED_PARAM)].copy()
+    r["method"] = r.method.map(ours)
     r["param"] = r.param.map(_RELEASED_PARAM)
     return r.rename(columns={"ts_median": "completion_median", "ts_q25": "completion_q25",
                              "ts_q75": "completion_q75"}).reset_index(drop=True)
@@ -256,13 +259,13 @@ def released_summary(path: Path | str | None = None) -> pd.DataFrame | None:
 # ---------------------------------------------------------------------------
 
 def plot_sweep(ax_rate, ax_time, summary: pd.DataFrame, param: str, released: pd.DataFrame | None = None,
-               methods=PAPER_METHODS + EXTRA_METHODS, cap: int | None = None):
+               methods=None, cap: int | None = None):
     """Two panels of one sweep: average collection rate and completion time (log axis),
     medians with inter-quartile bands (each method its colour and marker), the certified
     lower bound as its own band, the ``cap`` (the horizon: a failed mission counts as
     ``cap`` slots) as a line, and the released medians as "x" markers in the method's colour."""
     from . import plots
-    for m in [m for m in methods if m in set(summary.method)]:
+    for m in [m for m in (methods or _methods.names()) if m in set(summary.method)]:
         d = summary[summary.method == m].sort_values("value")
         st = plots.method_style(m)
         ls = "--" if m in EXTRA_METHODS else "-"
@@ -314,7 +317,7 @@ def median_table(table: pd.DataFrame, metric: str = "completion") -> pd.DataFram
     # {:g}: a median of 24.5 slots is 24.5, not 24
     fmt = "{:g} [{:g}, {:g}]" if metric == "completion" else "{:.3f} [{:.3f}, {:.3f}]"
     s["cell"] = [fmt.format(a, b, c) for a, b, c in zip(s[f"{metric}_median"], s[f"{metric}_q25"], s[f"{metric}_q75"])]
-    order = [m for m in PAPER_METHODS + EXTRA_METHODS if m in set(s.method)]
+    order = [m for m in _methods.names() if m in set(s.method)]
     return s.pivot(index="method", columns="value", values="cell").loc[order]
 
 

@@ -12,6 +12,7 @@ import torch
 
 from paper_artifact import claims, cli, manifest, report, run
 from paper_artifact import experiments as ex
+from paper_artifact.methods import BUILTIN
 from paper_artifact.methods import get as method
 from paper_artifact.methods import rl_env
 from paper_artifact.world import WorldConfig, sample_scenarios
@@ -104,10 +105,8 @@ def test_cli_misuse_is_one_line_before_any_work(case, main, args, says, servers,
 def _config_int_fields():
     import dataclasses
     out = []
-    for name in ("l4v", "ga", "dqn", "a2c", "ddpg", "mpc", "tsp", "sca"):
-        mod = method(name)
-        cfg = next(v for k, v in vars(mod).items() if k.endswith("Config") and dataclasses.is_dataclass(v)
-                   and v.__module__ == mod.__name__)
+    for name in BUILTIN:
+        cfg = method(name).config
         ints = [f.name for f in dataclasses.fields(cfg) if str(f.type).startswith("int")]
         out += [(name, f) for f in ints]
     return out
@@ -125,7 +124,7 @@ def test_integer_budgets_are_whole_numbers_in_every_method(name, field):
 
 
 def test_every_method_has_its_integer_budgets_checked():
-    assert {m for m, _ in INT_FIELDS} == {"l4v", "ga", "dqn", "a2c", "ddpg", "mpc", "tsp", "sca"}
+    assert {m for m, _ in INT_FIELDS} == set(BUILTIN) and len(BUILTIN) == 8
 
 
 WORLD = [

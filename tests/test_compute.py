@@ -8,6 +8,7 @@ import torch
 
 from paper_artifact import compute
 from paper_artifact import experiments as ex
+from paper_artifact import methods
 from paper_artifact.world import WorldConfig, closed_loop_rollout, completion_slots
 
 torch.set_num_threads(1)   # the bit-for-bit comparisons below assume one thread, like the shards
@@ -35,7 +36,7 @@ def solved(tmp_path_factory):
     return get
 
 
-@pytest.mark.parametrize("method", compute.EXECUTORS)
+@pytest.mark.parametrize("method", methods.BUILTIN)
 def test_executor_reproduces_the_executed_trajectory(solved, method):
     shard, art = solved(method)
     scen = ex.sample_scenarios(shard.world, shard.n, shard.seed, first=shard.first)

@@ -49,8 +49,9 @@ import torch.nn.functional as F
 from ..nets import BatchedMLP, clip_grad_norm_per_scenario
 from ..solution import Solution, check_budget
 from ..world import Scenarios, WorldConfig, obs_dim
-from .rl_env import (RowAdam, ScenarioStreams, Training, discounted_returns, keep_rows, make_env,
+from .rl_env import (InArea, RowAdam, ScenarioStreams, Training, discounted_returns, keep_rows, make_env,
                      make_rule, score, store_rows, validate_config)
+from .spec import Method, check_outputs
 
 __all__ = ["A2CConfig", "A2CPolicy", "episode_loss", "solve"]
 
@@ -233,3 +234,24 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
 def _progress(total, enabled):
     from tqdm.auto import tqdm
     return tqdm(total=total, desc="a2c updates", disable=not enabled, leave=False)
+
+
+def _execute(artifacts, scenarios, world, rows, *, budget=None, seed=0, first=0):
+    """The trained policy as ``score`` ran it: sampling from the per-scenario "evaluate"
+    stream (scenario ``first + r`` owns row ``r``'s draws), argmax with ``eval_greedy``."""
+    cfg = replace(A2CConfig(), **(budget or {}))
+    net = BatchedMLP.from_state(artifacts["policy_state"], rows)
+    check_outputs("a2c", net, cfg.num_headings + 1)               # logits, then the value
+    stream = None
+    if not cfg.eval_greedy:
+        n = len(scenarios) if rows is None else int(rows.max()) + 1
+        stream = ScenarioStreams(seed, first, n, 1, "evaluate", block=world.horizon, dtype=scenarios.dtype)
+        if rows is not None:
+            stream.keep(rows)
+    return InArea(A2CPolicy(net, world, cfg.num_headings, stream), world)
+
+
+METHOD = Method(
+    name="a2c", label="A2C", config=A2CConfig, solve=solve, execute=_execute, role="comparator",
+    trained=True, color="tab:red", marker="v", fast=False, released_name="a2c",
+    budgets={"smoke": {"max_episodes": 3}, "quick": {"max_episodes": 60}}, paper_times=(2475.0, 0.131))

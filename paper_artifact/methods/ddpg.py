@@ -42,7 +42,8 @@ import torch
 from ..nets import BatchedMLP, clip_grad_norm_per_scenario
 from ..solution import Solution, check_budget
 from ..world import Scenarios, WorldConfig, obs_dim
-from .rl_env import RowAdam, keep_rows, stack_settings, score, train_off_policy, validate_config
+from .rl_env import InArea, RowAdam, keep_rows, stack_settings, score, train_off_policy, validate_config
+from .spec import Method
 
 __all__ = ["DDPGConfig", "DDPGPolicy", "DDPGLearner", "solve", "solve_settings", "soft_update", "noise_after", "q_value"]
 
@@ -224,3 +225,13 @@ def solve_settings(settings, *, seed: int, first: int = 0, progress: bool = Fals
                                 progress=progress, desc="ddpg episodes", checkpoint=checkpoint)
     return [score("ddpg", DDPGPolicy(t.final, w), s, w, t, first=first)
             for (s, w), t in zip(settings, training.split([len(s) for s, _ in settings]))]
+
+
+def _execute(artifacts, scenarios, world, rows, **_):
+    return InArea(DDPGPolicy(BatchedMLP.from_state(artifacts["policy_state"], rows), world), world)
+
+
+METHOD = Method(
+    name="ddpg", label="DDPG", config=DDPGConfig, solve=solve, solve_settings=solve_settings, execute=_execute,
+    role="comparator", trained=True, color="tab:purple", marker="D", fast=False, released_name="ddpg",
+    budgets={"smoke": {"max_episodes": 2}, "quick": {"max_episodes": 8}}, paper_times=(3506.0, 0.111))

@@ -48,7 +48,8 @@ import torch.nn.functional as F
 from ..nets import BatchedMLP
 from ..solution import Solution, check_budget
 from ..world import Scenarios, WorldConfig, obs_dim
-from .rl_env import RowAdam, keep_rows, stack_settings, score, store_rows, train_off_policy, validate_config
+from .rl_env import InArea, RowAdam, keep_rows, stack_settings, score, store_rows, train_off_policy, validate_config
+from .spec import Method, check_outputs
 
 __all__ = ["DQNConfig", "DQNPolicy", "DQNLearner", "epsilon_after", "solve", "solve_settings"]
 
@@ -199,3 +200,16 @@ def solve_settings(settings, *, seed: int, first: int = 0, progress: bool = Fals
                                 progress=progress, desc="dqn episodes", checkpoint=checkpoint)
     return [score("dqn", DQNPolicy(t.final, w, cfg.num_headings), s, w, t, first=first)
             for (s, w), t in zip(settings, training.split([len(s) for s, _ in settings]))]
+
+
+def _execute(artifacts, scenarios, world, rows, *, budget=None, **_):
+    cfg = replace(DQNConfig(), **(budget or {}))
+    net = BatchedMLP.from_state(artifacts["policy_state"], rows)
+    check_outputs("dqn", net, cfg.num_headings)
+    return InArea(DQNPolicy(net, world, cfg.num_headings), world)
+
+
+METHOD = Method(
+    name="dqn", label="DQN", config=DQNConfig, solve=solve, solve_settings=solve_settings, execute=_execute,
+    role="comparator", trained=True, color="tab:green", marker="^", fast=False, released_name="dqn",
+    budgets={"smoke": {"max_episodes": 2}, "quick": {"max_episodes": 8}}, paper_times=(887.0, 0.118))

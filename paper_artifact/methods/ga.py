@@ -86,6 +86,7 @@ import torch
 
 from ..solution import Solution, check_budget, mission_metrics
 from ..world import Scenarios, WorldConfig, completion_slots, rollout, service_rate, trial_generator
+from .spec import Method, replay_executor
 
 __all__ = ["GAConfig", "FitnessChannel", "RELEASED", "RELEASED_EVALUATION", "solve", "fitness",
            "fitness_reference", "fitness_reference_released", "smart_init", "crossover",
@@ -509,3 +510,9 @@ def _frozen(roll, speed, heading, world):
 def _progress(total, enabled):
     from tqdm.auto import tqdm
     return tqdm(total=total, desc="ga generations", disable=not enabled, leave=False)
+
+
+METHOD = Method(
+    name="ga", label="GA", config=GAConfig, solve=solve, execute=replay_executor, role="comparator",
+    trained=True, color="tab:orange", marker="s", fast=True, released_name="ga",
+    budgets={"smoke": {"max_generations": 20}, "quick": {"max_generations": 150}}, paper_times=(2369.0, None))

@@ -32,6 +32,7 @@ from ..nets import BatchedMLP, MaskedAdam, Tape, clip_grad_norm_per_scenario
 from ..solution import Solution, check_budget, mission_metrics
 from ..world import (Scenarios, WorldConfig, closed_loop_rollout, energy_per_slot, evaluation_draws,
                      fading, obs_dim, observe, sample_channel_noise, service_rate, step, trial_indices)
+from .spec import Method
 
 __all__ = ["L4VConfig", "LOSS_PRESETS", "solve", "L4VPolicy", "train_one_eager"]
 
@@ -422,3 +423,14 @@ def policy_from_state(state: dict, world: WorldConfig, *, learn_allocation: bool
     if dtype is not None:
         mlp = mlp.to(dtype)
     return L4VPolicy(mlp, world, learn_allocation)
+
+
+def _execute(artifacts, scenarios, world, rows, **_):
+    net = BatchedMLP.from_state(artifacts["policy_state"], rows)
+    return L4VPolicy(net, world, learn_allocation=net.dims[-1] > 2)
+
+
+METHOD = Method(
+    name="l4v", label="L4V", config=L4VConfig, solve=solve, execute=_execute, role="proposed",
+    trained=True, color="tab:blue", marker="o", fast=True, released_name="dso",
+    budgets={"smoke": {"max_updates": 40}, "quick": {"max_updates": 80}}, paper_times=(293.0, 0.053))

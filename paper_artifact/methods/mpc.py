@@ -51,6 +51,7 @@ import torch
 
 from ..solution import Solution, check_budget, mission_metrics
 from ..world import Scenarios, WorldConfig, closed_loop_rollout, rollout
+from .spec import Method
 
 __all__ = ["MPCConfig", "MPCController", "solve"]
 
@@ -193,3 +194,14 @@ def _with_progress(controller, total, enabled):
         bar.update(1)
         return out
     return policy
+
+
+def _execute(artifacts, scenarios, world, rows, *, budget=None, **_):
+    # MPC's execution *is* its online solve: a fresh controller, not a stored plan
+    return MPCController(scenarios if rows is None else scenarios[rows], world, replace(MPCConfig(), **(budget or {})))
+
+
+METHOD = Method(
+    name="mpc", label="MPC", config=MPCConfig, solve=solve, execute=_execute, role="comparator",
+    trained=False, color="tab:brown", marker="P", fast=True,
+    budgets={"smoke": {"inner_steps": 5}, "quick": {"inner_steps": 10}}, paper_times=(64.0, None))

@@ -71,6 +71,7 @@ import torch
 from ..solution import Solution, check_budget, mission_metrics
 from ..world import Scenarios, WorldConfig, completion_slots
 from . import tsp
+from .spec import Method, replay_executor
 
 __all__ = ["SCAConfig", "SCAProblem", "solve", "rate_lower_bound", "positions_to_controls"]
 
@@ -273,3 +274,9 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
 def _progress(total, enabled):
     from tqdm.auto import tqdm
     return tqdm(total=total, desc="sca scenarios", disable=not enabled, leave=False)
+
+
+METHOD = Method(
+    name="sca", label="SCA", config=SCAConfig, solve=solve, execute=replay_executor, role="extra",
+    trained=False, color="tab:olive", marker="*", fast=True,
+    budgets={"smoke": {"max_iters": 3}, "quick": {"max_iters": 5}})

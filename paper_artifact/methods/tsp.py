@@ -52,6 +52,7 @@ import torch
 
 from ..solution import Solution, check_budget, mission_metrics
 from ..world import Rollout, Scenarios, WorldConfig, closed_loop_rollout, completion_slots, rollout
+from .spec import Method, replay_executor
 
 __all__ = ["TSPConfig", "solve", "held_karp", "brute_force_order", "path_length", "plan",
            "execute_plan"]
@@ -233,3 +234,8 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     return Solution(method="tsp", metrics=metrics,
                     trajectories={"positions": roll.positions, "backlog": roll.backlog, **acts},
                     history={}, policy=order)
+
+
+METHOD = Method(
+    name="tsp", label="TSP", config=TSPConfig, solve=solve, execute=replay_executor, role="extra",
+    trained=False, color="tab:gray", marker="h", fast=True)
