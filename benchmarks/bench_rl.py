@@ -11,7 +11,7 @@ adding one change to the one before:
 2. ``+ flat gather``: the replay minibatch as one ``index_select`` (``ReplayBuffer.gather``);
 3. ``+ Adam floor``: sqrt of the second moment floored at the smallest normal float
    (``RowAdam``: it changes no bit, and sqrt is much slower on zeros and subnormals);
-4. ``+ flush subnormals``: FTZ/DAZ during training (``rl_env.FLUSH_DENORMALS``);
+4. ``+ flush subnormals``: FTZ/DAZ during training (``rl.loop.FLUSH_DENORMALS``);
 5. ``+ settings together``: all settings in one vector environment (``solve_settings``).
 
 The runs of a method follow each other in one process, so that they see the same machine
@@ -38,7 +38,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from paper_artifact.experiments import provenance  # noqa: E402
 from paper_artifact.files import atomic_write  # noqa: E402
-from paper_artifact.methods import ddpg, dqn, rl_env  # noqa: E402
+from paper_artifact import nets  # noqa: E402
+from paper_artifact.methods import ddpg, dqn  # noqa: E402
+from paper_artifact.methods.rl import loop, replay  # noqa: E402
 from paper_artifact.world import WorldConfig, sample_scenarios  # noqa: E402
 
 METHODS = {"dqn": dqn, "ddpg": ddpg}
@@ -60,20 +62,20 @@ ARMS = [  # (name, flat gather, Adam floor, flush subnormals, settings together)
 
 @contextlib.contextmanager
 def _arm(gather: bool, floor: bool, flush: bool):
-    gather_, init, flag = rl_env.ReplayBuffer.gather, rl_env.RowAdam.__init__, rl_env.FLUSH_DENORMALS
+    gather_, init, flag = replay.ReplayBuffer.gather, nets.RowAdam.__init__, loop.FLUSH_DENORMALS
 
     def init_without_floor(self, *a, **kw):
         init(self, *a, **kw)
         self._v_floor = 0.0
     if not gather:
-        rl_env.ReplayBuffer.gather = _advanced_index_gather
+        replay.ReplayBuffer.gather = _advanced_index_gather
     if not floor:
-        rl_env.RowAdam.__init__ = init_without_floor
-    rl_env.FLUSH_DENORMALS = flush
+        nets.RowAdam.__init__ = init_without_floor
+    loop.FLUSH_DENORMALS = flush
     try:
         yield
     finally:
-        rl_env.ReplayBuffer.gather, rl_env.RowAdam.__init__, rl_env.FLUSH_DENORMALS = gather_, init, flag
+        replay.ReplayBuffer.gather, nets.RowAdam.__init__, loop.FLUSH_DENORMALS = gather_, init, flag
 
 
 def _run(module, settings, episodes, arm):
@@ -91,8 +93,8 @@ def _run(module, settings, episodes, arm):
 
 def _same_agents(sols, ref, arm) -> int:
     """Every way of running gives the same agents: identical trajectories and weights, except
-    that the flush may leave a parameter below ``rl_env.FLUSH_EXACT_ABOVE`` in magnitude at
-    another tiny value (the bound argued at ``rl_env.FLUSH_DENORMALS``).  Returns how many
+    that the flush may leave a parameter below ``loop.FLUSH_EXACT_ABOVE`` in magnitude at
+    another tiny value (the bound argued at ``loop.FLUSH_DENORMALS``).  Returns how many
     parameters differ that way."""
     flush, tiny = arm[3], 0
     for a, b in zip(sols, ref):
@@ -101,7 +103,7 @@ def _same_agents(sols, ref, arm) -> int:
         for x, y in zip(a.policy.mlp.parameters(), b.policy.mlp.parameters()):
             d = x != y
             if d.any():
-                small = torch.maximum(x[d].abs(), y[d].abs()) < rl_env.FLUSH_EXACT_ABOVE
+                small = torch.maximum(x[d].abs(), y[d].abs()) < loop.FLUSH_EXACT_ABOVE
                 assert flush and bool(small.all()), (arm[0], x[d][~small], y[d][~small])
                 tiny += int(d.sum())
     return tiny

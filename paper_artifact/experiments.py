@@ -39,8 +39,8 @@ from . import provenance as _prov
 from . import runlog
 from .cli import check_scheduler
 from .files import ROOT, atomic_write, canonical_json, clean_stale, json_digest
-from .methods.rl_env import Checkpoint, RowWorld
-from .world import WorldConfig, sample_scenarios
+from .methods.rl.checkpoint import Checkpoint
+from .world import RowWorld, WorldConfig, sample_scenarios
 
 __all__ = ["Profile", "PROFILES", "Experiment", "EXPERIMENTS", "Shard", "shards", "run",
            "run_shard", "run_group", "groups", "GROUP", "missing_shards", "load_artifacts",
@@ -233,7 +233,7 @@ def provenance() -> dict:
 
 # Shards of a method with ``solve_settings`` (DQN, DDPG) that differ only in area, noise
 # or gain are trained together, up to this many per group: each agent trains exactly as
-# alone (``rl_env.stack_settings``; tested), but the group shares the lockstep loop's
+# alone (``methods.rl.env.stack_settings``; tested), but the group shares the lockstep loop's
 # per-slot overhead, which dominates a shard's tail when few of its agents are left.
 GROUP = 4
 
@@ -266,7 +266,7 @@ def run_shard(shard: Shard):
 
 
 # A DQN/DDPG group trains for up to hours; it saves its whole training state this often
-# (``rl_env.Checkpoint``, beside its shards) so that a killed run resumes where it was,
+# (``methods.rl.checkpoint.Checkpoint``, beside its shards) so that a killed run resumes where it was,
 # with identical results.  A save of a 40-agent group is about 60 MB and takes a second.
 CHECKPOINT_SECONDS = 600.0
 

@@ -1,4 +1,4 @@
-"""Batched per-scenario networks and their optimiser.
+"""Batched per-scenario networks and their optimisers.
 
 Every scenario of a batch owns an independent network: the weights of layer ``k`` are
 one tensor ``[B, in, out]`` applied with ``baddbmm``, so one forward pass evaluates all
@@ -14,7 +14,8 @@ import torch
 
 from .world import trial_generator, trial_indices
 
-__all__ = ["BatchedMLP", "MaskedAdam", "Tape", "clip_grad_norm_per_scenario", "HIDDEN"]
+__all__ = ["BatchedMLP", "MaskedAdam", "RowAdam", "keep_rows", "store_rows", "Tape",
+           "clip_grad_norm_per_scenario", "HIDDEN"]
 
 HIDDEN = (64, 64, 32)  # the 64-64-32 trunk shared by every learned method in the paper
 
@@ -152,6 +153,93 @@ class MaskedAdam:
             if self.weight_decay:
                 pi = pi * (1 - self.lr * self.weight_decay)
             p[idx] = pi - (self.lr / bc1) * mi / (vi.sqrt() / bc2_sqrt + self.eps)
+
+
+# ---------------------------------------------------------------------------
+# The working set of a batch of agents (the reinforcement-learning baselines): agents that
+# stop are removed from every per-agent tensor, the others step in lockstep.
+# ---------------------------------------------------------------------------
+
+class RowAdam:
+    """Adam for the working set of a ``BatchedMLP`` (``torch.optim.Adam``'s update rule, no
+    weight decay) on one flat ``[B, P]`` buffer of which the network's parameters are views.
+
+    Why not ``torch.optim.Adam``: its ``foreach`` path runs ~10 kernels per parameter
+    tensor, about 1 ms per DQN update here, and its ``fused`` kernel rounds a tensor's
+    vector body and tail differently (a scenario's result would depend on its position in
+    the batch).  On one buffer a step is seven elementwise kernels.  Every agent of the
+    working set steps at every call (lockstep), so the step count is shared.
+    Usage: ``g = opt.flat(grads)`` (per-parameter gradients, scenario-leading), clip ``g``
+    per scenario, ``opt.step(g)``; ``keep(rows)`` shrinks the working set.
+    """
+
+    def __init__(self, net, lr: float, betas=(0.9, 0.999), eps: float = 1e-8):
+        self.net, self.lr, self.betas, self.eps = net, lr, betas, eps
+        self.buf = self._adopt(self.flat(list(net.parameters())).detach().clone())
+        self.m = torch.zeros_like(self.buf)
+        self.v = torch.zeros_like(self.buf)
+        self.steps = 0
+        # torch's vectorised sqrt takes a slow path on zeros and subnormals (about 16x
+        # slower per element here), and half of v is zero: parameters no minibatch has
+        # touched yet, e.g. the heads of DQN's unchosen headings.  Raising v to the
+        # smallest normal number first leaves every denominator bit-identical whenever
+        # sqrt(tiny) / sqrt(1 - b2) (the largest that term can then be, at step 1) is
+        # below a quarter ulp of eps: sqrt(v)/c + eps rounds to eps either way.  For
+        # float32 and eps = 1e-8: 3.4e-18 against 2.2e-16.
+        tiny = torch.finfo(self.buf.dtype).tiny
+        exact = math.sqrt(tiny) / math.sqrt(1 - betas[1]) < eps * 2.0 ** -26
+        self._v_floor = tiny if exact else 0.0
+
+    @staticmethod
+    def flat(tensors) -> torch.Tensor:
+        return torch.cat([t.reshape(t.shape[0], -1) for t in tensors], 1)
+
+    def _adopt(self, buf: torch.Tensor) -> torch.Tensor:
+        # parameters() lists the weights, then the biases: the order of ``flat``
+        off = 0
+        for plist in (self.net.weights, self.net.biases):
+            for k, p in enumerate(plist):
+                n = p[0].numel()
+                plist[k] = torch.nn.Parameter(buf[:, off:off + n].view(buf.shape[0], *p.shape[1:]))
+                off += n
+        self.net.batch = buf.shape[0]
+        return buf
+
+    @torch.no_grad()
+    def step(self, g: torch.Tensor) -> None:
+        b1, b2 = self.betas
+        self.steps += 1
+        self.m.mul_(b1).add_(g, alpha=1 - b1)
+        self.v.mul_(b2).addcmul_(g, g, value=1 - b2)
+        denom = (self.v.clamp(min=self._v_floor).sqrt() / math.sqrt(1 - b2 ** self.steps)).add_(self.eps)
+        self.buf.addcdiv_(self.m, denom, value=-self.lr / (1 - b1 ** self.steps))
+
+    def keep(self, rows: torch.Tensor) -> None:
+        self.buf = self._adopt(self.buf[rows])
+        self.m, self.v = self.m[rows], self.v[rows]
+
+
+@torch.no_grad()
+def store_rows(dest, src, dest_rows: torch.Tensor, src_rows: torch.Tensor) -> None:
+    """Copy networks ``src_rows`` of ``src`` into ``dest_rows`` of ``dest`` (BatchedMLPs)."""
+    for pd, ps in zip(dest.parameters(), src.parameters()):
+        pd[dest_rows] = ps[src_rows]
+
+
+@torch.no_grad()
+def keep_rows(rows: torch.Tensor, *, nets=(), parts=()) -> None:
+    """Shrink the working set to ``rows``: the weights of ``BatchedMLP`` networks without
+    an optimizer (targets) and every object with a ``keep(rows)`` method (``RowAdam``,
+    environment, memory, streams, rule).  Parameters are replaced by new, smaller ones:
+    autograd caches a leaf's shape, so resizing ``p.data`` in place is not allowed."""
+    for net in nets:
+        for plist in (net.weights, net.biases):
+            for k, p in enumerate(plist):
+                plist[k] = torch.nn.Parameter(p.detach()[rows].clone(), requires_grad=p.requires_grad)
+        net.batch = len(rows)
+    for part in parts:
+        part.keep(rows)
+
 
 
 class _TapedMLP(torch.autograd.Function):

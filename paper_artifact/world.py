@@ -27,9 +27,9 @@ import numpy as np
 import torch
 
 __all__ = [
-    "WorldConfig", "Scenarios", "sample_scenarios", "sample_channel_noise", "evaluation_draws",
+    "WorldConfig", "RowWorld", "Scenarios", "sample_scenarios", "sample_channel_noise", "evaluation_draws",
     "fading", "service_rate", "step", "observe", "obs_dim", "Rollout", "rollout",
-    "closed_loop_rollout", "completion_slots", "trial_indices", "completion_lower_bound",
+    "closed_loop_rollout", "freeze_after_completion", "completion_slots", "trial_indices", "completion_lower_bound",
     "propulsion_power", "energy_per_slot", "ROTARY_WING",
 ]
 
@@ -120,6 +120,41 @@ class WorldConfig:
     @property
     def done_threshold(self) -> float:
         return self.success_tol * self.num_users
+
+
+class RowWorld:
+    """The world of a batch stacked from several settings: ``area_size``, ``eta`` and
+    ``sigma2`` are per-row float tensors ``[B, 1]`` (they broadcast against ``[B, N]`` and
+    ``[B, 2]``), every other ``WorldConfig`` field is shared and read from the first world.
+    ``step`` (and ``service_rate``) accept it in place of a ``WorldConfig`` and round
+    exactly as with each row's own scalars, so a row trains as it would in its own world."""
+
+    ROW_FIELDS = ("area_size", "eta", "sigma2")
+
+    def __init__(self, worlds, dtype=torch.float32):
+        base = worlds[0]
+        for f in dataclasses.fields(WorldConfig):
+            if f.name in self.ROW_FIELDS:
+                continue
+            values = sorted({getattr(w, f.name) for w in worlds}, key=str)
+            if len(values) > 1:
+                raise ValueError(f"stacked settings must share WorldConfig.{f.name}, got {values}; "
+                                 f"only {', '.join(self.ROW_FIELDS)} may differ between rows")
+        self.base = base
+        for name in self.ROW_FIELDS:
+            setattr(self, name, torch.tensor([getattr(w, name) for w in worlds], dtype=dtype).unsqueeze(-1))
+
+    def __getattr__(self, name):        # the shared fields and properties
+        if name == "base":
+            raise AttributeError(name)
+        return getattr(self.base, name)
+
+    def keep(self, rows: torch.Tensor) -> "RowWorld":
+        new = object.__new__(RowWorld)
+        new.base = self.base
+        for name in self.ROW_FIELDS:
+            setattr(new, name, getattr(self, name)[rows])
+        return new
 
 
 # ---------------------------------------------------------------------------
@@ -318,7 +353,7 @@ def service_rate(q: torch.Tensor, users: torch.Tensor, alloc: torch.Tensor | Non
     path = dist2 if world.nu == 2.0 else dist2 ** (world.nu / 2.0)
     # ``eta / (sigma2 path)`` written as torch evaluates it for a Python-number eta
     # (``Tensor.__rdiv__``: reciprocal, then multiply), so that eta and sigma2 may also be
-    # per-scenario tensors ``[B,1]`` (``rl_env.RowWorld``) with bit-identical rounding.
+    # per-scenario tensors ``[B,1]`` (``RowWorld``) with bit-identical rounding.
     snr = (world.sigma2 * path).reciprocal() * world.eta
     if xi is not None:
         snr = snr * xi
@@ -435,6 +470,23 @@ def completion_slots(backlog: torch.Tensor, world: WorldConfig) -> torch.Tensor:
     first = torch.argmax(done.to(torch.int8), dim=1) + 1
     first = torch.where(done.any(1), first, torch.full_like(first, world.horizon))
     return first.clamp(max=world.horizon)
+
+
+def freeze_after_completion(roll: Rollout, speed: torch.Tensor, world: WorldConfig) -> tuple[Rollout, torch.Tensor]:
+    """An open-loop rollout (``rollout``) as ``closed_loop_rollout`` would have executed
+    it: from its completion slot on, a mission that succeeded holds its final position and
+    backlog, is no longer served (rate 0) and no longer moves (``speed [B,T]`` 0).  Returns
+    the frozen rollout and speed (what a planner's executed trajectory is)."""
+    T = completion_slots(roll.backlog, world)
+    success = roll.backlog[:, 1:].sum(-1).lt(world.done_threshold).any(1)
+    t = torch.arange(roll.positions.shape[1])
+    after = (t[None, :] > T[:, None]) & success[:, None]                   # [B, T+1]
+    idx = torch.where(after, T[:, None], t[None, :])
+    positions = torch.gather(roll.positions, 1, idx[..., None].expand(-1, -1, 2))
+    backlog = torch.gather(roll.backlog, 1, idx[..., None].expand(-1, -1, roll.backlog.shape[-1]))
+    rates = torch.where(after[:, 1:, None], torch.zeros_like(roll.rates), roll.rates)
+    speed = torch.where(after[:, 1:], torch.zeros_like(speed), speed)
+    return Rollout(positions, backlog, rates), speed
 
 
 def completion_lower_bound(scenarios: Scenarios, world: WorldConfig, *,

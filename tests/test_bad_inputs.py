@@ -14,7 +14,7 @@ from paper_artifact import claims, cli, manifest, report, run
 from paper_artifact import experiments as ex
 from paper_artifact.methods import BUILTIN
 from paper_artifact.methods import get as method
-from paper_artifact.methods import rl_env
+from paper_artifact.methods.rl.checkpoint import Checkpoint
 from paper_artifact.world import WorldConfig, sample_scenarios
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -159,15 +159,15 @@ def test_a_checkpoint_of_another_run_is_never_unpickled(tmp_path):
     class Evil:
         def __reduce__(self):
             return (Path.write_text, (marker, "code ran"))
-    ck = rl_env.Checkpoint(tmp_path / "x.ckpt")
+    ck = Checkpoint(tmp_path / "x.ckpt")
     ck.save({"fingerprint": "other run", "payload": Evil()})
     with pytest.warns(UserWarning, match="is of another run"):
-        assert rl_env.Checkpoint(tmp_path / "x.ckpt").load("this run") is None
+        assert Checkpoint(tmp_path / "x.ckpt").load("this run") is None
     assert not marker.exists()
     legacy = tmp_path / "legacy.ckpt"               # a bare pickle (older format): refused unread
     torch.save({"fingerprint": "this run", "payload": Evil()}, legacy)
     with pytest.warns(UserWarning, match="unreadable checkpoint"):
-        assert rl_env.Checkpoint(legacy).load("this run") is None
+        assert Checkpoint(legacy).load("this run") is None
     assert not marker.exists()
 
 

@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import pytest
 import torch
 
-from paper_artifact.methods import rl_env
+from paper_artifact.methods.rl import loop, replay
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -44,7 +44,7 @@ def test_same_agents_counts_only_tiny_parameters_moved_by_the_flush():
     moved = [_sol([0.0, 1.25], [0.5, -1.5e-30])]
     with pytest.raises(AssertionError):               # a trajectory moved
         bench_rl._same_agents(moved, ref, FLUSH)
-    assert rl_env.FLUSH_EXACT_ABOVE > 1.5e-30
+    assert loop.FLUSH_EXACT_ABOVE > 1.5e-30
 
 
 def test_bench_rl_runs_every_arm_and_writes_its_table(tmp_path):
@@ -55,5 +55,5 @@ def test_bench_rl_runs_every_arm_and_writes_its_table(tmp_path):
     assert all(r["agent_updates"] > 0 and r["seconds"] > 0 for r in rows)
     assert rows[0]["speedup_vs_before"] == 1.0
     # the arms restore the code they swapped out
-    assert rl_env.FLUSH_DENORMALS is True
-    assert rl_env.ReplayBuffer.gather is not bench_rl._advanced_index_gather
+    assert loop.FLUSH_DENORMALS is True
+    assert replay.ReplayBuffer.gather is not bench_rl._advanced_index_gather

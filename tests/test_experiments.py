@@ -231,13 +231,13 @@ def test_rl_shards_of_one_world_shape_are_grouped_with_the_same_rows(tmp_path):
 
 
 def test_a_group_killed_mid_training_resumes_from_its_checkpoint(tmp_path, monkeypatch):
-    from paper_artifact.methods import rl_env
+    from paper_artifact.methods.rl.checkpoint import Checkpoint
     prof = ex.Profile("test", trials=2, budgets={"dqn": {"max_episodes": 6, "max_slots": 30,
                                                          "buffer_size": 200}})
     sweep = ex.Experiment("g", methods=("dqn",), param="sigma2", values=(0.1, 0.2),
                           world={"num_users": 2, "area_size": 4.0})
     straight = ex.run(sweep, prof, data_root=tmp_path / "straight", progress=False)
-    calls, real_save = [0], rl_env.Checkpoint.save
+    calls, real_save = [0], Checkpoint.save
 
     def due(self):
         calls[0] += 1
@@ -247,8 +247,8 @@ def test_a_group_killed_mid_training_resumes_from_its_checkpoint(tmp_path, monke
         real_save(self, state)
         if calls[0] == 100:
             raise KeyboardInterrupt
-    monkeypatch.setattr(rl_env.Checkpoint, "due", due)
-    monkeypatch.setattr(rl_env.Checkpoint, "save", save_then_die)
+    monkeypatch.setattr(Checkpoint, "due", due)
+    monkeypatch.setattr(Checkpoint, "save", save_then_die)
     root = tmp_path / "killed"
     with pytest.raises(KeyboardInterrupt):
         ex.run(sweep, prof, data_root=root, progress=False)

@@ -8,10 +8,15 @@ import pandas as pd
 import pytest
 import torch
 
-from paper_artifact.methods import a2c, ddpg, dqn, get, rl_env
-from paper_artifact.nets import BatchedMLP
-from paper_artifact.methods.rl_env import (ReplayBuffer, RowAdam, ScenarioStreams, StopRule, VecEnv,
-                                           discounted_returns, project_into_area)
+from paper_artifact.methods import a2c, ddpg, dqn, get
+from paper_artifact.methods.a2c import discounted_returns
+from paper_artifact.methods.rl import env as mission
+from paper_artifact.methods.rl import loop
+from paper_artifact.methods.rl.checkpoint import Checkpoint
+from paper_artifact.methods.rl.env import MissionMDP, project_into_area
+from paper_artifact.methods.rl.loop import StopRule
+from paper_artifact.methods.rl.replay import ReplayBuffer, ScenarioStreams
+from paper_artifact.nets import BatchedMLP, RowAdam
 from paper_artifact.solution import METRIC_COLUMNS
 from paper_artifact.world import (Scenarios, WorldConfig, completion_slots, rollout, sample_scenarios,
                                   service_rate)
@@ -37,30 +42,35 @@ def test_moves_are_cut_at_the_boundary():
     assert (v <= speed + 1e-7).all()
 
 
+def _mdp(scenarios, max_slots, cap_reward):
+    return MissionMDP(scenarios.users, scenarios.demand, scenarios.start, EASY, max_slots=max_slots,
+                      reward_scale=10.0, success_bonus=100.0, oob_penalty=5.0, cap_reward=cap_reward)
+
+
 def test_released_reward_and_episode_ends():
     s = Scenarios.from_arrays([[[1.0, 0.0], [-1.0, 1.0]]], [[3.0, 2.0]], [[1.9, 0.0]])
-    env = VecEnv(s, EASY, max_slots=2, reward_scale=10.0, success_bonus=100.0, oob_penalty=5.0,
-                 cap_reward=False)
+    mdp = _mdp(s, 2, False)
+    start = mission.reset(mdp)
     # heading 0 leaves the area: -5, and the slot is served at the clamped point (2, 0)
-    obs, r, term, trunc = env.step(torch.tensor([0.2]), torch.tensor([0.0]))
+    env, obs, r, term, trunc = mission.step(mdp, start, torch.tensor([0.2]), torch.tensor([0.0]))
     q = torch.tensor([[2.0, 0.0]])
     rate = service_rate(q, s.users, None, None, EASY)
     assert torch.allclose(env.q, q, atol=1e-6)
     assert r.item() == pytest.approx(10 * EASY.tau * rate.sum().item() - 5.0, rel=1e-5)
     assert torch.allclose(env.d, s.demand - EASY.tau * rate, atol=1e-6)
     assert obs.shape == (1, 3 * 2 + 2) and not term.item() and not trunc.item()
-    _, r, term, trunc = env.step(torch.tensor([0.2]), torch.tensor([math.pi]))
+    assert torch.equal(start.q, s.start) and start.t.item() == 0    # the step is pure: start unchanged
+    env, _, r, term, trunc = mission.step(mdp, env, torch.tensor([0.2]), torch.tensor([math.pi]))
     assert not term.item() and trunc.item()                          # cap: truncated, not terminal
-    env.reset(torch.tensor([True]))
+    env = mission.restart(mdp, env, torch.tensor([True]))
     assert torch.equal(env.q, s.start) and env.t.item() == 0 and env.ep_return.item() == 0
 
     # completion pays +100 and is terminal; the released reward counts every user's
     # rate, the capped one only what was left
     tiny = Scenarios.from_arrays([[[1.0, 0.0], [-1.0, 1.0]]], [[1e-4, 1e-4]])
     for cap in (False, True):
-        env = VecEnv(tiny, EASY, max_slots=500, reward_scale=10.0, success_bonus=100.0,
-                     oob_penalty=5.0, cap_reward=cap)
-        _, r, term, _ = env.step(torch.tensor([0.2]), torch.tensor([0.0]))
+        mdp = _mdp(tiny, 500, cap)
+        env, _, r, term, _ = mission.step(mdp, mission.reset(mdp), torch.tensor([0.2]), torch.tensor([0.0]))
         assert term.item()
         delivered = 2e-4 if cap else EASY.tau * service_rate(env.q, tiny.users, None, None, EASY).sum().item()
         assert r.item() == pytest.approx(10 * delivered + 100.0, rel=1e-5)
@@ -405,7 +415,7 @@ def test_stopped_agents_are_frozen_and_budget_keys_checked(name):
 
 
 # ---------------------------------------------------------------------------
-# several settings in one vector environment (rl_env.stack_settings)
+# several settings in one vector environment (rl.env.stack_settings)
 # ---------------------------------------------------------------------------
 
 GROUPED = {"dqn": dqn, "ddpg": ddpg}
@@ -450,15 +460,14 @@ def test_stacked_settings_must_share_everything_but_area_noise_and_gain():
 
 @pytest.mark.parametrize("name", list(GROUPED))
 def test_flushing_subnormals_changes_no_result(name, monkeypatch):
-    # training flushes subnormals to zero for speed (rl_env.FLUSH_DENORMALS); the results
+    # training flushes subnormals to zero for speed (rl.loop.FLUSH_DENORMALS); the results
     # must be those of IEEE arithmetic bit for bit (checked here on short runs, and on the
     # committed full-length default shards by tests/test_regression.py -m slow).  On longer
-    # runs a parameter below rl_env.FLUSH_EXACT_ABOVE may differ (benchmarks/bench_rl.py)
-    from paper_artifact.methods import rl_env
+    # runs a parameter below rl.loop.FLUSH_EXACT_ABOVE may differ (benchmarks/bench_rl.py)
     s = sample_scenarios(EASY, 3, seed=5)
     runs = {}
     for flush in (True, False):
-        monkeypatch.setattr(rl_env, "FLUSH_DENORMALS", flush)
+        monkeypatch.setattr(loop, "FLUSH_DENORMALS", flush)
         runs[flush] = GROUPED[name].solve(s, EASY, seed=0, max_episodes=6, max_slots=60)
     a, b = runs[True], runs[False]
     for k in a.trajectories:
@@ -470,14 +479,14 @@ def test_flushing_subnormals_changes_no_result(name, monkeypatch):
 
 
 # ---------------------------------------------------------------------------
-# interrupted training resumes from its checkpoint (rl_env.Checkpoint)
+# interrupted training resumes from its checkpoint (rl.checkpoint.Checkpoint)
 # ---------------------------------------------------------------------------
 
 class _Killed(Exception):
     pass
 
 
-class _KilledAfter(rl_env.Checkpoint):
+class _KilledAfter(Checkpoint):
     """Saves every ``period``-th slot and dies right after its ``kill_at``-th save."""
 
     def __init__(self, path, period, kill_at=None):
@@ -530,7 +539,7 @@ def test_a_checkpoint_of_another_run_is_not_resumed(tmp_path):
     killed.tag = "abc123"
     with pytest.raises(_Killed):
         dqn.solve(s, EASY, seed=0, checkpoint=killed, **SHORT)
-    other = rl_env.Checkpoint(path)
+    other = Checkpoint(path)
     with pytest.warns(UserWarning, match="tag 'abc123'.* is of another run"):
         fresh = dqn.solve(s, EASY, seed=1, checkpoint=other, **SHORT)    # another seed
     assert other.resumed == 0
@@ -538,6 +547,6 @@ def test_a_checkpoint_of_another_run_is_not_resumed(tmp_path):
         train_seconds=fresh.metrics.train_seconds, exec_seconds=fresh.metrics.exec_seconds))
     path.write_bytes(b"not a checkpoint")
     with pytest.warns(UserWarning, match="unreadable checkpoint"):
-        dqn.solve(s, EASY, seed=1, checkpoint=rl_env.Checkpoint(path), **SHORT)
+        dqn.solve(s, EASY, seed=1, checkpoint=Checkpoint(path), **SHORT)
     with pytest.raises(ValueError, match="Checkpoint.every"):
-        rl_env.Checkpoint(path, every=-1)
+        Checkpoint(path, every=-1)

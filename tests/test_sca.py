@@ -5,8 +5,8 @@ import pytest
 import torch
 
 from paper_artifact.methods import sca, tsp
-from paper_artifact.world import (WorldConfig, sample_channel_noise,
-                                  sample_scenarios)
+from paper_artifact.world import (WorldConfig, fading, rollout, sample_channel_noise,
+                                  sample_scenarios, service_rate)
 
 from .easy import EASY, EASY_SCENARIOS, assert_common_guarantees
 
@@ -31,6 +31,29 @@ def test_rate_lower_bound_is_global_and_tight(nu):
         assert (b >= 0).all() and (lb <= g + 1e-12).all()       # under-estimator everywhere
         at = np.abs(z - z0).argmin()
         assert lb[:, at] == pytest.approx(g[:, at], abs=1e-12)  # tight at the linearisation point
+
+
+@pytest.mark.parametrize("world", [WorldConfig(), WorldConfig(nu=3.0, kappa=0.5, rician_k=4.0)])
+def test_surrogate_world_is_the_world_model(world):
+    """SCA's own float64 rate and backlog recursion (numpy, for the convex subproblems) are
+    the world model's ``service_rate`` and ``rollout``, fading included."""
+    T, N = 40, world.num_users
+    s = sample_scenarios(world, 1, seed=4, dtype=torch.float64)
+    gen = torch.Generator().manual_seed(0)
+    heading = 2 * np.pi * torch.rand(1, T, generator=gen, dtype=torch.float64)
+    speed = world.v_max * torch.rand(1, T, generator=gen, dtype=torch.float64)
+    noise = sample_channel_noise(world, 1, T, seed=4, dtype=torch.float64)
+    xi = fading(noise, world)
+    roll = rollout(s, world, speed, heading, noise=noise if xi is not None else None)
+    c = world.eta / world.sigma2 * (np.ones((T, N)) if xi is None else xi[0].numpy())
+    q = roll.positions[0, 1:].numpy()
+    z = ((q[:, None, :] - s.users[0].numpy()[None]) ** 2).sum(-1)
+    rate = service_rate(roll.positions[0, 1:], s.users[0].expand(T, -1, -1), None,
+                        None if xi is None else xi[0], world)
+    np.testing.assert_allclose(sca._rate(z, c, world), rate.numpy(), rtol=1e-12)
+    backlog = sca._backlog(q, s.users[0].numpy(), s.demand[0].numpy(), c, world)
+    np.testing.assert_allclose(backlog, roll.backlog[0, 1:].numpy(), rtol=1e-12, atol=1e-12)
+    assert (backlog[-1] < backlog[0]).all()                # something was served
 
 
 def test_common_guarantees(easy_solution):

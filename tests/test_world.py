@@ -5,9 +5,9 @@ import pytest
 import torch
 
 from paper_artifact.world import (
-    Scenarios, WorldConfig, closed_loop_rollout, completion_lower_bound, completion_slots,
-    energy_per_slot, fading, observe, propulsion_power, rollout, sample_channel_noise,
-    sample_scenarios, service_rate, step,
+    RowWorld, Scenarios, WorldConfig, closed_loop_rollout, completion_lower_bound, completion_slots,
+    energy_per_slot, fading, freeze_after_completion, observe, propulsion_power, rollout,
+    sample_channel_noise, sample_scenarios, service_rate, step,
 )
 
 torch.set_num_threads(1)
@@ -92,6 +92,39 @@ def test_completion_slots():
     b[2, 1:] = 0.0015                                                 # total 0.003 >= 0.002: not done
     b[2, 4:] = 0.0009                                                 # total 0.0018 < 0.002: done at 4
     assert completion_slots(b, w).tolist() == [3, 10, 4]
+
+
+def test_an_open_loop_plan_frozen_after_completion_is_its_closed_loop_execution():
+    """``freeze_after_completion`` (planners: GA, TSP, SCA) is the rule ``closed_loop_rollout``
+    applies as it goes: a mission that has succeeded no longer moves, changes or is served."""
+    w = WorldConfig(num_users=2, area_size=4.0, horizon=200)
+    s = sample_scenarios(w, 3, seed=2, dtype=torch.float64)
+    to_user = s.users[:, 0] - s.start
+    heading = torch.atan2(to_user[:, 1], to_user[:, 0])[:, None].expand(3, w.horizon).contiguous()
+    flown_so_far = w.v_max * torch.arange(w.horizon, dtype=torch.float64)
+    speed = (to_user.norm(dim=-1, keepdim=True) - flown_so_far).clamp(0.0, w.v_max)  # to user 0, then hover
+    speed[2], heading[2] = w.v_max, heading[2] + math.pi     # one flies away: never finishes
+    roll, flown = freeze_after_completion(rollout(s, w, speed, heading), speed, w)
+    slot = iter(range(w.horizon))
+    replay = lambda obs: (lambda t: {"speed": speed[:, t], "heading": heading[:, t]})(next(slot))  # noqa: E731
+    ref, acts = closed_loop_rollout(replay, s, w, stop_when_done=False)
+    done = completion_slots(roll.backlog, w)
+    assert (done[:2] < w.horizon).all() and done[2] == w.horizon        # both cases exercised
+    for a, b in ((roll.positions, ref.positions), (roll.backlog, ref.backlog), (roll.rates, ref.rates),
+                 (flown, acts["speed"])):
+        assert torch.equal(a, b)
+
+
+def test_row_world_rounds_as_each_rows_own_world():
+    worlds = [WorldConfig(), WorldConfig(area_size=15.0, eta=2.0), WorldConfig(sigma2=0.25)]
+    s = [sample_scenarios(w, 2, seed=1) for w in worlds]
+    users = torch.cat([x.users for x in s])
+    q = torch.cat([x.start for x in s]) + 0.3
+    stacked = service_rate(q, users, None, None, RowWorld([w for w in worlds for _ in range(2)]))
+    alone = torch.cat([service_rate(q[2 * i:2 * i + 2], x.users, None, None, w) for i, (x, w) in enumerate(zip(s, worlds))])
+    assert torch.equal(stacked, alone)
+    with pytest.raises(ValueError, match=r"must share WorldConfig\.v_max"):
+        RowWorld([WorldConfig(), WorldConfig(v_max=0.3)])
 
 
 # -- the certified lower bound -----------------------------------------------------------

@@ -1,8 +1,8 @@
 """A2C baseline (paper Sec. VI-B): a categorical policy over 8 headings at fixed speed
 ``v_max`` and a state-value critic on one shared 64-64-32 trunk, trained per scenario on
-the mission MDP of ``rl_env`` (released reward) with one update per whole episode.
+the mission MDP of ``rl.env`` (released reward) with one update per whole episode.
 
-One independent agent per scenario, all in lockstep (see ``rl_env``).  Per update every
+One independent agent per scenario, all in lockstep (see ``rl.loop``).  Per update every
 still-training scenario samples one episode from its start (until success or
 ``max_slots``); then, with whole-episode Monte-Carlo returns ``G_t`` (gamma = 0.99, no
 bootstrap at the cap, as released) and advantages ``A_t = G_t - V(s_t)`` (detached,
@@ -15,7 +15,7 @@ collected without a graph and the network is re-applied to the stacked episode o
 same loss and gradient: the weights do not change during an episode).
 
 Training ends after ``max_episodes`` updates or at the released convergence rule
-(``rl_env.StopRule``, needing 10 episodes here).  The final policy is executed on the
+(``rl.loop.StopRule``, needing 10 episodes here).  The final policy is executed on the
 world model for ``world.horizon`` slots, *sampling* its actions (released), and scored
 by ``mission_metrics``.
 
@@ -46,14 +46,15 @@ from dataclasses import dataclass, replace
 import torch
 import torch.nn.functional as F
 
-from ..nets import BatchedMLP, clip_grad_norm_per_scenario
+from ..nets import BatchedMLP, RowAdam, clip_grad_norm_per_scenario, keep_rows, store_rows
 from ..solution import Solution, check_budget
 from ..world import Scenarios, WorldConfig, obs_dim
-from .rl_env import (InArea, RowAdam, ScenarioStreams, Training, discounted_returns, keep_rows, make_env,
-                     make_rule, score, store_rows, validate_config)
-from .spec import Method, check_outputs
+from .rl.env import InArea, MissionMDP, observation, reset, step
+from .rl.loop import Training, make_rule, score
+from .rl.replay import ScenarioStreams
+from .spec import Method, check_outputs, validate_config
 
-__all__ = ["A2CConfig", "A2CPolicy", "episode_loss", "solve"]
+__all__ = ["A2CConfig", "A2CPolicy", "episode_loss", "discounted_returns", "solve"]
 
 
 @dataclass(frozen=True)
@@ -74,7 +75,7 @@ class A2CConfig:
     success_bonus: float = 100.0   # ... + bonus at completion ...
     oob_penalty: float = 5.0       # ... - penalty for a move out of the area
     cap_reward: bool = False       # True: count only what was really delivered
-    conv_min_episodes: int = 10    # released rule (rl_env.StopRule)
+    conv_min_episodes: int = 10    # released rule (rl.loop.StopRule)
     conv_window: int = 10
     conv_tol: float = 1e-3
     conv_patience: int = 5
@@ -82,7 +83,7 @@ class A2CConfig:
     high_return_after: int = 100
 
     def __post_init__(self):
-        validate_config(self, unit=("gamma",),
+        validate_config(self, unit=("gamma",), may_be_inf=("high_return_after",),
                         positive=("num_headings", "lr", "grad_clip", "max_episodes", "max_slots",
                                   "conv_window", "conv_patience"))
 
@@ -108,6 +109,17 @@ class A2CPolicy:
         logits = self.mlp(obs)[..., :self.num_headings]
         k = logits.argmax(-1) if self.stream is None else self.sample(logits, self.stream.next())
         return {"speed": torch.full_like(obs[..., 0], self.world.v_max), "heading": self.heading(k, obs.dtype)}
+
+
+def discounted_returns(rewards: torch.Tensor, gamma: float) -> torch.Tensor:
+    """``G_t = sum_{s >= t} gamma^(s-t) r_s`` along the last axis (``[B, T]``), by the
+    backward recursion (rewards after a row's end must already be zero)."""
+    G = torch.zeros_like(rewards)
+    acc = torch.zeros_like(rewards[..., 0])
+    for t in range(rewards.shape[-1] - 1, -1, -1):
+        acc = rewards[..., t] + gamma * acc
+        G[..., t] = acc
+    return G
 
 
 def episode_loss(net: BatchedMLP, obs, actions, rewards, live, cfg: A2CConfig):
@@ -153,7 +165,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     final = copy.deepcopy(net)              # each scenario's network once it has stopped
     opt = RowAdam(net, lr=cfg.lr)
     policy = A2CPolicy(net, world, K)
-    env = make_env(scenarios, world, cfg)
+    mdp = MissionMDP.of(scenarios, world, cfg)
     explore = ScenarioStreams(seed, first, B, 1, "explore", block=T, dtype=dtype)
     rule = make_rule(B, cfg)
 
@@ -168,16 +180,16 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     t0 = time.perf_counter()
     for e in range(cfg.max_episodes):
         # --- one sampled episode per scenario, without a graph -------------------------
-        env.reset(torch.ones(len(rows), dtype=torch.bool))
+        env = reset(mdp)
         explore.restart()   # one block of T uniforms per episode: draws never depend on other rows
         live = torch.ones(len(rows), dtype=torch.bool)
         obs_l, act_l, rew_l, live_l = [], [], [], []
-        obs = env.obs()
+        obs = observation(env)
         for t in range(T):
             with torch.no_grad():
                 k = policy.sample(net(obs)[:, :K], explore.next())
-            next_obs, reward, terminated, truncated = env.step(
-                torch.full_like(obs[:, 0], world.v_max), policy.heading(k, dtype))
+            env, next_obs, reward, terminated, truncated = step(
+                mdp, env, torch.full_like(obs[:, 0], world.v_max), policy.heading(k, dtype))
             obs_l.append(obs), act_l.append(k), rew_l.append(reward), live_l.append(live)
             live = live & ~terminated        # a finished row keeps stepping, masked out
             obs = next_obs
@@ -214,7 +226,8 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
             out_episodes[done] = rule.episodes[stop]
             out_converged[done] = rule.converged_at[stop]
             keep = (~stop).nonzero().squeeze(1)
-            keep_rows(keep, parts=(opt, env, explore, rule))
+            keep_rows(keep, parts=(opt, explore, rule))
+            mdp = mdp.keep(keep)
             rows = rows[keep]
         bar.update(1)
         bar.set_postfix(training=len(rows), slots=int(slots.max()))

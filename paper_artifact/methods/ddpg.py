@@ -1,10 +1,10 @@
 """DDPG baseline (paper Sec. VI-B; Silver et al. 2014 / Lillicrap et al. 2016): a
 deterministic actor for continuous heading and speed and a Q-critic on (state, action),
-trained per scenario on the mission MDP of ``rl_env`` (released reward), one update per
+trained per scenario on the mission MDP of ``rl.env`` (released reward), one update per
 environment step.
 
 One independent agent per scenario (actor, critic, their targets and Adams, replay
-memory, noise scale, episode count, stop), all in lockstep (see ``rl_env``).  Per slot:
+memory, noise scale, episode count, stop), all in lockstep (see ``rl.loop``).  Per slot:
 
     (theta, v) = (pi tanh z_0, v_max sigmoid z_1) of the actor, plus N(0, s^2) noise on
     each, clipped to [-pi, pi] x [0, v_max]; store (s, a, r, s', terminal)
@@ -14,7 +14,7 @@ memory, noise scale, episode count, stop), all in lockstep (see ``rl_env``).  Pe
         targets: p' <- 0.005 p + 0.995 p';  s <- max(0.995 s, 0.01)
 
 Training ends per scenario after ``max_episodes`` episodes or at the released
-convergence rule (``rl_env.StopRule``, needing 10 episodes here).  The final
+convergence rule (``rl.loop.StopRule``, needing 10 episodes here).  The final
 deterministic actor is executed on the world model for ``world.horizon`` slots and
 scored by ``mission_metrics``.
 
@@ -39,11 +39,12 @@ from dataclasses import dataclass, replace
 
 import torch
 
-from ..nets import BatchedMLP, clip_grad_norm_per_scenario
+from ..nets import BatchedMLP, RowAdam, clip_grad_norm_per_scenario, keep_rows
 from ..solution import Solution, check_budget
 from ..world import Scenarios, WorldConfig, obs_dim
-from .rl_env import InArea, RowAdam, keep_rows, stack_settings, score, train_off_policy, validate_config
-from .spec import Method
+from .rl.env import InArea, stack_settings
+from .rl.loop import score, train_off_policy
+from .spec import Method, validate_config
 
 __all__ = ["DDPGConfig", "DDPGPolicy", "DDPGLearner", "solve", "solve_settings", "soft_update", "noise_after", "q_value"]
 
@@ -69,7 +70,7 @@ class DDPGConfig:
     success_bonus: float = 100.0  # ... + bonus at completion ...
     oob_penalty: float = 5.0      # ... - penalty for a move out of the area
     cap_reward: bool = False      # True: count only what was really delivered
-    conv_min_episodes: int = 10   # released rule (rl_env.StopRule)
+    conv_min_episodes: int = 10   # released rule (rl.loop.StopRule)
     conv_window: int = 10
     conv_tol: float = 1e-3
     conv_patience: int = 5
@@ -77,7 +78,7 @@ class DDPGConfig:
     high_return_after: int = 100
 
     def __post_init__(self):
-        validate_config(self, unit=("gamma", "target_tau", "noise_decay"),
+        validate_config(self, unit=("gamma", "target_tau", "noise_decay"), may_be_inf=("high_return_after",),
                         positive=("actor_lr", "critic_lr", "buffer_size", "batch_size",
                                   "learning_starts", "grad_clip", "max_episodes", "max_slots",
                                   "conv_window", "conv_patience"))
@@ -132,7 +133,7 @@ def _step(opt: RowAdam, loss: torch.Tensor, clip: float) -> None:
 class DDPGLearner:
     """The ``B`` DDPG agents of a batch: actors, critics, their targets, one Adam per
     network kind (the agents update in lockstep) and their noise scales.
-    ``rl_env.train_off_policy`` drives it."""
+    ``rl.loop.train_off_policy`` drives it."""
 
     action_dim, explore_width, explore_normal = 2, 2, True
 
@@ -205,7 +206,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     ``budget`` overrides ``DDPGConfig`` fields (e.g. ``max_episodes``).  Scenario ``i``'s
     result depends only on ``(seed, first + i)`` and its own layout.  ``history`` holds
     per-episode traces: return, slots, mean critic loss, noise scale at the episode's end.
-    ``checkpoint``: an ``rl_env.Checkpoint`` to save to and resume from.
+    ``checkpoint``: an ``rl.checkpoint.Checkpoint`` to save to and resume from.
     """
     return solve_settings([(scenarios, world)], seed=seed, first=first, progress=progress,
                           checkpoint=checkpoint, **budget)[0]
@@ -215,7 +216,7 @@ def solve_settings(settings, *, seed: int, first: int = 0, progress: bool = Fals
                    checkpoint=None, **budget) -> list[Solution]:
     """``solve`` for several settings at once, ``settings`` a list of ``(scenarios, world)``
     blocks of trials numbered from ``first`` whose worlds differ at most in area, noise
-    and gain: their agents train in one lockstep vector environment (``rl_env.stack_settings``)
+    and gain: their agents train in one lockstep vector environment (``rl.env.stack_settings``)
     and each setting's ``Solution`` is exactly the one ``solve`` returns for it alone."""
     check_budget("ddpg", budget, DDPGConfig)
     cfg = replace(DDPGConfig(), **budget)

@@ -1,9 +1,9 @@
 """DQN baseline (paper Sec. VI-B; Mnih et al. 2015): a Q-network over 256 headings at
 fixed speed ``v_max``, trained per scenario by epsilon-greedy interaction with the
-mission MDP of ``rl_env`` (released reward), one update per environment step.
+mission MDP of ``rl.env`` (released reward), one update per environment step.
 
 One independent agent per scenario (Q-network, target network, Adam, replay memory,
-epsilon, episode count, stop), all stepping in lockstep (see ``rl_env``).  Per slot:
+epsilon, episode count, stop), all stepping in lockstep (see ``rl.loop``).  Per slot:
 
     a  = argmax_k Q(s, k) with probability 1 - eps, else uniform over the 256 headings
     s' = env.step(v_max, 2 pi a / 256); store (s, a, r, s', terminal)
@@ -12,7 +12,7 @@ epsilon, episode count, stop), all stepping in lockstep (see ``rl_env``).  Per s
         one Adam step; eps <- 0.995 eps while eps > 0.01; every 10th update Q_target <- Q
 
 Training ends per scenario after ``max_episodes`` episodes or at the released
-convergence rule (``rl_env.StopRule``).  The final greedy policy is executed on the
+convergence rule (``rl.loop.StopRule``).  The final greedy policy is executed on the
 world model for ``world.horizon`` slots and scored by ``mission_metrics``.
 
 Deviations from the released code
@@ -45,11 +45,12 @@ from dataclasses import dataclass, replace
 import torch
 import torch.nn.functional as F
 
-from ..nets import BatchedMLP
+from ..nets import BatchedMLP, RowAdam, keep_rows, store_rows
 from ..solution import Solution, check_budget
 from ..world import Scenarios, WorldConfig, obs_dim
-from .rl_env import InArea, RowAdam, keep_rows, stack_settings, score, store_rows, train_off_policy, validate_config
-from .spec import Method, check_outputs
+from .rl.env import InArea, stack_settings
+from .rl.loop import score, train_off_policy
+from .spec import Method, check_outputs, validate_config
 
 __all__ = ["DQNConfig", "DQNPolicy", "DQNLearner", "epsilon_after", "solve", "solve_settings"]
 
@@ -75,7 +76,7 @@ class DQNConfig:
     success_bonus: float = 100.0  # ... + bonus at completion ...
     oob_penalty: float = 5.0      # ... - penalty for a move out of the area
     cap_reward: bool = False      # True: count only what was really delivered
-    conv_min_episodes: int = 5    # released rule (rl_env.StopRule)
+    conv_min_episodes: int = 5    # released rule (rl.loop.StopRule)
     conv_window: int = 10
     conv_tol: float = 1e-3
     conv_patience: int = 5
@@ -86,7 +87,7 @@ class DQNConfig:
         validate_config(self, unit=("gamma", "eps_start", "eps_end", "eps_decay"),
                         positive=("num_headings", "lr", "buffer_size", "batch_size", "learning_starts",
                                   "target_period", "grad_value_clip", "max_episodes", "max_slots",
-                                  "conv_window", "conv_patience"))
+                                  "conv_window", "conv_patience"), may_be_inf=("high_return_after",))
 
 
 class DQNPolicy:
@@ -115,7 +116,7 @@ def epsilon_after(updates: int, cfg: DQNConfig) -> float:
 
 class DQNLearner:
     """The ``B`` DQN agents of a batch: Q-networks, target networks, one Adam (the agents
-    update in lockstep) and their epsilons.  ``rl_env.train_off_policy`` drives it."""
+    update in lockstep) and their epsilons.  ``rl.loop.train_off_policy`` drives it."""
 
     action_dim, explore_width, explore_normal = 1, 2, False
 
@@ -180,7 +181,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     ``budget`` overrides ``DQNConfig`` fields (e.g. ``max_episodes``).  Scenario ``i``'s
     result depends only on ``(seed, first + i)`` and its own layout.  ``history`` holds
     per-episode traces: return, slots, mean update loss, epsilon at the episode's end.
-    ``checkpoint``: an ``rl_env.Checkpoint`` to save to and resume from.
+    ``checkpoint``: an ``rl.checkpoint.Checkpoint`` to save to and resume from.
     """
     return solve_settings([(scenarios, world)], seed=seed, first=first, progress=progress,
                           checkpoint=checkpoint, **budget)[0]
@@ -190,7 +191,7 @@ def solve_settings(settings, *, seed: int, first: int = 0, progress: bool = Fals
                    checkpoint=None, **budget) -> list[Solution]:
     """``solve`` for several settings at once, ``settings`` a list of ``(scenarios, world)``
     blocks of trials numbered from ``first`` whose worlds differ at most in area, noise
-    and gain: their agents train in one lockstep vector environment (``rl_env.stack_settings``)
+    and gain: their agents train in one lockstep vector environment (``rl.env.stack_settings``)
     and each setting's ``Solution`` is exactly the one ``solve`` returns for it alone."""
     check_budget("dqn", budget, DQNConfig)
     cfg = replace(DQNConfig(), **budget)

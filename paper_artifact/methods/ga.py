@@ -78,15 +78,14 @@ is a separate arm of the attribution study.)
 from __future__ import annotations
 
 import math
-import numbers
 import time
 from dataclasses import dataclass, fields, replace
 
 import torch
 
 from ..solution import Solution, check_budget, mission_metrics
-from ..world import Scenarios, WorldConfig, completion_slots, rollout, service_rate, trial_generator
-from .spec import Method, replay_executor
+from ..world import Scenarios, WorldConfig, freeze_after_completion, rollout, service_rate, trial_generator
+from .spec import Method, replay_executor, validate_config
 
 __all__ = ["GAConfig", "FitnessChannel", "RELEASED", "RELEASED_EVALUATION", "solve", "fitness",
            "fitness_reference", "fitness_reference_released", "smart_init", "crossover",
@@ -121,34 +120,13 @@ class GAConfig:
     released_scoring: bool = False               # add released_eval_slots
 
     def __post_init__(self):
-        if self.fidelity not in ("artifact", "released"):
-            raise ValueError(f"GAConfig.fidelity must be 'artifact' or 'released', got {self.fidelity!r}")
-        if self.elitism not in ("worst", "best"):
-            raise ValueError(f"GAConfig.elitism must be 'worst' or 'best', got {self.elitism!r}")
         if self.fidelity == "released":  # the preset: every released switch on
             for k, v in RELEASED.items():
                 object.__setattr__(self, k, v)
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.name in ("fidelity", "elitism"):
-                continue
-            if f.name == "fitness_distance_clamp" and v is None:
-                continue
-            if f.name in ("mutation_decay", "fitness_log2", "fitness_sigma2", "fitness_premove",
-                          "fitness_per_user_done", "released_scoring"):
-                if not isinstance(v, bool):
-                    raise ValueError(f"GAConfig.{f.name} must be a bool, got {v!r}")
-                continue
-            if f.name == "patience" and v is None:
-                continue
-            integer = f.name in ("population", "max_generations", "tournament_size", "patience")
-            if isinstance(v, bool) or not isinstance(v, numbers.Integral if integer else numbers.Real) \
-                    or (not integer and math.isnan(v)):
-                raise ValueError(f"GAConfig.{f.name} must be {'an integer' if integer else 'a number'}, "
-                                 f"got {v!r}")
-            if v < 0 or (integer and v < 1) or (f.name.endswith("_prob") and v > 1) \
-                    or (f.name == "population" and v < 2) or (f.name == "fitness_distance_clamp" and v <= 0):
-                raise ValueError(f"GAConfig.{f.name} has an invalid value {v!r}")
+        validate_config(self, choices={"fidelity": ("artifact", "released"), "elitism": ("worst", "best")},
+                        unit=[f.name for f in fields(self) if f.name.endswith("_prob")],
+                        at_least={"population": 2, "max_generations": 1, "tournament_size": 1, "patience": 1},
+                        positive=("fitness_distance_clamp",))
 
     @property
     def channel(self) -> "FitnessChannel":
@@ -247,16 +225,15 @@ def fitness(genes: torch.Tensor, users: torch.Tensor, demand: torch.Tensor, star
 def fitness_reference(genes: torch.Tensor, users: torch.Tensor, demand: torch.Tensor,
                       start: torch.Tensor, world: WorldConfig, penalty: float = GAConfig.penalty):
     """The plain per-individual implementation (the released code's loop structure on the
-    world model's channel): one plan ``genes [G,2]``, a Python loop over slots.  Kept as
-    the reference that ``fitness`` is tested and benchmarked against.  Returns (fitness, T)."""
+    world model's channel, ``world.service_rate`` and its backlog recursion): one plan
+    ``genes [G,2]``, a Python loop over slots.  Kept as the reference that ``fitness`` is
+    tested and benchmarked against.  Returns (fitness, T)."""
     q = start.clone()
     d = demand.clone()
     G = genes.shape[0]
     for t in range(G):
         q = q + genes[t]
-        dist2 = ((users - q) ** 2).sum(-1).clamp(min=world.delta)
-        rate = torch.log1p(world.eta / (world.sigma2 * dist2 ** (world.nu / 2)))
-        d = torch.clamp(d - world.tau * rate, min=0.0)
+        d = torch.clamp(d - world.tau * service_rate(q, users, None, None, world), min=0.0)
         if float(d.sum()) < world.done_threshold:
             return float((t + 1) ** 2), t + 1
     return float(G ** 2 + penalty * float(d.sum())), G
@@ -489,22 +466,12 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
                            RELEASED_EVALUATION)
         metrics["released_eval_slots"] = t_rel.numpy()
     n = int(updates.max())
-    return Solution(method="ga", metrics=metrics, trajectories=_frozen(roll, speed, heading, world),
+    frozen, flown = freeze_after_completion(roll, speed, world)   # the plan's remaining genes are never flown
+    return Solution(method="ga", metrics=metrics,
+                    trajectories={"positions": frozen.positions, "backlog": frozen.backlog, "speed": flown,
+                                  "heading": heading},
                     history={"best_fitness": hist_fit[:, :n], "best_slots": hist_slots[:, :n]},
                     policy=hof)
-
-
-def _frozen(roll, speed, heading, world):
-    """The executed trajectories with every mission frozen from its completion slot on
-    (the plan's remaining genes are never flown)."""
-    T = completion_slots(roll.backlog, world)
-    t = torch.arange(roll.positions.shape[1])
-    at_end = lambda x: x[torch.arange(len(T)), T].unsqueeze(1).expand_as(x)  # noqa: E731
-    after = (t[None, :] > T[:, None])[..., None]
-    return {"positions": torch.where(after, at_end(roll.positions), roll.positions),
-            "backlog": torch.where(after, at_end(roll.backlog), roll.backlog),
-            "speed": torch.where(t[None, :-1] < T[:, None], speed, torch.zeros_like(speed)),
-            "heading": heading}
 
 
 def _progress(total, enabled):

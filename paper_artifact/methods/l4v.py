@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 
 import pandas as pd
 import torch
@@ -32,7 +32,7 @@ from ..nets import BatchedMLP, MaskedAdam, Tape, clip_grad_norm_per_scenario
 from ..solution import Solution, check_budget, mission_metrics
 from ..world import (Scenarios, WorldConfig, closed_loop_rollout, energy_per_slot, evaluation_draws,
                      fading, obs_dim, observe, sample_channel_noise, service_rate, step, trial_indices)
-from .spec import Method
+from .spec import Method, validate_config
 
 __all__ = ["L4VConfig", "LOSS_PRESETS", "solve", "L4VPolicy", "train_one_eager"]
 
@@ -58,19 +58,7 @@ class L4VConfig:
     c_v: float = 1.0                  # speed conversion of the energy model
 
     def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.name in ("normalize_by_demand", "learn_allocation", "heuristic_allocation"):
-                if not isinstance(v, bool):
-                    raise ValueError(f"L4VConfig.{f.name} must be a bool, got {v!r}")
-                continue
-            if f.name == "train_slots" and v is None:
-                continue
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v):
-                raise ValueError(f"L4VConfig.{f.name} must be a number, got {v!r}")
-            if v < 0 or (f.name in ("lr", "grad_clip", "max_updates", "conv_patience", "train_slots")
-                         and v <= 0):
-                raise ValueError(f"L4VConfig.{f.name} has an invalid value {v!r}")
+        validate_config(self, positive=("lr", "grad_clip", "max_updates", "conv_patience", "train_slots"))
         if self.learn_allocation and self.heuristic_allocation:
             raise ValueError("L4VConfig: learn_allocation and heuristic_allocation are exclusive")
 

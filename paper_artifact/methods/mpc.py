@@ -51,7 +51,7 @@ import torch
 
 from ..solution import Solution, check_budget, mission_metrics
 from ..world import Scenarios, WorldConfig, closed_loop_rollout, rollout
-from .spec import Method
+from .spec import Method, validate_config
 
 __all__ = ["MPCConfig", "MPCController", "solve"]
 
@@ -66,16 +66,8 @@ class MPCConfig:
     init_speed_frac: float = 0.95  # initial plan speed as a fraction of v_max (sigmoid < 1)
 
     def __post_init__(self):
-        for name in ("horizon", "inner_steps"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"MPCConfig.{name} must be a positive int, got {v!r}")
-        if isinstance(self.lr, bool) or not isinstance(self.lr, (int, float)) or not self.lr > 0 \
-                or math.isinf(self.lr):
-            raise ValueError(f"MPCConfig.lr must be positive, got {self.lr!r}")
-        f = self.init_speed_frac
-        if isinstance(f, bool) or not isinstance(f, (int, float)) or not 0 < f < 1:
-            raise ValueError(f"MPCConfig.init_speed_frac must lie in (0, 1), got {f!r}")
+        validate_config(self, at_least={"horizon": 1, "inner_steps": 1}, positive=("lr",), finite=("lr",),
+                        open_unit=("init_speed_frac",))
 
 
 class MPCController:

@@ -71,7 +71,7 @@ import torch
 from ..solution import Solution, check_budget, mission_metrics
 from ..world import Scenarios, WorldConfig, completion_slots
 from . import tsp
-from .spec import Method, replay_executor
+from .spec import Method, replay_executor, validate_config
 
 __all__ = ["SCAConfig", "SCAProblem", "solve", "rate_lower_bound", "positions_to_controls"]
 
@@ -87,16 +87,7 @@ class SCAConfig:
     dpp_max_size: int = 400    # compile once (DPP) if T*N <= this, else recompile per iteration
 
     def __post_init__(self):
-        for name in ("max_iters", "extra_slots", "dpp_max_size"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < (1 if name == "max_iters" else 0):
-                raise ValueError(f"SCAConfig.{name} has an invalid value {v!r}")
-        if isinstance(self.rel_tol, bool) or not isinstance(self.rel_tol, (int, float)) \
-                or not self.rel_tol >= 0:
-            raise ValueError(f"SCAConfig.rel_tol must be >= 0, got {self.rel_tol!r}")
-        if self.solver not in cp.installed_solvers():
-            raise ValueError(f"SCAConfig.solver {self.solver!r} is not installed; "
-                             f"installed: {', '.join(cp.installed_solvers())}")
+        validate_config(self, at_least={"max_iters": 1}, choices={"solver": cp.installed_solvers()})
 
 
 # ---------------------------------------------------------------------------

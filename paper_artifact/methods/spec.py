@@ -98,7 +98,7 @@ def validate_config(cfg, *, positive=(), unit=(), open_unit=(), at_least=None, c
         if isinstance(v, bool) or not isinstance(v, numbers.Integral if integer else numbers.Real) \
                 or math.isnan(v):
             raise ValueError(f"{where} must be {'an integer' if integer else 'a number'}, got {v!r}")
-        bound = (f"> 0" if f.name in positive else "in [0, 1]" if f.name in unit else
+        bound = ("> 0" if f.name in positive else "in [0, 1]" if f.name in unit else
                  "in (0, 1)" if f.name in open_unit else f">= {at_least[f.name]}" if f.name in at_least
                  else ">= 0")
         bad = (v < 0 or (f.name in positive and v <= 0) or (f.name in unit and v > 1)

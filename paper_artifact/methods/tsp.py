@@ -51,8 +51,8 @@ import numpy as np
 import torch
 
 from ..solution import Solution, check_budget, mission_metrics
-from ..world import Rollout, Scenarios, WorldConfig, closed_loop_rollout, completion_slots, rollout
-from .spec import Method, replay_executor
+from ..world import Rollout, Scenarios, WorldConfig, closed_loop_rollout, freeze_after_completion, rollout
+from .spec import Method, replay_executor, validate_config
 
 __all__ = ["TSPConfig", "solve", "held_karp", "brute_force_order", "path_length", "plan",
            "execute_plan"]
@@ -66,11 +66,7 @@ class TSPConfig:
     max_exact_users: int = 16        # Held-Karp is O(2^K K^2) time and O(2^K K) memory per scenario
 
     def __post_init__(self):
-        if not isinstance(self.hover_inside_clamp, bool):
-            raise ValueError(f"TSPConfig.hover_inside_clamp must be a bool, got {self.hover_inside_clamp!r}")
-        if isinstance(self.max_exact_users, bool) or not isinstance(self.max_exact_users, int) \
-                or self.max_exact_users < 1:
-            raise ValueError(f"TSPConfig.max_exact_users must be a positive int, got {self.max_exact_users!r}")
+        validate_config(self, at_least={"max_exact_users": 1})
 
 
 # ---------------------------------------------------------------------------
@@ -200,16 +196,8 @@ def execute_plan(scenarios: Scenarios, world: WorldConfig, speed: torch.Tensor, 
     heading = torch.cat((heading, heading[:, -1:].expand(B, H - T)), 1)
     with torch.no_grad():
         roll = rollout(scenarios, world, speed, heading, noise=None if noise is None else noise[:, :H])
-    done_at = completion_slots(roll.backlog, world)
-    success = roll.backlog[:, 1:].sum(-1).lt(world.done_threshold).any(1)
-    t = torch.arange(H + 1)
-    after = (t[None, :] > done_at[:, None]) & success[:, None]           # [B, H+1]
-    idx = torch.where(after, done_at[:, None], t[None, :])
-    positions = torch.gather(roll.positions, 1, idx[..., None].expand(-1, -1, 2))
-    backlog = torch.gather(roll.backlog, 1, idx[..., None].expand(-1, -1, roll.backlog.shape[-1]))
-    rates = torch.where(after[:, 1:, None], torch.zeros_like(roll.rates), roll.rates)
-    speed = torch.where(after[:, 1:], torch.zeros_like(speed), speed)
-    return Rollout(positions, backlog, rates), {"speed": speed, "heading": heading}
+    roll, speed = freeze_after_completion(roll, speed, world)
+    return roll, {"speed": speed, "heading": heading}
 
 
 def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0,
