@@ -360,7 +360,7 @@ def get(claim_id: str) -> Claim:
 
 def notebooks() -> set:
     """The notebooks that may record measurements: those rendered, and those claims name."""
-    from .run import NOTEBOOKS
+    from .pages import NOTEBOOKS
     return set(NOTEBOOKS) | {c.notebook for c in CLAIMS if c.notebook}
 
 

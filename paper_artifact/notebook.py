@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
-import subprocess
 from collections import ChainMap
 
 import pandas as pd
 
 from .plots import METHOD_LABELS
+from .provenance import source_commit
 
 __all__ = ["source_commit", "provenance", "provenance_text", "LABELS", "formatted", "table", "claims_table"]
 
@@ -28,18 +28,6 @@ __all__ = ["source_commit", "provenance", "provenance_text", "LABELS", "formatte
 LABELS = ChainMap({"area_size": "L", "sigma2": "σ²", "num_users": "K", "eta": "η",
                    "sweep_area": "service area L", "sweep_noise": "noise power σ²",
                    "sweep_density": "users K", "sweep_gain": "unit-distance gain η"}, METHOD_LABELS)
-
-
-def source_commit() -> str:
-    """``HEAD``'s hash, with ``+modified`` when the package, the notebooks or the lock file
-    differ from it now (``provenance.SOURCES``; ``unknown`` outside a git checkout)."""
-    from . import provenance
-    try:
-        dirty = provenance.sources_dirty()
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    sha = provenance.COMMIT
-    return sha + ("+modified" if sha != "unknown" and dirty else "")
 
 
 def provenance_text(notebook: str, profile: str, compute: bool) -> str:

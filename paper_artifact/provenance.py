@@ -16,7 +16,7 @@ from pathlib import Path
 
 from .files import ROOT
 
-__all__ = ["ROOT", "SOURCES", "COMMIT", "DIRTY", "git_commit", "sources_dirty", "cpu_model", "record"]
+__all__ = ["ROOT", "SOURCES", "COMMIT", "DIRTY", "git_commit", "source_commit", "sources_dirty", "cpu_model", "record"]
 
 SOURCES = ("paper_artifact", ":(glob)notebooks/*.ipynb", "environment.lock", "pyproject.toml")
 
@@ -43,6 +43,17 @@ COMMIT, DIRTY = _git_state()
 def git_commit() -> str:
     """The commit the loaded code came from, ``-dirty`` if its ``SOURCES`` differed from it."""
     return COMMIT + ("-dirty" if DIRTY else "")
+
+
+def source_commit() -> str:
+    """``HEAD``'s hash, with ``+modified`` when the package, the notebooks or the lock file
+    differ from it now (``provenance.SOURCES``; ``unknown`` outside a git checkout)."""
+    try:
+        dirty = sources_dirty()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    sha = COMMIT
+    return sha + ("+modified" if sha != "unknown" and dirty else "")
 
 
 def cpu_model() -> str:

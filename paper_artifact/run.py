@@ -30,10 +30,10 @@ from pathlib import Path
 
 from . import experiments as ex
 from .cli import Parser, check_scheduler, positive_int
-from .experiments import PROFILES, ROOT
-from .files import atomic_write, clean_stale
+from .experiments import PROFILES
+from .files import ROOT, atomic_write, clean_stale
+from .pages import EXPERIMENTS_OF, NOTEBOOKS  # noqa: F401 (the runner's lists, also read as run.NOTEBOOKS)
 
-NOTEBOOKS = ("l4v_default", "fig_area_noise", "fig_density_gain", "tab_compute", "fig_alloc_energy", "fig_traj")
 KERNEL = "l4v-artifact"
 # nbconvert's lab template, less the scripts it fetches from a CDN (none of them is needed:
 # no widgets, no diagrams, and math is plain text), so a rendered page reads offline.
@@ -43,14 +43,6 @@ _OFFLINE = """{%- extends 'lab/index.html.j2' -%}
 {%- block html_head_js_mermaidjs -%}{%- endblock html_head_js_mermaidjs -%}
 """
 _SAVED = re.compile(r"^saved figure: (.*)$", re.M)   # what plots.save prints
-
-# the experiments each notebook reads (a test checks this against the notebooks' sources)
-EXPERIMENTS_OF = {"l4v_default": ("l4v_default",), "fig_area_noise": ("sweep_area", "sweep_noise"),
-                  # H1 spans all four sweeps: the density/gain notebook reads area and noise too
-                  "fig_density_gain": ("sweep_density", "sweep_gain", "sweep_area", "sweep_noise"),
-                  "tab_compute": ("baselines_default", "compute_single"),
-                  "fig_traj": ("baselines_default",),
-                  "fig_alloc_energy": ("energy_gamma", "energy_calibrated", "alloc_paired", "alloc_power")}
 
 
 def kernel_env(allow_dirty: bool = False) -> dict:

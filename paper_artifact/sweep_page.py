@@ -13,13 +13,51 @@ import pandas as pd
 
 from . import claims as registry
 from . import experiments as ex
+from . import methods as _methods
 from . import notebook, plots, sweeps
 
-__all__ = ["REDUCTION_CLAIM", "plot_agreement", "figure", "show_medians", "show_reductions", "show_extra"]
+__all__ = ["REDUCTION_CLAIM", "plot_sweep", "plot_agreement", "figure", "show_medians", "show_reductions", "show_extra"]
 
 # The claim about L4V's reduction against the strongest comparator, per sweep (its band is
 # a Points or an AllWithin of the registry; tests check that measure_claims makes it).
 REDUCTION_CLAIM = {"sweep_area": "S2", "sweep_noise": "S6", "sweep_density": "S9", "sweep_gain": "S13"}
+
+
+def plot_sweep(ax_rate, ax_time, summary: pd.DataFrame, param: str, released: pd.DataFrame | None = None,
+               methods=None, cap: int | None = None):
+    """Two panels of one sweep: average collection rate and completion time (log axis),
+    medians with inter-quartile bands (each method its colour and marker), the certified
+    lower bound as its own band, the ``cap`` (the horizon: a failed mission counts as
+    ``cap`` slots) as a line, and the released medians as "x" markers in the method's colour."""
+    for m in [m for m in (methods or _methods.names()) if m in set(summary.method)]:
+        d = summary[summary.method == m].sort_values("value")
+        st = plots.method_style(m)
+        ls = "--" if m in sweeps.EXTRA_METHODS else "-"
+        for ax, k in ((ax_rate, "rate"), (ax_time, "completion")):
+            ax.plot(d.value, d[f"{k}_median"], ls=ls, ms=3.5, **st)
+            ax.fill_between(d.value, d[f"{k}_q25"], d[f"{k}_q75"], color=st["color"], alpha=0.12, lw=0)
+        if released is not None:
+            p = released[(released.method == m) & (released.param == param)].sort_values("value")
+            if len(p):
+                ax_rate.plot(p.value, p.rate_median, "x", color=st["color"], ms=4.5, mew=1.0)
+                ax_time.plot(p.value, p.completion_median, "x", color=st["color"], ms=4.5, mew=1.0)
+    lb = summary.drop_duplicates("value").sort_values("value")
+    ax_time.fill_between(lb.value, lb.lower_bound_q25, lb.lower_bound_q75, color="0.2", alpha=0.18, lw=0,
+                         label="certified lower bound (IQR)")
+    ax_time.plot(lb.value, lb.lower_bound_median, ":", color="0.2", lw=1)
+    if cap is not None:
+        ax_time.axhline(cap, color="0.35", ls=(0, (5, 2)), lw=0.8, label=f"{cap}-slot cap")
+    if released is not None:
+        ax_time.plot([], [], "x", color="0.3", ms=4.5, mew=1.0, label="released results (median)")
+    ax_time.set_yscale("log")
+    if cap is not None:
+        ax_time.set_ylim(top=cap * 1.3)   # the cap line clear of the frame
+    plots.plain_log_axis(ax_time.yaxis)
+    for ax in (ax_rate, ax_time):
+        ax.set_xlabel(sweeps.PARAM_LABELS.get(param, param))
+        ax.set_xticks(sorted(summary.value.unique()))
+    ax_rate.set_ylabel("average collection rate")
+    ax_time.set_ylabel("completion time (slots)")
 
 
 def plot_agreement(ax, name: str, table: pd.DataFrame) -> str:
@@ -78,7 +116,7 @@ def figure(results: dict, released: pd.DataFrame | None, profile: str):
             ax_a.set_title(f"({letter}) {REDUCTION_CLAIM[name]}: no data")
             continue
         cap = ex.shards(ex.get_experiment(name), profile)[0].world.horizon
-        sweeps.plot_sweep(ax_r, ax_t, sweeps.summarize(table), param, released, cap=cap)
+        plot_sweep(ax_r, ax_t, sweeps.summarize(table), param, released, cap=cap)
         verdict = plot_agreement(ax_a, name, table)
         ax_a.set_title(f"({letter}) claim {REDUCTION_CLAIM[name]}: {verdict}")
     handles = {}

@@ -1,4 +1,5 @@
-"""The broad sweeps (paper Sec. VI-C, D, E, H): summaries, claim measurements, figures.
+"""The broad sweeps (paper Sec. VI-C, D, E, H): summaries and claim measurements (their
+figures: ``sweep_page``).
 
 One parameter is varied at a time around the default (``experiments.SWEEPS``); every
 method sees the same 10 paired layouts per setting.  Everything here works from the
@@ -23,7 +24,7 @@ from .files import ROOT
 
 __all__ = ["PAPER_METHODS", "COMPARATORS", "EXTRA_METHODS", "SWEEP_PARAM", "PARAM_LABELS",
            "summarize", "pivot", "reduction", "lowest_everywhere", "monotone", "same_ordering",
-           "measure_claims", "extra_evidence", "released_summary", "reference_dir", "plot_sweep",
+           "measure_claims", "extra_evidence", "released_summary", "reference_dir",
            "load", "median_table", "notebook_claims"]
 
 # from the method registry, read when used (a registered method is in them)
@@ -252,48 +253,6 @@ def released_summary(path: Path | str | None = None) -> pd.DataFrame | None:
     r["param"] = r.param.map(_RELEASED_PARAM)
     return r.rename(columns={"ts_median": "completion_median", "ts_q25": "completion_q25",
                              "ts_q75": "completion_q75"}).reset_index(drop=True)
-
-
-# ---------------------------------------------------------------------------
-# figures
-# ---------------------------------------------------------------------------
-
-def plot_sweep(ax_rate, ax_time, summary: pd.DataFrame, param: str, released: pd.DataFrame | None = None,
-               methods=None, cap: int | None = None):
-    """Two panels of one sweep: average collection rate and completion time (log axis),
-    medians with inter-quartile bands (each method its colour and marker), the certified
-    lower bound as its own band, the ``cap`` (the horizon: a failed mission counts as
-    ``cap`` slots) as a line, and the released medians as "x" markers in the method's colour."""
-    from . import plots
-    for m in [m for m in (methods or _methods.names()) if m in set(summary.method)]:
-        d = summary[summary.method == m].sort_values("value")
-        st = plots.method_style(m)
-        ls = "--" if m in EXTRA_METHODS else "-"
-        for ax, k in ((ax_rate, "rate"), (ax_time, "completion")):
-            ax.plot(d.value, d[f"{k}_median"], ls=ls, ms=3.5, **st)
-            ax.fill_between(d.value, d[f"{k}_q25"], d[f"{k}_q75"], color=st["color"], alpha=0.12, lw=0)
-        if released is not None:
-            p = released[(released.method == m) & (released.param == param)].sort_values("value")
-            if len(p):
-                ax_rate.plot(p.value, p.rate_median, "x", color=st["color"], ms=4.5, mew=1.0)
-                ax_time.plot(p.value, p.completion_median, "x", color=st["color"], ms=4.5, mew=1.0)
-    lb = summary.drop_duplicates("value").sort_values("value")
-    ax_time.fill_between(lb.value, lb.lower_bound_q25, lb.lower_bound_q75, color="0.2", alpha=0.18, lw=0,
-                         label="certified lower bound (IQR)")
-    ax_time.plot(lb.value, lb.lower_bound_median, ":", color="0.2", lw=1)
-    if cap is not None:
-        ax_time.axhline(cap, color="0.35", ls=(0, (5, 2)), lw=0.8, label=f"{cap}-slot cap")
-    if released is not None:
-        ax_time.plot([], [], "x", color="0.3", ms=4.5, mew=1.0, label="released results (median)")
-    ax_time.set_yscale("log")
-    if cap is not None:
-        ax_time.set_ylim(top=cap * 1.3)   # the cap line clear of the frame
-    plots.plain_log_axis(ax_time.yaxis)
-    for ax in (ax_rate, ax_time):
-        ax.set_xlabel(PARAM_LABELS.get(param, param))
-        ax.set_xticks(sorted(summary.value.unique()))
-    ax_rate.set_ylabel("average collection rate")
-    ax_time.set_ylabel("completion time (slots)")
 
 
 # ---------------------------------------------------------------------------

@@ -7,7 +7,7 @@ import matplotlib.pyplot as plt
 import pytest
 import torch
 
-from paper_artifact import compute, methods, plots, report, sweeps
+from paper_artifact import compute, methods, plots, report, sweep_page, sweeps
 from paper_artifact import experiments as ex
 from paper_artifact.methods.spec import Method, replay_executor, validate_config
 from paper_artifact.solution import Solution, check_budget, mission_metrics
@@ -81,7 +81,7 @@ def test_a_ninth_method_is_in_the_sweep_the_compute_table_and_the_report(registe
 
     # the figures: its own colour and marker on the sweep plot
     fig, (a, b) = plt.subplots(1, 2)
-    sweeps.plot_sweep(a, b, sweeps.summarize(area), "area_size")
+    sweep_page.plot_sweep(a, b, sweeps.summarize(area), "area_size")
     drawn = [ln for ln in a.lines if ln.get_label() == "Straight"]
     assert drawn and drawn[0].get_color() == "tab:cyan" and drawn[0].get_marker() == "X"
     assert plots.METHOD_LABELS["straight"] == "Straight"

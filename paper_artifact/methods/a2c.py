@@ -23,7 +23,7 @@ Deviations from the released code
 ---------------------------------
 * Episodes (training and evaluation) are capped at 500 slots, the paper's horizon; the
   released A2C uses 1000, so that its missions of 500-999 slots count as successes there
-  but as capped failures under the paper's rule.
+  but as capped failures under the paper's rule (``released_cap=True``: see below).
 * The entropy bonus is the entropy of the policy distribution, ``-sum_k pi_k log pi_k``;
   the released term is ``-pi(a_t) log pi(a_t)`` of the sampled action only, which is not
   an entropy (it does not even push towards uniform).  ``released_entropy=True``
@@ -35,6 +35,18 @@ Deviations from the released code
   takes the argmax instead): the agent was trained as a stochastic policy, and the greedy
   policy of an 8-heading categorical in a deterministic world can lock into a cycle that
   sampling escapes.  The reward is the released uncapped sum-rate (``cap_reward``).
+
+Released-faithful options (off by default; for the attribution study)
+---------------------------------------------------------------------
+* ``released_cap=True``: the released 1000-slot episodes, in training (``max_slots`` is set
+  to 1000) and in execution (the final policy flies 1000 slots).  Scoring does not change:
+  ``completion_slots`` and every other shared column are ``mission_metrics`` on the world's
+  500-slot horizon, where a mission of 500-999 slots is a capped failure; the column
+  ``released_cap_slots`` adds the completion slot within the 1000 slots (1000 if
+  unfinished), as the released code scored it.
+* ``released_entropy=True``: the released entropy bonus, ``-pi(a_t) log pi(a_t)`` of the
+  sampled action (it changes only the entropy term of the loss).
+* The released sampled evaluation needs no option: it is the default (``eval_greedy=False``).
 """
 from __future__ import annotations
 
@@ -50,7 +62,7 @@ from ..nets import BatchedMLP, RowAdam, clip_grad_norm_per_scenario, keep_rows, 
 from ..solution import Solution, check_budget
 from ..world import Scenarios, WorldConfig, obs_dim
 from .rl.env import InArea, MissionMDP, observation, reset, step
-from .rl.loop import Training, make_rule, score
+from .rl.loop import RELEASED_SLOTS, Training, make_rule, score
 from .rl.replay import ScenarioStreams
 from .spec import Method, check_outputs, validate_config
 
@@ -70,6 +82,7 @@ class A2CConfig:
     max_episodes: int = 1000       # = updates (one per episode)
     max_slots: int = 500           # episode cap (released: 1000; see deviations)
     released_entropy: bool = False  # True: the released -pi(a) log pi(a) of the sampled action
+    released_cap: bool = False     # True: the released 1000-slot episodes (training and execution)
     eval_greedy: bool = False      # False: evaluation samples, as released
     reward_scale: float = 10.0     # reward = reward_scale * delivered ...
     success_bonus: float = 100.0   # ... + bonus at completion ...
@@ -86,6 +99,8 @@ class A2CConfig:
         validate_config(self, unit=("gamma",), may_be_inf=("high_return_after",),
                         positive=("num_headings", "lr", "grad_clip", "max_episodes", "max_slots",
                                   "conv_window", "conv_patience"))
+        if self.released_cap:
+            object.__setattr__(self, "max_slots", RELEASED_SLOTS)
 
 
 class A2CPolicy:
@@ -241,7 +256,8 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
                         train_seconds=(time.perf_counter() - t0) / B)
     stream = None if cfg.eval_greedy else ScenarioStreams(seed, first, B, 1, "evaluate",
                                                           block=world.horizon, dtype=dtype)
-    return score("a2c", A2CPolicy(final, world, K, stream), scenarios, world, training, first=first)
+    return score("a2c", A2CPolicy(final, world, K, stream), scenarios, world, training, first=first,
+                 slots=RELEASED_SLOTS if cfg.released_cap else None)
 
 
 def _progress(total, enabled):

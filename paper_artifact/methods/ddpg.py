@@ -21,7 +21,7 @@ scored by ``mission_metrics``.
 Deviations from the released code
 ---------------------------------
 * Episodes (training and evaluation) are capped at 500 slots, the paper's horizon; the
-  released DDPG uses 1000.
+  released DDPG uses 1000 (``released_cap=True``: see below).
 * A move that leaves the area is cut at the boundary and the slot is served at the
   clamped point (released: served outside, then clamped); see ``dqn`` for the reason.
 * Replay minibatches are drawn uniformly with replacement (released: without); see ``dqn``.
@@ -30,6 +30,15 @@ Deviations from the released code
   speed (range 0.2), decayed per update (so it reaches its floor within the first
   episode); the critic sees the raw action ``(theta, v)``; the uncapped sum-rate reward
   (``cap_reward``).
+
+Released-faithful option (off by default; for the attribution study)
+--------------------------------------------------------------------
+* ``released_cap=True``: the released 1000-slot episodes, in training (``max_slots`` is set
+  to 1000) and in execution (the final actor flies 1000 slots).  Scoring does not change:
+  ``completion_slots`` and every other shared column are ``mission_metrics`` on the world's
+  500-slot horizon, where a mission of 500-999 slots is a capped failure; the column
+  ``released_cap_slots`` adds the completion slot within the 1000 slots (1000 if
+  unfinished), as the released code scored it.
 """
 from __future__ import annotations
 
@@ -43,7 +52,7 @@ from ..nets import BatchedMLP, RowAdam, clip_grad_norm_per_scenario, keep_rows
 from ..solution import Solution, check_budget
 from ..world import Scenarios, WorldConfig, obs_dim
 from .rl.env import InArea, stack_settings
-from .rl.loop import score, train_off_policy
+from .rl.loop import RELEASED_SLOTS, score, train_off_policy
 from .spec import Method, validate_config
 
 __all__ = ["DDPGConfig", "DDPGPolicy", "DDPGLearner", "solve", "solve_settings", "soft_update", "noise_after", "q_value"]
@@ -70,6 +79,7 @@ class DDPGConfig:
     success_bonus: float = 100.0  # ... + bonus at completion ...
     oob_penalty: float = 5.0      # ... - penalty for a move out of the area
     cap_reward: bool = False      # True: count only what was really delivered
+    released_cap: bool = False    # True: the released 1000-slot episodes (training and execution)
     conv_min_episodes: int = 10   # released rule (rl.loop.StopRule)
     conv_window: int = 10
     conv_tol: float = 1e-3
@@ -82,6 +92,8 @@ class DDPGConfig:
                         positive=("actor_lr", "critic_lr", "buffer_size", "batch_size",
                                   "learning_starts", "grad_clip", "max_episodes", "max_slots",
                                   "conv_window", "conv_patience"))
+        if self.released_cap:
+            object.__setattr__(self, "max_slots", RELEASED_SLOTS)
 
 
 class DDPGPolicy:
@@ -224,7 +236,8 @@ def solve_settings(settings, *, seed: int, first: int = 0, progress: bool = Fals
     learner = DDPGLearner(len(scen), world, cfg, seed=seed, first=index, dtype=scen.dtype)
     training = train_off_policy(learner, scen, world, cfg, seed=seed, first=index,
                                 progress=progress, desc="ddpg episodes", checkpoint=checkpoint)
-    return [score("ddpg", DDPGPolicy(t.final, w), s, w, t, first=first)
+    return [score("ddpg", DDPGPolicy(t.final, w), s, w, t, first=first,
+                  slots=RELEASED_SLOTS if cfg.released_cap else None)
             for (s, w), t in zip(settings, training.split([len(s) for s, _ in settings]))]
 
 

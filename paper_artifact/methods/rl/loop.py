@@ -36,13 +36,13 @@ import torch
 
 from ...nets import BatchedMLP, keep_rows, store_rows
 from ...solution import Solution, mission_metrics
-from ...world import WorldConfig, closed_loop_rollout, obs_dim
+from ...world import WorldConfig, closed_loop_rollout, completion_slots, obs_dim
 from .checkpoint import Checkpoint, fingerprint
 from .env import InArea, MissionMDP, observation, reset, restart, step
 from .replay import ReplayBuffer, ScenarioStreams
 
 __all__ = ["StopRule", "make_rule", "Training", "OffPolicyLearner", "train_off_policy", "score",
-           "FLUSH_DENORMALS", "FLUSH_EXACT_ABOVE"]
+           "RELEASED_SLOTS", "FLUSH_DENORMALS", "FLUSH_EXACT_ABOVE"]
 
 
 # ---------------------------------------------------------------------------
@@ -280,19 +280,31 @@ def _train_off_policy(learner, scenarios, world, cfg, *, seed, first, progress, 
                     train_seconds=(time.perf_counter() - t0) / B, **out)
 
 
+# The released A2C and DDPG cap every episode, in training and evaluation, at this many
+# slots (the paper, and every method here, at the world's 500-slot horizon).
+RELEASED_SLOTS = 1000
+
+
 def score(method: str, policy, scenarios, world: WorldConfig, training: Training, *,
-          first: int) -> Solution:
+          first: int, slots: int | None = None) -> Solution:
     """Execute ``policy`` (obs -> speed, heading) under the area rule on the world model
-    for ``world.horizon`` slots and score it with ``mission_metrics``."""
+    and score it with ``mission_metrics``, over ``world.horizon`` slots.
+
+    ``slots`` > horizon (the released 1000-slot cap): the mission is executed for that many
+    slots; the shared columns still score it on the world's horizon (the first slots are
+    the same either way), and ``released_cap_slots`` adds its completion slot within
+    ``slots`` (``slots`` if unfinished), as the released code scored it."""
     t1 = time.perf_counter()
     with torch.no_grad():
-        roll, acts = closed_loop_rollout(InArea(policy, world), scenarios, world)
+        roll, acts = closed_loop_rollout(InArea(policy, world), scenarios, world, slots=slots)
     exec_seconds = (time.perf_counter() - t1) / len(scenarios)
     metrics = mission_metrics(scenarios, world, roll, train_seconds=training.train_seconds,
                               exec_seconds=exec_seconds, updates=training.updates, first=first)
     metrics["episodes"] = training.episodes.numpy()
     metrics["env_steps"] = training.env_steps.numpy()
     metrics["converged_at"] = training.converged_at.numpy()
+    if slots is not None:
+        metrics["released_cap_slots"] = completion_slots(roll.backlog, world.replace(horizon=slots)).numpy()
     return Solution(method=method, metrics=metrics,
                     trajectories={"positions": roll.positions, "backlog": roll.backlog, **acts},
                     history=training.history, policy=policy)
