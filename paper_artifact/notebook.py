@@ -21,13 +21,21 @@ import pandas as pd
 from .plots import METHOD_LABELS
 from .provenance import source_commit
 
-__all__ = ["source_commit", "provenance", "provenance_text", "LABELS", "formatted", "table", "claims_table"]
+__all__ = ["source_commit", "made_by", "provenance", "provenance_text", "LABELS", "formatted", "table", "claims_table"]
 
 # Display labels for code names: swept parameters, sweeps, and methods (their labels read
 # from the method registry on use).
 LABELS = ChainMap({"area_size": "L", "sigma2": "σ²", "num_users": "K", "eta": "η",
                    "sweep_area": "service area L", "sweep_noise": "noise power σ²",
                    "sweep_density": "users K", "sweep_gain": "unit-distance gain η"}, METHOD_LABELS)
+
+
+def made_by(page: str, quote: str = "") -> str:
+    """The source notebook of a page, and the page's name when it is a template's rendering
+    (``notebooks/sweeps.ipynb`` as ``fig_area_noise``)."""
+    from .pages import source
+    src = f"{quote}notebooks/{source(page)}{quote}"
+    return src if source(page) == f"{page}.ipynb" else f"{src} as {quote}{page}{quote}"
 
 
 def provenance_text(notebook: str, profile: str, compute: bool) -> str:
@@ -37,7 +45,7 @@ def provenance_text(notebook: str, profile: str, compute: bool) -> str:
     mode = ("computed: shards missing under data/{0}/ were computed in this run" if compute else
             "rendered from the committed results (`--no-compute`): nothing was computed; "
             "missing shards are listed below").format(profile)
-    rows = [("notebook", f"`notebooks/{notebook}.ipynb`"), ("profile", f"`{profile}`"),
+    rows = [("notebook", made_by(notebook, "`")), ("profile", f"`{profile}`"),
             ("rendered", _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")),
             ("commit", f"`{source_commit()}`"),
             ("machine", f"{p['machine']}; Python {p['python']}, torch {p['torch']} "

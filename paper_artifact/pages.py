@@ -1,21 +1,40 @@
-"""The rendered notebooks ("pages"): their names, in rendering order, and the experiments
-each one reads (computed by the runner before the notebook starts, so that their progress
-reaches the terminal; a test checks this against the notebooks).
+"""The rendered notebooks ("pages"): their names, in rendering order, the source notebook
+each one executes with its parameters, and the experiments each one reads (computed by the
+runner before the notebook starts, so that their progress reaches the terminal; a test
+checks this against the notebooks).
 
-A page is ``notebooks/executed/<profile>/<name>.ipynb|html``, made by executing a source
-notebook of ``notebooks/`` with papermill; its figures are ``figures/<profile>/<name>*``
-and its measured record ``data/<profile>/measured/<name>.json``.
+A page is ``notebooks/executed/<profile>/<name>.ipynb|html``, made by executing its source
+notebook of ``notebooks/`` with papermill, ``PARAMETERS[name]`` injected into its
+``parameters`` cell; its figures are ``figures/<profile>/<name>*`` and its measured record
+``data/<profile>/measured/<name>.json``.  The two broad-sweep pages are one template,
+``sweeps.ipynb``, rendered twice.
 """
 from __future__ import annotations
 
-__all__ = ["NOTEBOOKS", "EXPERIMENTS_OF"]
+__all__ = ["NOTEBOOKS", "EXPERIMENTS_OF", "SOURCES", "PARAMETERS", "source"]
 
 NOTEBOOKS = ("l4v_default", "fig_area_noise", "fig_density_gain", "tab_compute", "fig_alloc_energy", "fig_traj")
 
+# pages that are not their own source notebook, and their parameters
+SOURCES = {"fig_area_noise": "sweeps.ipynb", "fig_density_gain": "sweeps.ipynb"}
+PARAMETERS = {
+    "fig_area_noise": {"page": "fig_area_noise", "sweep_names": ["sweep_area", "sweep_noise"],
+                       "title": "service area and noise power (Fig. area/noise; paper Sec. VI-C, VI-D)",
+                       "headline": False},
+    # H1 spans all four sweeps: measured on the last sweep page, which reads area and noise too
+    "fig_density_gain": {"page": "fig_density_gain", "sweep_names": ["sweep_density", "sweep_gain"],
+                         "title": "user density and unit-distance gain (Fig. density/gain; paper Sec. VI-E, VI-H)",
+                         "headline": True},
+}
+
 # the experiments each notebook reads (a test checks this against the notebooks' sources)
 EXPERIMENTS_OF = {"l4v_default": ("l4v_default",), "fig_area_noise": ("sweep_area", "sweep_noise"),
-                  # H1 spans all four sweeps: the density/gain notebook reads area and noise too
                   "fig_density_gain": ("sweep_density", "sweep_gain", "sweep_area", "sweep_noise"),
                   "tab_compute": ("baselines_default", "compute_single"),
                   "fig_traj": ("baselines_default",),
                   "fig_alloc_energy": ("energy_gamma", "energy_calibrated", "alloc_paired", "alloc_power")}
+
+
+def source(name: str) -> str:
+    """The source notebook (a file name in ``notebooks/``) that page ``name`` executes."""
+    return SOURCES.get(name, f"{name}.ipynb")

@@ -53,8 +53,9 @@ def style():
 
 def figure_metadata(name: str, profile: str, notebook: str | None = None) -> dict:
     """What a figure file records about its making: the notebook, profile and commit."""
+    from .notebook import made_by as source_of
     from .provenance import source_commit
-    made_by = f"notebooks/{notebook}.ipynb" if notebook else "paper_artifact (no notebook)"
+    made_by = source_of(notebook) if notebook else "paper_artifact (no notebook)"
     return {"Title": name, "Subject": f"{made_by}, profile {profile}",
             "Keywords": f"commit {source_commit()}", "Creator": f"paper_artifact.plots.save, matplotlib {matplotlib.__version__}"}
 

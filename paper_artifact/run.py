@@ -1,7 +1,8 @@
 """Render the notebooks: ``python -m paper_artifact.run --profile smoke|quick|paper``.
 
 Each notebook in ``NOTEBOOKS`` is executed by papermill on the project's own kernel
-with ``profile`` injected into its ``parameters`` cell; the executed copy is kept as
+with ``profile`` (and its page's parameters, ``pages.PARAMETERS``: one source notebook may
+be rendered as several pages) injected into its ``parameters`` cell; the executed copy is kept as
 ``notebooks/executed/<profile>/<name>.ipynb`` and ``.html`` so a reviewer can read it
 without running anything.  The HTML loads nothing from the network (no CDN MathJax or
 require.js; the notebooks write math as plain text), and ``index.html`` beside it links
@@ -29,6 +30,7 @@ import time
 from pathlib import Path
 
 from . import experiments as ex
+from . import pages
 from .cli import Parser, check_scheduler, positive_int
 from .experiments import PROFILES
 from .files import ROOT, atomic_write, clean_stale
@@ -67,14 +69,14 @@ def render(name: str, profile: str, *, notebooks_dir: Path | None = None, out_ro
     out = out_dir / f"{name}.ipynb"
     clean_stale(out_dir)                       # what an interrupted render left behind
     tmp = out_dir / f".{name}.{os.getpid()}.partial.ipynb"  # renamed into place only on success
-    params = {"profile": profile, "workers": workers, "compute": compute}
+    params = {**pages.PARAMETERS.get(name, {}), "profile": profile, "workers": workers, "compute": compute}
     if scheduler:
         params["scheduler"] = scheduler
     saved = {k: os.environ.get(k) for k in ("PYTHONPATH", "L4V_ROOT", "L4V_ALLOW_DIRTY")}
     os.environ.pop("L4V_ALLOW_DIRTY", None)
     os.environ.update(kernel_env(allow_dirty))      # the kernel inherits this process's environment
     try:
-        pm.execute_notebook(str(src_dir / f"{name}.ipynb"), str(tmp), parameters=params,
+        pm.execute_notebook(str(src_dir / pages.source(name)), str(tmp), parameters=params,
                             kernel_name=kernel, cwd=str(src_dir), progress_bar=False)
     except pm.PapermillExecutionError as err:
         raise RuntimeError(f"notebook {name} failed in cell {err.exec_count} "
@@ -85,7 +87,7 @@ def render(name: str, profile: str, *, notebooks_dir: Path | None = None, out_ro
     nb = nbformat.read(tmp, as_version=4)
     meta = nb.metadata.get("papermill", {})
     # papermill records absolute paths; keep the executed copy free of this machine's layout
-    meta["input_path"] = f"notebooks/{name}.ipynb"
+    meta["input_path"] = f"notebooks/{pages.source(name)}"
     meta["output_path"] = f"notebooks/executed/{profile}/{name}.ipynb"
     nbformat.write(nb, tmp)
     os.replace(tmp, out)
@@ -125,12 +127,12 @@ def write_index(profile: str, *, out_root: Path | None = None, root: Path = ROOT
     if claims.exists():
         parts.append(f"<p>Claim by claim: <a href='{rel(claims)}'>{html.escape(claims.name)}</a></p>")
     for name in NOTEBOOKS:
-        nb = out_dir / f"{name}.ipynb"
+        nb, src = out_dir / f"{name}.ipynb", pages.source(name)
         if not nb.exists():
             continue
         parts.append(f"<h2>{name}</h2><p><a href='{name}.html'>{name}.html</a> · "
-                     f"<a href='{name}.ipynb'>{name}.ipynb</a> · source <a href='{rel(root / 'notebooks' / nb.name)}'>"
-                     f"notebooks/{name}.ipynb</a></p>")
+                     f"<a href='{name}.ipynb'>{name}.ipynb</a> · source <a href='{rel(root / 'notebooks' / src)}'>"
+                     f"notebooks/{src}</a></p>")
         for _, paths in saved_figures(nb):
             for png in [root / p for p in paths if p.endswith(".png")]:
                 pdf = png.with_suffix(".pdf")

@@ -1,5 +1,6 @@
-"""What a sweep notebook shows (``fig_area_noise``, ``fig_density_gain``): the figure and
-its tables, kept here so the notebooks stay thin.
+"""What the broad-sweep notebook shows (the template ``notebooks/sweeps.ipynb``, rendered as
+the pages ``fig_area_noise`` and ``fig_density_gain``): the figure and its tables, kept here
+so the notebook stays thin.
 
 The figure has one row per sweep: collection rate, completion time, and how L4V's
 reduction against the strongest paper comparator compares with the paper's claim, with
@@ -16,7 +17,8 @@ from . import experiments as ex
 from . import methods as _methods
 from . import notebook, plots, sweeps
 
-__all__ = ["REDUCTION_CLAIM", "plot_sweep", "plot_agreement", "figure", "show_medians", "show_reductions", "show_extra"]
+__all__ = ["REDUCTION_CLAIM", "plot_sweep", "plot_agreement", "figure", "show_medians", "show_reductions", "show_extra",
+           "show_title", "with_headline"]
 
 # The claim about L4V's reduction against the strongest comparator, per sweep (its band is
 # a Points or an AllWithin of the registry; tests check that measure_claims makes it).
@@ -170,3 +172,21 @@ def show_extra(extra: pd.DataFrame) -> None:
                                "l4v_median": "L4V median (slots)", "l4v_reduction_pct": "L4V reduction",
                                "l4v_lower": "L4V faster"},
                        caption=notebook.LABELS[name])
+
+
+def show_title(title: str, names) -> None:
+    """The page's heading: what it shows and its sweeps' values (the template is rendered
+    once per figure, so its own first cell cannot say which)."""
+    from IPython.display import Markdown, display
+    values = "; ".join(f"{notebook.LABELS[name]}: {', '.join(f'{v:g}' for v in ex.get_experiment(name).values)}"
+                       for name in names)
+    display(Markdown(f"## Broad sweeps: {title}\n\n{values}"))
+
+
+def with_headline(claims: dict, results: dict, profile: str) -> dict:
+    """``claims`` and the headline claim H1, the largest reduction over all four broad sweeps:
+    the sweeps not in ``results`` are read from their finished shards (a missing shard
+    leaves H1 incomplete)."""
+    from . import measures
+    others = [name for name in ex.SWEEPS if name not in results]
+    return {**claims, "H1": measures.MEASURES["H1"]({**sweeps.load(others, profile, compute=False), **results})}

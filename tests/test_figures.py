@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-from paper_artifact import claims as registry, experiments as ex, notebook, plots, run, sweep_page, sweeps
+from paper_artifact import claims as registry, experiments as ex, notebook, pages, plots, run, sweep_page, sweeps
 
 EXECUTED = sorted((ex.ROOT / "notebooks" / "executed" / "paper").glob("*.ipynb"))
 
@@ -58,13 +58,13 @@ def test_executed_notebook_opens_with_its_provenance_and_reads_offline(path):
     first = next(o for c in nb.cells if c.cell_type == "code" and "parameters" not in c.metadata.get("tags", [])
                  and "injected-parameters" not in c.metadata.get("tags", []) for o in c.outputs)
     md = first["data"]["text/markdown"]
-    assert f"`notebooks/{path.stem}.ipynb`" in md and "`paper`" in md
+    assert notebook.made_by(path.stem, "`") in md and "`paper`" in md
     assert re.search(r"\| commit \| `[0-9a-f]{40}(\+modified)?` \|", md), md
     assert "| machine |" in md and "| mode |" in md and "| rendered |" in md
     html = path.with_suffix(".html").read_text()
     assert not re.search(r"<script[^>]+src=\"https?://", html), "the page fetches a script from the network"
     assert "mathjax" not in html.lower()
-    source = nbformat.read(ex.ROOT / "notebooks" / path.name, as_version=4)
+    source = nbformat.read(ex.ROOT / "notebooks" / pages.source(path.stem), as_version=4)
     for c in source.cells:    # no TeX left for a MathJax that is not loaded
         assert c.cell_type != "markdown" or "$" not in c.source, c.source[:80]
 
@@ -99,16 +99,34 @@ def _figure():
 def test_save_records_notebook_and_commit_embeds_truetype_and_is_byte_stable(tmp_path):
     assert matplotlib.get_backend().lower() == "agg"       # no kernel here: no screen either
     fig = _figure()
-    pdf, png = plots.save(fig, "f", "smoke", figures_root=tmp_path, notebook="fig_area_noise")
+    pdf, png = plots.save(fig, "f", "smoke", figures_root=tmp_path, notebook="fig_traj")
     first = pdf.read_bytes()
-    plots.save(fig, "f", "smoke", figures_root=tmp_path, notebook="fig_area_noise")
+    plots.save(fig, "f", "smoke", figures_root=tmp_path, notebook="fig_traj")
     assert pdf.read_bytes() == first                        # no creation date, nothing else moving
     assert b"/Type3" not in first and (b"/TrueType" in first or b"/CIDFontType2" in first)
     commit = notebook.source_commit()
-    assert b"notebooks/fig_area_noise.ipynb" in first and commit.encode() in first
+    assert b"notebooks/fig_traj.ipynb" in first and commit.encode() in first
     text = Image.open(png).text
-    assert text["Subject"] == "notebooks/fig_area_noise.ipynb, profile smoke"
+    assert text["Subject"] == "notebooks/fig_traj.ipynb, profile smoke"
     assert text["Keywords"] == f"commit {commit}" and text["Title"] == "f"
+    # a page rendered from a template names the template and itself
+    _, png = plots.save(fig, "g", "smoke", figures_root=tmp_path, notebook="fig_area_noise")
+    assert Image.open(png).text["Subject"] == "notebooks/sweeps.ipynb as fig_area_noise, profile smoke"
+
+
+@pytest.mark.skipif(not EXECUTED, reason="no committed paper-profile notebooks")
+def test_every_committed_figure_records_the_notebook_and_commit_that_made_it():
+    made = {p: path.stem for path in EXECUTED for _, paths in run.saved_figures(path) for p in paths}
+    for rel, page in made.items():
+        path = ex.ROOT / rel
+        meta = Image.open(path).text if path.suffix == ".png" else None
+        pdf = path.read_bytes() if path.suffix == ".pdf" else b""
+        subject = f"{notebook.made_by(page)}, profile paper"
+        if meta is not None:
+            assert meta["Subject"] == subject, (rel, meta.get("Subject"))
+            assert re.fullmatch(r"commit [0-9a-f]{40}(\+modified)?", meta["Keywords"]), (rel, meta.get("Keywords"))
+        else:
+            assert subject.encode() in pdf and re.search(rb"commit [0-9a-f]{40}", pdf), rel
 
 
 def test_every_method_has_its_own_marker_and_colour():

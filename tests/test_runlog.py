@@ -7,7 +7,7 @@ import re
 import pytest
 import torch
 
-from paper_artifact import experiments as ex, run, runlog
+from paper_artifact import experiments as ex, pages, run, runlog
 
 torch.set_num_threads(1)
 TINY = ex.Profile("test", trials=2, budgets={"l4v": {"max_updates": 3, "train_slots": 40}})
@@ -67,8 +67,10 @@ def test_notebook_experiments_are_listed_for_the_runner():
     notebook's computation would run silently inside the kernel."""
     assert set(run.EXPERIMENTS_OF) == set(run.NOTEBOOKS)
     for name in run.NOTEBOOKS:
-        nb = json.loads((ex.ROOT / "notebooks" / f"{name}.ipynb").read_text())
-        code = "\n".join("".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "code")
+        nb = json.loads((ex.ROOT / "notebooks" / pages.source(name)).read_text())
+        code = "\n".join("".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "code"
+                         and "parameters" not in c["metadata"].get("tags", []))   # a template's defaults: another page's
+        code += json.dumps(pages.PARAMETERS.get(name, {}))
         named = {e for e in ex.EXPERIMENTS if re.search(rf"""['"]{e}['"]""", code)}
         assert named and named <= set(run.EXPERIMENTS_OF[name]), (name, named)
 
