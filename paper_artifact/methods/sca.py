@@ -87,7 +87,10 @@ class SCAConfig:
     dpp_max_size: int = 400    # compile once (DPP) if T*N <= this, else recompile per iteration
 
     def __post_init__(self):
-        validate_config(self, at_least={"max_iters": 1}, choices={"solver": cp.installed_solvers()})
+        installed = cp.installed_solvers()
+        if self.solver not in installed:         # say why, before the generic check
+            raise ValueError(f"SCAConfig.solver {self.solver!r} is not installed; installed: {', '.join(installed)}")
+        validate_config(self, at_least={"max_iters": 1}, choices={"solver": installed})
 
 
 # ---------------------------------------------------------------------------
