@@ -375,10 +375,7 @@ def train_one_eager(users, demand, world: WorldConfig, *, seed: int, index: int 
             out = net(torch.cat((q, (users - q).flatten(), d)))
             theta = math.pi * torch.tanh(out[0])
             v = world.v_max * torch.sigmoid(out[1])
-            q = q + v * torch.stack((torch.cos(theta), torch.sin(theta)))
-            dist2 = ((users - q) ** 2).sum(-1).clamp(min=world.delta)
-            rate = torch.log1p(world.eta / (world.sigma2 * dist2))
-            d = torch.clamp(d - world.tau * rate, min=0.0)
+            q, d, _, _ = step(q, d, users, v, theta, world)      # the world model's slot, unbatched
             step_cost = d.sum() + cfg.position_penalty * torch.relu(q.abs().sum() - world.area_size)
             loss = loss + (step_cost / total_demand if cfg.normalize_by_demand else step_cost)
             preact = preact + out[0] ** 2

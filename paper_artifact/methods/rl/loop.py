@@ -96,8 +96,6 @@ def make_rule(batch: int, cfg) -> StopRule:
                     patience=cfg.conv_patience, high_return=cfg.high_return, high_after=cfg.high_return_after)
 
 
-
-
 # ---------------------------------------------------------------------------
 # The off-policy training loop (DQN, DDPG) and the common scoring
 # ---------------------------------------------------------------------------
