@@ -105,3 +105,20 @@ def test_the_registry_holds_the_papers_roles():
     assert methods.names("extra") == ("tsp", "sca")
     assert set(methods.names("fast")) == {"l4v", "ga", "mpc", "tsp", "sca"}
     assert [m.name for m in methods.registered() if m.trained] == ["l4v", "ga", "dqn", "a2c", "ddpg"]
+
+
+@pytest.mark.parametrize("name", methods.BUILTIN)
+def test_one_validator_checks_every_field_of_every_config(name):
+    """Each config's ``__post_init__`` is ``spec.validate_config``: a negative number, a
+    non-integer count or a non-bool switch is refused with a line naming the field."""
+    cfg = methods.get(name).config
+    checked = 0
+    for f in dataclasses.fields(cfg):
+        kind = str(f.type)
+        bad = [1] if kind.startswith("bool") else [-1] if kind.startswith(("int", "float")) else []
+        bad += [2.5] if kind.startswith("int") else []
+        for value in bad:
+            with pytest.raises(ValueError, match=rf"^{cfg.__name__}\.{f.name} must be "):
+                cfg(**{f.name: value})
+            checked += 1
+    assert checked >= len(dataclasses.fields(cfg)) - 2          # every field but a choice or two

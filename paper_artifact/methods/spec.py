@@ -74,9 +74,10 @@ def validate_config(cfg, *, positive=(), unit=(), open_unit=(), at_least=None, c
     """Check every field of a method's config dataclass by its declared type, with one
     line naming the field and the value.
 
-    ``bool`` fields must be bools; ``str`` fields one of ``choices[field]``; ``int``
-    fields whole numbers and ``float`` fields real numbers (not NaN), both >= 0; a type
-    ``... | None`` also admits None.  Further: ``positive`` fields > 0, ``unit`` fields in
+    ``bool`` fields must be bools; ``str`` fields strings, one of ``choices[field]`` if
+    given; ``int`` fields whole numbers and ``float`` fields real numbers (not NaN), both
+    >= 0; a type ``... | None`` also admits None; fields of other types are left to the
+    config's own checks.  Further: ``positive`` fields > 0, ``unit`` fields in
     [0, 1], ``open_unit`` fields in (0, 1), ``at_least[field]`` a lower bound, ``finite``
     fields not infinite, and ``may_be_inf`` ``int`` fields may also be ``inf`` ("never")."""
     name, at_least, choices = type(cfg).__name__, at_least or {}, choices or {}
@@ -90,9 +91,13 @@ def validate_config(cfg, *, positive=(), unit=(), open_unit=(), at_least=None, c
                 raise ValueError(f"{where} must be a bool, got {v!r}")
             continue
         if kind.startswith("str"):
-            valid = choices[f.name]
-            if v not in valid:
+            valid = choices.get(f.name)
+            if valid is None and not isinstance(v, str):
+                raise ValueError(f"{where} must be a string, got {v!r}")
+            if valid is not None and v not in valid:
                 raise ValueError(f"{where} must be one of {', '.join(map(repr, valid))}, got {v!r}")
+            continue
+        if not kind.startswith(("int", "float")):    # another kind of field: its class checks it
             continue
         integer = kind.startswith("int") and not (f.name in may_be_inf and v == math.inf)
         if isinstance(v, bool) or not isinstance(v, numbers.Integral if integer else numbers.Real) \
