@@ -32,7 +32,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from .experiments import ROOT
+from .files import ROOT
 from .files import atomic_write, json_digest
 
 __all__ = ["Claim", "CLAIMS", "get", "measurement", "verdict", "report", "tally", "Near", "Points",
@@ -362,7 +362,7 @@ def get(claim_id: str) -> Claim:
 
 def notebooks() -> set:
     """The notebooks that may record measurements: those rendered, and those claims name."""
-    from .run import NOTEBOOKS
+    from .pages import NOTEBOOKS
     return set(NOTEBOOKS) | {c.notebook for c in CLAIMS if c.notebook}
 
 

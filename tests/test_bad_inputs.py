@@ -12,8 +12,9 @@ import torch
 
 from paper_artifact import claims, cli, manifest, report, run
 from paper_artifact import experiments as ex
+from paper_artifact.methods import BUILTIN
 from paper_artifact.methods import get as method
-from paper_artifact.methods import rl_env
+from paper_artifact.methods.rl.checkpoint import Checkpoint
 from paper_artifact.world import WorldConfig, sample_scenarios
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -106,10 +107,8 @@ def test_cli_misuse_is_one_line_before_any_work(case, main, args, says, servers,
 def _config_int_fields():
     import dataclasses
     out = []
-    for name in ("l4v", "ga", "dqn", "a2c", "ddpg", "mpc", "tsp", "sca"):
-        mod = method(name)
-        cfg = next(v for k, v in vars(mod).items() if k.endswith("Config") and dataclasses.is_dataclass(v)
-                   and v.__module__ == mod.__name__)
+    for name in BUILTIN:
+        cfg = method(name).config
         ints = [f.name for f in dataclasses.fields(cfg) if str(f.type).startswith("int")]
         out += [(name, f) for f in ints]
     return out
@@ -127,7 +126,7 @@ def test_integer_budgets_are_whole_numbers_in_every_method(name, field):
 
 
 def test_every_method_has_its_integer_budgets_checked():
-    assert {m for m, _ in INT_FIELDS} == {"l4v", "ga", "dqn", "a2c", "ddpg", "mpc", "tsp", "sca"}
+    assert {m for m, _ in INT_FIELDS} == set(BUILTIN) and len(BUILTIN) == 8
 
 
 WORLD = [
@@ -162,15 +161,15 @@ def test_a_checkpoint_of_another_run_is_never_unpickled(tmp_path):
     class Evil:
         def __reduce__(self):
             return (Path.write_text, (marker, "code ran"))
-    ck = rl_env.Checkpoint(tmp_path / "x.ckpt")
+    ck = Checkpoint(tmp_path / "x.ckpt")
     ck.save({"fingerprint": "other run", "payload": Evil()})
     with pytest.warns(UserWarning, match="is of another run"):
-        assert rl_env.Checkpoint(tmp_path / "x.ckpt").load("this run") is None
+        assert Checkpoint(tmp_path / "x.ckpt").load("this run") is None
     assert not marker.exists()
     legacy = tmp_path / "legacy.ckpt"               # a bare pickle (older format): refused unread
     torch.save({"fingerprint": "this run", "payload": Evil()}, legacy)
     with pytest.warns(UserWarning, match="unreadable checkpoint"):
-        assert rl_env.Checkpoint(legacy).load("this run") is None
+        assert Checkpoint(legacy).load("this run") is None
     assert not marker.exists()
 
 

@@ -1,8 +1,8 @@
 """A2C baseline (paper Sec. VI-B): a categorical policy over 8 headings at fixed speed
 ``v_max`` and a state-value critic on one shared 64-64-32 trunk, trained per scenario on
-the mission MDP of ``rl_env`` (released reward) with one update per whole episode.
+the mission MDP of ``rl.env`` (released reward) with one update per whole episode.
 
-One independent agent per scenario, all in lockstep (see ``rl_env``).  Per update every
+One independent agent per scenario, all in lockstep (see ``rl.loop``).  Per update every
 still-training scenario samples one episode from its start (until success or
 ``max_slots``); then, with whole-episode Monte-Carlo returns ``G_t`` (gamma = 0.99, no
 bootstrap at the cap, as released) and advantages ``A_t = G_t - V(s_t)`` (detached,
@@ -15,7 +15,7 @@ collected without a graph and the network is re-applied to the stacked episode o
 same loss and gradient: the weights do not change during an episode).
 
 Training ends after ``max_episodes`` updates or at the released convergence rule
-(``rl_env.StopRule``, needing 10 episodes here).  The final policy is executed on the
+(``rl.loop.StopRule``, needing 10 episodes here).  The final policy is executed on the
 world model for ``world.horizon`` slots, *sampling* its actions (released), and scored
 by ``mission_metrics``.
 
@@ -23,7 +23,7 @@ Deviations from the released code
 ---------------------------------
 * Episodes (training and evaluation) are capped at 500 slots, the paper's horizon; the
   released A2C uses 1000, so that its missions of 500-999 slots count as successes there
-  but as capped failures under the paper's rule.
+  but as capped failures under the paper's rule (``released_cap=True``: see below).
 * The entropy bonus is the entropy of the policy distribution, ``-sum_k pi_k log pi_k``;
   the released term is ``-pi(a_t) log pi(a_t)`` of the sampled action only, which is not
   an entropy (it does not even push towards uniform).  ``released_entropy=True``
@@ -35,6 +35,18 @@ Deviations from the released code
   takes the argmax instead): the agent was trained as a stochastic policy, and the greedy
   policy of an 8-heading categorical in a deterministic world can lock into a cycle that
   sampling escapes.  The reward is the released uncapped sum-rate (``cap_reward``).
+
+Released-faithful options (off by default; for the attribution study)
+---------------------------------------------------------------------
+* ``released_cap=True``: the released 1000-slot episodes, in training (``max_slots`` is set
+  to 1000) and in execution (the final policy flies 1000 slots).  Scoring does not change:
+  ``completion_slots`` and every other shared column are ``mission_metrics`` on the world's
+  500-slot horizon, where a mission of 500-999 slots is a capped failure; the column
+  ``released_cap_slots`` adds the completion slot within the 1000 slots (1000 if
+  unfinished), as the released code scored it.
+* ``released_entropy=True``: the released entropy bonus, ``-pi(a_t) log pi(a_t)`` of the
+  sampled action (it changes only the entropy term of the loss).
+* The released sampled evaluation needs no option: it is the default (``eval_greedy=False``).
 """
 from __future__ import annotations
 
@@ -46,13 +58,15 @@ from dataclasses import dataclass, replace
 import torch
 import torch.nn.functional as F
 
-from ..nets import BatchedMLP, clip_grad_norm_per_scenario
+from ..nets import BatchedMLP, RowAdam, clip_grad_norm_per_scenario, keep_rows, store_rows
 from ..solution import Solution, check_budget
 from ..world import Scenarios, WorldConfig, obs_dim
-from .rl_env import (RowAdam, ScenarioStreams, Training, discounted_returns, keep_rows, make_env,
-                     make_rule, score, store_rows, validate_config)
+from .rl.env import InArea, MissionMDP, observation, reset, step
+from .rl.loop import RELEASED_SLOTS, Training, make_rule, score
+from .rl.replay import ScenarioStreams
+from .spec import Method, check_outputs, validate_config
 
-__all__ = ["A2CConfig", "A2CPolicy", "episode_loss", "solve"]
+__all__ = ["A2CConfig", "A2CPolicy", "episode_loss", "discounted_returns", "solve"]
 
 
 @dataclass(frozen=True)
@@ -68,12 +82,13 @@ class A2CConfig:
     max_episodes: int = 1000       # = updates (one per episode)
     max_slots: int = 500           # episode cap (released: 1000; see deviations)
     released_entropy: bool = False  # True: the released -pi(a) log pi(a) of the sampled action
+    released_cap: bool = False     # True: the released 1000-slot episodes (training and execution)
     eval_greedy: bool = False      # False: evaluation samples, as released
     reward_scale: float = 10.0     # reward = reward_scale * delivered ...
     success_bonus: float = 100.0   # ... + bonus at completion ...
     oob_penalty: float = 5.0       # ... - penalty for a move out of the area
     cap_reward: bool = False       # True: count only what was really delivered
-    conv_min_episodes: int = 10    # released rule (rl_env.StopRule)
+    conv_min_episodes: int = 10    # released rule (rl.loop.StopRule)
     conv_window: int = 10
     conv_tol: float = 1e-3
     conv_patience: int = 5
@@ -81,9 +96,11 @@ class A2CConfig:
     high_return_after: int = 100
 
     def __post_init__(self):
-        validate_config(self, unit=("gamma",),
+        validate_config(self, unit=("gamma",), may_be_inf=("high_return_after",),
                         positive=("num_headings", "lr", "grad_clip", "max_episodes", "max_slots",
                                   "conv_window", "conv_patience"))
+        if self.released_cap:
+            object.__setattr__(self, "max_slots", RELEASED_SLOTS)
 
 
 class A2CPolicy:
@@ -107,6 +124,17 @@ class A2CPolicy:
         logits = self.mlp(obs)[..., :self.num_headings]
         k = logits.argmax(-1) if self.stream is None else self.sample(logits, self.stream.next())
         return {"speed": torch.full_like(obs[..., 0], self.world.v_max), "heading": self.heading(k, obs.dtype)}
+
+
+def discounted_returns(rewards: torch.Tensor, gamma: float) -> torch.Tensor:
+    """``G_t = sum_{s >= t} gamma^(s-t) r_s`` along the last axis (``[B, T]``), by the
+    backward recursion (rewards after a row's end must already be zero)."""
+    G = torch.zeros_like(rewards)
+    acc = torch.zeros_like(rewards[..., 0])
+    for t in range(rewards.shape[-1] - 1, -1, -1):
+        acc = rewards[..., t] + gamma * acc
+        G[..., t] = acc
+    return G
 
 
 def episode_loss(net: BatchedMLP, obs, actions, rewards, live, cfg: A2CConfig):
@@ -152,7 +180,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     final = copy.deepcopy(net)              # each scenario's network once it has stopped
     opt = RowAdam(net, lr=cfg.lr)
     policy = A2CPolicy(net, world, K)
-    env = make_env(scenarios, world, cfg)
+    mdp = MissionMDP.of(scenarios, world, cfg)
     explore = ScenarioStreams(seed, first, B, 1, "explore", block=T, dtype=dtype)
     rule = make_rule(B, cfg)
 
@@ -167,16 +195,16 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     t0 = time.perf_counter()
     for e in range(cfg.max_episodes):
         # --- one sampled episode per scenario, without a graph -------------------------
-        env.reset(torch.ones(len(rows), dtype=torch.bool))
+        env = reset(mdp)
         explore.restart()   # one block of T uniforms per episode: draws never depend on other rows
         live = torch.ones(len(rows), dtype=torch.bool)
         obs_l, act_l, rew_l, live_l = [], [], [], []
-        obs = env.obs()
+        obs = observation(env)
         for t in range(T):
             with torch.no_grad():
                 k = policy.sample(net(obs)[:, :K], explore.next())
-            next_obs, reward, terminated, truncated = env.step(
-                torch.full_like(obs[:, 0], world.v_max), policy.heading(k, dtype))
+            env, next_obs, reward, terminated, truncated = step(
+                mdp, env, torch.full_like(obs[:, 0], world.v_max), policy.heading(k, dtype))
             obs_l.append(obs), act_l.append(k), rew_l.append(reward), live_l.append(live)
             live = live & ~terminated        # a finished row keeps stepping, masked out
             obs = next_obs
@@ -213,7 +241,8 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
             out_episodes[done] = rule.episodes[stop]
             out_converged[done] = rule.converged_at[stop]
             keep = (~stop).nonzero().squeeze(1)
-            keep_rows(keep, parts=(opt, env, explore, rule))
+            keep_rows(keep, parts=(opt, explore, rule))
+            mdp = mdp.keep(keep)
             rows = rows[keep]
         bar.update(1)
         bar.set_postfix(training=len(rows), slots=int(slots.max()))
@@ -227,9 +256,31 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
                         train_seconds=(time.perf_counter() - t0) / B)
     stream = None if cfg.eval_greedy else ScenarioStreams(seed, first, B, 1, "evaluate",
                                                           block=world.horizon, dtype=dtype)
-    return score("a2c", A2CPolicy(final, world, K, stream), scenarios, world, training, first=first)
+    return score("a2c", A2CPolicy(final, world, K, stream), scenarios, world, training, first=first,
+                 slots=RELEASED_SLOTS if cfg.released_cap else None)
 
 
 def _progress(total, enabled):
     from tqdm.auto import tqdm
     return tqdm(total=total, desc="a2c updates", disable=not enabled, leave=False)
+
+
+def _execute(artifacts, scenarios, world, rows, *, budget=None, seed=0, first=0):
+    """The trained policy as ``score`` ran it: sampling from the per-scenario "evaluate"
+    stream (scenario ``first + r`` owns row ``r``'s draws), argmax with ``eval_greedy``."""
+    cfg = replace(A2CConfig(), **(budget or {}))
+    net = BatchedMLP.from_state(artifacts["policy_state"], rows)
+    check_outputs("a2c", net, cfg.num_headings + 1)               # logits, then the value
+    stream = None
+    if not cfg.eval_greedy:
+        n = len(scenarios) if rows is None else int(rows.max()) + 1
+        stream = ScenarioStreams(seed, first, n, 1, "evaluate", block=world.horizon, dtype=scenarios.dtype)
+        if rows is not None:
+            stream.keep(rows)
+    return InArea(A2CPolicy(net, world, cfg.num_headings, stream), world)
+
+
+METHOD = Method(
+    name="a2c", label="A2C", config=A2CConfig, solve=solve, execute=_execute, role="comparator",
+    trained=True, color="tab:red", marker="v", fast=False, released_name="a2c",
+    budgets={"smoke": {"max_episodes": 3}, "quick": {"max_episodes": 60}}, paper_times=(2475.0, 0.131))

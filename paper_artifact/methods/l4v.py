@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 
 import pandas as pd
 import torch
@@ -32,6 +32,7 @@ from ..nets import BatchedMLP, MaskedAdam, Tape, clip_grad_norm_per_scenario
 from ..solution import Solution, check_budget, mission_metrics
 from ..world import (Scenarios, WorldConfig, closed_loop_rollout, energy_per_slot, evaluation_draws,
                      fading, obs_dim, observe, sample_channel_noise, service_rate, step, trial_indices)
+from .spec import Method, validate_config
 
 __all__ = ["L4VConfig", "LOSS_PRESETS", "solve", "L4VPolicy", "train_one_eager"]
 
@@ -57,19 +58,7 @@ class L4VConfig:
     c_v: float = 1.0                  # speed conversion of the energy model
 
     def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.name in ("normalize_by_demand", "learn_allocation", "heuristic_allocation"):
-                if not isinstance(v, bool):
-                    raise ValueError(f"L4VConfig.{f.name} must be a bool, got {v!r}")
-                continue
-            if f.name == "train_slots" and v is None:
-                continue
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v):
-                raise ValueError(f"L4VConfig.{f.name} must be a number, got {v!r}")
-            if v < 0 or (f.name in ("lr", "grad_clip", "max_updates", "conv_patience", "train_slots")
-                         and v <= 0):
-                raise ValueError(f"L4VConfig.{f.name} has an invalid value {v!r}")
+        validate_config(self, positive=("lr", "grad_clip", "max_updates", "conv_patience", "train_slots"))
         if self.learn_allocation and self.heuristic_allocation:
             raise ValueError("L4VConfig: learn_allocation and heuristic_allocation are exclusive")
 
@@ -386,10 +375,7 @@ def train_one_eager(users, demand, world: WorldConfig, *, seed: int, index: int 
             out = net(torch.cat((q, (users - q).flatten(), d)))
             theta = math.pi * torch.tanh(out[0])
             v = world.v_max * torch.sigmoid(out[1])
-            q = q + v * torch.stack((torch.cos(theta), torch.sin(theta)))
-            dist2 = ((users - q) ** 2).sum(-1).clamp(min=world.delta)
-            rate = torch.log1p(world.eta / (world.sigma2 * dist2))
-            d = torch.clamp(d - world.tau * rate, min=0.0)
+            q, d, _, _ = step(q, d, users, v, theta, world)      # the world model's slot, unbatched
             step_cost = d.sum() + cfg.position_penalty * torch.relu(q.abs().sum() - world.area_size)
             loss = loss + (step_cost / total_demand if cfg.normalize_by_demand else step_cost)
             preact = preact + out[0] ** 2
@@ -422,3 +408,14 @@ def policy_from_state(state: dict, world: WorldConfig, *, learn_allocation: bool
     if dtype is not None:
         mlp = mlp.to(dtype)
     return L4VPolicy(mlp, world, learn_allocation)
+
+
+def _execute(artifacts, scenarios, world, rows, **_):
+    net = BatchedMLP.from_state(artifacts["policy_state"], rows)
+    return L4VPolicy(net, world, learn_allocation=net.dims[-1] > 2)
+
+
+METHOD = Method(
+    name="l4v", label="L4V", config=L4VConfig, solve=solve, execute=_execute, role="proposed",
+    trained=True, color="tab:blue", marker="o", fast=True, released_name="dso",
+    budgets={"smoke": {"max_updates": 40}, "quick": {"max_updates": 80}}, paper_times=(293.0, 0.053))

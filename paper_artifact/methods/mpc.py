@@ -51,6 +51,7 @@ import torch
 
 from ..solution import Solution, check_budget, mission_metrics
 from ..world import Scenarios, WorldConfig, closed_loop_rollout, rollout
+from .spec import Method, validate_config
 
 __all__ = ["MPCConfig", "MPCController", "solve"]
 
@@ -65,16 +66,8 @@ class MPCConfig:
     init_speed_frac: float = 0.95  # initial plan speed as a fraction of v_max (sigmoid < 1)
 
     def __post_init__(self):
-        for name in ("horizon", "inner_steps"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"MPCConfig.{name} must be a positive int, got {v!r}")
-        if isinstance(self.lr, bool) or not isinstance(self.lr, (int, float)) or not self.lr > 0 \
-                or math.isinf(self.lr):
-            raise ValueError(f"MPCConfig.lr must be positive, got {self.lr!r}")
-        f = self.init_speed_frac
-        if isinstance(f, bool) or not isinstance(f, (int, float)) or not 0 < f < 1:
-            raise ValueError(f"MPCConfig.init_speed_frac must lie in (0, 1), got {f!r}")
+        validate_config(self, at_least={"horizon": 1, "inner_steps": 1}, positive=("lr",), finite=("lr",),
+                        open_unit=("init_speed_frac",))
 
 
 class MPCController:
@@ -193,3 +186,14 @@ def _with_progress(controller, total, enabled):
         bar.update(1)
         return out
     return policy
+
+
+def _execute(artifacts, scenarios, world, rows, *, budget=None, **_):
+    # MPC's execution *is* its online solve: a fresh controller, not a stored plan
+    return MPCController(scenarios if rows is None else scenarios[rows], world, replace(MPCConfig(), **(budget or {})))
+
+
+METHOD = Method(
+    name="mpc", label="MPC", config=MPCConfig, solve=solve, execute=_execute, role="comparator",
+    trained=False, color="tab:brown", marker="P", fast=True,
+    budgets={"smoke": {"inner_steps": 5}, "quick": {"inner_steps": 10}}, paper_times=(64.0, None))

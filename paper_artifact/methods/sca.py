@@ -71,6 +71,7 @@ import torch
 from ..solution import Solution, check_budget, mission_metrics
 from ..world import Scenarios, WorldConfig, completion_slots
 from . import tsp
+from .spec import Method, replay_executor, validate_config
 
 __all__ = ["SCAConfig", "SCAProblem", "solve", "rate_lower_bound", "positions_to_controls"]
 
@@ -86,16 +87,10 @@ class SCAConfig:
     dpp_max_size: int = 400    # compile once (DPP) if T*N <= this, else recompile per iteration
 
     def __post_init__(self):
-        for name in ("max_iters", "extra_slots", "dpp_max_size"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < (1 if name == "max_iters" else 0):
-                raise ValueError(f"SCAConfig.{name} has an invalid value {v!r}")
-        if isinstance(self.rel_tol, bool) or not isinstance(self.rel_tol, (int, float)) \
-                or not self.rel_tol >= 0:
-            raise ValueError(f"SCAConfig.rel_tol must be >= 0, got {self.rel_tol!r}")
-        if self.solver not in cp.installed_solvers():
-            raise ValueError(f"SCAConfig.solver {self.solver!r} is not installed; "
-                             f"installed: {', '.join(cp.installed_solvers())}")
+        installed = cp.installed_solvers()
+        if self.solver not in installed:         # say why, before the generic check
+            raise ValueError(f"SCAConfig.solver {self.solver!r} is not installed; installed: {', '.join(installed)}")
+        validate_config(self, at_least={"max_iters": 1}, choices={"solver": installed})
 
 
 # ---------------------------------------------------------------------------
@@ -273,3 +268,9 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
 def _progress(total, enabled):
     from tqdm.auto import tqdm
     return tqdm(total=total, desc="sca scenarios", disable=not enabled, leave=False)
+
+
+METHOD = Method(
+    name="sca", label="SCA", config=SCAConfig, solve=solve, execute=replay_executor, role="extra",
+    trained=False, color="tab:olive", marker="*", fast=True,
+    budgets={"smoke": {"max_iters": 3}, "quick": {"max_iters": 5}})
