@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from paper_artifact import claims, deploy, experiments as ex, experiments_stress as es, faults, stress
+from paper_artifact import methods
 from paper_artifact.methods import l4v
 from paper_artifact.world import (WorldConfig, closed_loop_rollout, evaluation_draws, fading, observe,
                                   rollout, sample_scenarios)
@@ -149,6 +150,13 @@ TINY_DEPLOY = ex.Experiment("tiny_deploy", methods=("l4v",), world=WORLD, option
                             arms={c: {"l4v": {"deploy": es.CONDITIONS[c]}} for c in ("nominal", "severe", "both")})
 
 
+def _patch_l4v_solve(monkeypatch, fn):
+    """The runner calls the registry's ``solve`` (methods.get), not the module attribute."""
+    methods.get("l4v")                                     # load the built-in registry first
+    monkeypatch.setitem(methods._REGISTRY, "l4v", dataclasses.replace(l4v.METHOD, solve=fn))
+    monkeypatch.setattr(l4v, "solve", fn)
+
+
 def test_mismatch_is_used_only_at_deployment(tmp_path, monkeypatch):
     """Training runs once, on the nominal channel; the deployment rows come from the frozen
     policies under the mismatched channel, with no training call; the nominal condition
@@ -159,7 +167,7 @@ def test_mismatch_is_used_only_at_deployment(tmp_path, monkeypatch):
     def spy(scenarios, world, **kw):
         seen.append(world)
         return real(scenarios, world, **kw)
-    monkeypatch.setattr(l4v, "solve", spy)
+    _patch_l4v_solve(monkeypatch, spy)
     rows = ex.run(TINY_DEPLOY, TINY, data_root=tmp_path, progress=False)
     assert len(seen) == 1 and (seen[0].kappa, seen[0].rician_k, seen[0].nu) == (0.15, 6.0, 2.0)
     assert set(rows.arm) == {"nominal", "severe", "both"} and len(rows) == 3 * 2 * 2
@@ -176,7 +184,7 @@ def test_mismatch_is_used_only_at_deployment(tmp_path, monkeypatch):
     arts_d = ex.load_artifacts(TINY_DEPLOY, TINY, data_root=tmp_path)[("l4v", None, "nominal")]
     assert torch.equal(arts_t["trajectories"]["positions"], arts_d["trajectories"]["positions"])
     # a new condition later needs no retraining: the deployment reads the saved weights
-    monkeypatch.setattr(l4v, "solve", lambda *a, **k: pytest.fail("deployment must not train"))
+    _patch_l4v_solve(monkeypatch, lambda *a, **k: pytest.fail("deployment must not train"))
     more = dataclasses.replace(TINY_DEPLOY, arms={"mild": {"l4v": {"deploy": es.CONDITIONS["mild"]}}})
     assert len(ex.run(more, TINY, data_root=tmp_path, progress=False)) == 4
 
