@@ -135,3 +135,37 @@ def test_bad_budget_and_method_names():
         l4v.solve(s, EASY, seed=0, lr=-1.0)
     with pytest.raises(ValueError, match="unknown method 'ppo'; valid: l4v"):
         get("ppo")
+
+
+def test_an_interrupted_run_resumes_from_its_checkpoint_with_identical_results(tmp_path, monkeypatch):
+    """A stochastic-channel shard trains for an hour or more: killed after a save and
+    restarted, it goes on from the save and ends with exactly the uninterrupted rows."""
+    from paper_artifact.methods.rl.checkpoint import Checkpoint
+    world = WorldConfig(num_users=2, area_size=4.0, kappa=0.15, rician_k=6.0, horizon=60)
+    sc = sample_scenarios(world, 2, seed=0)
+    kw = dict(seed=0, train_noise="resample", eval_rollouts=2, max_updates=6, conv_tol=0.0)
+    ref = l4v.solve(sc, world, **kw)
+    real, calls = l4v.training_loss, []
+
+    def killed_at_the_fourth_update(*a, **k):
+        calls.append(1)
+        if len(calls) == 4:
+            raise KeyboardInterrupt
+        return real(*a, **k)
+    monkeypatch.setattr(l4v, "training_loss", killed_at_the_fourth_update)
+    with pytest.raises(KeyboardInterrupt):
+        l4v.solve(sc, world, checkpoint=Checkpoint(tmp_path / "run.ckpt", every=0), **kw)
+    monkeypatch.setattr(l4v, "training_loss", real)
+    ckpt = Checkpoint(tmp_path / "run.ckpt", every=0)
+    out = l4v.solve(sc, world, checkpoint=ckpt, **kw)
+    assert ckpt.resumed == 1
+    timing = ["train_seconds", "exec_seconds"]
+    assert out.metrics.drop(columns=timing).equals(ref.metrics.drop(columns=timing))
+    assert torch.equal(out.trajectories["positions"], ref.trajectories["positions"])
+    assert all(torch.allclose(out.history[k], ref.history[k], equal_nan=True, rtol=0, atol=0)
+               for k in ref.history)
+    # a save of another run (here: another budget) is never resumed
+    other = Checkpoint(tmp_path / "run.ckpt", every=0)
+    with pytest.warns(UserWarning, match="another run"):
+        l4v.solve(sc, world, checkpoint=other, **{**kw, "max_updates": 5})
+    assert other.resumed == 0

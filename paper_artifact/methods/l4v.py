@@ -32,6 +32,7 @@ from ..nets import BatchedMLP, MaskedAdam, Tape, clip_grad_norm_per_scenario
 from ..solution import Solution, check_budget, mission_metrics
 from ..world import (Scenarios, WorldConfig, closed_loop_rollout, energy_per_slot, evaluation_draws,
                      fading, obs_dim, observe, sample_channel_noise, service_rate, step, trial_indices)
+from .rl.checkpoint import fingerprint
 from .spec import Method, validate_config
 
 __all__ = ["L4VConfig", "LOSS_PRESETS", "solve", "L4VPolicy", "train_one_eager"]
@@ -220,7 +221,7 @@ TRAIN_NOISE = ("resample", "fixed")
 
 def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0,
           loss: str = "released", noise: torch.Tensor | None = None, train_noise: str | None = None,
-          eval_rollouts: int = 1, progress: bool = False, **budget) -> Solution:
+          eval_rollouts: int = 1, progress: bool = False, checkpoint=None, **budget) -> Solution:
     """Train one L4V policy per scenario and execute it, frozen.
 
     ``budget`` overrides ``L4VConfig`` fields (e.g. ``max_updates``).  ``loss`` picks a
@@ -240,6 +241,10 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
       and the trajectories a rollout axis after the scenario axis when ``R > 1``.
 
     A deterministic world ignores all three (one rollout, xi = 1).
+
+    ``checkpoint`` (a ``methods.rl.checkpoint.Checkpoint``): the whole training state is
+    saved there now and then, and a restarted run resumes from it with exactly the rows of
+    an uninterrupted run (a stochastic-channel shard trains for an hour or more).
     """
     check_budget("l4v", budget, L4VConfig)
     if loss not in LOSS_PRESETS:
@@ -287,9 +292,26 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     hist_loss = torch.full((B, cfg.max_updates), math.nan, dtype=torch.float64)
     hist_slots = torch.full((B, cfg.max_updates), math.nan, dtype=torch.float64)
 
+    # everything an update changes, in a fixed order (saved and restored in place)
+    state = [*opt.params, *opt.m, *opt.v, opt.steps, active, prev, stable, updates, converged_at,
+             hist_loss, hist_slots]
+    start, elapsed, fp = 0, 0.0, None
+    if checkpoint is not None:
+        fp = fingerprint(policy, scenarios, world, (cfg, loss, train_noise), seed, first,
+                         modules=("paper_artifact.nets", "paper_artifact.world"))
+        saved = checkpoint.load(fp)
+        if saved is not None:
+            start, elapsed = saved["next_update"], saved["elapsed"]
+            with torch.no_grad():
+                for dst, src in zip(state, saved["state"], strict=True):
+                    dst.copy_(src)
     bar = _progress(cfg.max_updates, progress)
-    t0 = time.perf_counter()
-    for e in range(cfg.max_updates):
+    bar.update(start)
+    t0 = time.perf_counter() - elapsed
+    for e in range(start, cfg.max_updates):
+        if checkpoint is not None and checkpoint.due():
+            checkpoint.save({"fingerprint": fp, "next_update": e, "elapsed": time.perf_counter() - t0,
+                             "state": [t.detach().clone() for t in state]})
         idx = active.nonzero().squeeze(1)
         # Only still-training scenarios are rolled out, on their own rows of the weights.
         Ws = [W.detach()[idx].requires_grad_() for W in mlp.weights]

@@ -90,8 +90,9 @@ class Checkpoint:
         return state
 
 
-def fingerprint(learner, scenarios, world, cfg, seed, first) -> str:
-    """What a training run is a function of (see ``Checkpoint``)."""
+def fingerprint(learner, scenarios, world, cfg, seed, first, modules=TRAINING_MODULES) -> str:
+    """What a training run is a function of (see ``Checkpoint``); ``modules``: those whose
+    source makes a training step (besides the learner's own)."""
     h = hashlib.sha256()
     base = world.base if isinstance(world, RowWorld) else world
     h.update(repr((type(learner).__qualname__, cfg, base, int(seed),
@@ -101,6 +102,6 @@ def fingerprint(learner, scenarios, world, cfg, seed, first) -> str:
         tensors += [getattr(world, f) for f in RowWorld.ROW_FIELDS]
     for t in tensors:
         h.update(t.contiguous().numpy().tobytes())
-    for name in sorted({*TRAINING_MODULES, type(learner).__module__}):
+    for name in sorted({*modules, type(learner).__module__}):
         h.update(inspect.getsource(sys.modules[name]).encode())
     return h.hexdigest()
