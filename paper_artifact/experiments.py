@@ -299,8 +299,9 @@ def run_group(group: list[Shard], progress: bool = False, checkpoint: Path | str
     started = _dt.datetime.now(_dt.timezone.utc)
     t0 = time.perf_counter()
     first = group[0]
-    blocks = [(sample_scenarios(s.world, s.n, s.seed, first=s.first), s.world) for s in group]
     module = _methods.get(first.method)
+    sample = getattr(module, "sample_scenarios", sample_scenarios)   # a method's own layouts (no-fly region)
+    blocks = [(sample(s.world, s.n, s.seed, first=s.first), s.world) for s in group]
     kwargs = dict(seed=first.seed, first=first.first, progress=progress, **first.options, **first.budget)
     ckpt = None
     if checkpoint is not None and "checkpoint" in inspect.signature(module.solve).parameters:

@@ -14,7 +14,7 @@ import torch
 
 from .world import Rollout, Scenarios, WorldConfig, completion_lower_bound, completion_slots, energy_per_slot
 
-__all__ = ["Solution", "mission_metrics", "METRIC_COLUMNS", "check_budget"]
+__all__ = ["Solution", "mission_metrics", "fleet_mission_metrics", "METRIC_COLUMNS", "check_budget"]
 
 METRIC_COLUMNS = [
     "scenario", "rollout", "completion_slots", "success", "lower_bound", "delivered", "avg_rate",
@@ -76,6 +76,50 @@ def mission_metrics(scenarios: Scenarios, world: WorldConfig, roll: Rollout, *,
         "updates": per(updates).numpy().astype("int64"),
         "batch_size": B,
     })[METRIC_COLUMNS]
+
+
+def fleet_mission_metrics(scenarios: Scenarios, world: WorldConfig, roll, q0: torch.Tensor, *,
+                          train_seconds, exec_seconds, updates, noise=None, first: int = 0, rollout: int = 0,
+                          allocation: str = "equal", formation: int = 0) -> pd.DataFrame:
+    """``mission_metrics`` of M AAVs (``fleet.FleetRollout``, from ``q0 [B,M,2]``, on ``noise
+    [B,T,M,N,3]``), plus ``fleet_distance`` (every AAV's path up to completion or the cap,
+    summed; also ``path_length``), ``min_separation`` (the smallest inter-AAV distance over
+    slots ``formation..completion``: AAVs that start together need a few slots to separate;
+    NaN for one AAV), ``min_clearance`` and ``collided``.  Energy is the fleet's, the lower
+    bound ``fleet.lower_bound``.  For M = 1 the common columns are ``mission_metrics``' own.
+
+    On ``obstacle.ObstacleScenarios`` the no-fly region is scored with the hard indicator
+    (every executed segment, ``obstacle.clearance``): a collided rollout is a failure, its
+    ``completion_slots`` is the horizon and ``success`` False (``completion_raw`` keeps the
+    slot at which its backlog was cleared).  Elsewhere ``min_clearance`` is NaN."""
+    from . import fleet, obstacle
+    M = roll.positions.shape[2]
+    m = mission_metrics(scenarios, world, roll.aav(0), train_seconds=train_seconds, exec_seconds=exec_seconds,
+                        updates=updates, noise=None if noise is None else noise[:, :, 0], first=first,
+                        rollout=rollout, allocation=allocation)
+    T = torch.as_tensor(m.completion_slots.to_numpy().copy())
+    if M > 1:
+        steps = torch.linalg.vector_norm(roll.positions[:, 1:] - roll.positions[:, :-1], dim=-1).double()
+        live = (torch.arange(steps.shape[1])[None, :] < T[:, None]).unsqueeze(-1)
+        m["energy"] = (energy_per_slot(steps, world) * live).sum((1, 2)).numpy()
+        m["path_length"] = (steps * live).sum((1, 2)).numpy()
+        m["max_step"] = (steps * live).amax((1, 2)).numpy()
+        m["lower_bound"] = fleet.lower_bound(scenarios, world, q0, noise=noise, allocation=allocation).numpy()
+    m["fleet_distance"] = m.path_length
+    sep = fleet.separation(roll.positions.double())
+    t = torch.arange(sep.shape[1])[None, :]
+    sep = torch.where((t >= formation) & (t <= T[:, None]), sep, torch.full_like(sep, float("inf"))).amin(1)
+    m["min_separation"] = torch.where(torch.isinf(sep), torch.full_like(sep, float("nan")), sep).numpy()
+    m["min_clearance"] = float("nan")
+    m["collided"] = False
+    if isinstance(scenarios, obstacle.ObstacleScenarios):
+        clear = obstacle.clearance(roll.positions, T, scenarios.centre, scenarios.radius)
+        hit = (clear < 0).numpy()
+        m["completion_raw"] = m.completion_slots
+        m["min_clearance"], m["collided"] = clear.numpy(), hit
+        m.loc[hit, "completion_slots"] = world.horizon
+        m.loc[hit, "success"] = False
+    return m
 
 
 def check_budget(method: str, given: dict, config) -> None:

@@ -209,7 +209,9 @@ def _trial_rng(seed: int, index: int, stream: str) -> np.random.Generator:
 # "channel" holds the held-out evaluation draws, "channel_train" the draws that training or
 # planning may sample: disjoint streams, so no evaluation draw is ever seen before scoring.
 _STREAMS = {"layout": 0, "channel": 1, "policy": 2, "method": 3, "observation": 4,
-            "channel_train": 5}
+            "channel_train": 5, "obstacle": 6, "pretrain": 7}
+# "obstacle": the no-fly-region layouts (obstacle.py); "pretrain": the layouts a zero-shot policy
+# is pretrained on, a stream no test layout is ever drawn from
 
 
 def trial_indices(first, n: int) -> list[int]:
@@ -232,16 +234,19 @@ def trial_generator(seed: int, index: int, stream: str) -> torch.Generator:
 
 
 def sample_scenarios(world: WorldConfig, n: int, seed: int, *, first: int = 0,
-                     dtype=torch.float32) -> Scenarios:
+                     dtype=torch.float32, stream: str = "layout") -> Scenarios:
     """``n`` layouts: users uniform in ``[-L/2, L/2]^2``, demand uniform in ``[2, 4)``,
-    start at the origin (Sec. VI-A).  Scenario ``first + i`` depends only on ``(seed, first + i)``."""
+    start at the origin (Sec. VI-A).  Scenario ``first + i`` depends only on ``(seed, first + i)``
+    (and ``stream``: ``"pretrain"`` draws the pretraining layouts, disjoint from every test layout)."""
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"sample_scenarios: n must be a positive integer, got {n!r}")
+    if stream not in ("layout", "pretrain"):
+        raise ValueError(f"sample_scenarios: stream must be 'layout' or 'pretrain', got {stream!r}")
     N, L = world.num_users, world.area_size
     users = np.empty((n, N, 2))
     demand = np.empty((n, N))
     for i in range(n):
-        rng = _trial_rng(seed, first + i, "layout")
+        rng = _trial_rng(seed, first + i, stream)
         users[i] = (rng.random((N, 2)) - 0.5) * L
         demand[i] = 2.0 + 2.0 * rng.random(N)
     return Scenarios(torch.as_tensor(users, dtype=dtype), torch.as_tensor(demand, dtype=dtype),

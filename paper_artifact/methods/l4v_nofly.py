@@ -1,0 +1,27 @@
+"""L4V around one circular no-fly region (Sec. VI-J, Fig. stress d): ``l4v_fleet`` with one
+AAV on the no-fly layouts of ``obstacle.sample_scenarios`` (the experiment runner draws a
+method's layouts with its ``sample_scenarios`` when it has one).  ``aware=False`` is the
+nominal L4V, which neither sees the region nor pays for entering it; ``aware=True`` sees
+``(c - q, r)`` and trains with the soft clearance barrier (buffer 0.20, weight 250).  Both
+are scored with the hard collision indicator on every executed segment; a collided rollout
+is a failure recorded at the horizon."""
+from __future__ import annotations
+
+from ..obstacle import ObstacleScenarios, sample_scenarios
+from ..solution import Solution
+from ..world import WorldConfig
+from . import l4v_fleet
+
+__all__ = ["solve", "sample_scenarios"]
+
+
+def solve(scenarios: ObstacleScenarios, world: WorldConfig, *, seed: int, aware: bool = False,
+          **kwargs) -> Solution:
+    """``l4v_fleet.solve`` with one AAV on no-fly layouts (see the module docstring)."""
+    if not isinstance(scenarios, ObstacleScenarios):
+        raise ValueError("l4v_nofly: scenarios must be obstacle.ObstacleScenarios (obstacle.sample_scenarios)")
+    if kwargs.get("fleet", 1) != 1:
+        raise ValueError(f"l4v_nofly: one AAV only, got fleet={kwargs['fleet']!r}")
+    sol = l4v_fleet.solve(scenarios, world, seed=seed, aware=aware, **kwargs)
+    sol.method = "l4v_nofly"
+    return sol
