@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import datetime as _dt
+import functools
 import hashlib
 import inspect
 import json
@@ -33,6 +34,7 @@ import pandas as pd
 import torch
 
 from . import experiments_alloc_energy as _fig4
+from . import experiments_structural as _fig6s
 from . import manifest as _manifest
 from . import methods as _methods
 from . import provenance as _prov
@@ -40,6 +42,7 @@ from . import runlog
 from .cli import check_scheduler
 from .files import atomic_write, canonical_json, clean_stale, json_digest
 from .methods.rl_env import Checkpoint, RowWorld
+from .solution import on_held_out_draws
 from .world import WorldConfig, sample_scenarios
 
 __all__ = ["Profile", "PROFILES", "Experiment", "EXPERIMENTS", "Shard", "shards", "run",
@@ -79,6 +82,8 @@ PROFILES = {
         "ddpg": {"max_episodes": 8}}),
     "paper": Profile("paper", trials=10, budgets={}),
 }
+for _p in PROFILES.values():       # the structural extensions' budgets (Fig. 6 c-e)
+    _p.budgets.update(_fig6s.BUDGETS.get(_p.name, {}))
 
 
 def get_profile(name: str) -> Profile:
@@ -146,6 +151,7 @@ EXPERIMENTS = {
                                    ("density", "num_users", (2, 10)),
                                    ("gain", "eta", (0.5, 2.5)))},
     **_fig4.specs(Experiment),        # Fig. 4: allocation under fading, the energy weight
+    **_fig6s.specs(Experiment),       # Fig. 6 (c, d, e): two AAVs, a no-fly region, zero-shot
 }
 SWEEPS = ("sweep_area", "sweep_noise", "sweep_density", "sweep_gain")
 # The broad sweep once more with GA as the paper ran it: the released fitness channel and
@@ -307,7 +313,10 @@ def run_group(group: list[Shard], progress: bool = False, checkpoint: Path | str
     if checkpoint is not None and "checkpoint" in inspect.signature(module.solve).parameters:
         ckpt = kwargs["checkpoint"] = Checkpoint(checkpoint, every=CHECKPOINT_SECONDS, tag=_prov.git_commit())
     if len(group) == 1:
-        sols = [module.solve(*blocks[0], **kwargs)]
+        solve = module.solve
+        if "eval_rollouts" in kwargs and "eval_rollouts" not in inspect.signature(solve).parameters:
+            solve = functools.partial(on_held_out_draws, solve)   # a planner on the shared held-out draws
+        sols = [solve(*blocks[0], **kwargs)]
     else:
         sols = module.solve_settings(blocks, **kwargs)
     # a resumed group's wall time includes the training time its checkpoint carried

@@ -14,7 +14,8 @@ import torch
 
 from .world import Rollout, Scenarios, WorldConfig, completion_lower_bound, completion_slots, energy_per_slot
 
-__all__ = ["Solution", "mission_metrics", "fleet_mission_metrics", "METRIC_COLUMNS", "check_budget"]
+__all__ = ["Solution", "mission_metrics", "fleet_mission_metrics", "on_held_out_draws", "METRIC_COLUMNS",
+           "check_budget"]
 
 METRIC_COLUMNS = [
     "scenario", "rollout", "completion_slots", "success", "lower_bound", "delivered", "avg_rate",
@@ -120,6 +121,25 @@ def fleet_mission_metrics(scenarios: Scenarios, world: WorldConfig, roll, q0: to
         m.loc[hit, "completion_slots"] = world.horizon
         m.loc[hit, "success"] = False
     return m
+
+
+def on_held_out_draws(solve, scenarios: Scenarios, world: WorldConfig, *, seed: int, first=0,
+                      eval_rollouts: int = 1, **kwargs) -> Solution:
+    """``solve`` (a method without its own ``eval_rollouts``: a planner that never samples the
+    fading, TSP, SCA) scored on the ``eval_rollouts`` held-out draws ``(seed, trial, "channel",
+    r)`` that every other method is scored on, one solve per draw (``noise=``); the rows get
+    their ``rollout`` and the trajectories a rollout axis after the scenario axis."""
+    from .world import evaluation_draws, trial_indices
+    if world.deterministic_channel:
+        return solve(scenarios, world, seed=seed, first=first, **kwargs)
+    noise = evaluation_draws(world, len(scenarios), eval_rollouts, seed, first=trial_indices(first, len(scenarios)),
+                             dtype=scenarios.dtype)
+    sols = [solve(scenarios, world, seed=seed, first=first, noise=noise[:, r], **kwargs) for r in range(eval_rollouts)]
+    metrics = pd.concat([s.metrics.assign(rollout=r) for r, s in enumerate(sols)])
+    metrics = metrics.sort_values(["scenario", "rollout"], kind="stable").reset_index(drop=True)
+    traj = sols[0].trajectories if eval_rollouts == 1 else {
+        k: torch.stack([s.trajectories[k] for s in sols], 1) for k in sols[0].trajectories}
+    return Solution(sols[0].method, metrics, traj, sols[0].history, sols[0].policy)
 
 
 def check_budget(method: str, given: dict, config) -> None:

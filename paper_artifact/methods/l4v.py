@@ -231,7 +231,7 @@ TRAIN_NOISE = ("resample", "fixed")
 
 def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0,
           loss: str = "released", noise: torch.Tensor | None = None, train_noise: str | None = None,
-          eval_rollouts: int = 1, progress: bool = False, **budget) -> Solution:
+          eval_rollouts: int = 1, progress: bool = False, init: dict | None = None, **budget) -> Solution:
     """Train one L4V policy per scenario and execute it, frozen.
 
     ``budget`` overrides ``L4VConfig`` fields (e.g. ``max_updates``).  ``loss`` picks a
@@ -251,6 +251,10 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
       and the trajectories a rollout axis after the scenario axis when ``R > 1``.
 
     A deterministic world ignores all three (one rollout, xi = 1).
+
+    ``init``: start from these weights instead of the seeded ones (a ``BatchedMLP`` state
+    dict with one row, used for every scenario, or one per scenario): fine-tuning a
+    pretrained policy (``l4v_zeroshot``).
     """
     check_budget("l4v", budget, L4VConfig)
     if loss not in LOSS_PRESETS:
@@ -274,6 +278,9 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
             eval_noise = noise if noise.dim() == 5 else noise.unsqueeze(1)
     mlp = BatchedMLP(B, obs_dim(N), 2 + (N if cfg.learn_allocation else 0), seed=seed, first=first,
                      dtype=dtype)
+    if init is not None:
+        mlp.load_state_dict({k: v.to(dtype).expand_as(t).clone() for (k, t), v in
+                             zip(mlp.state_dict().items(), (init[k] for k in mlp.state_dict()))})
     policy = L4VPolicy(mlp, world, cfg.learn_allocation, cfg.heuristic_allocation)
     # (W1, b1, W2, b2, ...): the order in which ``grads`` is assembled below
     opt = MaskedAdam([p for pair in zip(mlp.weights, mlp.biases) for p in pair],
