@@ -339,6 +339,8 @@ _WIRED = {
     "H1": (Percent(65.0), "fig_density_gain", None),
     "H2": (AtMost({"l4v exec": 0.053}), "tab_compute", None),
 }
+from .claims_structural import structural_wired  # noqa: E402
+_WIRED.update(structural_wired(Near))   # Fig. 6 (c, d, e): R3, R4, R5, H3
 _WALL_CLOCK = {"H2"}   # re-measured on whoever renders: judged by band only (guard.py)
 CLAIMS += [Claim(i, w, s, p, *_WIRED.get(i, (Unmeasured(k),)), wall_clock=i in _WALL_CLOCK)
            for i, w, s, p, k in _LATER]

@@ -16,12 +16,12 @@ __all__ = ["solve", "sample_scenarios"]
 
 
 def solve(scenarios: ObstacleScenarios, world: WorldConfig, *, seed: int, aware: bool = False,
-          **kwargs) -> Solution:
+          eval_rollouts: int = 1, **kwargs) -> Solution:
     """``l4v_fleet.solve`` with one AAV on no-fly layouts (see the module docstring)."""
     if not isinstance(scenarios, ObstacleScenarios):
         raise ValueError("l4v_nofly: scenarios must be obstacle.ObstacleScenarios (obstacle.sample_scenarios)")
     if kwargs.get("fleet", 1) != 1:
         raise ValueError(f"l4v_nofly: one AAV only, got fleet={kwargs['fleet']!r}")
-    sol = l4v_fleet.solve(scenarios, world, seed=seed, aware=aware, **kwargs)
+    sol = l4v_fleet.solve(scenarios, world, seed=seed, aware=aware, eval_rollouts=eval_rollouts, **kwargs)
     sol.method = "l4v_nofly"
     return sol

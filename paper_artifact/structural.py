@@ -1,0 +1,333 @@
+"""Fig. 6 (c, d, e): two AAVs under one radio budget (R3), a no-fly region (R4) and the
+zero-shot policy (R5, H3).  Measures (one function per claim id), tables and figures of
+``fig_stress_structural.ipynb``, from the rows of the experiments in
+``experiments_structural``.  Statistics are over every (trial, evaluation draw) rollout;
+capped and collided runs count as 500 slots.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from . import experiments as ex
+from .world import WorldConfig
+
+__all__ = ["load", "missing_text", "fleet_rows", "fleet_summary", "fleet_pairs", "nofly_summary",
+           "zeroshot_rows", "zeroshot_summary", "amortisation", "ood_table", "pretrain_trace", "measure_R3",
+           "measure_R4", "measure_R5", "measure_H3", "notebook_claims", "figure", "figure_paths"]
+
+HORIZON = WorldConfig().horizon
+NOMINAL_AREA = 10.0     # the fleet panel's nominal world (compared with the paper); 20.0 is the harder one
+
+
+def load(names, profile: str, **kw) -> dict:
+    from .sweeps import load as _load
+    return _load(names, profile, **kw)
+
+
+def missing_text(missing) -> str:
+    return ", ".join(sorted({f"{s.method} {s.arm or s.setting} trials {s.first}-{s.first + s.n - 1}"
+                             for s in missing}))
+
+
+def _claim(value, text, missing):
+    return {"value": value, "summary": text, "complete": not missing, "missing": missing}
+
+
+def _stats(g: pd.DataFrame) -> dict:
+    c = g.completion_slots
+    return {"rollouts": len(g), "median": float(c.median()), "q25": float(c.quantile(0.25)),
+            "q75": float(c.quantile(0.75)), "success %": 100.0 * float(g.success.astype(bool).mean())}
+
+
+# ---------------------------------------------------------------------------
+# (c) one vs two AAVs
+# ---------------------------------------------------------------------------
+
+def fleet_rows(one: pd.DataFrame, two: pd.DataFrame, wsep: pd.DataFrame | None = None) -> pd.DataFrame:
+    """Every rollout of the fleet panel with its ``label`` (``M=1``, ``M=2``, ``M=2, w_sep=...``)
+    and area ``L``; the one-AAV arm's fleet distance is its path length."""
+    parts = []
+    if len(one):
+        parts.append(one.assign(label="M=1", L=one.value.astype(float), fleet_distance=one.path_length,
+                                min_separation=np.nan))
+    if len(two):
+        parts.append(two.assign(label="M=2", L=two.value.astype(float)))
+    if wsep is not None and len(wsep):
+        w = wsep[wsep.arm != "w_sep=1"]      # w_sep = 1 is the M = 2 arm itself (the same shard)
+        parts.append(w.assign(label="M=2, " + w.arm, L=NOMINAL_AREA))
+    if not parts:
+        return pd.DataFrame()
+    cols = ["label", "L", "scenario", "rollout", "completion_slots", "success", "fleet_distance", "min_separation",
+            "lower_bound", "updates"]
+    return pd.concat([p[cols] for p in parts], ignore_index=True)
+
+
+def fleet_summary(rows: pd.DataFrame) -> pd.DataFrame:
+    out = []
+    for (L, label), g in (rows.groupby(["L", "label"], sort=True) if len(rows) else []):
+        out.append({"L": L, "arm": label, **_stats(g), "median fleet distance": float(g.fleet_distance.median()),
+                    "median min separation": float(g.min_separation.median()),
+                    "smallest separation": float(g.min_separation.min()),
+                    "median lower bound": float(g.lower_bound.median())})
+    return pd.DataFrame(out)
+
+
+def fleet_pairs(rows: pd.DataFrame, a: str = "M=2", b: str = "M=1") -> pd.DataFrame:
+    """Per area: the paired (trial, draw) comparison of ``a`` against ``b``."""
+    out = []
+    for L, g in (rows.groupby("L") if len(rows) else []):
+        p = g[g.label == a].merge(g[g.label == b], on=["scenario", "rollout"], suffixes=("_a", "_b"))
+        if len(p):
+            out.append({"L": L, "pairs": len(p), "a faster": int((p.completion_slots_a < p.completion_slots_b).sum()),
+                        "b faster": int((p.completion_slots_a > p.completion_slots_b).sum()),
+                        "median paired change %": float((100 * (p.completion_slots_a / p.completion_slots_b - 1)).median())})
+    return pd.DataFrame(out)
+
+
+def measure_R3(rows: pd.DataFrame, missing) -> dict:
+    s = fleet_summary(rows[rows.L == NOMINAL_AREA]) if len(rows) else pd.DataFrame()
+    value = {}
+    for label, key in (("M=1", "one"), ("M=2", "two")):
+        r = s[s.arm == label] if len(s) else s
+        if len(r):
+            r = r.iloc[0]
+            value.update({f"median {key}": r["median"], f"success {key}": r["success %"],
+                          f"fleet distance {key}": r["median fleet distance"]})
+    text = ("; ".join(f"{k} {v:.3g}" for k, v in value.items()) or "no rollouts") + \
+        " (K = 4, L = 10, 25 rollouts per arm: the paper's one-AAV setting is undisclosed)"
+    gone = [f"{s.method} {s.setting}" for s in missing if s.value in (None, NOMINAL_AREA) and not s.arm]
+    return _claim(value, text, gone)
+
+
+# ---------------------------------------------------------------------------
+# (d) the no-fly region
+# ---------------------------------------------------------------------------
+
+def nofly_summary(table: pd.DataFrame) -> pd.DataFrame:
+    out = []
+    for arm, g in (table.groupby("arm", sort=False) if len(table) else []):
+        coll = g.collided.astype(bool)
+        out.append({"arm": arm, **_stats(g), "safe completion %": 100.0 * float((g.success.astype(bool) & ~coll).mean()),
+                    "collision %": 100.0 * float(coll.mean()),
+                    "median min clearance": float(g.min_clearance.median()),
+                    "median slots ignoring collisions": float(np.minimum(g.completion_raw, HORIZON).median())})
+    return pd.DataFrame(out)
+
+
+def measure_R4(table: pd.DataFrame, missing) -> dict:
+    s = nofly_summary(table).set_index("arm") if len(table) else pd.DataFrame()
+    value = {}
+    for arm in ("unaware", "aware"):
+        if arm in s.index:
+            r = s.loc[arm]
+            value.update({f"median {arm}": r["median"], f"safe {arm}": r["safe completion %"],
+                          f"collision {arm}": r["collision %"], f"clearance {arm}": r["median min clearance"]})
+    text = "; ".join(f"{k} {v:.3g}" for k, v in value.items()) or "no rollouts"
+    return _claim(value, text, [f"{s.arm}" for s in missing if s.arm in ("unaware", "aware")])
+
+
+# ---------------------------------------------------------------------------
+# (e) the zero-shot policy
+# ---------------------------------------------------------------------------
+
+def zeroshot_rows(zeroshot: pd.DataFrame, reference: pd.DataFrame) -> pd.DataFrame:
+    """The zero-shot arms and the per-layout references on the same layouts and draws, one
+    ``label`` each, plus the certified lower bound (free allocation) as its own label."""
+    parts = []
+    if len(zeroshot):
+        parts.append(zeroshot.assign(label=zeroshot.arm.replace({"k=10": "pretrained + 10 updates",
+                                                                 "k=100": "pretrained + 100 updates",
+                                                                 "minibatch 16": "zero-shot, minibatch 16"})))
+    if len(reference):
+        names = {"l4v": "per-layout L4V", "tsp": "TSP", "sca": "SCA"}
+        parts.append(reference.assign(label=reference.method.map(names)))
+    if not parts:
+        return pd.DataFrame()
+    cols = ["label", "scenario", "rollout", "completion_slots", "success", "lower_bound", "exec_seconds",
+            "train_seconds", "updates"]
+    t = pd.concat([p.reindex(columns=cols + ["pretrain_seconds"]) for p in parts], ignore_index=True)
+    if len(zeroshot):
+        z = zeroshot[zeroshot.arm == "zero-shot"]
+        bound = z.assign(label="lower bound (certified)", completion_slots=z.lower_bound, success=True)
+        t = pd.concat([t, bound.reindex(columns=t.columns)], ignore_index=True)
+    return t
+
+
+def zeroshot_summary(rows: pd.DataFrame) -> pd.DataFrame:
+    out = []
+    for label, g in (rows.groupby("label", sort=False) if len(rows) else []):
+        st = _stats(g)
+        out.append({"arm": label, "completed": int(g.success.astype(bool).sum()), **st,
+                    "median rollout s": float(g.exec_seconds.median()) if g.exec_seconds.notna().any() else np.nan,
+                    "pretrain s": float(g.pretrain_seconds.iloc[0]) if g.pretrain_seconds.notna().any() else np.nan,
+                    "median train s per layout": float(g.train_seconds.median()) if g.train_seconds.notna().any()
+                    else np.nan})
+    return pd.DataFrame(out)
+
+
+def amortisation(rows: pd.DataFrame, a: str = "zero-shot") -> pd.DataFrame:
+    """The paired (trial, draw) ratio of ``a``'s completion to each reference's: the cost of amortisation."""
+    out = []
+    base = rows[rows.label == a]
+    for label in [x for x in rows.label.unique() if x != a]:
+        p = base.merge(rows[rows.label == label], on=["scenario", "rollout"], suffixes=("_a", "_b"))
+        if len(p):
+            ratio = p.completion_slots_a / p.completion_slots_b
+            out.append({"against": label, "pairs": len(p), "median ratio": float(ratio.median()),
+                        "q25": float(ratio.quantile(0.25)), "q75": float(ratio.quantile(0.75)),
+                        f"{a} faster": int((ratio < 1).sum())})
+    return pd.DataFrame(out)
+
+
+def ood_table(area: pd.DataFrame, users: pd.DataFrame, nominal: pd.DataFrame) -> pd.DataFrame:
+    """Beyond the paper: the frozen policy on K and L it was not pretrained on (K = 4, L = 10)."""
+    out = []
+    z = nominal[nominal.arm == "zero-shot"] if len(nominal) else nominal
+    for what, t, K, L in (("pretrained (K=4, L=10)", z, 4, 10.0), ("area", area, 4, None), ("users", users, None, 10.0)):
+        for v, g in (t.groupby("value") if what != "pretrained (K=4, L=10)" and len(t) else [(None, t)]):
+            if len(g):
+                out.append({"K": K if K is not None else int(v), "L": L if L is not None else float(v),
+                            "in distribution": what.startswith("pretrained"), "completed": int(g.success.astype(bool).sum()),
+                            **_stats(g)})
+    return pd.DataFrame(out)
+
+
+def pretrain_trace(profile: str) -> pd.DataFrame:
+    """The pretraining loss and training-rollout length per update (the zero-shot shard's history)."""
+    arts = ex.load_artifacts("zeroshot", profile)
+    for (_, _, arm), art in arts.items():
+        if arm == "zero-shot":
+            h = art["history"]
+            return pd.DataFrame({"update": np.arange(h["pretrain_loss"].shape[1]),
+                                 "loss": h["pretrain_loss"][0].numpy(), "train slots": h["pretrain_slots"][0].numpy()})
+    return pd.DataFrame()
+
+
+def measure_R5(zeroshot: pd.DataFrame, missing) -> dict:
+    z = zeroshot[zeroshot.arm == "zero-shot"] if len(zeroshot) else zeroshot
+    if not len(z):
+        return _claim({}, "no rollouts", [s.arm for s in missing if s.arm == "zero-shot"] or ["zero-shot"])
+    st = _stats(z)
+    done = int(z.success.astype(bool).sum())
+    value = {"complete %": 100.0 * done / len(z), "median": st["median"], "q25": st["q25"], "q75": st["q75"],
+             "rollout seconds": float(z.exec_seconds.median()), "pretrain seconds": float(z.pretrain_seconds.iloc[0])}
+    text = (f"{done}/{len(z)} complete; median {st['median']:g} (IQR {st['q25']:g}-{st['q75']:g}); median rollout "
+            f"{1e3 * value['rollout seconds']:.3g} ms (batch 1, warmed); pretraining {value['pretrain seconds']:.4g} s "
+            f"on {z.machine.iloc[0] if 'machine' in z else 'an unrecorded machine'} (one thread)")
+    return _claim(value, text, [s.arm for s in missing if s.arm == "zero-shot"])
+
+
+def measure_H3(zeroshot: pd.DataFrame, missing) -> dict:
+    r5 = measure_R5(zeroshot, missing)
+    if "complete %" not in r5["value"]:
+        return r5
+    z = zeroshot[zeroshot.arm == "zero-shot"]
+    done = int(z.success.astype(bool).sum())
+    return _claim({"complete %": r5["value"]["complete %"]}, f"{done}/{len(z)} frozen-policy rollouts complete",
+                  r5["missing"])
+
+
+def notebook_claims(fleet: pd.DataFrame, fleet_missing, nofly: pd.DataFrame, nofly_missing,
+                    zeroshot: pd.DataFrame, zeroshot_missing) -> dict:
+    return {"R3": measure_R3(fleet, fleet_missing), "R4": measure_R4(nofly, nofly_missing),
+            "R5": measure_R5(zeroshot, zeroshot_missing), "H3": measure_H3(zeroshot, zeroshot_missing)}
+
+
+# ---------------------------------------------------------------------------
+# figures
+# ---------------------------------------------------------------------------
+
+def _strip(ax, groups, cap=HORIZON, marks=None):
+    """Thin marks: every rollout; thick: the median and the IQR (the paper's style).
+    ``groups``: ``[(label, completion series, mask of marked rollouts or None)]``."""
+    rng = np.random.default_rng(0)
+    for x, (label, y, mark) in enumerate(groups):
+        y = np.asarray(y, float)
+        jit = x + rng.uniform(-0.18, 0.18, len(y))
+        ax.scatter(jit, y, s=9, alpha=0.55, color="tab:blue")
+        if mark is not None and np.any(mark):
+            ax.scatter(jit[mark], y[mark], s=22, marker="x", color="tab:red", label=marks)
+            marks = None                                   # one legend entry
+        if len(y):
+            q25, med, q75 = np.percentile(y, [25, 50, 75])
+            ax.errorbar(x + 0.3, med, yerr=[[med - q25], [q75 - med]], fmt="D", color="k", capsize=3, lw=1.5)
+    ax.set_xticks(range(len(groups)), [g[0] for g in groups], rotation=20, ha="right", fontsize=8)
+    ax.axhline(cap, color="0.5", ls=":", lw=1)
+    ax.set_yscale("log")
+    ax.set_ylabel("completion time (slots)")
+
+
+def figure(fleet: pd.DataFrame, nofly: pd.DataFrame, zs_rows: pd.DataFrame):
+    """Panels (c) one vs two AAVs, (d) unaware vs aware of the no-fly region (x: collided,
+    recorded at 500), (e) the zero-shot policy against the per-layout methods and the bound."""
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.2))
+    ax = axes[0]
+    if len(fleet):
+        groups = [(f"{lab}, L={L:g}", g.completion_slots, None) for (L, lab), g in fleet.groupby(["L", "label"])]
+        _strip(ax, groups)
+        s = fleet_summary(fleet)
+        for x, (_, r) in enumerate(s.iterrows()):
+            ax.text(x, 1.02, f"{r['success %']:.0f} %", transform=ax.get_xaxis_transform(), ha="center", fontsize=7)
+    ax.set_title("(c) one vs two AAVs, one radio budget (success %)", pad=14)
+    ax = axes[1]
+    if len(nofly):
+        groups = [(arm, g.completion_slots, g.collided.astype(bool).to_numpy()) for arm, g in nofly.groupby("arm", sort=False)]
+        _strip(ax, groups, marks="collided")
+        s = nofly_summary(nofly)
+        for x, (_, r) in enumerate(s.iterrows()):
+            ax.text(x, 1.02, f"safe {r['safe completion %']:.0f} %", transform=ax.get_xaxis_transform(),
+                    ha="center", fontsize=7)
+        if any(g[2].any() for g in groups):
+            ax.legend(fontsize=7, loc="lower right")
+    ax.set_title("(d) no-fly region (safe completion %)", pad=14)
+    ax = axes[2]
+    if len(zs_rows):
+        groups = [(lab, g.completion_slots, None) for lab, g in zs_rows.groupby("label", sort=False)]
+        _strip(ax, groups)
+    ax.set_title("(e) zero-shot on held-out layouts")
+    fig.tight_layout()
+    return fig
+
+
+def figure_paths(profile: str, trial: int = 0, rollout: int = 0):
+    """One layout's executed paths: (c) one AAV and two, (d) unaware and aware around the disc."""
+    import matplotlib.pyplot as plt
+    from .obstacle import sample_scenarios as nofly_layouts
+    from .world import sample_scenarios
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.6))
+    world = WorldConfig()
+
+    def pos(exp, key):
+        art = ex.load_artifacts(exp, profile).get(key)
+        if art is None:
+            return None
+        p = art["trajectories"]["positions"][trial, rollout]   # every panel has several draws: [B, R, T+1, (M,) 2]
+        return p if p.dim() == 3 else p.unsqueeze(1)           # [T+1, M, 2]
+
+    ax = axes[0]
+    s = sample_scenarios(world, trial + 1, 0)
+    ax.scatter(*s.users[trial].T, marker="s", color="k", label="users")
+    for key, exp, style in ((("l4v", NOMINAL_AREA), "fleet_one", "-"), (("l4v_fleet", NOMINAL_AREA), "fleet_two", "--")):
+        p = pos(exp, key)
+        if p is not None:
+            for j in range(p.shape[1]):
+                ax.plot(p[:, j, 0], p[:, j, 1], style, lw=1.2, label=f"{'M=1' if exp == 'fleet_one' else 'M=2'} AAV {j + 1}")
+    ax.set_aspect("equal")
+    ax.legend(fontsize=7)
+    ax.set_title(f"(c) layout {trial}, draw {rollout}")
+    ax = axes[1]
+    o = nofly_layouts(world, trial + 1, 0)
+    ax.add_patch(plt.Circle(o.centre[trial].tolist(), float(o.radius[trial]), color="tab:red", alpha=0.25))
+    ax.scatter(*o.users[trial].T, marker="s", color="k", label="users")
+    for arm in ("unaware", "aware"):
+        p = pos("nofly", ("l4v_nofly", None, arm))
+        if p is not None:
+            ax.plot(p[:, 0, 0], p[:, 0, 1], lw=1.2, label=arm)
+    ax.scatter([0], [0], marker="*", s=80, color="k", label="start")
+    ax.set_aspect("equal")
+    ax.legend(fontsize=7)
+    ax.set_title(f"(d) no-fly layout {trial}, draw {rollout}")
+    fig.tight_layout()
+    return fig
