@@ -6,9 +6,9 @@ of the open details are in the README (Fig. 6 c-e) and in the method modules.
 nominal channel kappa = 0.15, K_r = 6, nu = 2, learned allocation, a fresh training draw per
 update), five scenario seeds (trials 0-4 of seed 0) x five paired held-out evaluation draws
 (r = 0-4).  Every arm of a panel shares the layouts, the initial trunk ``(seed, trial,
-"policy")``, the training draws and the evaluation draws.  The one-AAV arm of (c) *is* the
-nominal L4V (``l4v``, the same options as Fig. 4's learned K = 4 arm, hence the same shard);
-``l4v_fleet`` with one AAV is ``l4v`` exactly (tested).
+"policy")``, the training draws and the evaluation draws.  Every per-layout L4V arm of
+these panels runs as ``l4v_fleet``: with one AAV it is ``l4v.solve`` exactly (tested), the
+nominal L4V, and so the smoke profile's short budget of the new methods applies to it too.
 
 (e): the zero-shot policy is tested on 20 layouts (trials 0-19 of seed 0) x 3 evaluation
 draws; the per-layout references (L4V, TSP, SCA) run on the same layouts and draws.
@@ -21,6 +21,7 @@ NOMINAL = {"learn_allocation": True, "train_noise": "resample", "eval_rollouts":
 # one where one AAV is stretched (L = 20: four times the area; not compared with the paper)
 FLEET_AREAS = (10.0, 20.0)
 FLEET = {**NOMINAL, "fleet": 2}
+FLEET_ARMS = {"M=1": {"l4v_fleet": {"fleet": 1}}, "M=2": {"l4v_fleet": {"fleet": 2}}}
 WSEP_ARMS = {"w_sep=1": {}, "w_sep=0.1": {"l4v_fleet": {"w_sep": 0.1}},
              "w_sep=10": {"l4v_fleet": {"w_sep": 10.0}}}
 
@@ -28,7 +29,7 @@ NOFLY_ARMS = {"unaware": {}, "aware": {"l4v_nofly": {"aware": True}},
               # sensitivity: the linear hinge instead of the squared one
               "aware, linear hinge": {"l4v_nofly": {"aware": True, "barrier_hinge": "linear"}}}
 
-TEST20 = {"smoke": 2, "quick": 5, "paper": 20}      # the paper's 20 disjoint test layouts
+TEST20 = {"smoke": 1, "quick": 5, "paper": 20}      # the paper's 20 disjoint test layouts
 ZS_ROLLOUTS = 3                                      # x 3 channel rollouts = 60
 ZEROSHOT = {"train_noise": "resample", "eval_rollouts": ZS_ROLLOUTS}
 ZS_ARMS = {"zero-shot": {},
@@ -36,7 +37,7 @@ ZS_ARMS = {"zero-shot": {},
            "k=10": {"l4v_zeroshot": {"finetune": 10}}, "k=100": {"l4v_zeroshot": {"finetune": 100}},
            # sensitivity: the same 1,600 layouts as 100 updates of 16 (mean loss)
            "minibatch 16": {"l4v_zeroshot": {"pretrain_batch": 16}}}
-REFERENCE = {"l4v": {"learn_allocation": True, **ZEROSHOT}, "tsp": {"eval_rollouts": ZS_ROLLOUTS},
+REFERENCE = {"l4v_fleet": {"learn_allocation": True, **ZEROSHOT}, "tsp": {"eval_rollouts": ZS_ROLLOUTS},
              "sca": {"eval_rollouts": ZS_ROLLOUTS}}
 
 # Profile budgets of the new methods (merged into experiments.PROFILES).  The smoke profile
@@ -55,17 +56,16 @@ def specs(Experiment):
     paired = dict(world=FADING, trials=PAIRED5, block=5)
     test = dict(world=FADING, trials=TEST20, block=20)
     return {
-        "fleet_one": Experiment("fleet_one", methods=("l4v",), param="area_size", values=FLEET_AREAS,
-                                options={"l4v": NOMINAL}, **paired),
-        "fleet_two": Experiment("fleet_two", methods=("l4v_fleet",), param="area_size", values=FLEET_AREAS,
-                                options={"l4v_fleet": FLEET}, **paired),
+        "fleet": Experiment("fleet", methods=("l4v_fleet",), param="area_size", values=FLEET_AREAS,
+                            options={"l4v_fleet": NOMINAL}, arms=FLEET_ARMS, **paired),
         "fleet_wsep": Experiment("fleet_wsep", methods=("l4v_fleet",), options={"l4v_fleet": FLEET},
                                  arms=WSEP_ARMS, **paired),
         "nofly": Experiment("nofly", methods=("l4v_nofly",), options={"l4v_nofly": NOMINAL}, arms=NOFLY_ARMS,
                             **paired),
         "zeroshot": Experiment("zeroshot", methods=("l4v_zeroshot",), options={"l4v_zeroshot": ZEROSHOT},
                                arms=ZS_ARMS, **test),
-        "zeroshot_reference": Experiment("zeroshot_reference", methods=("l4v", "tsp", "sca"), options=REFERENCE,
+        "zeroshot_reference": Experiment("zeroshot_reference", methods=("l4v_fleet", "tsp", "sca"),
+                                         options=REFERENCE,
                                          **test),
         # beyond the paper, said plainly: K and L the policy was not pretrained on (K = 4, L = 10)
         "zeroshot_ood_area": Experiment("zeroshot_ood_area", methods=("l4v_zeroshot",), param="area_size",

@@ -54,7 +54,7 @@ EXPERIMENTS_OF = {"l4v_default": ("l4v_default",), "fig_area_noise": ("sweep_are
                   "fig_alloc_energy": ("energy_gamma", "energy_calibrated", "alloc_paired", "alloc_power"),
                   # Fig. 6 (c, d, e), in the background run's priority order: pretraining first
                   "fig_stress_structural": ("zeroshot", "zeroshot_ood_area", "zeroshot_ood_users", "zeroshot_reference",
-                                            "nofly", "fleet_one", "fleet_two", "fleet_wsep")}
+                                            "nofly", "fleet", "fleet_wsep")}
 
 
 def kernel_env(allow_dirty: bool = False) -> dict:

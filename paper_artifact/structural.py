@@ -44,15 +44,12 @@ def _stats(g: pd.DataFrame) -> dict:
 # (c) one vs two AAVs
 # ---------------------------------------------------------------------------
 
-def fleet_rows(one: pd.DataFrame, two: pd.DataFrame, wsep: pd.DataFrame | None = None) -> pd.DataFrame:
+def fleet_rows(fleet: pd.DataFrame, wsep: pd.DataFrame | None = None) -> pd.DataFrame:
     """Every rollout of the fleet panel with its ``label`` (``M=1``, ``M=2``, ``M=2, w_sep=...``)
-    and area ``L``; the one-AAV arm's fleet distance is its path length."""
+    and area ``L``."""
     parts = []
-    if len(one):
-        parts.append(one.assign(label="M=1", L=one.value.astype(float), fleet_distance=one.path_length,
-                                min_separation=np.nan))
-    if len(two):
-        parts.append(two.assign(label="M=2", L=two.value.astype(float)))
+    if len(fleet):
+        parts.append(fleet.assign(label=fleet.arm, L=fleet.value.astype(float)))
     if wsep is not None and len(wsep):
         w = wsep[wsep.arm != "w_sep=1"]      # w_sep = 1 is the M = 2 arm itself (the same shard)
         parts.append(w.assign(label="M=2, " + w.arm, L=NOMINAL_AREA))
@@ -96,7 +93,7 @@ def measure_R3(rows: pd.DataFrame, missing) -> dict:
                           f"fleet distance {key}": r["median fleet distance"]})
     text = ("; ".join(f"{k} {v:.3g}" for k, v in value.items()) or "no rollouts") + \
         " (K = 4, L = 10, 25 rollouts per arm: the paper's one-AAV setting is undisclosed)"
-    gone = [f"{s.method} {s.setting}" for s in missing if s.value in (None, NOMINAL_AREA) and not s.arm]
+    gone = [f"{s.arm} {s.setting}" for s in missing if s.value == NOMINAL_AREA]
     return _claim(value, text, gone)
 
 
@@ -140,7 +137,7 @@ def zeroshot_rows(zeroshot: pd.DataFrame, reference: pd.DataFrame) -> pd.DataFra
                                                                  "k=100": "pretrained + 100 updates",
                                                                  "minibatch 16": "zero-shot, minibatch 16"})))
     if len(reference):
-        names = {"l4v": "per-layout L4V", "tsp": "TSP", "sca": "SCA"}
+        names = {"l4v_fleet": "per-layout L4V", "l4v": "per-layout L4V", "tsp": "TSP", "sca": "SCA"}
         parts.append(reference.assign(label=reference.method.map(names)))
     if not parts:
         return pd.DataFrame()
@@ -149,7 +146,8 @@ def zeroshot_rows(zeroshot: pd.DataFrame, reference: pd.DataFrame) -> pd.DataFra
     t = pd.concat([p.reindex(columns=cols + ["pretrain_seconds"]) for p in parts], ignore_index=True)
     if len(zeroshot):
         z = zeroshot[zeroshot.arm == "zero-shot"]
-        bound = z.assign(label="lower bound (certified)", completion_slots=z.lower_bound, success=True)
+        bound = z.assign(label="lower bound (certified)", completion_slots=z.lower_bound, success=True,
+                         exec_seconds=np.nan, pretrain_seconds=np.nan)
         t = pd.concat([t, bound.reindex(columns=t.columns)], ignore_index=True)
     return t
 
@@ -309,11 +307,11 @@ def figure_paths(profile: str, trial: int = 0, rollout: int = 0):
     ax = axes[0]
     s = sample_scenarios(world, trial + 1, 0)
     ax.scatter(*s.users[trial].T, marker="s", color="k", label="users")
-    for key, exp, style in ((("l4v", NOMINAL_AREA), "fleet_one", "-"), (("l4v_fleet", NOMINAL_AREA), "fleet_two", "--")):
-        p = pos(exp, key)
+    for arm, style in (("M=1", "-"), ("M=2", "--")):
+        p = pos("fleet", ("l4v_fleet", NOMINAL_AREA, arm))
         if p is not None:
             for j in range(p.shape[1]):
-                ax.plot(p[:, j, 0], p[:, j, 1], style, lw=1.2, label=f"{'M=1' if exp == 'fleet_one' else 'M=2'} AAV {j + 1}")
+                ax.plot(p[:, j, 0], p[:, j, 1], style, lw=1.2, label=f"{arm}: AAV {j + 1}")
     ax.set_aspect("equal")
     ax.legend(fontsize=7)
     ax.set_title(f"(c) layout {trial}, draw {rollout}")

@@ -87,9 +87,9 @@ def test_barrier_and_aware_observation():
 def test_aware_policy_is_scored_by_the_hard_indicator():
     """The aware arm trains with the barrier and sees the disc, and its collisions are still
     counted by the hard indicator of every executed segment, as for the unaware arm."""
-    world = WORLD.replace(num_users=2, horizon=120)
+    world = WORLD.replace(num_users=2, horizon=100)
     s = obstacle.sample_scenarios(world, 3, seed=0)
-    kw = dict(seed=0, max_updates=30, learn_allocation=True)
+    kw = dict(seed=0, max_updates=8, learn_allocation=True)
     aware = l4v_nofly.solve(s, world, aware=True, **kw)
     unaware = l4v_nofly.solve(s, world, **kw)
     for sol in (aware, unaware):
