@@ -23,8 +23,8 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from .world import (_STREAMS, Rollout, Scenarios, WorldConfig, completion_slots, fading, sample_channel_noise,
-                    service_rate, trial_indices)
+from .world import (_STREAMS, Rollout, Scenarios, WorldConfig, backlog_bound, fading, sample_channel_noise,
+                    record_actions, service_rate, stack_padded, straight_line_rates, trial_indices)
 
 __all__ = ["starts", "fleet_noise", "fleet_evaluation_draws", "link_rates", "step", "observe", "obs_dim",
            "FleetRollout", "closed_loop_rollout", "lower_bound", "separation_pairs", "separation", "path_lengths"]
@@ -129,22 +129,13 @@ def closed_loop_rollout(policy, scenarios: Scenarios, world: WorldConfig, q0: to
         d = torch.where(keep, d, d_new)
         rel = torch.where(keep[..., None, None], rel, rel_new)
         r = r * live.unsqueeze(-1)
-        for k, v in (("speed", speed), *((k, v) for k, v in a.items() if k != "speed")):
-            acts.setdefault(k, []).append(v)
+        record_actions(acts, speed, a)
         qs.append(q), ds.append(d), rs.append(r)
         done = done | (d.sum(-1) < world.done_threshold)
         if stop_when_done and bool(done.all()):
             break
-    pad = T + 1 - len(qs)
-    if pad:
-        qs += [q] * pad
-        ds += [d] * pad
-        rs += [torch.zeros_like(rs[-1])] * pad
-        for k in acts:
-            fill = torch.zeros_like(acts[k][-1]) if k == "speed" else acts[k][-1]
-            acts[k] += [fill] * pad
-    return (FleetRollout(torch.stack(qs, 1), torch.stack(ds, 1), torch.stack(rs, 1)),
-            {k: torch.stack(v, 1) for k, v in acts.items()})
+    positions, backlog, rates, acts = stack_padded(qs, ds, rs, acts, T)
+    return FleetRollout(positions, backlog, rates), acts
 
 
 def lower_bound(scenarios: Scenarios, world: WorldConfig, q0: torch.Tensor, *,
@@ -164,21 +155,11 @@ def lower_bound(scenarios: Scenarios, world: WorldConfig, q0: torch.Tensor, *,
     if allocation not in ("equal", "free"):
         raise ValueError(f"allocation must be 'equal' or 'free', got {allocation!r}")
     scenarios.check_world(world)
-    T = world.horizon
     dt = torch.float64
     r0 = torch.linalg.vector_norm(scenarios.users.to(dt).unsqueeze(1) - q0.to(dt).unsqueeze(2), dim=-1)  # [B,M,N]
-    s = torch.arange(1, T + 1, dtype=dt)
-    rho = (r0.unsqueeze(1) - s[None, :, None, None] * world.v_max).clamp(min=0.0)  # [B,T,M,N]
-    path = (rho ** 2).clamp(min=world.delta) ** (world.nu / 2.0)
-    snr = world.eta / (world.sigma2 * path)
-    xi = fading(None if noise is None else noise.to(dt)[:, :T], world)
-    if xi is not None:
-        snr = snr * xi
-    link = torch.log1p(snr)
+    link = straight_line_rates(r0, world, noise)                                                        # [B,T,M,N]
     rbar = link.amax(2) * world.num_users if allocation == "free" else link.mean(2) * 1.0
-    dbar = (scenarios.demand.to(dt).unsqueeze(1) - world.tau * rbar.cumsum(1)).clamp(min=0.0)
-    backlog = torch.cat((scenarios.demand.to(dt).unsqueeze(1), dbar), 1)
-    return completion_slots(backlog, world)
+    return backlog_bound(scenarios.demand, rbar, world)
 
 
 def separation_pairs(q: torch.Tensor) -> torch.Tensor:

@@ -411,21 +411,33 @@ def closed_loop_rollout(policy, scenarios: Scenarios, world: WorldConfig, *,
         d = torch.where(keep, d, d_new)
         rel = torch.where(keep.unsqueeze(-1), rel, rel_new)
         r = r * live.unsqueeze(-1)
-        for k, v in (("speed", speed), *((k, v) for k, v in a.items() if k != "speed")):
-            acts.setdefault(k, []).append(v)
+        record_actions(acts, speed, a)
         qs.append(q), ds.append(d), rs.append(r)
         done = done | (d.sum(-1) < world.done_threshold)
         if stop_when_done and bool(done.all()):
             break
+    positions, backlog, rates, acts = stack_padded(qs, ds, rs, acts, T)
+    return Rollout(positions, backlog, rates), acts
+
+
+def record_actions(acts: dict, speed: torch.Tensor, a: dict) -> None:
+    """Append a slot's executed controls (the masked ``speed``, the policy's others) to ``acts``."""
+    for k, v in (("speed", speed), *((k, v) for k, v in a.items() if k != "speed")):
+        acts.setdefault(k, []).append(v)
+
+
+def stack_padded(qs: list, ds: list, rs: list, acts: dict, T: int):
+    """A closed loop's per-slot lists padded with the final state up to ``T`` slots (speed 0,
+    the other controls held, no service) and stacked along a new slot axis 1."""
     pad = T + 1 - len(qs)
     if pad:
-        qs += [q] * pad
-        ds += [d] * pad
+        qs += [qs[-1]] * pad
+        ds += [ds[-1]] * pad
         rs += [torch.zeros_like(rs[-1])] * pad
         for k in acts:
             fill = torch.zeros_like(acts[k][-1]) if k == "speed" else acts[k][-1]
             acts[k] += [fill] * pad
-    return (Rollout(torch.stack(qs, 1), torch.stack(ds, 1), torch.stack(rs, 1)),
+    return (torch.stack(qs, 1), torch.stack(ds, 1), torch.stack(rs, 1),
             {k: torch.stack(v, 1) for k, v in acts.items()})
 
 
@@ -472,20 +484,34 @@ def completion_lower_bound(scenarios: Scenarios, world: WorldConfig, *,
     if allocation not in ("equal", "free"):
         raise ValueError(f"allocation must be 'equal' or 'free', got {allocation!r}")
     scenarios.check_world(world)
-    T = world.horizon
     dt = torch.float64
     r0 = torch.linalg.vector_norm(scenarios.users.to(dt) - scenarios.start.to(dt).unsqueeze(1), dim=-1)
-    s = torch.arange(1, T + 1, dtype=dt)
-    rho = (r0.unsqueeze(1) - s[None, :, None] * world.v_max).clamp(min=0.0)  # [B,T,N]
+    rbar = straight_line_rates(r0, world, noise) * (world.num_users if allocation == "free" else 1.0)
+    return backlog_bound(scenarios.demand, rbar, world)
+
+
+def straight_line_rates(r0: torch.Tensor, world: WorldConfig, noise: torch.Tensor | None = None) -> torch.Tensor:
+    """``Rbar [B, T, ...]`` of ``completion_lower_bound``: the equal-split rate of slot ``s`` at
+    distance ``rho(s) = max(r0 - s v_max, 0)`` from start distances ``r0 [B, ...]`` (float64), on
+    the draw ``noise [B, T, ..., 3]``."""
+    T = world.horizon
+    dt = torch.float64
+    s = torch.arange(1, T + 1, dtype=dt).view(1, T, *([1] * (r0.dim() - 1)))
+    rho = (r0.unsqueeze(1) - s * world.v_max).clamp(min=0.0)
     path = (rho ** 2).clamp(min=world.delta) ** (world.nu / 2.0)
     snr = world.eta / (world.sigma2 * path)
     xi = fading(None if noise is None else noise.to(dt)[:, :T], world)
     if xi is not None:
         snr = snr * xi
-    rbar = torch.log1p(snr) * (world.num_users if allocation == "free" else 1.0)
-    dbar = (scenarios.demand.to(dt).unsqueeze(1) - world.tau * rbar.cumsum(1)).clamp(min=0.0)
-    backlog = torch.cat((scenarios.demand.to(dt).unsqueeze(1), dbar), 1)
-    return completion_slots(backlog, world)
+    return torch.log1p(snr)
+
+
+def backlog_bound(demand: torch.Tensor, rbar: torch.Tensor, world: WorldConfig) -> torch.Tensor:
+    """The first slot at which the backlog under the rate bounds ``rbar [B, T, N]`` can be below
+    ``success_tol N`` (the backlog recursion is monotone in every rate)."""
+    dt = torch.float64
+    dbar = (demand.to(dt).unsqueeze(1) - world.tau * rbar.cumsum(1)).clamp(min=0.0)
+    return completion_slots(torch.cat((demand.to(dt).unsqueeze(1), dbar), 1), world)
 
 
 # ---------------------------------------------------------------------------

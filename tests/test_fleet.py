@@ -148,7 +148,7 @@ def test_two_aavs_train_separate_and_report_fleet_metrics():
     assert sol.trajectories["positions"].shape == (2, 61, 2, 2)
     assert sol.trajectories["alloc"].shape == (2, 60, 2, 3)
     assert torch.allclose(sol.trajectories["alloc"].sum((-1, -2)), torch.ones(2, 60))   # one global budget
-    lengths = F.path_lengths(sol.trajectories["positions"], torch.as_tensor(m.completion_slots.to_numpy()))
+    lengths = F.path_lengths(sol.trajectories["positions"], torch.as_tensor(m.completion_slots.to_numpy().copy()))
     assert np.allclose(m.fleet_distance, lengths.sum(1).numpy()) and np.allclose(m.path_length, m.fleet_distance)
     assert (m.min_separation >= 0).all() and (m.max_step <= world.v_max + 1e-6).all()
     assert (m.completion_slots >= m.lower_bound).all()

@@ -28,12 +28,13 @@ from dataclasses import dataclass, fields, replace
 import pandas as pd
 import torch
 
-from ..nets import BatchedMLP, MaskedAdam, Tape, clip_grad_norm_per_scenario
+from ..nets import BatchedMLP, Tape
 from ..solution import Solution, check_budget, mission_metrics
 from ..world import (Scenarios, WorldConfig, closed_loop_rollout, energy_per_slot, evaluation_draws,
-                     fading, obs_dim, observe, sample_channel_noise, service_rate, step, trial_indices)
+                     obs_dim, observe, sample_channel_noise, service_rate, step, trial_indices)
+from .l4v_train import optimizer, train, training_fading
 
-__all__ = ["L4VConfig", "LOSS_PRESETS", "solve", "L4VPolicy", "train_one_eager"]
+__all__ = ["L4VConfig", "LOSS_PRESETS", "solve", "train", "L4VPolicy", "train_one_eager"]
 
 
 @dataclass(frozen=True)
@@ -283,59 +284,16 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
                              zip(mlp.state_dict().items(), (init[k] for k in mlp.state_dict()))})
     policy = L4VPolicy(mlp, world, cfg.learn_allocation, cfg.heuristic_allocation)
     # (W1, b1, W2, b2, ...): the order in which ``grads`` is assembled below
-    opt = MaskedAdam([p for pair in zip(mlp.weights, mlp.biases) for p in pair],
-                     lr=cfg.lr, weight_decay=cfg.weight_decay)
-    fixed_xi = fading(eval_noise[:, 0], world) if train_noise == "fixed" and eval_noise is not None else None
+    opt = optimizer(mlp, cfg)
     train_slots = cfg.train_slots or world.horizon
+    train_xi = training_fading(world, train_noise, eval_noise, lambda idx, e: sample_channel_noise(
+        world, len(idx), train_slots, seed, first=[trials[i] for i in idx.tolist()], dtype=dtype,
+        stream="channel_train", draw=e))
 
-    def train_xi(idx):
-        if eval_noise is None:
-            return None
-        if train_noise == "fixed":
-            return fixed_xi[idx]
-        eps = sample_channel_noise(world, len(idx), train_slots, seed, first=[trials[i] for i in idx.tolist()],
-                                   dtype=dtype, stream="channel_train", draw=e)
-        return fading(eps, world)
+    def rollout_loss(idx, forward, e):
+        return training_loss(policy, forward, scenarios[idx], world, cfg, train_xi(idx, e))
 
-    active = torch.ones(B, dtype=torch.bool)
-    prev = torch.full((B,), math.inf, dtype=torch.float64)
-    stable = torch.zeros(B, dtype=torch.int64)
-    updates = torch.zeros(B, dtype=torch.int64)
-    converged_at = torch.full((B,), -1, dtype=torch.int64)
-    hist_loss = torch.full((B, cfg.max_updates), math.nan, dtype=torch.float64)
-    hist_slots = torch.full((B, cfg.max_updates), math.nan, dtype=torch.float64)
-
-    bar = _progress(cfg.max_updates, progress)
-    t0 = time.perf_counter()
-    for e in range(cfg.max_updates):
-        idx = active.nonzero().squeeze(1)
-        # Only still-training scenarios are rolled out, on their own rows of the weights.
-        Ws = [W.detach()[idx].requires_grad_() for W in mlp.weights]
-        bs = [b.detach()[idx].requires_grad_() for b in mlp.biases]
-        tape = Tape(Ws, bs)
-        loss_i, executed = training_loss(policy, tape.forward, scenarios[idx], world, cfg, train_xi(idx))
-        loss_i.sum().backward()
-        dWs, dbs = tape.grads()
-        grads = [g for pair in zip(dWs, dbs) for g in pair]
-        clip_grad_norm_per_scenario(grads, cfg.grad_clip)
-        opt.step(grads, idx)
-        updates[idx] += 1
-
-        L = loss_i.detach().double()
-        hist_loss[idx, e] = L
-        hist_slots[idx, e] = executed.double()
-        close = (prev[idx] - L).abs() < cfg.conv_tol
-        stable[idx] = torch.where(close, stable[idx] + 1, torch.zeros_like(stable[idx]))
-        prev[idx] = L
-        newly = idx[stable[idx] >= cfg.conv_patience]
-        converged_at[newly] = e - (cfg.conv_patience - 1)
-        active[newly] = False
-        bar.update(1)
-        bar.set_postfix(active=int(active.sum()), slots=int(executed.max()))
-        if not bool(active.any()):
-            break
-    bar.close()
-    train_seconds = (time.perf_counter() - t0) / B
+    updates, converged_at, history, train_seconds = train(mlp, opt, rollout_loss, cfg, B, progress)
 
     R = 1 if eval_noise is None else eval_noise.shape[1]
     tables, trajs = [], []
@@ -355,13 +313,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     trajectories = trajs[0] if R == 1 else {k: torch.stack([t[k] for t in trajs], 1) for k in trajs[0]}
     return Solution(
         method="l4v", metrics=metrics, trajectories=trajectories,
-        history={"loss": hist_loss[:, :int(updates.max())], "train_slots": hist_slots[:, :int(updates.max())]},
-        policy=policy)
-
-
-def _progress(total, enabled):
-    from tqdm.auto import tqdm
-    return tqdm(total=total, desc="l4v updates", disable=not enabled, leave=False)
+        history=history, policy=policy)
 
 
 def train_one_eager(users, demand, world: WorldConfig, *, seed: int, index: int = 0,

@@ -32,10 +32,11 @@ import torch
 
 from .. import fleet as F
 from .. import obstacle
-from ..nets import BatchedMLP, MaskedAdam, Tape, clip_grad_norm_per_scenario
+from ..nets import BatchedMLP
 from ..solution import Solution, check_budget, fleet_mission_metrics
-from ..world import Scenarios, WorldConfig, fading, trial_indices
-from .l4v import LOSS_PRESETS, TRAIN_NOISE, L4VConfig, _progress
+from ..world import Scenarios, WorldConfig, trial_indices
+from .l4v import LOSS_PRESETS, TRAIN_NOISE, L4VConfig
+from .l4v_train import optimizer, train, training_fading
 
 __all__ = ["FleetConfig", "FleetPolicy", "solve", "training_loss", "D_SEP"]
 
@@ -182,18 +183,11 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     mlp = BatchedMLP(B, F.obs_dim(N, M) + extra, 2 * M + (M * N if cfg.learn_allocation else 0), seed=seed,
                      first=first, dtype=dtype)
     policy = FleetPolicy(mlp, world, M, cfg.learn_allocation, geo)
-    opt = MaskedAdam([p for pair in zip(mlp.weights, mlp.biases) for p in pair], lr=cfg.lr,
-                     weight_decay=cfg.weight_decay)
-    fixed_xi = fading(eval_noise[:, 0], world) if train_noise == "fixed" and eval_noise is not None else None
+    opt = optimizer(mlp, cfg)
     train_slots = cfg.train_slots or world.horizon
-
-    def train_xi(idx, e):
-        if eval_noise is None:
-            return None
-        if train_noise == "fixed":
-            return fixed_xi[idx]
-        return fading(F.fleet_noise(world, len(idx), M, train_slots, seed, first=[trials[i] for i in idx.tolist()],
-                                    dtype=dtype, stream="channel_train", draw=e), world)
+    train_xi = training_fading(world, train_noise, eval_noise, lambda idx, e: F.fleet_noise(
+        world, len(idx), M, train_slots, seed, first=[trials[i] for i in idx.tolist()], dtype=dtype,
+        stream="channel_train", draw=e))
 
     def rollout_loss(idx, forward, e):
         rows_geo = None if geo is None else (geo[0][idx], geo[1][idx])
@@ -224,48 +218,3 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     trajectories = trajs[0] if R == 1 else {k: torch.stack([t[k] for t in trajs], 1) for k in trajs[0]}
     return Solution(method="l4v_fleet", metrics=metrics, trajectories=trajectories, history=history, policy=policy)
 
-
-def train(mlp: BatchedMLP, opt: MaskedAdam, rollout_loss, cfg: L4VConfig, B: int, progress: bool = False):
-    """``l4v.solve``'s update loop: per update, every still-training row's rollout loss
-    (``rollout_loss(idx, forward, update) -> (loss [len(idx)], executed)``) through a ``Tape``,
-    per-row clipping, one masked Adam step; a row whose loss has stopped changing
-    (``conv_tol`` for ``conv_patience`` updates) is frozen.  Returns ``(updates, converged_at,
-    history, train seconds per row)``."""
-    active = torch.ones(B, dtype=torch.bool)
-    prev = torch.full((B,), math.inf, dtype=torch.float64)
-    stable = torch.zeros(B, dtype=torch.int64)
-    updates = torch.zeros(B, dtype=torch.int64)
-    converged_at = torch.full((B,), -1, dtype=torch.int64)
-    hist_loss = torch.full((B, cfg.max_updates), math.nan, dtype=torch.float64)
-    hist_slots = torch.full((B, cfg.max_updates), math.nan, dtype=torch.float64)
-    bar = _progress(cfg.max_updates, progress)
-    t0 = time.perf_counter()
-    for e in range(cfg.max_updates):
-        idx = active.nonzero().squeeze(1)
-        Ws = [W.detach()[idx].requires_grad_() for W in mlp.weights]
-        bs = [b.detach()[idx].requires_grad_() for b in mlp.biases]
-        tape = Tape(Ws, bs)
-        loss_i, executed = rollout_loss(idx, tape.forward, e)
-        loss_i.sum().backward()
-        dWs, dbs = tape.grads()
-        grads = [g for pair in zip(dWs, dbs) for g in pair]
-        clip_grad_norm_per_scenario(grads, cfg.grad_clip)
-        opt.step(grads, idx)
-        updates[idx] += 1
-        L = loss_i.detach().double()
-        hist_loss[idx, e] = L
-        hist_slots[idx, e] = executed.double()
-        close = (prev[idx] - L).abs() < cfg.conv_tol
-        stable[idx] = torch.where(close, stable[idx] + 1, torch.zeros_like(stable[idx]))
-        prev[idx] = L
-        newly = idx[stable[idx] >= cfg.conv_patience]
-        converged_at[newly] = e - (cfg.conv_patience - 1)
-        active[newly] = False
-        bar.update(1)
-        bar.set_postfix(active=int(active.sum()), slots=int(executed.max()))
-        if not bool(active.any()):
-            break
-    bar.close()
-    used = int(updates.max())
-    history = {"loss": hist_loss[:, :used], "train_slots": hist_slots[:, :used]}
-    return updates, converged_at, history, (time.perf_counter() - t0) / B

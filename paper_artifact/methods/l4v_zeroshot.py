@@ -38,7 +38,8 @@ from ..solution import Solution, check_budget, mission_metrics
 from ..world import (Scenarios, WorldConfig, closed_loop_rollout, evaluation_draws, fading, obs_dim, observe,
                      sample_channel_noise, sample_scenarios, trial_indices)
 from . import l4v
-from .l4v import L4VConfig, L4VPolicy, _progress
+from .l4v import L4VConfig, L4VPolicy
+from .l4v_train import _progress
 
 __all__ = ["ZeroShotConfig", "pretrain", "frozen_policy", "solve", "PRETRAIN_SEED"]
 

@@ -1,0 +1,91 @@
+"""The update loop of per-scenario L4V (``l4v.solve``, ``l4v_fleet.solve``): one place for
+the released training rule (Tape gradients, per-scenario clipping, masked AdamW, the
+convergence rule), whatever rollout loss it is given."""
+from __future__ import annotations
+
+import math
+import time
+
+import torch
+
+from ..nets import BatchedMLP, MaskedAdam, Tape, clip_grad_norm_per_scenario
+from ..world import fading
+
+__all__ = ["train", "optimizer", "training_fading"]
+
+
+def optimizer(mlp: BatchedMLP, cfg) -> MaskedAdam:
+    """The released AdamW over ``(W1, b1, W2, b2, ...)``: the order ``train`` assembles the gradients in."""
+    return MaskedAdam([p for pair in zip(mlp.weights, mlp.biases) for p in pair], lr=cfg.lr,
+                      weight_decay=cfg.weight_decay)
+
+
+def training_fading(world, train_noise, eval_noise, draw):
+    """``xi(idx, update)``, the fading of the training rollouts of rows ``idx``: None on the
+    deterministic channel (``eval_noise is None``); evaluation draw 0 itself with
+    ``train_noise="fixed"`` (clairvoyant, a labelled sensitivity arm); otherwise the fresh
+    training draw ``draw(idx, update)`` (standard normals)."""
+    fixed = fading(eval_noise[:, 0], world) if train_noise == "fixed" and eval_noise is not None else None
+
+    def xi(idx, e):
+        if eval_noise is None:
+            return None
+        if train_noise == "fixed":
+            return fixed[idx]
+        return fading(draw(idx, e), world)
+    return xi
+
+def train(mlp: BatchedMLP, opt: MaskedAdam, rollout_loss, cfg, B: int, progress: bool = False):
+    """The update loop shared by every per-scenario L4V (``solve``, ``l4v_fleet``): per update,
+    every still-training scenario's rollout loss (``rollout_loss(idx, forward, update) ->
+    (loss [len(idx)], executed slots)``, on its own rows of the weights through a ``Tape``),
+    per-scenario clipping and one masked Adam step; a scenario whose loss has stopped changing
+    (``conv_tol`` for ``conv_patience`` updates) is frozen for good.  Returns ``(updates,
+    converged_at, history, training seconds per scenario)``."""
+    active = torch.ones(B, dtype=torch.bool)
+    prev = torch.full((B,), math.inf, dtype=torch.float64)
+    stable = torch.zeros(B, dtype=torch.int64)
+    updates = torch.zeros(B, dtype=torch.int64)
+    converged_at = torch.full((B,), -1, dtype=torch.int64)
+    hist_loss = torch.full((B, cfg.max_updates), math.nan, dtype=torch.float64)
+    hist_slots = torch.full((B, cfg.max_updates), math.nan, dtype=torch.float64)
+
+    bar = _progress(cfg.max_updates, progress)
+    t0 = time.perf_counter()
+    for e in range(cfg.max_updates):
+        idx = active.nonzero().squeeze(1)
+        # Only still-training scenarios are rolled out, on their own rows of the weights.
+        Ws = [W.detach()[idx].requires_grad_() for W in mlp.weights]
+        bs = [b.detach()[idx].requires_grad_() for b in mlp.biases]
+        tape = Tape(Ws, bs)
+        loss_i, executed = rollout_loss(idx, tape.forward, e)
+        loss_i.sum().backward()
+        dWs, dbs = tape.grads()
+        grads = [g for pair in zip(dWs, dbs) for g in pair]
+        clip_grad_norm_per_scenario(grads, cfg.grad_clip)
+        opt.step(grads, idx)
+        updates[idx] += 1
+
+        L = loss_i.detach().double()
+        hist_loss[idx, e] = L
+        hist_slots[idx, e] = executed.double()
+        close = (prev[idx] - L).abs() < cfg.conv_tol
+        stable[idx] = torch.where(close, stable[idx] + 1, torch.zeros_like(stable[idx]))
+        prev[idx] = L
+        newly = idx[stable[idx] >= cfg.conv_patience]
+        converged_at[newly] = e - (cfg.conv_patience - 1)
+        active[newly] = False
+        bar.update(1)
+        bar.set_postfix(active=int(active.sum()), slots=int(executed.max()))
+        if not bool(active.any()):
+            break
+    bar.close()
+    used = int(updates.max())
+    return (updates, converged_at, {"loss": hist_loss[:, :used], "train_slots": hist_slots[:, :used]},
+            (time.perf_counter() - t0) / B)
+
+
+def _progress(total, enabled):
+    from tqdm.auto import tqdm
+    return tqdm(total=total, desc="l4v updates", disable=not enabled, leave=False)
+
