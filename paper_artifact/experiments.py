@@ -559,11 +559,13 @@ def record_measurements(name: str, profile: str, values: dict, *, data_root=None
 
 
 def main(argv=None) -> int:
-    """``python -m paper_artifact.experiments EXPERIMENT --profile P``: compute shards
-    without a notebook (e.g. in the background, before rendering)."""
+    """``python -m paper_artifact.experiments EXPERIMENT [EXPERIMENT ...] --profile P``: compute
+    shards without a notebook (e.g. in the background, before rendering).  Several experiments
+    run one after the other in this one process, so that what a method caches in a process (a
+    pretrained zero-shot policy) is computed once for all of them."""
     from .cli import Parser, positive_int
     ap = Parser(prog="python -m paper_artifact.experiments")
-    ap.add_argument("experiment", choices=sorted(EXPERIMENTS))
+    ap.add_argument("experiment", nargs="+", choices=sorted(EXPERIMENTS))
     ap.add_argument("--profile", default="paper", choices=list(PROFILES))
     ap.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
     ap.add_argument("--methods", nargs="+", default=None, help="only these methods")
@@ -575,28 +577,34 @@ def main(argv=None) -> int:
     ap.add_argument("--allow-dirty", action="store_true",
                     help="write paper-profile shards from a tree with uncommitted changes (recorded)")
     args = ap.parse_args(argv)
-    exp = get_experiment(args.experiment)
-    if args.values is not None:
-        def match(text):             # "5" picks 5.0: compared as numbers
-            try:
-                return next(v for v in exp.values if float(v) == float(text))
-            except (ValueError, StopIteration):
-                return None
-        bad = [v for v in args.values if match(v) is None]
-        if bad:
-            ap.error(f"--values {bad} are not values of {exp.name} ({exp.param}: "
-                     f"{', '.join(map(str, exp.values))})")
-        exp = dataclasses.replace(exp, values=tuple(match(v) for v in args.values))
-    try:                            # every argument is checked before any work starts
-        exp = check_run_args(exp, args.methods, args.workers, args.group, args.scheduler)
-        if args.profile == "paper" and _prov.DIRTY and not args.allow_dirty and missing_shards(exp, args.profile):
-            raise RuntimeError(_DIRTY)
-    except (ValueError, RuntimeError) as err:
-        ap.error(str(err))
-    table = run(exp, args.profile, scheduler=args.scheduler, workers=args.workers, group=args.group,
-                allow_dirty=args.allow_dirty)
-    by = ["method", "arm", "value"] if exp.arms else ["method", "value"]
-    print(table.groupby(by, dropna=False).completion_slots.median().to_string())
+    if len(args.experiment) > 1 and (args.values is not None or args.methods is not None):
+        ap.error("--values and --methods name one experiment's values and methods: give a single experiment")
+    exps = []
+    for name in args.experiment:
+        exp = get_experiment(name)
+        if args.values is not None:
+            def match(text):             # "5" picks 5.0: compared as numbers
+                try:
+                    return next(v for v in exp.values if float(v) == float(text))
+                except (ValueError, StopIteration):
+                    return None
+            bad = [v for v in args.values if match(v) is None]
+            if bad:
+                ap.error(f"--values {bad} are not values of {exp.name} ({exp.param}: "
+                         f"{', '.join(map(str, exp.values))})")
+            exp = dataclasses.replace(exp, values=tuple(match(v) for v in args.values))
+        try:                            # every argument is checked before any work starts
+            exp = check_run_args(exp, args.methods, args.workers, args.group, args.scheduler)
+            if args.profile == "paper" and _prov.DIRTY and not args.allow_dirty and missing_shards(exp, args.profile):
+                raise RuntimeError(_DIRTY)
+        except (ValueError, RuntimeError) as err:
+            ap.error(str(err))
+        exps.append(exp)
+    for exp in exps:
+        table = run(exp, args.profile, scheduler=args.scheduler, workers=args.workers, group=args.group,
+                    allow_dirty=args.allow_dirty)
+        by = ["method", "arm", "value"] if exp.arms else ["method", "value"]
+        print(exp.name, table.groupby(by, dropna=False).completion_slots.median().to_string(), sep="\n")
     return 0
 
 

@@ -74,3 +74,14 @@ def test_zeroshot_measures_and_verdicts():
     summary = st.zeroshot_summary(rows).set_index("arm")
     assert summary.loc["zero-shot", "completed"] == 60 and summary.loc["zero-shot", "pretrain s"] == 400
     assert claims.verdict("R5", st.measure_R5(z.iloc[:0], [])) == "incomplete"
+
+
+def test_several_experiments_run_in_one_process_in_order(monkeypatch):
+    from paper_artifact import experiments as ex
+    seen = []
+    monkeypatch.setattr(ex, "run", lambda exp, profile, **kw: seen.append(exp.name) or pd.DataFrame(
+        {"method": ["x"], "arm": [""], "value": [""], "completion_slots": [1]}))
+    assert ex.main(["zeroshot", "nofly", "fleet", "--profile", "smoke"]) == 0
+    assert seen == ["zeroshot", "nofly", "fleet"]
+    with pytest.raises(SystemExit):
+        ex.main(["fleet", "nofly", "--values", "10", "--profile", "smoke"])

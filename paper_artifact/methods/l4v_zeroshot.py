@@ -151,6 +151,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     check_budget("l4v_zeroshot", budget, sorted(zfields | {f.name for f in dataclasses.fields(L4VConfig)}))
     zc = ZeroShotConfig(**{k: v for k, v in budget.items() if k in zfields})
     lb = {k: v for k, v in budget.items() if k not in zfields}
+    check_budget("l4v_zeroshot", lb, L4VConfig)        # its integers are whole numbers
     cfg = replace(L4VConfig(), **lb, learn_allocation=True)
     scenarios.check_world(world)
     if not world.deterministic_channel and train_noise != "resample":
