@@ -91,8 +91,9 @@ def measure_R3(rows: pd.DataFrame, missing) -> dict:
             r = r.iloc[0]
             value.update({f"median {key}": r["median"], f"success {key}": r["success %"],
                           f"fleet distance {key}": r["median fleet distance"]})
+    n = "/".join(str(int(x)) for x in s.rollouts) if len(s) else "0"
     text = ("; ".join(f"{k} {v:.3g}" for k, v in value.items()) or "no rollouts") + \
-        " (K = 4, L = 10, 25 rollouts per arm: the paper's one-AAV setting is undisclosed)"
+        f" (K = 4, L = 10, {n} rollouts per arm; the paper's one-AAV setting is undisclosed)"
     gone = [f"{s.arm} {s.setting}" for s in missing if s.value == NOMINAL_AREA]
     return _claim(value, text, gone)
 
