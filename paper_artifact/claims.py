@@ -341,6 +341,8 @@ _WIRED = {
 }
 from .claims_stress import stress_claims  # noqa: E402
 _WIRED.update(stress_claims(Near))     # Fig. 6 a, b, f
+from .claims_structural import structural_wired  # noqa: E402
+_WIRED.update(structural_wired(Near))   # Fig. 6 (c, d, e): R3, R4, R5, H3
 _WALL_CLOCK = {"H2"}   # re-measured on whoever renders: judged by band only (guard.py)
 CLAIMS += [Claim(i, w, s, p, *_WIRED.get(i, (Unmeasured(k),)), wall_clock=i in _WALL_CLOCK)
            for i, w, s, p, k in _LATER]

@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import datetime as _dt
+import functools
 import hashlib
 import inspect
 import json
@@ -34,6 +35,7 @@ import torch
 
 from . import experiments_alloc_energy as _fig4
 from . import experiments_stress as _stress
+from . import experiments_structural as _fig6s
 from . import manifest as _manifest
 from . import methods as _methods
 from . import provenance as _prov
@@ -41,6 +43,7 @@ from . import runlog
 from .cli import check_scheduler
 from .files import ROOT, atomic_write, canonical_json, clean_stale, json_digest
 from .methods.rl.checkpoint import Checkpoint
+from .solution import on_held_out_draws
 from .world import RowWorld, WorldConfig, sample_scenarios
 
 __all__ = ["Profile", "PROFILES", "Experiment", "EXPERIMENTS", "Shard", "shards", "run",
@@ -143,6 +146,7 @@ EXPERIMENTS = {
                                    ("gain", "eta", (0.5, 2.5)))},
     **_fig4.specs(Experiment),        # Fig. 4: allocation under fading, the energy weight
     **_stress.specs(Experiment),      # Fig. 6 a, b, f: frozen deployment, the smoothness weight
+    **_fig6s.specs(Experiment),       # Fig. 6 (c, d, e): two AAVs, a no-fly region, zero-shot
 }
 SWEEPS = ("sweep_area", "sweep_noise", "sweep_density", "sweep_gain")
 # The broad sweep once more with GA as the paper ran it: the released fitness channel and
@@ -297,8 +301,9 @@ def run_group(group: list[Shard], progress: bool = False, checkpoint: Path | str
     started = _dt.datetime.now(_dt.timezone.utc)
     t0 = time.perf_counter()
     first = group[0]
-    blocks = [(sample_scenarios(s.world, s.n, s.seed, first=s.first), s.world) for s in group]
     method = _methods.get(first.method)
+    sample = getattr(sys.modules[method.solve.__module__], "sample_scenarios", sample_scenarios)  # its own layouts (no-fly)
+    blocks = [(sample(s.world, s.n, s.seed, first=s.first), s.world) for s in group]
     kwargs = dict(seed=first.seed, first=first.first, progress=progress, **first.options, **first.budget)
     ckpt = None
     if checkpoint is not None and "checkpoint" in inspect.signature(method.solve).parameters:
@@ -306,7 +311,10 @@ def run_group(group: list[Shard], progress: bool = False, checkpoint: Path | str
     if _stress.deploys(first):       # frozen deployment of trained policies or a planner (Fig. 6)
         sols = [_stress.solve(first, *blocks[0], pretrained=pretrained, **kwargs)]
     elif len(group) == 1:
-        sols = [method.solve(*blocks[0], **kwargs)]
+        solve = method.solve
+        if "eval_rollouts" in kwargs and "eval_rollouts" not in inspect.signature(solve).parameters:
+            solve = functools.partial(on_held_out_draws, solve)   # a planner on the shared held-out draws
+        sols = [solve(*blocks[0], **kwargs)]
     else:
         sols = method.solve_settings(blocks, **kwargs)
     # a resumed group's wall time includes the training time its checkpoint carried
@@ -554,11 +562,13 @@ def record_measurements(name: str, profile: str, values: dict, *, data_root=None
 
 
 def main(argv=None) -> int:
-    """``python -m paper_artifact.experiments EXPERIMENT --profile P``: compute shards
-    without a notebook (e.g. in the background, before rendering)."""
+    """``python -m paper_artifact.experiments EXPERIMENT [EXPERIMENT ...] --profile P``: compute
+    shards without a notebook (e.g. in the background, before rendering).  Several experiments
+    run one after the other in this one process, so that what a method caches in a process (a
+    pretrained zero-shot policy) is computed once for all of them."""
     from .cli import Parser, positive_int
     ap = Parser(prog="python -m paper_artifact.experiments")
-    ap.add_argument("experiment", choices=sorted(EXPERIMENTS))
+    ap.add_argument("experiment", nargs="+", choices=sorted(EXPERIMENTS))
     ap.add_argument("--profile", default="paper", choices=list(PROFILES))
     ap.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
     ap.add_argument("--methods", nargs="+", default=None, help="only these methods")
@@ -572,33 +582,39 @@ def main(argv=None) -> int:
     ap.add_argument("--allow-dirty", action="store_true",
                     help="write paper-profile shards from a tree with uncommitted changes (recorded)")
     args = ap.parse_args(argv)
-    exp = get_experiment(args.experiment)
-    if args.values is not None:
-        def match(text):             # "5" picks 5.0: compared as numbers
-            try:
-                return next(v for v in exp.values if float(v) == float(text))
-            except (ValueError, StopIteration):
-                return None
-        bad = [v for v in args.values if match(v) is None]
-        if bad:
-            ap.error(f"--values {bad} are not values of {exp.name} ({exp.param}: "
-                     f"{', '.join(map(str, exp.values))})")
-        exp = dataclasses.replace(exp, values=tuple(match(v) for v in args.values))
-    if args.arms is not None:
-        bad = [a for a in args.arms if a not in exp.arms]
-        if bad:
-            ap.error(f"--arms {bad} are not arms of {exp.name} ({', '.join(exp.arms) or 'it has none'})")
-        exp = dataclasses.replace(exp, arms={a: exp.arms[a] for a in args.arms})
-    try:                            # every argument is checked before any work starts
-        exp = check_run_args(exp, args.methods, args.workers, args.group, args.scheduler)
-        if args.profile == "paper" and _prov.DIRTY and not args.allow_dirty and missing_shards(exp, args.profile):
-            raise RuntimeError(_DIRTY)
-    except (ValueError, RuntimeError) as err:
-        ap.error(str(err))
-    table = run(exp, args.profile, scheduler=args.scheduler, workers=args.workers, group=args.group,
-                allow_dirty=args.allow_dirty)
-    by = ["method", "arm", "value"] if exp.arms else ["method", "value"]
-    print(table.groupby(by, dropna=False).completion_slots.median().to_string())
+    if len(args.experiment) > 1 and (args.values is not None or args.methods is not None or args.arms is not None):
+        ap.error("--values, --methods and --arms name one experiment's values, methods and arms: give a single experiment")
+    exps = []
+    for name in args.experiment:
+        exp = get_experiment(name)
+        if args.values is not None:
+            def match(text):             # "5" picks 5.0: compared as numbers
+                try:
+                    return next(v for v in exp.values if float(v) == float(text))
+                except (ValueError, StopIteration):
+                    return None
+            bad = [v for v in args.values if match(v) is None]
+            if bad:
+                ap.error(f"--values {bad} are not values of {exp.name} ({exp.param}: "
+                         f"{', '.join(map(str, exp.values))})")
+            exp = dataclasses.replace(exp, values=tuple(match(v) for v in args.values))
+        try:                            # every argument is checked before any work starts
+            exp = check_run_args(exp, args.methods, args.workers, args.group, args.scheduler)
+            if args.profile == "paper" and _prov.DIRTY and not args.allow_dirty and missing_shards(exp, args.profile):
+                raise RuntimeError(_DIRTY)
+        except (ValueError, RuntimeError) as err:
+            ap.error(str(err))
+        if args.arms is not None:
+            bad = [a for a in args.arms if a not in exp.arms]
+            if bad:
+                ap.error(f"--arms {bad} are not arms of {exp.name} ({', '.join(exp.arms) or 'it has none'})")
+            exp = dataclasses.replace(exp, arms={a: exp.arms[a] for a in args.arms})
+        exps.append(exp)
+    for exp in exps:
+        table = run(exp, args.profile, scheduler=args.scheduler, workers=args.workers, group=args.group,
+                    allow_dirty=args.allow_dirty)
+        by = ["method", "arm", "value"] if exp.arms else ["method", "value"]
+        print(exp.name, table.groupby(by, dropna=False).completion_slots.median().to_string(), sep="\n")
     return 0
 
 

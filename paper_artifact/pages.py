@@ -14,7 +14,7 @@ from __future__ import annotations
 __all__ = ["NOTEBOOKS", "EXPERIMENTS_OF", "SOURCES", "PARAMETERS", "source"]
 
 NOTEBOOKS = ("l4v_default", "fig_area_noise", "fig_density_gain", "tab_compute", "fig_alloc_energy", "fig_traj",
-             "fig_stress")
+             "fig_stress", "fig_stress_structural")
 
 # pages that are not their own source notebook, and their parameters
 SOURCES = {"fig_area_noise": "sweeps.ipynb", "fig_density_gain": "sweeps.ipynb"}
@@ -36,7 +36,10 @@ EXPERIMENTS_OF = {"l4v_default": ("l4v_default",), "fig_area_noise": ("sweep_are
                   "fig_alloc_energy": ("energy_gamma", "energy_calibrated", "alloc_paired", "alloc_power"),
                   # each deployment experiment runs the training it needs first (Experiment.needs)
                   "fig_stress": ("stress_deploy", "stress_beta", "stress_deploy25", "stress_planners",
-                                 "stress_planners25")}
+                                 "stress_planners25"),
+                  # Fig. 6 (c, d, e), in the background run's priority order: pretraining first
+                  "fig_stress_structural": ("zeroshot", "zeroshot_ood_area", "zeroshot_ood_users", "zeroshot_reference",
+                                            "nofly", "fleet", "fleet_wsep")}
 
 
 def source(name: str) -> str:

@@ -11,14 +11,14 @@ PACKAGE = Path(__file__).resolve().parent.parent / "paper_artifact"
 # Bottom to top; a module may import its own layer and those below.  The design's list,
 # with every other module placed where it belongs (a new module must be placed here).
 LAYERS = [
-    ("world", ["world"]),
+    ("world", ["world", "fleet", "obstacle"]),
     ("files", ["files", "provenance", "cli", "runlog"]),                     # paths, atomic writes, provenance
     ("nets", ["nets"]),
     ("solution", ["solution"]),
     ("methods", ["methods", "methods.*", "methods.rl.*", "adjoint", "theory", "faults", "deploy"]),  # and the theory of L4V
-    ("experiments", ["experiments", "experiments_alloc_energy", "experiments_stress", "manifest", "verify", "compute", "pages"]),
-    ("measures", ["measures", "sweeps", "stats", "alloc_energy", "attribution", "stress"]),
-    ("claims", ["claims", "claims_fig4", "claims_stress", "guard", "report"]),
+    ("experiments", ["experiments", "experiments_alloc_energy", "experiments_stress", "experiments_structural", "manifest", "verify", "compute", "pages"]),
+    ("measures", ["measures", "sweeps", "stats", "alloc_energy", "attribution", "stress", "structural"]),
+    ("claims", ["claims", "claims_fig4", "claims_stress", "claims_structural", "guard", "report"]),
     ("plots", ["plots", "notebook", "sweep_page", "trajfig", "stress_figures"]),               # figures and notebook helpers
     ("run", ["run"]),                                                        # renders the notebooks
 ]

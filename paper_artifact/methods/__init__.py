@@ -10,6 +10,11 @@ plots) is read from here when it is used, so a registered method appears in all 
 
 The built-in modules are imported on first use, not with the package, so importing one
 method does not import every other one's dependencies.
+
+``l4v_fleet``, ``l4v_nofly`` and ``l4v_zeroshot`` are L4V's structural extensions of
+Sec. VI-J (M AAVs, a no-fly region, one pretrained policy): registered as ``variant``
+methods, which only the experiments that name them run; they are in no method list
+(sweeps, compute table, report), since each answers one panel of Fig. 6.
 """
 from __future__ import annotations
 
@@ -18,25 +23,27 @@ from collections.abc import Mapping, Sequence
 
 from .spec import ROLES, Method
 
-__all__ = ["Method", "ROLES", "BUILTIN", "METHODS", "registered", "get", "names", "register", "unregister",
-           "Selection", "selection", "Attribute", "budgets_of"]
+__all__ = ["Method", "ROLES", "BUILTIN", "VARIANTS", "METHODS", "registered", "get", "names", "register",
+           "unregister", "Selection", "selection", "Attribute", "budgets_of"]
 
 BUILTIN = ("l4v", "ga", "dqn", "a2c", "ddpg", "mpc", "tsp", "sca")   # also the display order
+VARIANTS = ("l4v_fleet", "l4v_nofly", "l4v_zeroshot")              # Fig. 6 (c, d, e) only
 _REGISTRY: dict[str, Method] = {}
 
 
 def _loaded() -> dict[str, Method]:
-    if not all(n in _REGISTRY for n in BUILTIN):
-        extra = {k: v for k, v in _REGISTRY.items() if k not in BUILTIN}
-        builtin = {n: importlib.import_module(f"{__name__}.{n}").METHOD for n in BUILTIN}
+    if not all(n in _REGISTRY for n in BUILTIN + VARIANTS):
+        extra = {k: v for k, v in _REGISTRY.items() if k not in BUILTIN + VARIANTS}
+        builtin = {n: importlib.import_module(f"{__name__}.{n}").METHOD for n in BUILTIN + VARIANTS}
         _REGISTRY.clear()
         _REGISTRY.update({**builtin, **extra})
     return _REGISTRY
 
 
-def registered() -> tuple[Method, ...]:
-    """Every registered method, the built-in ones first, in display order."""
-    return tuple(_loaded().values())
+def registered(variants: bool = False) -> tuple[Method, ...]:
+    """Every registered method, the built-in ones first, in display order; the ``variant``
+    methods (Fig. 6's structural extensions of L4V) only with ``variants=True``."""
+    return tuple(m for m in _loaded().values() if variants or m.role != "variant")
 
 
 def get(name: str) -> Method:
@@ -59,7 +66,7 @@ def register(method: Method) -> Method:
 
 def unregister(name: str) -> None:
     """Remove a method added with ``register`` (the built-in ones stay)."""
-    if name in BUILTIN:
+    if name in BUILTIN + VARIANTS:
         raise ValueError(f"unregister: {name!r} is a built-in method")
     _REGISTRY.pop(name, None)
 

@@ -28,14 +28,15 @@ from dataclasses import dataclass, replace
 import pandas as pd
 import torch
 
-from ..nets import BatchedMLP, MaskedAdam, Tape, clip_grad_norm_per_scenario
+from ..nets import BatchedMLP, Tape
 from ..solution import Solution, check_budget, mission_metrics
 from ..world import (Scenarios, WorldConfig, closed_loop_rollout, energy_per_slot, evaluation_draws,
-                     fading, obs_dim, observe, sample_channel_noise, service_rate, step, trial_indices)
+                     obs_dim, observe, sample_channel_noise, service_rate, step, trial_indices)
+from .l4v_train import optimizer, train, training_fading
 from .rl.checkpoint import fingerprint
 from .spec import Method, validate_config
 
-__all__ = ["L4VConfig", "LOSS_PRESETS", "solve", "L4VPolicy", "train_one_eager"]
+__all__ = ["L4VConfig", "LOSS_PRESETS", "solve", "train", "L4VPolicy", "train_one_eager"]
 
 
 @dataclass(frozen=True)
@@ -221,7 +222,8 @@ TRAIN_NOISE = ("resample", "fixed")
 
 def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0,
           loss: str = "released", noise: torch.Tensor | None = None, train_noise: str | None = None,
-          eval_rollouts: int = 1, progress: bool = False, checkpoint=None, **budget) -> Solution:
+          eval_rollouts: int = 1, progress: bool = False, init: dict | None = None, checkpoint=None,
+          **budget) -> Solution:
     """Train one L4V policy per scenario and execute it, frozen.
 
     ``budget`` overrides ``L4VConfig`` fields (e.g. ``max_updates``).  ``loss`` picks a
@@ -241,6 +243,10 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
       and the trajectories a rollout axis after the scenario axis when ``R > 1``.
 
     A deterministic world ignores all three (one rollout, xi = 1).
+
+    ``init``: start from these weights instead of the seeded ones (a ``BatchedMLP`` state
+    dict with one row, used for every scenario, or one per scenario): fine-tuning a
+    pretrained policy (``l4v_zeroshot``).
 
     ``checkpoint`` (a ``methods.rl.checkpoint.Checkpoint``): the whole training state is
     saved there now and then, and a restarted run resumes from it with exactly the rows of
@@ -268,78 +274,25 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
             eval_noise = noise if noise.dim() == 5 else noise.unsqueeze(1)
     mlp = BatchedMLP(B, obs_dim(N), 2 + (N if cfg.learn_allocation else 0), seed=seed, first=first,
                      dtype=dtype)
+    if init is not None:
+        mlp.load_state_dict({k: v.to(dtype).expand_as(t).clone() for (k, t), v in
+                             zip(mlp.state_dict().items(), (init[k] for k in mlp.state_dict()))})
     policy = L4VPolicy(mlp, world, cfg.learn_allocation, cfg.heuristic_allocation)
     # (W1, b1, W2, b2, ...): the order in which ``grads`` is assembled below
-    opt = MaskedAdam([p for pair in zip(mlp.weights, mlp.biases) for p in pair],
-                     lr=cfg.lr, weight_decay=cfg.weight_decay)
-    fixed_xi = fading(eval_noise[:, 0], world) if train_noise == "fixed" and eval_noise is not None else None
+    opt = optimizer(mlp, cfg)
     train_slots = cfg.train_slots or world.horizon
+    train_xi = training_fading(world, train_noise, eval_noise, lambda idx, e: sample_channel_noise(
+        world, len(idx), train_slots, seed, first=[trials[i] for i in idx.tolist()], dtype=dtype,
+        stream="channel_train", draw=e))
 
-    def train_xi(idx):
-        if eval_noise is None:
-            return None
-        if train_noise == "fixed":
-            return fixed_xi[idx]
-        eps = sample_channel_noise(world, len(idx), train_slots, seed, first=[trials[i] for i in idx.tolist()],
-                                   dtype=dtype, stream="channel_train", draw=e)
-        return fading(eps, world)
+    def rollout_loss(idx, forward, e):
+        return training_loss(policy, forward, scenarios[idx], world, cfg, train_xi(idx, e))
 
-    active = torch.ones(B, dtype=torch.bool)
-    prev = torch.full((B,), math.inf, dtype=torch.float64)
-    stable = torch.zeros(B, dtype=torch.int64)
-    updates = torch.zeros(B, dtype=torch.int64)
-    converged_at = torch.full((B,), -1, dtype=torch.int64)
-    hist_loss = torch.full((B, cfg.max_updates), math.nan, dtype=torch.float64)
-    hist_slots = torch.full((B, cfg.max_updates), math.nan, dtype=torch.float64)
-
-    # everything an update changes, in a fixed order (saved and restored in place)
-    state = [*opt.params, *opt.m, *opt.v, opt.steps, active, prev, stable, updates, converged_at,
-             hist_loss, hist_slots]
-    start, elapsed, fp = 0, 0.0, None
-    if checkpoint is not None:
-        fp = fingerprint(policy, scenarios, world, (cfg, loss, train_noise), seed, first,
-                         modules=("paper_artifact.nets", "paper_artifact.world"))
-        saved = checkpoint.load(fp)
-        if saved is not None:
-            start, elapsed = saved["next_update"], saved["elapsed"]
-            with torch.no_grad():
-                for dst, src in zip(state, saved["state"], strict=True):
-                    dst.copy_(src)
-    bar = _progress(cfg.max_updates, progress)
-    bar.update(start)
-    t0 = time.perf_counter() - elapsed
-    for e in range(start, cfg.max_updates):
-        if checkpoint is not None and checkpoint.due():
-            checkpoint.save({"fingerprint": fp, "next_update": e, "elapsed": time.perf_counter() - t0,
-                             "state": [t.detach().clone() for t in state]})
-        idx = active.nonzero().squeeze(1)
-        # Only still-training scenarios are rolled out, on their own rows of the weights.
-        Ws = [W.detach()[idx].requires_grad_() for W in mlp.weights]
-        bs = [b.detach()[idx].requires_grad_() for b in mlp.biases]
-        tape = Tape(Ws, bs)
-        loss_i, executed = training_loss(policy, tape.forward, scenarios[idx], world, cfg, train_xi(idx))
-        loss_i.sum().backward()
-        dWs, dbs = tape.grads()
-        grads = [g for pair in zip(dWs, dbs) for g in pair]
-        clip_grad_norm_per_scenario(grads, cfg.grad_clip)
-        opt.step(grads, idx)
-        updates[idx] += 1
-
-        L = loss_i.detach().double()
-        hist_loss[idx, e] = L
-        hist_slots[idx, e] = executed.double()
-        close = (prev[idx] - L).abs() < cfg.conv_tol
-        stable[idx] = torch.where(close, stable[idx] + 1, torch.zeros_like(stable[idx]))
-        prev[idx] = L
-        newly = idx[stable[idx] >= cfg.conv_patience]
-        converged_at[newly] = e - (cfg.conv_patience - 1)
-        active[newly] = False
-        bar.update(1)
-        bar.set_postfix(active=int(active.sum()), slots=int(executed.max()))
-        if not bool(active.any()):
-            break
-    bar.close()
-    train_seconds = (time.perf_counter() - t0) / B
+    fp = None if checkpoint is None else fingerprint(
+        policy, scenarios, world, (cfg, loss, train_noise, init is not None), seed, first,
+        modules=("paper_artifact.methods.l4v_train", "paper_artifact.nets", "paper_artifact.world"))
+    updates, converged_at, history, train_seconds = train(mlp, opt, rollout_loss, cfg, B, progress,
+                                                          checkpoint=checkpoint, fingerprint=fp)
 
     R = 1 if eval_noise is None else eval_noise.shape[1]
     tables, trajs = [], []
@@ -359,13 +312,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     trajectories = trajs[0] if R == 1 else {k: torch.stack([t[k] for t in trajs], 1) for k in trajs[0]}
     return Solution(
         method="l4v", metrics=metrics, trajectories=trajectories,
-        history={"loss": hist_loss[:, :int(updates.max())], "train_slots": hist_slots[:, :int(updates.max())]},
-        policy=policy)
-
-
-def _progress(total, enabled):
-    from tqdm.auto import tqdm
-    return tqdm(total=total, desc="l4v updates", disable=not enabled, leave=False)
+        history=history, policy=policy)
 
 
 def train_one_eager(users, demand, world: WorldConfig, *, seed: int, index: int = 0,

@@ -16,11 +16,12 @@ from typing import Callable
 
 import torch
 
-__all__ = ["Method", "ROLES", "validate_config", "ReplayControls", "replay_executor", "check_outputs"]
+__all__ = ["Method", "ROLES", "validate_config", "variant_execute", "ReplayControls", "replay_executor", "check_outputs"]
 
 # "proposed": the paper's method; "comparator": one of the paper's comparators (Sec. VI-B);
-# "extra": run here but not in the paper (the classical planners of its related work)
-ROLES = ("proposed", "comparator", "extra")
+# "extra": run here but not in the paper (the classical planners of its related work);
+# "variant": an extension of the proposed method that only its own experiments run (Fig. 6)
+ROLES = ("proposed", "comparator", "extra", "variant")
 
 
 @dataclass(frozen=True)
@@ -138,3 +139,11 @@ def check_outputs(method: str, net, expected: int) -> None:
     """A saved network must have the outputs its config expects (e.g. ``num_headings``)."""
     if net.dims[-1] != expected:
         raise ValueError(f"{method}: policy_state has {net.dims[-1]} outputs, config expects {expected}")
+
+
+def variant_execute(name: str):
+    """``execute`` of a ``variant`` method: it is in no compute table (its own ``solve``
+    executes its frozen policies on the held-out draws), so rebuilding one is an error."""
+    def execute(*args, **kwargs):
+        raise ValueError(f"{name}: a variant method (Fig. 6) has no compute-table row; its rows come from its solve")
+    return execute
