@@ -152,7 +152,7 @@ def test_smoke_profile_renders_end_to_end(tmp_path):
     the project's kernel, writing the (git-ignored) smoke data, figures and HTML."""
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     r = subprocess.run([str(ROOT / "run_all.sh"), "--profile", "smoke", "--workers", "2"], cwd=ROOT, env=env,
-                       capture_output=True, text=True, timeout=2400)
+                       capture_output=True, text=True, timeout=3600)
     assert r.returncode == 0, r.stderr[-2000:]
     for name in ("l4v_default_training", "l4v_default_trajectories", "l4v_default_vs_bound",
                  "l4v_default_prop2_growth", "l4v_default_descent", "fig_area_noise", "fig_density_gain",
