@@ -2,6 +2,7 @@
 used only at deployment, frozen deployment reproduces the training shard's own evaluation,
 and the stress measures on planted tables."""
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -151,8 +152,11 @@ TINY_DEPLOY = ex.Experiment("tiny_deploy", methods=("l4v",), world=WORLD, option
 
 
 def _patch_l4v_solve(monkeypatch, fn):
-    """The runner calls the registry's ``solve`` (methods.get), not the module attribute."""
+    """The runner calls the registry's ``solve`` (methods.get), not the module attribute;
+    the spy keeps ``solve``'s signature, which the runner reads (a planner without
+    ``eval_rollouts`` is run once per held-out draw)."""
     methods.get("l4v")                                     # load the built-in registry first
+    fn = functools.wraps(l4v.METHOD.solve)(fn)
     monkeypatch.setitem(methods._REGISTRY, "l4v", dataclasses.replace(l4v.METHOD, solve=fn))
     monkeypatch.setattr(l4v, "solve", fn)
 
