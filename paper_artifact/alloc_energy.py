@@ -14,6 +14,7 @@ import torch
 from scipy import stats
 
 from . import experiments as ex
+from .measures import claim
 from .experiments_alloc_energy import C_V_CALIBRATED
 from .world import ROTARY_WING, WorldConfig, propulsion_power
 
@@ -32,10 +33,6 @@ def load(names, profile: str, **kw) -> dict:
 
 def missing_text(missing) -> str:
     return ", ".join(sorted({f"{s.arm} {s.setting} trials {s.first}-{s.first + s.n - 1}" for s in missing}))
-
-
-def _claim(value, text, missing):
-    return {"value": value, "summary": text, "complete": not missing, "missing": missing}
 
 
 # ---------------------------------------------------------------------------
@@ -97,7 +94,7 @@ def measure_A1(table: pd.DataFrame, missing) -> dict:
     s = pair_summary(pairs(table))
     value = {f"K={int(r.K)}": float(r["reduction %"]) for _, r in s.iterrows()}
     text = "; ".join(f"{k}: {v:.0f} %" for k, v in value.items()) or "no pairs"
-    return _claim(value, "median reduction " + text, _alloc_missing(missing))
+    return claim(value, "median reduction " + text, _alloc_missing(missing))
 
 
 def measure_A2(table: pd.DataFrame, missing) -> dict:
@@ -109,7 +106,7 @@ def measure_A2(table: pd.DataFrame, missing) -> dict:
                       f"learned capped K={K}": int(r["capped a"])})
     n = "/".join(str(int(x)) for x in s.pairs) if len(s) else "0"
     text = "; ".join(f"{k} {v}" for k, v in value.items()) or "no pairs"
-    return _claim(value, f"{text} (of {n} pairs)", _alloc_missing(missing))
+    return claim(value, f"{text} (of {n} pairs)", _alloc_missing(missing))
 
 
 # ---------------------------------------------------------------------------
@@ -143,7 +140,7 @@ def _energy_missing(missing):
 
 
 def _no_points(missing, value=None):
-    return _claim({} if value is None else value, "no finished arm", _energy_missing(missing) or ["all"])
+    return claim({} if value is None else value, "no finished arm", _energy_missing(missing) or ["all"])
 
 
 def measure_E1(points: pd.DataFrame, missing) -> dict:
@@ -153,9 +150,9 @@ def measure_E1(points: pd.DataFrame, missing) -> dict:
     pair = p[p.arm.isin(["gamma=0", "gamma=0.0001"])].pivot(index="scenario", columns="arm",
                                                             values="completion_slots").dropna()
     if pair.shape[1] < 2:
-        return _claim({}, "gamma=1e-4 or gamma=0 missing", _energy_missing(missing) or ["gamma=0.0001"])
+        return claim({}, "gamma=1e-4 or gamma=0 missing", _energy_missing(missing) or ["gamma=0.0001"])
     n = int((pair["gamma=0.0001"] < pair["gamma=0"]).sum())
-    return _claim({"improved at 1e-4": n, "of": len(pair)}, f"{n} of {len(pair)} improve at gamma=1e-4",
+    return claim({"improved at 1e-4": n, "of": len(pair)}, f"{n} of {len(pair)} improve at gamma=1e-4",
                   [m for m in _energy_missing(missing) if m in ("gamma=0", "gamma=0.0001")])
 
 
@@ -170,7 +167,7 @@ def measure_E2(points: pd.DataFrame, missing) -> dict:
             value[f"slots {label}"] = float(q.completion_slots.median())
             value[f"energy {label}"] = float(q.energy.median())
     text = ", ".join(f"{k} {v:.4g}" for k, v in value.items())
-    return _claim(value, "medians " + text, [m for m in _energy_missing(missing)
+    return claim(value, "medians " + text, [m for m in _energy_missing(missing)
                                               if m in ("gamma=0", "gamma=0.0001")])
 
 
@@ -179,9 +176,9 @@ def measure_E3(points: pd.DataFrame, missing) -> dict:
         return _no_points(missing, float("nan"))
     p = _sweep(points)
     if len(p) < 3:
-        return _claim(float("nan"), "too few points", _energy_missing(missing) or ["all"])
+        return claim(float("nan"), "too few points", _energy_missing(missing) or ["all"])
     fit = stats.linregress(p.completion_slots.astype(float), p.energy)
-    return _claim(float(fit.rvalue ** 2),
+    return claim(float(fit.rvalue ** 2),
                   f"R^2 = {fit.rvalue ** 2:.6f} over {len(p)} points; energy = {fit.slope:.4f} x slots "
                   f"+ {fit.intercept:.3g}", _energy_missing(missing))
 
@@ -193,7 +190,7 @@ def measure_E4(points: pd.DataFrame, missing) -> dict:
     med = p.groupby("gamma").completion_slots.median().sort_index()
     d = np.diff(med.to_numpy())
     mono = bool((d >= 0).all() or (d <= 0).all())
-    return _claim({"monotone": mono, "medians": {f"{g:g}": float(v) for g, v in med.items()}},
+    return claim({"monotone": mono, "medians": {f"{g:g}": float(v) for g, v in med.items()}},
                   ("monotone" if mono else "not monotone") + " in gamma: medians "
                   + " / ".join(f"{v:g}" for v in med), _energy_missing(missing))
 

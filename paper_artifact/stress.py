@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from .measures import claim
 from .experiments_stress import BETAS, MISMATCH, OBSERVATION
 from .world import WorldConfig
 
@@ -43,10 +44,6 @@ def load(names, profile: str, **kw) -> dict:
 
 def missing_text(missing) -> str:
     return ", ".join(sorted({f"{s.method} {s.arm} trials {s.first}-{s.first + s.n - 1}" for s in missing}))
-
-
-def _claim(value, text, missing):
-    return {"value": value, "summary": text, "complete": not missing, "missing": missing}
 
 
 def _order(table, arms):
@@ -204,14 +201,14 @@ def measure_R1(table: pd.DataFrame, missing) -> dict:
     mono = monotone_degradation(s) if len(s) == len(arms) else {"monotone": None}
     v["monotone"] = mono["monotone"]
     text = _text(v) + ("; monotone" if mono["monotone"] else "; not monotone" if mono["monotone"] is False else "")
-    return _claim(v, text, _missing(missing, arms) or ([] if len(s) == len(arms) else ["all"]))
+    return claim(v, text, _missing(missing, arms) or ([] if len(s) == len(arms) else ["all"]))
 
 
 def measure_R2(table: pd.DataFrame, missing) -> dict:
     arms = PAPER_CONDITIONS["R2"]
     s = panel(table, arms)
     v = _medians_rates(s, arms)
-    return _claim(v, _text(v) + " (full / location bias / masking / both)",
+    return claim(v, _text(v) + " (full / location bias / masking / both)",
                   _missing(missing, arms) or ([] if len(s) == len(arms) else ["all"]))
 
 
@@ -226,7 +223,7 @@ def measure_R6(table: pd.DataFrame, missing) -> dict:
     text = _text(v) + "; turn variation " + " / ".join(f"{x:.3g}" for x in v["turn variation x1e-3"].values()) \
         + " x1e-3" + (f"; beta=0.01 vs 0: TV {change:+.0f} %, {tv.loc['beta=0.01', 'slots change']:+g} slots"
                       if v["change %"] else "")
-    return _claim(v, text, _missing(missing, arms) or ([] if len(s) == len(arms) else ["all"]))
+    return claim(v, text, _missing(missing, arms) or ([] if len(s) == len(arms) else ["all"]))
 
 
 def notebook_claims(deploy, deploy_missing, beta, beta_missing) -> dict:

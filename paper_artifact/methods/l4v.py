@@ -220,6 +220,18 @@ class _Segment:
 TRAIN_NOISE = ("resample", "fixed")
 
 
+def check_solve_args(name: str, budget: dict, loss: str, train_noise, eval_rollouts) -> None:
+    """The checks of ``solve``'s arguments, shared by the methods built on it (``l4v_fleet``);
+    each error names the method and the value."""
+    check_budget(name, budget, L4VConfig)
+    if loss not in LOSS_PRESETS:
+        raise ValueError(f"{name}: unknown loss preset {loss!r}; valid: {', '.join(LOSS_PRESETS)}")
+    if train_noise is not None and train_noise not in TRAIN_NOISE:
+        raise ValueError(f"{name}: train_noise must be one of {TRAIN_NOISE} or None, got {train_noise!r}")
+    if isinstance(eval_rollouts, bool) or not isinstance(eval_rollouts, int) or eval_rollouts < 1:
+        raise ValueError(f"{name}: eval_rollouts must be a positive integer, got {eval_rollouts!r}")
+
+
 def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0,
           loss: str = "released", noise: torch.Tensor | None = None, train_noise: str | None = None,
           eval_rollouts: int = 1, progress: bool = False, init: dict | None = None, checkpoint=None,
@@ -252,13 +264,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     saved there now and then, and a restarted run resumes from it with exactly the rows of
     an uninterrupted run (a stochastic-channel shard trains for an hour or more).
     """
-    check_budget("l4v", budget, L4VConfig)
-    if loss not in LOSS_PRESETS:
-        raise ValueError(f"l4v: unknown loss preset {loss!r}; valid: {', '.join(LOSS_PRESETS)}")
-    if train_noise is not None and train_noise not in TRAIN_NOISE:
-        raise ValueError(f"l4v: train_noise must be one of {TRAIN_NOISE} or None, got {train_noise!r}")
-    if isinstance(eval_rollouts, bool) or not isinstance(eval_rollouts, int) or eval_rollouts < 1:
-        raise ValueError(f"l4v: eval_rollouts must be a positive integer, got {eval_rollouts!r}")
+    check_solve_args("l4v", budget, loss, train_noise, eval_rollouts)
     scenarios.check_world(world)
     cfg = replace(L4VConfig(), **{**LOSS_PRESETS[loss], **budget})
     B, N, dtype = len(scenarios), world.num_users, scenarios.dtype

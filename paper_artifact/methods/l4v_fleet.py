@@ -33,9 +33,9 @@ import torch
 from .. import fleet as F
 from .. import obstacle
 from ..nets import BatchedMLP
-from ..solution import Solution, check_budget, fleet_mission_metrics
+from ..solution import Solution, fleet_mission_metrics
 from ..world import Scenarios, WorldConfig, trial_indices
-from .l4v import LOSS_PRESETS, TRAIN_NOISE, L4VConfig
+from .l4v import LOSS_PRESETS, L4VConfig, check_solve_args
 from .l4v_train import optimizer, train, training_fading
 from .spec import Method, variant_execute
 
@@ -157,13 +157,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     draws (``fleet.fleet_evaluation_draws``).  ``budget`` overrides ``L4VConfig`` fields; the
     stochastic-channel protocol is ``l4v.solve``'s (``train_noise="resample"``: a fresh
     training draw per update, ``(seed, trial, "channel_train", update)`` per link)."""
-    check_budget("l4v_fleet", budget, L4VConfig)
-    if loss not in LOSS_PRESETS:
-        raise ValueError(f"l4v_fleet: unknown loss preset {loss!r}; valid: {', '.join(LOSS_PRESETS)}")
-    if train_noise is not None and train_noise not in TRAIN_NOISE:
-        raise ValueError(f"l4v_fleet: train_noise must be one of {TRAIN_NOISE} or None, got {train_noise!r}")
-    if isinstance(eval_rollouts, bool) or not isinstance(eval_rollouts, int) or eval_rollouts < 1:
-        raise ValueError(f"l4v_fleet: eval_rollouts must be a positive integer, got {eval_rollouts!r}")
+    check_solve_args("l4v_fleet", budget, loss, train_noise, eval_rollouts)
     fc = FleetConfig(fleet, d_sep, w_sep, aware, barrier_weight, barrier_buffer, barrier_hinge)
     cfg = replace(L4VConfig(), **{**LOSS_PRESETS[loss], **budget})
     if cfg.heuristic_allocation or cfg.energy_gamma:
