@@ -183,7 +183,10 @@ def test_smoke_profile_renders_end_to_end(tmp_path):
         m = claims.measurement(cid, "smoke")
         assert m is not None and m["complete"], (cid, m)
     report = (ROOT / "data" / "smoke" / "CLAIMS.md").read_text()
-    assert report.count("| S") == 15 and "no data" in report      # later issues' claims: no data yet
+    # every claim of the paper is measured in smoke (smoke runs every experiment)
+    assert report.count("| S") == 15 and "no data" not in report
+    missing = [c.id for c in claims.CLAIMS if f"| {c.id} |" not in report]
+    assert not missing, missing
 
 
 def test_failing_notebook_names_itself_and_the_cell(tmp_path):
