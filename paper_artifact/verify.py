@@ -39,8 +39,8 @@ EXCLUDED = ("shard_wall_seconds", "train_seconds", "exec_seconds", "started_utc"
 ARTIFACTS_EXCLUDED = ("group", "resumed")
 SHOW = 10  # differences printed per shard
 # Columns added since the older committed shards were computed, with the value such a shard
-# implies (its one rollout, no arm): a recomputed shard carrying exactly that is not a difference.
-ADDED = {"rollout": 0, "arm": ""}
+# implies (its one rollout, no arm; an L4V run that did not diverge): a recomputed shard carrying exactly that is not a difference.
+ADDED = {"rollout": 0, "arm": "", "diverged": False, "diverged_at": -1}
 
 
 def select(exp: ex.Experiment, methods=None, values=None) -> ex.Experiment:

@@ -18,6 +18,37 @@ The default loss is the released code's (see ``LOSS_PRESETS``):
 The paper's J_total keeps only the backlog, smoothness and energy terms, unnormalised
 (``loss="paper"``).  The released position penalty sums the two coordinates before the
 ReLU, so it is only active outside the diamond |x| + |y| > L; it is reproduced as is.
+
+Repairs (options, off by default; the paper's L4V, which every claim uses, is the default)
+------------------------------------------------------------------------------------------
+The comparators have released-faithful options; these are L4V's, for symmetry (the
+attribution study, ``paper_artifact.attribution``):
+
+- ``select="best"``: return the policy of the training rollout with the lowest completion
+  time (ties: the lower training loss; the earliest on equal loss) instead of the policy
+  after the last update.  In the deterministic channel every training rollout is an
+  evaluation rollout of the policy it was run with (same layout, same start, same
+  dynamics), so the selection costs no extra rollout: the kept weights are re-executed
+  once, like any final policy, and scored by ``mission_metrics`` (float rounding of the
+  batched training forward may differ from the evaluation's in the last bits).  Under a
+  stochastic channel a training rollout is one training draw of the channel, so the
+  lowest completion would select on noise, not on the held-out evaluation draws: refused.
+  The row's ``selected_update`` names the update whose rollout was kept.
+- ``heading="vector"``: the heading is the angle of a 2-vector, ``atan2(z_s, 1 + z_c)``
+  (the offset 1 keeps the initial headings near 0, as the released ``pi tanh`` does), so
+  turning through the -x direction costs nothing special; the smoothness term then uses
+  the wrapped difference of headings (in ``[-pi, pi)``).  The released heading
+  pre-activation L2 is a term of the ``tanh`` parameterisation (it keeps ``pi tanh(z)``
+  off its saturation at the seam); the vector has no such pre-activation, so under
+  ``"vector"`` that term is absent (``L4VConfig.preact_l2``).
+- no early stop: ``conv_tol=0`` (no loss change is ever below 0), i.e. the full
+  ``max_updates`` updates.
+
+Divergence: a scenario whose training loss or gradient is not finite (a NaN or inf from
+the rollout or its backward pass) is stopped at that update, which is not applied; its
+policy is its last finite one, executed and scored like any other, and its row says
+``diverged = True`` and ``diverged_at`` (the update).  Nothing non-finite reaches a
+median: tables count the flag (``attribution.arm_table``).
 """
 from __future__ import annotations
 
@@ -50,15 +81,23 @@ class L4VConfig:
     position_penalty: float = 0.01    # released diamond-shaped out-of-area penalty
     heading_preact_l2: float = 1e-3   # released L2 on the heading pre-activation
     conv_tol: float = 1e-3            # released rule: |L_e - L_{e-1}| < tol ...
-    conv_patience: int = 5            # ... for this many consecutive updates
+    conv_patience: int = 5            # ... for this many consecutive updates (conv_tol=0: no
+                                      # early stop, the full max_updates)
     learn_allocation: bool = False    # softmax OFDMA allocation head (Sec. VI-F)
     heuristic_allocation: bool = False  # sanity arm: a ∝ R_i(q[t]) 1[d_i > 0], not learned
     train_slots: int | None = None    # rollout length in training (None: world.horizon)
     c_v: float = 1.0                  # speed conversion of the energy model
+    heading: str = "tanh"             # released: pi tanh(z); "vector": the angle of a 2-vector
+    select: str = "last"              # released: the last policy; "best": the best training rollout's
 
     def __post_init__(self):
+        for name, valid in (("heading", HEADINGS), ("select", SELECTS)):
+            if getattr(self, name) not in valid:
+                raise ValueError(f"L4VConfig.{name} must be one of {valid}, got {getattr(self, name)!r}")
         for f in fields(self):
             v = getattr(self, f.name)
+            if f.name in ("heading", "select"):
+                continue
             if f.name in ("normalize_by_demand", "learn_allocation", "heuristic_allocation"):
                 if not isinstance(v, bool):
                     raise ValueError(f"L4VConfig.{f.name} must be a bool, got {v!r}")
@@ -77,6 +116,20 @@ class L4VConfig:
     def allocates(self) -> bool:
         return self.learn_allocation or self.heuristic_allocation
 
+    @property
+    def preact_l2(self) -> float:
+        """The heading pre-activation L2 weight in effect: a term of the ``tanh`` heading only."""
+        return self.heading_preact_l2 if self.heading == "tanh" else 0.0
+
+    @property
+    def head(self) -> int:
+        """Outputs of the policy head before the allocation logits: heading (1 or 2), speed."""
+        return 2 if self.heading == "tanh" else 3
+
+
+HEADINGS = ("tanh", "vector")
+SELECTS = ("last", "best")
+
 
 LOSS_PRESETS = {
     "released": {},
@@ -92,17 +145,20 @@ class L4VPolicy:
     the sanity arm that tells whether *learning* the allocation beats a rule."""
 
     def __init__(self, mlp: BatchedMLP, world: WorldConfig, learn_allocation: bool,
-                 heuristic: bool = False):
+                 heuristic: bool = False, heading: str = "tanh"):
         self.mlp, self.world, self.learn_allocation = mlp, world, learn_allocation
-        self.heuristic = heuristic
+        self.heuristic, self.heading = heuristic, heading
 
     def act(self, obs: torch.Tensor, forward=None) -> dict:
         out = (forward or self.mlp)(obs)
-        z = out[..., 0]
-        a = {"z": z, "heading": math.pi * torch.tanh(z),
-             "speed": self.world.v_max * torch.sigmoid(out[..., 1])}
+        speed = self.world.v_max * torch.sigmoid(out[..., 1])
+        if self.heading == "vector":   # outputs (z_c, z_v, z_s): no seam, no pre-activation
+            a, head = {"heading": torch.atan2(out[..., 2], 1.0 + out[..., 0]), "speed": speed}, 3
+        else:
+            z = out[..., 0]
+            a, head = {"z": z, "heading": math.pi * torch.tanh(z), "speed": speed}, 2
         if self.learn_allocation:
-            a["alloc"] = torch.softmax(out[..., 2:], -1)
+            a["alloc"] = torch.softmax(out[..., head:], -1)
         elif self.heuristic:
             a["alloc"] = heuristic_allocation(obs, self.world)
         return a
@@ -168,8 +224,8 @@ def training_loss(policy: L4VPolicy, forward, scenarios: Scenarios, world: World
     executed = total("executed")
     scale = 1.0 / scenarios.demand.sum(-1) if cfg.normalize_by_demand else 1.0
     loss = scale * total("stage")
-    if cfg.heading_preact_l2:
-        loss = loss + cfg.heading_preact_l2 * total("preact")
+    if cfg.preact_l2:
+        loss = loss + cfg.preact_l2 * total("preact")
     if cfg.energy_gamma:
         loss = loss + cfg.energy_gamma * total("energy")
     if cfg.smooth_beta:
@@ -196,7 +252,7 @@ class _Segment:
 
     def add(self, alive, q, d, a):
         self.alive.append(alive), self.q.append(q), self.d.append(d)
-        self.z.append(a["z"]), self.heading.append(a["heading"]), self.speed.append(a["speed"])
+        self.z.append(a.get("z")), self.heading.append(a["heading"]), self.speed.append(a["speed"])
 
     def terms(self, prev_heading, cfg: L4VConfig, world: WorldConfig) -> dict:
         """Per-row sums of the loss terms; ``prev_heading`` is the heading of the slot
@@ -214,14 +270,17 @@ class _Segment:
             q = torch.stack(self.q, 1)
             cost = cost + cfg.position_penalty * torch.relu(q.abs().sum(-1) - world.area_size)
         out = {"executed": total(m), "stage": total(m * cost)}
-        if cfg.heading_preact_l2:
+        if cfg.preact_l2:
             out["preact"] = total(m * torch.stack(self.z, 1) ** 2)
         if cfg.energy_gamma:
             out["energy"] = total(m * energy_per_slot(torch.stack(self.speed, 1), world, cfg.c_v))
         if cfg.smooth_beta:  # (theta[t] - theta[t-1])^2 for every slot that has a predecessor
             first = [] if prev_heading is None else [prev_heading]
             h = torch.stack(first + self.heading, 1)
-            dh2 = (h[:, 1:] - h[:, :-1]) ** 2  # one per slot with a predecessor: the last ones
+            dh = h[:, 1:] - h[:, :-1]        # one per slot with a predecessor: the last ones
+            if cfg.heading == "vector":      # the turn itself, wrapped into [-pi, pi): no seam
+                dh = torch.remainder(dh + math.pi, 2 * math.pi) - math.pi
+            dh2 = dh ** 2
             out["smooth"] = total(m[:, m.shape[1] - dh2.shape[1]:] * dh2)
         return out
 
@@ -264,6 +323,10 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     B, N, dtype = len(scenarios), world.num_users, scenarios.dtype
     trials = trial_indices(first, B)
     eval_noise = None
+    if cfg.select == "best" and not world.deterministic_channel:
+        raise ValueError("l4v: select='best' needs a deterministic channel: under a stochastic one a training "
+                         "rollout is one training draw, so its completion time would select on noise, not on "
+                         "the held-out evaluation draws; use select='last'")
     if not world.deterministic_channel:
         if train_noise is None:
             raise ValueError("l4v: the world has a stochastic channel: train_noise must be 'resample' "
@@ -272,9 +335,9 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
             eval_noise = evaluation_draws(world, B, eval_rollouts, seed, first=trials, dtype=dtype)
         else:
             eval_noise = noise if noise.dim() == 5 else noise.unsqueeze(1)
-    mlp = BatchedMLP(B, obs_dim(N), 2 + (N if cfg.learn_allocation else 0), seed=seed, first=first,
+    mlp = BatchedMLP(B, obs_dim(N), cfg.head + (N if cfg.learn_allocation else 0), seed=seed, first=first,
                      dtype=dtype)
-    policy = L4VPolicy(mlp, world, cfg.learn_allocation, cfg.heuristic_allocation)
+    policy = L4VPolicy(mlp, world, cfg.learn_allocation, cfg.heuristic_allocation, cfg.heading)
     # (W1, b1, W2, b2, ...): the order in which ``grads`` is assembled below
     opt = MaskedAdam([p for pair in zip(mlp.weights, mlp.biases) for p in pair],
                      lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -297,6 +360,11 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     converged_at = torch.full((B,), -1, dtype=torch.int64)
     hist_loss = torch.full((B, cfg.max_updates), math.nan, dtype=torch.float64)
     hist_slots = torch.full((B, cfg.max_updates), math.nan, dtype=torch.float64)
+    diverged_at = torch.full((B,), -1, dtype=torch.int64)
+    if cfg.select == "best":   # the weights of each scenario's best training rollout so far
+        best = [p.detach().clone() for p in opt.params]
+        best_key = torch.full((B, 2), math.inf, dtype=torch.float64)    # (slots, loss), lexicographic
+        best_at = torch.full((B,), -1, dtype=torch.int64)
 
     bar = _progress(cfg.max_updates, progress)
     t0 = time.perf_counter()
@@ -311,10 +379,23 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
         dWs, dbs = tape.grads()
         grads = [g for pair in zip(dWs, dbs) for g in pair]
         clip_grad_norm_per_scenario(grads, cfg.grad_clip)
+        L = loss_i.detach().double()
+        finite = torch.isfinite(L) & torch.stack([g.reshape(len(idx), -1).isfinite().all(1) for g in grads]).all(0)
+        if cfg.select == "best":
+            slots = executed.detach().double()
+            improved = finite & ((slots < best_key[idx, 0]) | ((slots == best_key[idx, 0]) & (L < best_key[idx, 1])))
+            rows = idx[improved]
+            for keep, p in zip(best, [t for pair in zip(Ws, bs) for t in pair]):
+                keep[rows] = p.detach()[improved]
+            best_key[rows] = torch.stack((slots, L), 1)[improved]
+            best_at[rows] = e
+        if not bool(finite.all()):    # diverged: stop the scenario, keep its last finite weights
+            diverged_at[idx[~finite]] = e
+            active[idx[~finite]] = False
+            grads, idx, L, executed = [g[finite] for g in grads], idx[finite], L[finite], executed[finite]
         opt.step(grads, idx)
         updates[idx] += 1
 
-        L = loss_i.detach().double()
         hist_loss[idx, e] = L
         hist_slots[idx, e] = executed.double()
         close = (prev[idx] - L).abs() < cfg.conv_tol
@@ -324,11 +405,15 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
         converged_at[newly] = e - (cfg.conv_patience - 1)
         active[newly] = False
         bar.update(1)
-        bar.set_postfix(active=int(active.sum()), slots=int(executed.max()))
+        bar.set_postfix(active=int(active.sum()), slots=int(executed.max()) if len(executed) else 0)
         if not bool(active.any()):
             break
     bar.close()
     train_seconds = (time.perf_counter() - t0) / B
+    if cfg.select == "best":
+        with torch.no_grad():
+            for p, keep in zip(opt.params, best):
+                p.copy_(keep)
 
     R = 1 if eval_noise is None else eval_noise.shape[1]
     tables, trajs = [], []
@@ -342,6 +427,10 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
                             updates=updates, noise=eps, first=first, rollout=r,
                             allocation="free" if cfg.allocates else "equal")
         m["converged_at"] = converged_at.numpy()
+        m["diverged"] = (diverged_at >= 0).numpy()
+        m["diverged_at"] = diverged_at.numpy()
+        if cfg.select == "best":
+            m["selected_update"] = best_at.numpy()
         tables.append(m)
         trajs.append({"positions": roll.positions, "backlog": roll.backlog, **acts})
     metrics = pd.concat(tables).sort_values(["scenario", "rollout"], kind="stable").reset_index(drop=True)
@@ -414,11 +503,11 @@ def train_one_eager(users, demand, world: WorldConfig, *, seed: int, index: int 
 
 
 def policy_from_state(state: dict, world: WorldConfig, *, learn_allocation: bool = False,
-                      dtype=None) -> L4VPolicy:
+                      dtype=None, heading: str = "tanh") -> L4VPolicy:
     """Rebuild trained policies from ``BatchedMLP.state_dict()`` (as saved with results)."""
     W0, Wl = state["weights.0"], state[f"weights.{len([k for k in state if k.startswith('weights.')]) - 1}"]
     mlp = BatchedMLP(W0.shape[0], W0.shape[1], Wl.shape[2], seed=0, dtype=W0.dtype)
     mlp.load_state_dict(state)
     if dtype is not None:
         mlp = mlp.to(dtype)
-    return L4VPolicy(mlp, world, learn_allocation)
+    return L4VPolicy(mlp, world, learn_allocation, heading=heading)
