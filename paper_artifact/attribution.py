@@ -3,20 +3,23 @@ comparative claims hold there and fail here.
 
 Measured on the shared channel, L4V's own numbers reproduce, but GA and MPC match or beat
 it almost everywhere.  The released GA optimised a different channel from the one it was
-scored on (released-code notes, Sec. 3).  Each released deviation is an option of GA
-(``methods.ga``, "Released-faithful options"); an *arm* is GA with some of them on:
+scored on (released-code notes, Sec. 3).  Each released deviation is an option of its
+method, and each L4V repair one of L4V's; an *arm* is one method with some of them on
+(``experiments_attribution.ARMS``).  Every arm is scored by ``mission_metrics`` on the
+shared world model, like every method; ``READINGS`` add the released code's own scoring of
+an arm's run as a further row.
 
-* ``artifact``: GA as this artifact runs it (the broad sweep's shards);
-* one arm per switch alone: ``log2``, ``no_sigma2``, ``distance_clamp``, ``premove``,
-  ``per_user_done``, ``elitism_best``;
-* ``released``: every switch on (``fidelity="released"``), which also records the released
-  GA's own evaluation of its plan (``released_eval_slots``), i.e. "released-faithful with the
-  released scoring" is the same run read through that column.
+* ``arm_table``: one setting, one row per arm: median (IQR), success, diverged runs, the
+  simulator rollouts and seconds per scenario, the paired comparison with the method's
+  artifact arm (``diff_*``: positive reduction = the arm is faster) and, for a comparator's
+  arm, L4V's paired reduction against it (``l4v_*``, the paper's L4V: its artifact arm);
+* ``rollouts``: how many rollouts of the world model each method's row cost (compute is not
+  equal across methods; ``ROLLOUT_KIND`` says what one is);
+* ``released_sweep``: the broad sweep's rows with GA's replaced by the released GA's, so
+  every S-claim can be judged a second time, against GA as the paper ran it.
 
-Each arm is scored by ``mission_metrics`` on the shared world model, like every method;
-``arm_table`` compares every arm with the artifact's arm and with L4V, paired by layout
-(``stats.paired``).  ``released_sweep`` swaps the broad sweep's GA rows for the released
-GA's, so every S-claim can be judged a second time, against GA as the paper ran it.
+A diverged L4V run (``methods.l4v``: a non-finite loss or gradient) is stopped and scored
+on its last finite policy; its row carries ``diverged``, and the tables count it.
 """
 from __future__ import annotations
 
@@ -26,74 +29,130 @@ import numpy as np
 import pandas as pd
 
 from . import stats
+from .experiments_attribution import ARMS, READINGS, SETTINGS
 
-__all__ = ["GA_ARMS", "SETTINGS", "arm_of", "arm_table", "released_sweep", "released_scored"]
+__all__ = ["ARMS", "READINGS", "SETTINGS", "ROLLOUT_KIND", "artifact_arm", "with_readings", "rollouts",
+           "arm_table", "tables", "compute_cost", "released_sweep"]
 
-GA_ARMS = {
-    "artifact": {},
-    "log2": {"fitness_log2": True},
-    "no_sigma2": {"fitness_sigma2": False},
-    "distance_clamp": {"fitness_distance_clamp": 1e-3},
-    "premove": {"fitness_premove": True},
-    "per_user_done": {"fitness_per_user_done": True},
-    "elitism_best": {"elitism": "best"},
-    "released": {"fidelity": "released", "released_scoring": True},
+# what one counted rollout of each method is (they are not equally expensive)
+ROLLOUT_KIND = {
+    "l4v": "closed-loop training rollout to completion, with its backward pass; then one evaluation",
+    "ga": "open-loop rollout of one plan (fitness evaluation), up to 500 slots; then the executed plan",
+    "mpc": "window rollout of H_p = 15 slots with its backward pass (inner steps x executed slots)",
+    "sca": "rollout of one SCA iterate (after its convex solve), plus the TSP start",
+    "tsp": "the one executed tour",
+    "dqn": "training episode (up to 500 slots, one update per slot); then one evaluation",
+    "a2c": "training episode (up to 500 slots); then one evaluation",
+    "ddpg": "training episode (up to 500 slots, one update per slot); then one evaluation",
 }
-# The default, eta = 0.5 (the same physical setting as sigma^2 = 0.2: the rate depends on
-# eta / sigma^2 only; the paper reports 41 % and 64 % there) and the largest area.
-SETTINGS = {"default": {}, "eta=0.5": {"eta": 0.5}, "L=25": {"area_size": 25.0}}
+_STAT = ("reduction_pct", "ci_low", "ci_high", "better", "tie", "worse", "wilcoxon_p")
 
 
-def arm_of(options) -> str:
-    """The GA arm whose options a row carries (its ``options`` column, JSON or a dict)."""
-    opts = json.loads(options) if isinstance(options, str) else dict(options or {})
-    for name, arm in GA_ARMS.items():
-        if opts == arm:
-            return name
-    raise ValueError(f"options {opts!r} are not a GA arm of the attribution study; arms: {', '.join(GA_ARMS)}")
+def artifact_arm(method: str) -> str | None:
+    """The arm that is ``method`` as this artifact runs it (its first arm with no options)."""
+    return next((a for a, (m, o) in ARMS.items() if m == method and not o), None)
 
 
-def released_scored(table: pd.DataFrame) -> pd.DataFrame:
-    """The released arm's rows with ``completion_slots`` replaced by the released GA's own
-    evaluation of the same plan (``released_eval_slots``): the like-for-like reading of the
-    paper's GA numbers."""
-    t = table.copy()
-    t["completion_slots"] = t["released_eval_slots"]
-    return t
+def with_readings(rows: pd.DataFrame) -> pd.DataFrame:
+    """``rows`` plus, for each ``READINGS`` entry whose arm and column are present, that
+    arm's rows once more under the reading's name, with ``completion_slots`` read from the
+    column (and ``success`` = below the horizon, as the released evaluation decides it)."""
+    extra = []
+    for name, (arm, column) in READINGS.items():
+        r = rows[rows.arm == arm]
+        if len(r) and column in r and r[column].notna().all():
+            extra.append(r.assign(arm=name, completion_slots=r[column],
+                                  success=r[column] < r["world.horizon"]))
+    return pd.concat([rows, *extra], ignore_index=True) if extra else rows
 
 
-def arm_table(ga_rows: pd.DataFrame, l4v_rows: pd.DataFrame) -> pd.DataFrame:
-    """One setting: one row per GA arm present (plus ``released scoring``), with median and
-    IQR of completion, success, the paired comparison with the artifact's arm
-    (``diff_*``: the arm against the artifact's GA; positive reduction = the arm is faster)
-    and L4V's paired reduction against the arm (``l4v_*``)."""
-    rows = ga_rows.assign(arm=[arm_of(o) for o in ga_rows["options"]])
-    arms = {a: rows[rows.arm == a] for a in GA_ARMS if (rows.arm == a).any()}
-    if "released" in arms and "released_eval_slots" in arms["released"]:
-        arms["released scoring"] = released_scored(arms["released"])
-    l4v = l4v_rows.set_index("scenario").completion_slots.sort_index()
-    base = arms["artifact"].set_index("scenario").completion_slots.sort_index() if "artifact" in arms else None
+def rollouts(rows: pd.DataFrame) -> pd.Series:
+    """Simulator rollouts per row (``ROLLOUT_KIND``), from the row's own columns: L4V's
+    training updates (a diverged one included) plus its evaluation, GA's fitness evaluations
+    plus the executed plan, the RL methods' episodes plus evaluation, MPC's inner steps per
+    executed slot (its budget, else ``MPCConfig``'s), SCA's iterates plus its start, TSP's one."""
+    from .methods import get
+    out = pd.Series(np.nan, index=rows.index, dtype=float)
+    for method, r in rows.groupby("method"):
+        if method == "l4v":
+            n = r.updates + r.get("diverged", pd.Series(False, index=r.index)).fillna(False).astype(int) + 1
+        elif method == "ga":
+            n = r.fitness_evaluations + 1
+        elif method in ("dqn", "a2c", "ddpg"):
+            n = r.episodes + 1
+        elif method == "mpc":
+            default = get("mpc").MPCConfig().inner_steps
+            steps = r.budget.map(lambda b: json.loads(b or "{}").get("inner_steps", default))
+            n = r.updates * steps
+        elif method == "sca":
+            n = r.updates + 1
+        elif method == "tsp":
+            n = pd.Series(1, index=r.index)
+        else:
+            continue
+        out[r.index] = n.astype(float)
+    return out
+
+
+def _by_scenario(r: pd.DataFrame) -> pd.Series:
+    return r.set_index("scenario").completion_slots.sort_index().astype(float)
+
+
+def _compare(prefix: str, a: pd.Series, b: pd.Series) -> dict:
+    if list(a.index) != list(b.index):      # not the same layouts: no paired comparison
+        return {}
+    c = stats.paired(a.to_numpy(), b.to_numpy())
+    return {**{f"{prefix}_{k}": c[k] for k in _STAT}, f"{prefix}_verdict": stats.verdict(c)}
+
+
+def arm_table(rows: pd.DataFrame) -> pd.DataFrame:
+    """One setting's rows (with their ``arm`` column, readings added by ``with_readings``):
+    one row per arm present, in ``ARMS`` / ``READINGS`` order."""
+    rows = with_readings(rows)
+    rows = rows.assign(rollouts=rollouts(rows))
+    present = [a for a in (*ARMS, *READINGS) if (rows.arm == a).any()]
+    l4v_arm = artifact_arm("l4v")
+    l4v = _by_scenario(rows[rows.arm == l4v_arm]) if l4v_arm in present else None
     out = []
-    for name, r in arms.items():
-        s = r.set_index("scenario").completion_slots.sort_index()
+    for name in present:
+        r = rows[rows.arm == name]
+        method = r.method.iloc[0]
+        s = _by_scenario(r)
         q25, med, q75 = np.percentile(s, [25, 50, 75])
-        row = {"arm": name, "n": len(s), "median": med, "q25": q25, "q75": q75,
-               "success": float(r.success.mean()) if name != "released scoring" else float((s < r["world.horizon"].iloc[0]).mean())}
-        if base is not None and name != "artifact" and list(s.index) == list(base.index):
-            c = stats.paired(s.to_numpy(), base.to_numpy())
-            row.update({f"diff_{k}": c[k] for k in ("reduction_pct", "ci_low", "ci_high", "better", "tie",
-                                                      "worse", "wilcoxon_p")}, diff_verdict=stats.verdict(c))
-        if list(s.index) == list(l4v.index):
-            c = stats.paired(l4v.to_numpy(), s.to_numpy())
-            row.update({f"l4v_{k}": c[k] for k in ("reduction_pct", "ci_low", "ci_high", "better", "tie",
-                                                     "worse", "wilcoxon_p")}, l4v_verdict=stats.verdict(c))
+        row = {"arm": name, "method": method, "n": len(s), "median": med, "q25": q25, "q75": q75,
+               "success": float(r.success.astype(bool).mean()),
+               "diverged": int(r.diverged.fillna(False).astype(bool).sum()) if "diverged" in r else 0,
+               "rollouts": float(r.rollouts.median()),
+               "seconds": float((r.train_seconds + r.exec_seconds).median())}
+        base = artifact_arm(method)
+        if base in present and base != name:
+            row.update(_compare("diff", s, _by_scenario(rows[rows.arm == base])))
+        if l4v is not None and method != "l4v":
+            row.update(_compare("l4v", l4v, s))
         out.append(row)
     return pd.DataFrame(out)
 
 
+def tables(rows: pd.DataFrame) -> dict:
+    """``{setting: arm_table}`` of the attribution experiment's rows, in ``SETTINGS`` order."""
+    return {v: arm_table(rows[rows.value == v]) for v in SETTINGS if (rows.value == v).any()}
+
+
+def compute_cost(rows: pd.DataFrame, by: str = "method") -> pd.DataFrame:
+    """Per ``by`` (method or arm): median simulator rollouts and seconds per scenario
+    (training + execution, one core), beside what a rollout is."""
+    t = rows.assign(rollouts=rollouts(rows), seconds=rows.train_seconds + rows.exec_seconds)
+    g = t.groupby(by, sort=False).agg(method=("method", "first"), n=("scenario", "size"),
+                                      rollouts=("rollouts", "median"), seconds=("seconds", "median"))
+    g["rollout"] = g.method.map(ROLLOUT_KIND)
+    return g.reset_index() if by != "method" else g.drop(columns="method").reset_index()
+
+
 def released_sweep(sweep_table: pd.DataFrame, released_ga_table: pd.DataFrame) -> pd.DataFrame:
     """The broad sweep's rows with GA's replaced by the released GA's (scored on the shared
-    channel, as every other method), for judging each S-claim against GA as released."""
+    channel, as every other method), for judging each S-claim against GA as released.  GA's
+    rows are replaced only at the settings the released GA has: elsewhere GA is absent, and
+    a claim that needs it is incomplete there."""
     keep = sweep_table[sweep_table.method != "ga"]
-    rel = released_ga_table[released_ga_table.method == "ga"]
+    rel = released_ga_table[released_ga_table.method == "ga"] if len(released_ga_table) else released_ga_table
     return pd.concat([keep, rel], ignore_index=True)

@@ -33,6 +33,7 @@ import pandas as pd
 import torch
 
 from . import experiments_alloc_energy as _fig4
+from . import experiments_attribution as _attribution
 from . import manifest as _manifest
 from . import methods as _methods
 from . import provenance as _prov
@@ -105,9 +106,16 @@ class Experiment:
     options: dict = field(default_factory=dict)      # method -> extra solve() keywords
     block: int | None = None                         # trials per shard (None: the profile's trials)
     trials_factor: int = 1                           # run this many times the profile's trials
+    worlds: dict = field(default_factory=dict)       # named settings (name -> world overrides), used
+                                                     # instead of param/values; ``param`` names them
+    arms_only_named: bool = False                    # True: an arm runs only the methods it names
+    budgets: dict = field(default_factory=dict)      # profile -> method -> budget overrides of this
+                                                     # experiment only (e.g. a tinier smoke run)
 
     def settings(self):
         base = WorldConfig().replace(**self.world)
+        if self.worlds:
+            return [(name, base.replace(**w)) for name, w in self.worlds.items()]
         if self.param is None:
             return [(None, base)]
         return [(v, base.replace(**{self.param: v})) for v in self.values]
@@ -146,6 +154,7 @@ EXPERIMENTS = {
                                    ("density", "num_users", (2, 10)),
                                    ("gain", "eta", (0.5, 2.5)))},
     **_fig4.specs(Experiment),        # Fig. 4: allocation under fading, the energy weight
+    **_attribution.specs(Experiment),  # why the comparative claims fail: one arm per released deviation
 }
 SWEEPS = ("sweep_area", "sweep_noise", "sweep_density", "sweep_gain")
 # The broad sweep once more with GA as the paper ran it: the released fitness channel and
@@ -213,11 +222,12 @@ def shards(exp: Experiment, profile: Profile | str) -> list[Shard]:
     arms = exp.arms or {"": {}}
     out = []
     for arm, arm_options in arms.items():
-        for m in exp.methods:
+        for m in [m for m in exp.methods if not exp.arms_only_named or m in arm_options]:
             for value, world in exp.settings():
                 for first in range(0, n, block):
                     out.append(Shard(exp.name, profile.name, m, exp.param, value, world, exp.seed, first,
-                                     min(block, n - first), dict(profile.budgets.get(m, {})),
+                                     min(block, n - first),
+                                     {**profile.budgets.get(m, {}), **exp.budgets.get(profile.name, {}).get(m, {})},
                                      {**exp.options.get(m, {}), **arm_options.get(m, {})}, arm))
     return out
 
@@ -562,6 +572,8 @@ def main(argv=None) -> int:
                     help="DQN/DDPG shards trained together (1: each alone); same rows either way")
     ap.add_argument("--values", nargs="+", default=None,
                     help="only these values of the varied parameter (e.g. to split a sweep over processes)")
+    ap.add_argument("--arms", nargs="+", default=None,
+                    help="only these arms (an experiment with arms), e.g. to leave out those computed elsewhere")
     ap.add_argument("--allow-dirty", action="store_true",
                     help="write paper-profile shards from a tree with uncommitted changes (recorded)")
     args = ap.parse_args(argv)
@@ -577,6 +589,11 @@ def main(argv=None) -> int:
             ap.error(f"--values {bad} are not values of {exp.name} ({exp.param}: "
                      f"{', '.join(map(str, exp.values))})")
         exp = dataclasses.replace(exp, values=tuple(match(v) for v in args.values))
+    if args.arms is not None:
+        bad = [a for a in args.arms if a not in exp.arms]
+        if bad:
+            ap.error(f"--arms {bad} are not arms of {exp.name} (arms: {', '.join(exp.arms) or 'none'})")
+        exp = dataclasses.replace(exp, arms={a: exp.arms[a] for a in args.arms})
     try:                            # every argument is checked before any work starts
         exp = check_run_args(exp, args.methods, args.workers, args.group, args.scheduler)
         if args.profile == "paper" and _prov.DIRTY and not args.allow_dirty and missing_shards(exp, args.profile):

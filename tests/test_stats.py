@@ -47,23 +47,3 @@ def test_comparisons_pair_by_scenario_and_pick_the_strongest():
     assert strongest.against == "mpc" and strongest.better == 6
     assert strongest.reduction_pct == pytest.approx(100 * (1 - 42.5 / 47.5))
     assert set(c.vs) == {"strongest", "ga", "dqn", "mpc"}
-
-
-def test_attribution_arms_are_recognised_and_compared_with_the_artifact_arm():
-    import json
-    from paper_artifact import attribution as at
-    assert at.arm_of("{}") == "artifact" and at.arm_of(json.dumps({"elitism": "best"})) == "elitism_best"
-    with pytest.raises(ValueError, match="not a GA arm"):
-        at.arm_of({"fitness_log2": True, "elitism": "best"})
-    rows = []
-    for s in range(6):
-        for arm, slots in (("artifact", 50 + s), ("released", 80 + s)):
-            rows.append({"method": "ga", "scenario": s, "completion_slots": slots, "success": True,
-                         "options": json.dumps(at.GA_ARMS[arm]), "released_eval_slots": 70 + s,
-                         "world.horizon": 500})
-    l4v = pd.DataFrame({"scenario": range(6), "completion_slots": [55 + s for s in range(6)]})
-    t = at.arm_table(pd.DataFrame(rows), l4v).set_index("arm")
-    assert list(t.index) == ["artifact", "released", "released scoring"]
-    assert t.at["released", "diff_worse"] == 6 and t.at["released", "diff_verdict"] == "higher"
-    assert t.at["artifact", "l4v_worse"] == 6 and t.at["released", "l4v_better"] == 6
-    assert t.at["released scoring", "median"] == 72.5
