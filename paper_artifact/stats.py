@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as _st
 
-__all__ = ["SEED", "RESAMPLES", "paired", "verdict", "comparisons"]
+__all__ = ["SEED", "RESAMPLES", "paired", "wilcoxon_p", "verdict", "comparisons"]
 
 SEED = 20261212          # the date the bands were fixed: any fixed number would do
 RESAMPLES = 10_000
@@ -51,11 +51,34 @@ def paired(a, b, *, resamples: int = RESAMPLES, seed: int = SEED) -> dict:
         res = _st.bootstrap((a, b), _reduction, paired=True, vectorized=True, n_resamples=resamples,
                             confidence_level=LEVEL, method="percentile", random_state=np.random.default_rng(seed))
         lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
-    p = 1.0 if np.all(diff == 0) else float(_st.wilcoxon(a, b, zero_method="zsplit").pvalue)
+    p = 1.0 if np.all(diff == 0) else wilcoxon_p(diff)
     return {"n": len(a), "median_a": float(np.median(a)), "median_b": float(np.median(b)),
             "reduction_pct": red, "ci_low": lo, "ci_high": hi,
             "better": int((diff < 0).sum()), "tie": int((diff == 0).sum()), "worse": int((diff > 0).sum()),
             "wilcoxon_p": p}
+
+
+_EXACT_MAX = 13    # up to 2^13 sign patterns: scipy's own limit for its exact permutation p-value
+
+
+def wilcoxon_p(diff) -> float:
+    """Two-sided Wilcoxon signed-rank p-value of paired differences, zeros split between
+    the ranks: ``scipy.stats.wilcoxon(diff, zero_method="zsplit")`` with its default
+    method.  For ``n <= 13`` scipy computes it exactly from all ``2^n`` sign patterns (a
+    permutation test, exact with ties and zeros too), at about 0.6 s a call; the same
+    enumeration is done here in one vectorised step (tested equal to scipy's)."""
+    d = np.asarray(diff, dtype=float)
+    n = len(d)
+    if n > _EXACT_MAX:
+        return float(_st.wilcoxon(d, zero_method="zsplit").pvalue)
+    ranks = _st.rankdata(np.abs(d))
+    zero = ranks[d == 0].sum() / 2
+    signs = (np.arange(2 ** n)[:, None] >> np.arange(n)) & 1       # every sign pattern, [2^n, n]
+    null = np.where(signs == 1, ranks * (d != 0), 0.0).sum(1) + zero
+    obs = ranks[d > 0].sum() + zero
+    gamma = abs(obs) * 100 * np.finfo(float).eps                     # scipy's tolerance for equal values
+    less, greater = np.mean(null <= obs + gamma), np.mean(null >= obs - gamma)
+    return float(min(1.0, 2 * min(less, greater)))
 
 
 def verdict(c: dict) -> str:

@@ -47,3 +47,13 @@ def test_comparisons_pair_by_scenario_and_pick_the_strongest():
     assert strongest.against == "mpc" and strongest.better == 6
     assert strongest.reduction_pct == pytest.approx(100 * (1 - 42.5 / 47.5))
     assert set(c.vs) == {"strongest", "ga", "dqn", "mpc"}
+
+
+def test_wilcoxon_p_is_scipys_exact_permutation_value():
+    from scipy import stats as st
+    rng = np.random.default_rng(3)
+    cases = [rng.integers(-6, 7, 10).astype(float) for _ in range(6)]        # ties and zeros
+    cases += [rng.normal(size=n) for n in (5, 10, 13)]                        # no ties: scipy's exact
+    cases += [np.r_[np.zeros(9), 4.0], np.arange(1.0, 11.0), rng.integers(-3, 4, 30).astype(float)]
+    for d in cases:
+        assert stats.wilcoxon_p(d) == pytest.approx(st.wilcoxon(d, zero_method="zsplit").pvalue, rel=1e-12), d

@@ -1,0 +1,200 @@
+"""The statistics behind the comparative claims, for the claims report and the attribution
+notebook.
+
+Layouts are paired across methods (trial ``i`` of a setting is one layout for all), so
+every comparison here is paired (``stats.paired``): L4V's reduction against the strongest
+paper comparator with a 95 % bootstrap interval over layouts, the better / tie / worse
+layout counts and the Wilcoxon signed-rank p-value, at every setting of the broad sweeps.
+Each is read twice:
+
+* ``"here"``: against the comparators as this artifact runs them (the claims' verdicts);
+* ``"released"``: with GA replaced by the released-faithful GA (``released_ga_*``,
+  ``attribution.released_sweep``), as the paper ran it; where those shards are missing the
+  reading is incomplete, and it completes itself once they are computed.
+
+A "lowest at every setting" claim is read setting by setting (``lowest``): ``lowest``
+(every comparator's interval excludes 0), ``lowest, within noise`` (L4V's median is the
+lowest but some interval includes 0), ``not lowest, within noise`` (a tie, not a
+reversal), ``reversal`` (some comparator is lower beyond noise).  The power experiments'
+50 layouts give the same reading with more data (``power_table``); the claims keep their
+paper-protocol (10-layout) verdicts.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from . import attribution, stats, sweeps
+
+__all__ = ["LOWEST", "REDUCTION", "READINGS", "load", "reading_tables", "common_layouts", "setting_stats",
+           "lowest", "second_measurements", "x3", "same_setting", "power_table", "PAPER_REDUCTIONS"]
+
+# the sweep claims this module reads, by sweep
+LOWEST = {"sweep_area": "S1", "sweep_noise": "S5", "sweep_density": "S8", "sweep_gain": "S12"}
+REDUCTION = {"sweep_area": "S2", "sweep_noise": "S6", "sweep_density": "S9", "sweep_gain": "S13"}
+READINGS = {"here": "as run here", "released": "against the released-faithful GA"}
+_SAME = ("completion_slots", "success", "delivered", "avg_rate", "energy", "path_length")
+# the paper's two reductions at the one physical setting eta / sigma^2 = 5 (Sec. VI-H and VI-D)
+PAPER_REDUCTIONS = {"eta=0.5 (gain sweep)": ("sweep_gain", 0.5, "S13", 64.0),
+                    "sigma^2=0.2 (noise sweep)": ("sweep_noise", 0.2, "S6", None)}
+
+
+def load(profile: str = "paper", *, data_root=None) -> dict:
+    """The finished shards of every experiment the statistics read (any subset): per
+    sweep, ``(table, missing shards)`` of the sweep itself, of the released-faithful GA
+    on it and of its power experiment, and the attribution experiment's rows."""
+    from . import experiments as ex
+
+    def get(name):
+        t = ex.run(name, profile, data_root=data_root, compute=False, progress=False)
+        return t, ex.missing_shards(name, profile, data_root=data_root)
+    return {"sweeps": {n: get(n) for n in ex.SWEEPS},
+            "released": {n: get(r) for n, r in zip(ex.SWEEPS, ex.RELEASED_GA_SWEEPS)},
+            "power": {n: get(p) for n, p in zip(ex.SWEEPS, ex.POWER)},
+            "attribution": get("attribution")[0]}
+
+
+def reading_tables(data: dict) -> dict:
+    """``{reading: {sweep: (table, missing)}}``: the sweeps as run here, and with GA's rows
+    replaced by the released-faithful GA's (missing: its absent shards and the sweep's own,
+    except the GA shards it no longer reads)."""
+    here = data["sweeps"]
+    released = {}
+    for name, (table, missing) in here.items():
+        rel, rel_missing = data["released"][name]
+        t = attribution.released_sweep(table, rel) if len(table) else table
+        released[name] = (t, [s for s in missing if s.method != "ga"] + list(rel_missing))
+    return {"here": here, "released": released}
+
+
+def common_layouts(table: pd.DataFrame, methods) -> pd.DataFrame:
+    """Per setting, only the layouts that every one of ``methods`` present there has run:
+    the pairs a paired comparison may use (a partial power run has unequal counts)."""
+    out = []
+    for _, t in table[table.method.isin(methods)].groupby("value", sort=True):
+        sets = [set(g.scenario) for _, g in t.groupby("method")]
+        keep = set.intersection(*sets) if sets else set()
+        out.append(t[t.scenario.isin(keep)])
+    return pd.concat(out, ignore_index=True) if out else table.iloc[:0]
+
+
+def lowest(strongest: pd.Series, each: pd.DataFrame) -> str:
+    """How "L4V lowest" reads at one setting, from L4V's comparison with the strongest
+    comparator and with each (``stats.comparisons`` rows)."""
+    higher = each[each.verdict == "higher"]
+    if len(higher):
+        return "reversal (" + ", ".join(m.upper() for m in higher.against) + " lower beyond noise)"
+    if strongest.median_a < strongest.median_b:
+        return "lowest" if (each.verdict == "lower").all() else "lowest, within noise"
+    return "not lowest, within noise"
+
+
+def setting_stats(table: pd.DataFrame, against=sweeps.COMPARATORS) -> pd.DataFrame:
+    """Per setting of a sweep table: L4V against the strongest of ``against`` present
+    (reduction, interval, counts, p, verdict), the reading of "L4V lowest" there, and which
+    of ``against`` have no row yet."""
+    if not len(table) or "l4v" not in set(table.method):
+        return pd.DataFrame()
+    c = stats.comparisons(common_layouts(table, ("l4v", *against)), against=against)
+    rows = []
+    for value, g in c.groupby("value", sort=True):
+        s = g[g.vs == "strongest"].iloc[0]
+        each = g[g.vs != "strongest"]
+        rows.append({"value": value, **s.drop(["value", "vs"]).to_dict(), "lowest": lowest(s, each),
+                     "decided": bool((each.verdict != "tie").all()),
+                     "missing": [m for m in against if m not in set(each.against)]})
+    return pd.DataFrame(rows)
+
+
+def second_measurements(readings: dict) -> dict:
+    """The sweep claims (S1-S14) and H1 measured on the ``"released"`` reading: the claims'
+    second verdict, against GA as the paper ran it."""
+    from . import experiments as ex
+    from .measures import MEASURES
+    out = {}
+    for name, (table, _) in readings["released"].items():
+        if len(table):
+            out.update(sweeps.measure_claims(name, table, ex.get_experiment(name).values))
+    out["H1"] = MEASURES["H1"](readings["released"])
+    return out
+
+
+def x3(readings: dict) -> dict:
+    """X3: against the released-faithful GA, over the broad sweep, "L4V lowest" at every
+    setting where L4V's paired difference to every paper comparator is beyond noise (each
+    interval excludes 0).  ``holds`` of ``of`` such settings, and the settings that are ties."""
+    decided, failing, ties, missing = 0, [], 0, []
+    for name, (table, absent) in readings["released"].items():
+        missing += sorted({f"{s.method} {s.setting}" for s in absent if s.method in sweeps.PAPER_METHODS})
+        st = setting_stats(table)
+        for r in st.itertuples() if len(st) else ():
+            if r.missing:   # judged only with every comparator: one more may turn it into a tie
+                continue
+            if not r.decided:
+                ties += 1
+                continue
+            decided += 1
+            if r.lowest != "lowest":
+                failing.append(f"{sweeps.SWEEP_PARAM[name]}={r.value:g}: {r.lowest}")
+    value = {"holds": decided - len(failing), "of": decided, "ties": ties, "failing": failing}
+    text = (f"L4V lowest at {value['holds']} of the {decided} settings decided beyond noise "
+            f"({ties} within noise)" + (f"; fails: {'; '.join(failing)}" if failing else ""))
+    return {"value": value, "summary": text, "complete": not missing, "missing": sorted(set(missing))}
+
+
+def same_setting(data: dict) -> pd.DataFrame:
+    """eta = 0.5 (gain sweep) and sigma^2 = 0.2 (noise sweep) are one physical setting: the
+    rate depends on eta / sigma^2 only.  Per method: whether its rows there are identical
+    (every layout, every outcome column), and its medians at both.  The released-faithful
+    GA's fitness drops sigma^2, so for it the two are different problems."""
+    rows = []
+    pairs = [("here", data["sweeps"]), ("released GA", data["released"])]
+    for reading, tables in pairs:
+        a, b = tables["sweep_gain"][0], tables["sweep_noise"][0]
+        if not len(a) or not len(b):
+            continue
+        a, b = a[a.value == 0.5], b[b.value == 0.2]
+        for m in [m for m in sweeps.PAPER_METHODS + sweeps.EXTRA_METHODS if m in set(a.method) & set(b.method)]:
+            if reading == "released GA" and m != "ga":
+                continue
+            x = a[a.method == m].set_index("scenario").sort_index()
+            y = b[b.method == m].set_index("scenario").sort_index()
+            common = x.index.intersection(y.index)
+            same = (x.loc[common, list(_SAME)] == y.loc[common, list(_SAME)]).all(axis=1)
+            rows.append({"method": m if reading == "here" else "ga (released-faithful)", "layouts": len(common),
+                         "identical": int(same.sum()), "median_eta_0.5": float(x.completion_slots.median()),
+                         "median_sigma2_0.2": float(y.completion_slots.median())})
+    return pd.DataFrame(rows)
+
+
+def power_table(data: dict, against=("ga", "mpc")) -> pd.DataFrame:
+    """At the power experiments' settings: L4V against the strongest of ``against`` (the
+    paper comparators they run) on the paper protocol's 10 layouts and on every layout the
+    power experiment has so far (up to 50), side by side."""
+    rows = []
+    for name, (table, _) in data["power"].items():
+        if not len(table):
+            continue
+        for n_label, t in (("10", table[table.scenario < 10]), ("all", table)):
+            st = setting_stats(t, against)
+            for r in st.to_dict("records") if len(st) else ():
+                rows.append({"sweep": name, "value": r["value"], "layouts": n_label, **r})
+    if not rows:
+        return pd.DataFrame()
+    t = pd.DataFrame(rows)
+    ten = t[t.layouts == "10"].set_index(["sweep", "value"])
+    full = t[t.layouts == "all"].set_index(["sweep", "value"])
+    cols = ["n", "against", "reduction_pct", "ci_low", "ci_high", "better", "tie", "worse", "wilcoxon_p", "lowest"]
+    return ten[cols].join(full[cols], lsuffix="_10", rsuffix="_all").reset_index()
+
+
+def paper_reduction_released(released: pd.DataFrame | None, param: str, value: float) -> float | None:
+    """The reduction the paper's released medians give at one setting: L4V against the
+    lowest median of the paper comparators released there."""
+    if released is None:
+        return None
+    r = released[(released.param == param) & np.isclose(released.value, value)].set_index("method")
+    others = [m for m in sweeps.COMPARATORS if m in r.index]
+    if "l4v" not in r.index or not others:
+        return None
+    return float(100 * (1 - r.at["l4v", "completion_median"] / r.loc[others, "completion_median"].min()))
