@@ -35,197 +35,13 @@ from pathlib import Path
 from .experiments import ROOT
 from .files import atomic_write, json_digest
 
-__all__ = ["Claim", "CLAIMS", "get", "measurement", "verdict", "report", "tally", "Near", "Points",
+__all__ = ["Claim", "CLAIMS", "OWN", "get", "measurement", "verdict", "report", "tally", "Near", "Points",
            "AllWithin", "Holds", "Ratio", "Ratios", "AtMost", "Protocol", "Unmeasured", "NearEach",
            "Percent", "Below"]
 
 
-# ---------------------------------------------------------------------------
-# bands (the kinds of reference/preregistration.md)
-# ---------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Near:
-    """Median completion time within +-30 % of the paper's value; a paper value at the
-    500-slot cap needs a measured median >= 450."""
-    paper: float
-    rel: float = 0.30
-
-    def check(self, v) -> bool:
-        return v >= 450 if self.paper >= 500 else abs(v - self.paper) <= self.rel * self.paper
-
-    def describe(self) -> str:
-        return ">= 450 slots" if self.paper >= 500 else \
-            f"{self.paper * (1 - self.rel):g} to {self.paper * (1 + self.rel):g} slots"
-
-
-@dataclass(frozen=True)
-class Points:
-    """Percentages at named settings, each within +-15 percentage points."""
-    paper: dict
-    pp: float = 15.0
-
-    def check(self, v) -> bool:
-        return set(self.paper) <= set(v) and all(abs(v[k] - p) <= self.pp for k, p in self.paper.items())
-
-    def describe(self) -> str:
-        return "; ".join(f"{k}: {p - self.pp:g} to {p + self.pp:g} %" for k, p in self.paper.items())
-
-    def fails_already(self, v) -> bool:  # a reduction below its band only drops with more comparators
-        return any(v[k] < p - self.pp for k, p in self.paper.items() if k in v)
-
-
-@dataclass(frozen=True)
-class AllWithin:
-    """A stated range of percentages ("between 14 % and 41 % at every level"): every
-    setting's value within the range widened by +-15 percentage points."""
-    lo: float
-    hi: float
-    pp: float = 15.0
-    settings: int = 5
-
-    def check(self, v) -> bool:
-        return len(v) >= self.settings and all(self.lo - self.pp <= x <= self.hi + self.pp for x in v.values())
-
-    def describe(self) -> str:
-        return f"every setting {self.lo - self.pp:g} to {self.hi + self.pp:g} %"
-
-    def fails_already(self, v) -> bool:
-        return any(x < self.lo - self.pp for x in v.values())
-
-
-@dataclass(frozen=True)
-class Holds:
-    """"At every setting" / "monotone": holds in every case counted (k of n)."""
-    what: str = "holds in every case"
-
-    def check(self, v) -> bool:
-        return v["of"] > 0 and v["holds"] == v["of"]
-
-    def describe(self) -> str:
-        return self.what
-
-    def fails_already(self, v) -> bool:  # a counterexample stays one whatever is added
-        return v["holds"] < v["of"]
-
-
-@dataclass(frozen=True)
-class Ratio:
-    """A ratio stated in the paper, within a factor 2, for each named item."""
-    paper: float
-    items: tuple
-    factor: float = 2.0
-
-    def check(self, v) -> bool:
-        return set(self.items) <= set(v) and all(self.paper / self.factor <= v[k] <= self.paper * self.factor
-                                                 for k in self.items)
-
-    def describe(self) -> str:
-        return f"{', '.join(self.items)}: x{self.paper / self.factor:g} to x{self.paper * self.factor:g}"
-
-
-@dataclass(frozen=True)
-class Ratios:
-    """Several stated ratios, each within a factor 2."""
-    paper: dict
-    factor: float = 2.0
-
-    def check(self, v) -> bool:
-        return set(self.paper) <= set(v) and all(p / self.factor <= v[k] <= p * self.factor
-                                                 for k, p in self.paper.items())
-
-    def describe(self) -> str:
-        return "; ".join(f"{k}: x{p / self.factor:.3g} to x{p * self.factor:.3g}" for k, p in self.paper.items())
-
-
-@dataclass(frozen=True)
-class AtMost:
-    """Wall-clock (hardware dependent): each measured time <= the paper's value."""
-    paper: dict          # label -> seconds
-
-    def check(self, v) -> bool:
-        return set(self.paper) <= set(v) and all(v[k] <= p for k, p in self.paper.items())
-
-    def describe(self) -> str:
-        return "; ".join(f"{k} <= {_seconds(p)}" for k, p in self.paper.items())
-
-    def fails_already(self, v) -> bool:
-        return any(v[k] > p for k, p in self.paper.items() if k in v)
-
-
-@dataclass(frozen=True)
-class Protocol:
-    """A statement of method: reproduced when the measurement followed it (recorded)."""
-    what: str
-
-    def check(self, v) -> bool:
-        return bool(v.get("followed"))
-
-    def describe(self) -> str:
-        return self.what
-
-
-@dataclass(frozen=True)
-class NearEach:
-    """Several completion times (slots), each within ``Near``'s band of the paper's value."""
-    paper: dict
-
-    def check(self, v) -> bool:
-        return set(self.paper) <= set(v) and all(Near(p).check(v[k]) for k, p in self.paper.items())
-
-    def describe(self) -> str:
-        return "; ".join(f"{k}: {Near(p).describe()}" for k, p in self.paper.items())
-
-    def fails_already(self, v) -> bool:  # a value outside its band stays outside
-        return any(not Near(p).check(v[k]) for k, p in self.paper.items() if k in v)
-
-
-@dataclass(frozen=True)
-class Percent:
-    """One percentage within +-15 percentage points.  No ``fails_already``: a "largest
-    reduction" can still grow when a missing setting arrives."""
-    paper: float
-    pp: float = 15.0
-
-    def check(self, v) -> bool:
-        return abs(v - self.paper) <= self.pp
-
-    def describe(self) -> str:
-        return f"{self.paper - self.pp:g} to {self.paper + self.pp:g} %"
-
-
-@dataclass(frozen=True)
-class Below:
-    """Measured quantities each at most a limit the claim itself states (a growth order,
-    an inequality's slack, an agreement tolerance); ``what`` names the band's kind."""
-    limits: dict
-    what: str
-
-    def check(self, v) -> bool:
-        return set(self.limits) <= set(v) and all(v[k] <= p for k, p in self.limits.items())
-
-    def describe(self) -> str:
-        return f"{self.what}: " + "; ".join(f"{k} <= {p:g}" for k, p in self.limits.items())
-
-    def fails_already(self, v) -> bool:
-        return any(v[k] > p for k, p in self.limits.items() if k in v)
-
-
-@dataclass(frozen=True)
-class Unmeasured:
-    """A claim of a later issue; its band is in reference/preregistration.md and is added here with
-    the notebook that measures it."""
-    kind: str
-
-    def check(self, v) -> bool:  # never called: no notebook records these yet
-        raise NotImplementedError(f"claim band {self.kind!r} has no check yet")
-
-    def describe(self) -> str:
-        return self.kind
-
-
-def _seconds(s: float) -> str:
-    return f"{s * 1e3:.3g} ms" if s < 1 else f"{s:.4g} s"
+from .bands import (AllWithin, AtMost, Below, Holds, Near, NearEach, Percent, Points, Protocol,  # noqa: F401
+                    Ratio, Ratios, Unmeasured, _seconds)
 
 
 # ---------------------------------------------------------------------------
@@ -345,7 +161,22 @@ CLAIMS += [Claim(i, w, s, p, *_WIRED.get(i, (Unmeasured(k),)), wall_clock=i in _
 from .claims_fig4 import fig4_claims  # noqa: E402
 _at = next(i for i, c in enumerate(CLAIMS) if c.id == "V1")   # the order of paper-claims.md
 CLAIMS[_at:_at] = [Claim(*c) for c in fig4_claims(Points)]
-_BY_ID = {c.id: c for c in CLAIMS}
+
+# The artifact's own hypotheses (the last section of reference/preregistration.md, bands
+# fixed 2026-12-16, before any of their results): not claims of the paper, so not in
+# CLAIMS (the paper's 38) nor in its tally; judged and guarded like them, reported apart.
+OWN = [
+    Claim("X1", "own", "GA with the released fitness channel and elitism, scored by the released GA's own "
+          "evaluation formula: default (K=4, L=10) median within +-30 % of the released GA's 76.5 slots",
+          "76.5 slots", Near(76.5), "attribution"),
+    Claim("X2", "own", "Against that released-faithful GA (both scored on the shared channel), L4V's default "
+          "reduction lies in the paper's band for the default", "35 %", Percent(35.0), "attribution"),
+    Claim("X3", "own", "Against the released-faithful GA over the broad sweep, \"L4V lowest\" holds at every "
+          "setting where L4V's paired difference to every paper comparator is beyond noise (each 95 % "
+          "bootstrap interval excludes 0)", "every such setting",
+          Holds("holds at every setting decided beyond noise"), "attribution"),
+]
+_BY_ID = {c.id: c for c in CLAIMS + OWN}
 
 
 def get(claim_id: str) -> Claim:
@@ -361,7 +192,7 @@ def get(claim_id: str) -> Claim:
 def notebooks() -> set:
     """The notebooks that may record measurements: those rendered, and those claims name."""
     from .run import NOTEBOOKS
-    return set(NOTEBOOKS) | {c.notebook for c in CLAIMS if c.notebook}
+    return set(NOTEBOOKS) | {c.notebook for c in CLAIMS + OWN if c.notebook}
 
 
 def records(profile: str = "paper", *, data_root=None) -> dict:
@@ -423,6 +254,8 @@ def _md(text: str) -> str:
 def report(profile: str = "paper", *, data_root=None) -> str:
     """The claims report as Markdown: one row per claim with the paper's value, ours,
     the band, the verdict, and the notebook and figure behind it."""
+    from . import evidence_report
+    ctx = evidence_report.context(profile, data_root=data_root)
     rows, counts = [], {}
     for c in CLAIMS:
         m = measurement(c, profile, data_root=data_root)
@@ -436,17 +269,21 @@ def report(profile: str = "paper", *, data_root=None) -> str:
             ours += f" (provisional; missing: {', '.join(m['missing'])})"
         src = "" if c.notebook is None else f"`{c.notebook}`" + (f" / `{c.figure}`" if c.figure else "")
         rows.append(f"| {c.id} | {_md(c.statement)} | {_md(c.paper)} | {_md(ours)} | {_md(c.band.describe())} "
-                    f"| **{v}** | {src} |")
+                    f"| **{v}** | {evidence_report.second_verdict(c, ctx) or '–'} | "
+                    f"{_md(evidence_report.why(c, v, ctx))} | {src} |")
     tally = ", ".join(f"{n} {k}" for k, n in sorted(counts.items()))
     head = (f"Claims of the paper against this artifact's `{profile}`-profile results "
             f"({tally}). Bands are the pre-registered ones of `reference/preregistration.md`; "
             "\"incomplete\" means a method or setting the claim needs has no result yet, so the value "
             "shown is provisional and gets no verdict; a claim that the partial data already refute (a "
             "counterexample to \"at every setting\", a reduction already below its band) is marked not "
-            "reproduced, with what is missing. Generated by `python -m paper_artifact.claims`.\n\n")
-    table = ("| claim | statement | paper | measured here | band | verdict | notebook / figure |\n"
-             "|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n")
-    return head + table
+            "reproduced, with what is missing. \"vs released GA\" is the claim's verdict with GA replaced by the "
+            "released-faithful GA (as the paper ran it; the claims keep the first verdict); \"why\" gives, for a "
+            "claim not reproduced, what was measured about its cause (sections below), or \"unknown\". "
+            "Generated by `python -m paper_artifact.claims`.\n\n")
+    table = ("| claim | statement | paper | measured here | band | verdict | vs released GA | why | notebook / figure |\n"
+             "|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n")
+    return head + table + evidence_report.sections(ctx, profile, data_root=data_root)
 
 
 def tally(profile: str = "paper", *, data_root=None) -> str:
@@ -504,7 +341,7 @@ def main(argv=None) -> int:
             found = guard.problems(args.profile)
             for line in found:
                 print(line, file=sys.stderr)
-            print(f"{len(CLAIMS)} claims, {len(found)} moved from the baseline")
+            print(f"{len(CLAIMS) + len(OWN)} claims, {len(found)} moved from the baseline")
             return 1 if found else 0
         paths = [guard.update_baseline(args.profile)] if args.update_baseline else write_report(args.profile)
     except ValueError as err:          # a damaged or unknown measured record: one line, nothing written

@@ -37,7 +37,7 @@ def baseline_path(profile: str = "paper", data_root=None) -> Path:
 def current(profile: str = "paper", *, data_root=None) -> dict:
     """``{claim: {verdict, value, summary, machine}}`` of today's measurements."""
     out = {}
-    for c in _claims.CLAIMS:
+    for c in _claims.CLAIMS + _claims.OWN:
         m = _claims.measurement(c, profile, data_root=data_root)
         out[c.id] = {"verdict": _claims.verdict(c, m), "value": None if m is None else m.get("value"),
                      "summary": None if m is None else m.get("summary"),

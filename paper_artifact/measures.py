@@ -190,3 +190,54 @@ def shared_instance(table: pd.DataFrame) -> dict:
     v = mission_lengths(table, trial, FIG5_ORDER)
     text = ", ".join(f"{m.upper()} {x:.0f}" + (" (cap)" if x >= 500 else "") for m, x in v.items())
     return claim(v, f"layout {trial}: {text} slots", [m for m in PAPER_METHODS if m not in v])
+
+
+# ---------------------------------------------------------------------------
+# the artifact's own hypotheses (X1-X3), from the attribution notebook
+# ---------------------------------------------------------------------------
+
+_RELEASED_ARM = "GA released"       # experiments_attribution.ARMS: fidelity="released"
+
+
+def _at_default(rows: pd.DataFrame, arm: str) -> pd.DataFrame:
+    if not len(rows):
+        return rows
+    return rows[(rows.arm == arm) & (rows.value == "default")]
+
+
+@_measure("X1")
+def released_ga_as_released(rows: pd.DataFrame) -> dict:
+    """X1 from the attribution experiment's rows: the released-faithful GA's default median
+    by the released GA's own evaluation formula (``released_eval_slots``)."""
+    r = _at_default(rows, _RELEASED_ARM)
+    if not len(r) or "released_eval_slots" not in r or r.released_eval_slots.isna().any():
+        return claim(math.nan, "no released-faithful GA run at the default yet", ["GA released at the default"])
+    med, q25, q75 = np.percentile(r.released_eval_slots.astype(float), [50, 25, 75])
+    return claim(float(med), f"{med:g} slots by the released evaluation (IQR {q25:g}-{q75:g}, {len(r)} layouts; "
+                             f"{r.completion_slots.median():g} on the shared channel)")
+
+
+@_measure("X2")
+def l4v_against_released_ga(rows: pd.DataFrame) -> dict:
+    """X2: L4V's paired reduction against the released-faithful GA at the default, both
+    scored by ``mission_metrics`` on the shared channel (the one scorer)."""
+    from . import stats
+    ga, l4v = _at_default(rows, _RELEASED_ARM), _at_default(rows, "L4V")
+    if not len(ga) or not len(l4v):
+        return claim(math.nan, "no paired L4V / released-faithful GA runs at the default yet",
+                     [m for m, t in (("GA released", ga), ("L4V", l4v)) if not len(t)])
+    a = l4v.set_index("scenario").completion_slots.sort_index()
+    b = ga.set_index("scenario").completion_slots.sort_index()
+    common = a.index.intersection(b.index)
+    c = stats.paired(a[common].to_numpy(), b[common].to_numpy())
+    return claim(c["reduction_pct"], f"{c['reduction_pct']:.0f} % [95 % CI {c['ci_low']:.0f}, {c['ci_high']:.0f}] "
+                 f"(L4V {c['median_a']:g} vs released-faithful GA {c['median_b']:g} slots, {c['n']} paired layouts; "
+                 f"L4V better / tie / worse {c['better']}/{c['tie']}/{c['worse']}, Wilcoxon p {c['wilcoxon_p']:.2g})")
+
+
+@_measure("X3")
+def lowest_where_decided(readings: dict) -> dict:
+    """X3 from ``evidence.reading_tables``: "L4V lowest" at every setting of the broad sweep
+    decided beyond noise, with GA as released."""
+    from . import evidence
+    return evidence.x3(readings)

@@ -1,0 +1,176 @@
+"""A forest plot of every quantitative claim: band shaded, measured value with its
+interval, colour by verdict.
+
+Claims of different units share one axis by measuring each against its own band: ``x`` is
+the deviation from the paper's value in band half-widths, so every band is [-1, 1]
+(percentages: +-15 points; medians: +-30 %; a stated range: its centre and half-width
+widened by 15 points; ratios: log2 of measured / paper over log2 of the factor 2).  A
+wall-clock claim (measured <= paper) is log2(measured / paper), its band everything <= 0.
+Intervals: the paired bootstrap 95 % interval of a reduction (``evidence``), a bootstrap
+interval of a median over layouts; the power experiments' interval (all their layouts,
+against the stronger of GA and MPC) is drawn beside it, lighter, where they have more
+than 10.  Claims that count settings or cases ("at every setting", "monotone"), protocol
+statements and tolerance checks (P1-P3) have no value on such an axis and are left out.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+from . import bands, evidence_report
+
+__all__ = ["VERDICT_COLORS", "items", "figure"]
+
+VERDICT_COLORS = {"reproduced": "tab:green", "not reproduced": "tab:red", "incomplete": "tab:orange",
+                  "no data": "0.6"}
+_SWEEP_KEY = {"S2": "sweep_area", "S6": "sweep_noise", "S9": "sweep_density", "S13": "sweep_gain"}
+
+
+def _interval(st, key):
+    """The 10-layout reduction interval at a sweep setting named ``key`` ("5", "0.5")."""
+    if st is None or not len(st):
+        return math.nan, math.nan
+    r = st[np.array([f"{v:g}" == key for v in st.value], dtype=bool)]
+    return (float(r.ci_low.iloc[0]), float(r.ci_high.iloc[0])) if len(r) else (math.nan, math.nan)
+
+
+def _power_interval(power, sweep, key):
+    if power is None or not len(power):
+        return math.nan, math.nan
+    r = power[(power.sweep == sweep).to_numpy() & np.array([f"{v:g}" == key for v in power.value])]
+    if not len(r) or r.n_all.iloc[0] <= 10:
+        return math.nan, math.nan
+    return float(r.ci_low_all.iloc[0]), float(r.ci_high_all.iloc[0])
+
+
+def _median_interval(x) -> tuple:
+    from scipy import stats as st
+    x = np.asarray(x, dtype=float)
+    if len(x) < 2 or np.all(x == x[0]):
+        return float(np.median(x)), float(np.median(x))
+    res = st.bootstrap((x,), np.median, n_resamples=10_000, method="percentile",
+                       random_state=np.random.default_rng(20261212))
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def items(profile: str = "paper", ctx: dict | None = None, *, data_root=None) -> pd.DataFrame:
+    """One row per plotted quantity: claim, label, verdict, ``x`` and its interval
+    ``lo``-``hi`` (and ``plo``-``phi``, the power experiments') in band units, and the band
+    ``band_lo``-``band_hi``."""
+    from .claims import CLAIMS, OWN, measurement, verdict
+    from . import evidence
+    ctx = ctx if ctx is not None else evidence_report.context(profile, data_root=data_root)
+    st = ctx["stats"]["here"]
+    power = evidence.power_table(ctx["data"])
+    rows = []
+
+    def add(c, v, label, x, lo=math.nan, hi=math.nan, plo=math.nan, phi=math.nan, band=(-1.0, 1.0)):
+        rows.append({"claim": c.id, "label": f"{c.id} {label}".strip(), "verdict": v, "x": x, "lo": lo, "hi": hi,
+                     "plo": plo, "phi": phi, "band_lo": band[0], "band_hi": band[1]})
+
+    for c in CLAIMS + OWN:
+        m = measurement(c, profile, data_root=data_root)
+        if m is None or m.get("value") is None:
+            continue
+        v, val, b = verdict(c, m), m["value"], c.band
+        if isinstance(b, bands.Points):
+            for k, p in b.paper.items():
+                if k in val:
+                    lo, hi = _interval(st.get(_SWEEP_KEY.get(c.id)), k)
+                    plo, phi = _power_interval(power, _SWEEP_KEY.get(c.id), k)
+                    add(c, v, k, (val[k] - p) / b.pp, (lo - p) / b.pp, (hi - p) / b.pp, (plo - p) / b.pp,
+                        (phi - p) / b.pp)
+        elif isinstance(b, bands.AllWithin):
+            mid, half = (b.lo + b.hi) / 2, (b.hi - b.lo) / 2 + b.pp
+            for k, x in val.items():
+                lo, hi = _interval(st.get(_SWEEP_KEY.get(c.id)), k)
+                plo, phi = _power_interval(power, _SWEEP_KEY.get(c.id), k)
+                add(c, v, k, (x - mid) / half, (lo - mid) / half, (hi - mid) / half, (plo - mid) / half,
+                    (phi - mid) / half)
+        elif isinstance(b, bands.Percent) and not _nan(val):
+            lo, hi = _percent_interval(c.id, ctx)
+            add(c, v, "", (val - b.paper) / b.pp, (lo - b.paper) / b.pp, (hi - b.paper) / b.pp)
+        elif isinstance(b, bands.Near) and not _nan(val) and b.paper < 500:
+            lo, hi = _median_rows_interval(c.id, ctx)
+            half = b.rel * b.paper
+            add(c, v, "", (val - b.paper) / half, (lo - b.paper) / half, (hi - b.paper) / half)
+        elif isinstance(b, bands.NearEach):
+            for k, p in b.paper.items():
+                if k in val:
+                    add(c, v, k, (val[k] - p) / (0.3 * p))
+        elif isinstance(b, (bands.Ratio, bands.Ratios)):
+            paper = {k: b.paper for k in b.items} if isinstance(b, bands.Ratio) else b.paper
+            for k, p in paper.items():
+                if k in val and val[k] > 0:
+                    add(c, v, k, math.log2(val[k] / p) / math.log2(b.factor))
+        elif isinstance(b, bands.AtMost):
+            for k, p in b.paper.items():
+                if k in val and val[k] > 0:
+                    add(c, v, k, math.log2(val[k] / p), band=(-math.inf, 0.0))
+    return pd.DataFrame(rows)
+
+
+def _nan(x) -> bool:
+    return not isinstance(x, (int, float)) or math.isnan(x)
+
+
+def _percent_interval(claim_id: str, ctx) -> tuple:
+    """H1: the interval at the setting of the largest reduction; X2: L4V against the
+    released-faithful GA at the default (the attribution table)."""
+    if claim_id == "H1":
+        best = None
+        for t in ctx["stats"]["here"].values():
+            if len(t) and (best is None or t.reduction_pct.max() > best.reduction_pct):
+                best = t.loc[t.reduction_pct.idxmax()]
+        return (best.ci_low, best.ci_high) if best is not None else (math.nan, math.nan)
+    t = ctx["attribution"].get("default")
+    if claim_id == "X2" and t is not None and (t.arm == "GA released").any() and "l4v_ci_low" in t:
+        r = t[t.arm == "GA released"].iloc[0]
+        return r.l4v_ci_low, r.l4v_ci_high
+    return math.nan, math.nan
+
+
+def _median_rows_interval(claim_id: str, ctx) -> tuple:
+    """S15: L4V's default median over its layouts; X1: the released-faithful GA's, by its
+    released evaluation."""
+    if claim_id == "S15":
+        t = ctx["data"]["sweeps"]["sweep_area"][0]
+        x = t[(t.method == "l4v") & (t.value == 10.0)].completion_slots if len(t) else []
+    elif claim_id == "X1":
+        t = ctx["data"]["attribution"]
+        x = t[(t.arm == "GA released") & (t.value == "default")].get("released_eval_slots", []) if len(t) else []
+    else:
+        x = []
+    return _median_interval(x) if len(x) else (math.nan, math.nan)
+
+
+def figure(it: pd.DataFrame, clip: float = 4.0):
+    """The forest plot of ``items``: one row per quantity, the band shaded, the measured
+    value (marker) with its 10-layout interval (line) and the power one (lighter), clipped
+    at +-``clip`` band units (a value beyond is drawn at the edge as a triangle)."""
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+    from . import plots
+    n = max(len(it), 1)
+    fig, ax = plt.subplots(figsize=(plots.COLUMN * 1.6, 0.16 * n + 0.9))
+    for i, r in enumerate(it.itertuples()):
+        y = n - 1 - i
+        lo, hi = max(r.band_lo, -clip), min(r.band_hi, clip)
+        ax.fill_betweenx([y - 0.4, y + 0.4], lo, hi, color="0.88", lw=0)
+        col = VERDICT_COLORS.get(r.verdict, "0.5")
+        if not math.isnan(r.plo):
+            ax.plot(np.clip([r.plo, r.phi], -clip, clip), [y - 0.22] * 2, color=col, lw=2.5, alpha=0.35)
+        if not math.isnan(r.lo):
+            ax.plot(np.clip([r.lo, r.hi], -clip, clip), [y] * 2, color=col, lw=1.2)
+        x = float(np.clip(r.x, -clip, clip))
+        ax.plot(x, y, "o" if abs(r.x) <= clip else (">" if r.x > 0 else "<"), color=col, ms=4)
+    ax.set_yticks(range(n))
+    ax.set_yticklabels(list(it.label[::-1]) if len(it) else [])
+    ax.axvline(0, color="0.4", lw=0.6)
+    ax.set_xlim(-clip - 0.3, clip + 0.3)
+    ax.set_xlabel("measured against the band (band = grey; edges at -1 and 1; wall-clock: log2 measured / paper)")
+    ax.legend(handles=[Line2D([], [], color=c, marker="o", ls="-", label=k) for k, c in VERDICT_COLORS.items()],
+              loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=4)
+    return fig
