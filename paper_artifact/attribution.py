@@ -32,7 +32,7 @@ from . import stats
 from .experiments_attribution import ARMS, READINGS, SETTINGS
 
 __all__ = ["ARMS", "READINGS", "SETTINGS", "ROLLOUT_KIND", "artifact_arm", "with_readings", "rollouts",
-           "arm_table", "tables", "compute_cost", "released_sweep"]
+           "arm_table", "tables", "display", "compute_cost", "released_sweep"]
 
 # what one counted rollout of each method is (they are not equally expensive)
 ROLLOUT_KIND = {
@@ -136,6 +136,28 @@ def arm_table(rows: pd.DataFrame) -> pd.DataFrame:
 def tables(rows: pd.DataFrame) -> dict:
     """``{setting: arm_table}`` of the attribution experiment's rows, in ``SETTINGS`` order."""
     return {v: arm_table(rows[rows.value == v]) for v in SETTINGS if (rows.value == v).any()}
+
+
+def display(t: pd.DataFrame) -> pd.DataFrame:
+    """An ``arm_table`` as the cells a reader sees: median (IQR), success, diverged runs,
+    rollouts and seconds per scenario, the comparison with the method's artifact arm and
+    L4V's reduction against the arm (reduction [95 % CI], better/tie/worse, Wilcoxon p)."""
+    def cmp(r, p):
+        if pd.isna(r.get(f"{p}_reduction_pct", np.nan)):
+            return "–", "–", "–"
+        return (f"{r[f'{p}_reduction_pct']:.0f} % [{r[f'{p}_ci_low']:.0f}, {r[f'{p}_ci_high']:.0f}]",
+                f"{int(r[f'{p}_better'])}/{int(r[f'{p}_tie'])}/{int(r[f'{p}_worse'])}",
+                f"{r[f'{p}_wilcoxon_p']:.2g} ({r[f'{p}_verdict']})")
+    rows = []
+    for r in t.to_dict("records"):
+        d, l4v = cmp(r, "diff"), cmp(r, "l4v")
+        rows.append({"arm": r["arm"], "median (IQR)": f"{r['median']:g} ({r['q25']:g}-{r['q75']:g})",
+                     "success": f"{round(r['success'] * r['n'])}/{r['n']}", "diverged": r["diverged"],
+                     "rollouts / scenario": f"{r['rollouts']:.4g}", "seconds / scenario": f"{r['seconds']:.3g}",
+                     "vs artifact arm: reduction [95 % CI]": d[0], "better/tie/worse": d[1], "Wilcoxon p": d[2],
+                     "L4V vs arm: reduction [95 % CI]": l4v[0], "L4V better/tie/worse": l4v[1],
+                     "L4V Wilcoxon p": l4v[2]})
+    return pd.DataFrame(rows)
 
 
 def compute_cost(rows: pd.DataFrame, by: str = "method") -> pd.DataFrame:

@@ -33,7 +33,8 @@ from .cli import Parser, check_scheduler, positive_int
 from .experiments import PROFILES, ROOT
 from .files import atomic_write, clean_stale
 
-NOTEBOOKS = ("l4v_default", "fig_area_noise", "fig_density_gain", "tab_compute", "fig_alloc_energy", "fig_traj")
+NOTEBOOKS = ("l4v_default", "fig_area_noise", "fig_density_gain", "tab_compute", "fig_alloc_energy", "fig_traj",
+             "attribution")
 KERNEL = "l4v-artifact"
 # nbconvert's lab template, less the scripts it fetches from a CDN (none of them is needed:
 # no widgets, no diagrams, and math is plain text), so a rendered page reads offline.
@@ -50,7 +51,9 @@ EXPERIMENTS_OF = {"l4v_default": ("l4v_default",), "fig_area_noise": ("sweep_are
                   "fig_density_gain": ("sweep_density", "sweep_gain", "sweep_area", "sweep_noise"),
                   "tab_compute": ("baselines_default", "compute_single"),
                   "fig_traj": ("baselines_default",),
-                  "fig_alloc_energy": ("energy_gamma", "energy_calibrated", "alloc_paired", "alloc_power")}
+                  "fig_alloc_energy": ("energy_gamma", "energy_calibrated", "alloc_paired", "alloc_power"),
+                  # the claims' statistics also read the sweeps, released_ga_* and power_* (computed or not)
+                  "attribution": ("attribution", "baselines_default")}
 
 
 def kernel_env(allow_dirty: bool = False) -> dict:
