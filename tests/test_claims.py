@@ -83,7 +83,21 @@ def _measured(claim_id):
 DATA = Path(os.environ.get("L4V_TEST_DATA_ROOT", experiments.ROOT / "data"))
 
 
-@pytest.mark.parametrize("claim_id", [c.id for c in claims.CLAIMS])
+def test_own_hypotheses_are_registered_apart_with_their_preregistered_bands():
+    from paper_artifact.claims import Percent
+    assert [c.id for c in claims.OWN] == ["X1", "X2", "X3"]
+    assert not {c.id for c in claims.OWN} & {c.id for c in claims.CLAIMS}
+    assert claims.get("X1").band == Near(76.5) and claims.get("X2").band == Percent(35.0)
+    assert isinstance(claims.get("X3").band, Holds) and {c.notebook for c in claims.OWN} == {"attribution"}
+    assert claims.get("X1").band.check(99.45) and not claims.get("X1").band.check(99.5)
+    assert claims.get("X2").band.check(20.0) and not claims.get("X2").band.check(19.9)
+    # the claims report lists them in their own section, not in the paper's table
+    text = (experiments.ROOT / "CLAIMS.md").read_text()
+    head, own = text.split("## The artifact's own hypotheses (X1-X3)")
+    assert "| X1 |" not in head and "| X1 |" in own and "| S1 |" not in own.split("## Paired")[0]
+
+
+@pytest.mark.parametrize("claim_id", [c.id for c in claims.CLAIMS + claims.OWN])
 def test_claim(claim_id):
     """A claim's verdict and value must be the committed baseline's (guard.py): a claim
     that leaves its band, or whose value moves, fails here by name.  Then a claim that

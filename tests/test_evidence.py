@@ -1,0 +1,132 @@
+"""The claims' statistics (``evidence``, ``evidence_report``), the X claims' measures and
+the forest plot's scaling, on small tables built by hand."""
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from paper_artifact import bands, claims, evidence, evidence_report, forest, measures
+
+
+def _sweep(settings: dict, param="eta") -> pd.DataFrame:
+    """``{value: {method: per-layout slots}}`` as a tidy sweep table."""
+    rows = []
+    for value, by_method in settings.items():
+        for m, slots in by_method.items():
+            rows += [{"method": m, "param": param, "value": value, "scenario": i, "completion_slots": float(x),
+                      "success": True, "delivered": 10.0, "avg_rate": 10.0 / x, "energy": 5.0 * x,
+                      "path_length": 1.0} for i, x in enumerate(slots)]
+    return pd.DataFrame(rows)
+
+
+BASE = np.arange(50.0, 60.0)
+FAR = {m: BASE + 100 for m in ("dqn", "a2c", "ddpg")}
+
+
+def test_lowest_reads_a_clear_lead_a_tie_and_a_reversal():
+    t = _sweep({1.0: {"l4v": BASE - 20, "ga": BASE, "mpc": BASE + 5, **FAR},            # lower beyond noise
+                2.0: {"l4v": BASE + np.tile([3.0, -3.0], 5), "ga": BASE, "mpc": BASE + 9, **FAR},   # a tie
+                3.0: {"l4v": BASE, "ga": BASE + 30, "mpc": BASE - 20, **FAR}})            # MPC lower
+    st = evidence.setting_stats(t).set_index("value")
+    assert st.at[1.0, "lowest"] == "lowest" and st.at[1.0, "decided"]
+    assert st.at[2.0, "lowest"] in ("not lowest, within noise", "lowest, within noise") and not st.at[2.0, "decided"]
+    assert st.at[3.0, "lowest"] == "reversal (MPC lower beyond noise)" and st.at[3.0, "against"] == "mpc"
+    assert st.at[1.0, "better"] == 10 and st.at[1.0, "reduction_pct"] == pytest.approx(100 * (1 - 34.5 / 54.5))
+    assert all(m == [] for m in st.missing)
+
+
+def test_partial_runs_are_paired_on_their_common_layouts():
+    t = _sweep({1.0: {"l4v": BASE[:4], "ga": BASE, "mpc": BASE[:6]}})
+    kept = evidence.common_layouts(t, ("l4v", "ga", "mpc"))
+    assert sorted(set(kept.scenario)) == [0, 1, 2, 3] and len(kept) == 12
+    st = evidence.setting_stats(t)
+    assert st.n.iloc[0] == 4 and set(st.missing.iloc[0]) == {"dqn", "a2c", "ddpg"}
+
+
+def test_x3_counts_only_settings_decided_with_every_comparator():
+    decided = _sweep({1.0: {"l4v": BASE - 20, "ga": BASE, "mpc": BASE + 5, **FAR},
+                      2.0: {"l4v": BASE, "ga": BASE + 30, "mpc": BASE - 20, **FAR},
+                      3.0: {"l4v": BASE + np.tile([3.0, -3.0], 5), "ga": BASE, "mpc": BASE + 9, **FAR},
+                      4.0: {"l4v": BASE - 20, "mpc": BASE, **FAR}})       # no GA: not judged
+    readings = {"released": {"sweep_gain": (decided, [])}}
+    x = evidence.x3(readings)
+    assert x["value"] == {"holds": 1, "of": 2, "ties": 1, "failing": ["eta=2: reversal (MPC lower beyond noise)"]}
+    assert x["complete"] and claims.verdict("X3", x) == "not reproduced"
+
+
+def test_the_shared_physical_setting_is_checked_row_by_row():
+    gain = _sweep({0.5: {"l4v": BASE, "ga": BASE + 1}}, "eta")
+    noise = _sweep({0.2: {"l4v": BASE, "ga": BASE + 2}}, "sigma2")        # GA differs on every layout
+    empty = (pd.DataFrame(), [])
+    data = {"sweeps": {"sweep_gain": (gain, []), "sweep_noise": (noise, [])},
+            "released": {"sweep_gain": empty, "sweep_noise": empty}}
+    t = evidence.same_setting(data).set_index("method")
+    assert t.at["l4v", "identical"] == 10 and t.at["ga", "identical"] == 0
+    assert t.at["l4v", "median_eta_0.5"] == t.at["l4v", "median_sigma2_0.2"] == 54.5
+
+
+def test_paper_reductions_come_from_the_released_medians():
+    from paper_artifact import sweeps
+    released = sweeps.released_summary()
+    if released is None:
+        pytest.skip("no released_summary.csv")
+    assert evidence.paper_reduction_released(released, "eta", 0.5) == pytest.approx(100 * (1 - 68.5 / 189))
+    assert evidence.paper_reduction_released(released, "sigma2", 0.2) == pytest.approx(100 * (1 - 80.5 / 136))
+
+
+def _attribution_rows():
+    rows = []
+    for arm, slots, rel in (("GA released", BASE + 40, BASE + 20), ("L4V", BASE, None)):
+        for i, x in enumerate(slots):
+            rows.append({"arm": arm, "value": "default", "scenario": i, "completion_slots": x,
+                         **({"released_eval_slots": rel[i]} if rel is not None else {})})
+    return pd.DataFrame(rows)
+
+
+def test_x1_and_x2_are_measured_from_the_released_arm():
+    rows = _attribution_rows()
+    x1 = measures.MEASURES["X1"](rows)
+    assert x1["value"] == 74.5 and x1["complete"] and claims.verdict("X1", x1) == "reproduced"
+    x2 = measures.MEASURES["X2"](rows)
+    assert x2["value"] == pytest.approx(100 * (1 - 54.5 / 94.5)) and claims.verdict("X2", x2) == "reproduced"
+    assert "10/0/0" in x2["summary"]
+    none = measures.MEASURES["X1"](rows[rows.arm == "L4V"])
+    assert not none["complete"] and claims.verdict("X1", none) == "incomplete"
+
+
+def test_why_is_empty_for_a_reproduced_claim_and_unknown_without_evidence():
+    ctx = {"stats": {"here": {}, "released": {}}, "second": {}, "attribution": {}}
+    assert evidence_report.why(claims.get("S15"), "reproduced", ctx) == ""
+    assert evidence_report.why(claims.get("T3"), "not reproduced", ctx) == "unknown"
+    m = {"value": {"holds": 5, "of": 5, "failing": []}, "summary": "L4V lowest at 5 of 5", "complete": True,
+         "missing": []}
+    ctx["second"]["S12"] = m
+    assert evidence_report.second_verdict(claims.get("S12"), ctx) == "reproduced"
+    assert evidence_report.why(claims.get("S12"), "not reproduced", ctx).startswith(
+        "reproduced against the released-faithful GA: L4V lowest at 5 of 5")
+    assert evidence_report.second_verdict(claims.get("S3"), ctx) == ""          # no GA in it
+
+
+def test_forest_items_scale_each_band_to_minus_one_one(monkeypatch):
+    recorded = {"S2": {"value": {"5": 10.0, "25": 80.0}}, "S15": {"value": 65.0},
+                "S3": {"value": {"a2c": 20.0, "ddpg": 10.0}}, "T1": {"value": {"l4v solve": 146.5, "l4v exec": 0.053}}}
+    monkeypatch.setattr(claims, "measurement", lambda c, profile, data_root=None: {
+        **recorded[c.id], "complete": True, "missing": []} if c.id in recorded else None)
+    empty = (pd.DataFrame(), [])
+    ctx = {"stats": {"here": {}}, "attribution": {}, "data": {
+        "power": {}, "sweeps": {"sweep_area": empty}, "attribution": pd.DataFrame()}}
+    it = forest.items("paper", ctx).set_index("label")
+    assert it.at["S2 5", "x"] == 0.0 and it.at["S2 25", "x"] == 1.0              # 80 = 65 + 15
+    assert it.at["S15", "x"] == pytest.approx(1.0)                                 # 65 = 50 + 30 %
+    assert it.at["S3 a2c", "x"] == pytest.approx(1.0) and it.at["S3 ddpg", "x"] == 0.0   # x20 = x10 * 2
+    assert it.at["T1 l4v solve", "x"] == pytest.approx(-1.0) and it.at["T1 l4v solve", "band_lo"] == -math.inf
+    assert set(it.verdict) == {"reproduced"}
+    assert isinstance(claims.get("S6").band, bands.AllWithin)
+
+
+def test_the_forest_figure_draws_one_row_per_item():
+    it = pd.DataFrame([{"claim": "S2", "label": "S2 5", "verdict": "not reproduced", "x": -7.0, "lo": -8.0,
+                        "hi": -1.0, "plo": math.nan, "phi": math.nan, "band_lo": -1.0, "band_hi": 1.0}])
+    fig = forest.figure(it)
+    assert [t.get_text() for t in fig.axes[0].get_yticklabels()] == ["S2 5"]
