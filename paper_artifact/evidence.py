@@ -185,7 +185,7 @@ def power_table(data: dict, against=("ga", "mpc")) -> pd.DataFrame:
     ten = t[t.layouts == "10"].set_index(["sweep", "value"])
     full = t[t.layouts == "all"].set_index(["sweep", "value"])
     cols = ["n", "against", "reduction_pct", "ci_low", "ci_high", "better", "tie", "worse", "wilcoxon_p", "lowest"]
-    return ten[cols].join(full[cols], lsuffix="_10", rsuffix="_all").reset_index()
+    return ten[cols].add_suffix("_10").join(full[cols].add_suffix("_all")).reset_index()
 
 
 def paper_reduction_released(released: pd.DataFrame | None, param: str, value: float) -> float | None:

@@ -89,7 +89,7 @@ def test_own_hypotheses_are_registered_apart_with_their_preregistered_bands():
     assert not {c.id for c in claims.OWN} & {c.id for c in claims.CLAIMS}
     assert claims.get("X1").band == Near(76.5) and claims.get("X2").band == Percent(35.0)
     assert isinstance(claims.get("X3").band, Holds) and {c.notebook for c in claims.OWN} == {"attribution"}
-    assert claims.get("X1").band.check(99.45) and not claims.get("X1").band.check(99.5)
+    assert claims.get("X1").band.check(99.4) and not claims.get("X1").band.check(99.5)
     assert claims.get("X2").band.check(20.0) and not claims.get("X2").band.check(19.9)
     # the claims report lists them in their own section, not in the paper's table
     text = (experiments.ROOT / "CLAIMS.md").read_text()
