@@ -29,7 +29,7 @@ import numpy as np
 import pandas as pd
 
 from . import stats
-from .experiments_attribution import ARMS, READINGS, SETTINGS
+from .experiments_attribution import ALL_ARMS as ARMS, READINGS, SETTINGS
 
 __all__ = ["ARMS", "READINGS", "SETTINGS", "ROLLOUT_KIND", "artifact_arm", "with_readings", "rollouts",
            "arm_table", "tables", "display", "compute_cost", "released_sweep"]

@@ -19,7 +19,7 @@ import math
 
 from . import attribution, evidence, sweeps
 
-__all__ = ["CLAIM_SWEEP", "ATTRIBUTION_SETTING", "context", "second_verdict", "why", "sections"]
+__all__ = ["CLAIM_SWEEP", "ATTRIBUTION_SETTING", "context", "second_verdict", "second_cell", "why", "sections"]
 
 CLAIM_SWEEP = {**{f"S{i}": "sweep_area" for i in (1, 2, 3, 4)}, **{f"S{i}": "sweep_noise" for i in (5, 6, 7)},
                **{f"S{i}": "sweep_density" for i in (8, 9, 10)}, **{f"S{i}": "sweep_gain" for i in (11, 12, 13, 14)}}
@@ -41,6 +41,13 @@ def context(profile: str = "paper", *, data_root=None) -> dict:
             "attribution": attribution.tables(attr) if len(attr) else {}}
 
 
+def second_cell(claim, ctx) -> str:
+    """The claims table's "vs released GA" cell: the second verdict, "same (no GA)" for a
+    sweep claim GA is not part of, "–" for the others."""
+    v = second_verdict(claim, ctx)
+    return v or ("same (no GA)" if claim.id in _NO_GA or claim.id == "S15" else "–")
+
+
 def second_verdict(claim, ctx) -> str:
     """The claim's verdict against the released-faithful GA ("" where GA is not involved)."""
     from .claims import verdict
@@ -57,12 +64,16 @@ def _interval(r) -> str:
     return f"{_pct(r['reduction_pct'])} % [{_pct(r['ci_low'])}, {_pct(r['ci_high'])}]"
 
 
-def _lowest_clause(st) -> str:
-    if not len(st):
+def _lowest_clause(st, sweep) -> str:
+    """Where "L4V lowest" holds, ties within noise, or reverses beyond it, setting by setting."""
+    if st is None or not len(st):
         return ""
-    counts = st.lowest.str.split(" \\(").str[0].value_counts()
-    parts = [f"{k} at {n}" for k, n in counts.items()]
-    return "as run here, setting by setting: " + ", ".join(parts) + " of " + str(len(st))
+    kinds = st.lowest.str.split(" \\(").str[0]
+    parts = [f"{k} at {_PARAM[sweep]} = {', '.join(f'{v:g}' for v in st.value[kinds == k])}"
+             for k in dict.fromkeys(kinds)]
+    if not (kinds == "reversal").any():
+        parts.append("no reversal beyond noise")
+    return "as run here: " + "; ".join(parts)
 
 
 def _attribution_clause(key: str, ctx) -> str:
@@ -99,7 +110,7 @@ def why(claim, verdict_here: str, ctx) -> str:
             parts.append(f"{v2} against the released-faithful GA: {m['summary']}")
     sweep = CLAIM_SWEEP.get(claim.id)
     if claim.id in evidence.LOWEST.values():
-        parts.append(_lowest_clause(ctx["stats"]["here"].get(sweep, [])))
+        parts.append(_lowest_clause(ctx["stats"]["here"].get(sweep), sweep))
     if claim.id in evidence.REDUCTION.values():
         st = ctx["stats"]["here"].get(sweep)
         if st is not None and len(st):

@@ -3,10 +3,12 @@ released code's deviations make the paper's comparative claims hold there and fa
 
 An *arm* is one method with some of its options on: ``ARMS[name] = (method, options)``.
 Each method's first arm, with no options, is that method as this artifact runs it (its
-"artifact arm", which every other arm of the method is compared with).  GA has one arm per
+"artifact arm", which every other arm of the method is compared with); a method listed
+without one gets it added (``with_artifact_arms``: named by the method, e.g. "A2C"), so a
+comparator's released options are one line.  GA has one arm per
 released deviation alone, then all of them together (``fidelity="released"``, the
 released-faithful GA); L4V has one arm per repair (``methods.l4v``, "Repairs") and all of
-them together.  A comparator's released options (A2C, DDPG) are one more line here each.
+them together.
 
 ``READINGS`` are second readings of an arm's own run through another column: the
 released-faithful GA scored by the released GA's own evaluation formula
@@ -39,6 +41,20 @@ ARMS = {
     "L4V paper loss": ("l4v", {"loss": "paper"}),
     "L4V repaired": ("l4v", {"select": "best", "heading": "vector", "conv_tol": 0.0}),
 }
+
+
+def with_artifact_arms(arms: dict) -> dict:
+    """``arms`` with, before the first arm of each method that has no options-free arm,
+    that method as run here (named by the method): the reference of its other arms."""
+    out, covered = {}, {m for m, o in arms.values() if not o}
+    for name, (m, o) in arms.items():
+        if m not in covered:
+            out[m.upper()], covered = (m, {}), covered | {m}
+        out[name] = (m, o)
+    return out
+
+
+ALL_ARMS = with_artifact_arms(ARMS)
 # reading name -> (arm, the column read as its completion time)
 READINGS = {"GA released, released scoring": ("GA released", "released_eval_slots")}
 
@@ -52,8 +68,8 @@ BUDGETS = {"smoke": {"l4v": {"max_updates": 3}, "ga": {"max_generations": 3}}}
 
 def specs(Experiment):
     """The experiment (``Experiment`` passed in: this module sits below experiments.py)."""
-    methods = tuple(dict.fromkeys(m for m, _ in ARMS.values()))
+    methods = tuple(dict.fromkeys(m for m, _ in ALL_ARMS.values()))
     return {"attribution": Experiment(
         "attribution", methods=methods, param="setting", values=tuple(SETTINGS), worlds=SETTINGS,
-        arms={name: {m: dict(o)} for name, (m, o) in ARMS.items()}, arms_only_named=True, trials=TRIALS,
+        arms={name: {m: dict(o)} for name, (m, o) in ALL_ARMS.items()}, arms_only_named=True, trials=TRIALS,
         budgets=BUDGETS)}

@@ -82,3 +82,10 @@ def test_arms_option_names_a_bad_arm(capsys):
     with pytest.raises(SystemExit):
         ex.main(["attribution", "--profile", "smoke", "--arms", "GA", "GA nope"])
     assert "--arms ['GA nope'] are not arms of attribution" in capsys.readouterr().err
+
+
+def test_a_comparators_released_arm_is_one_line():
+    from paper_artifact.experiments_attribution import with_artifact_arms
+    arms = with_artifact_arms({"GA": ("ga", {}), "A2C released": ("a2c", {"max_slots": 1000})})
+    assert list(arms) == ["GA", "A2C", "A2C released"] and arms["A2C"] == ("a2c", {})
+    assert at.artifact_arm("ga") == "GA" and at.artifact_arm("l4v") == "L4V"
