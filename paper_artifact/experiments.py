@@ -36,6 +36,7 @@ import torch
 from . import experiments_alloc_energy as _fig4
 from . import experiments_stress as _stress
 from . import experiments_structural as _fig6s
+from . import experiments_attribution as _attribution
 from . import manifest as _manifest
 from . import methods as _methods
 from . import provenance as _prov
@@ -103,9 +104,16 @@ class Experiment:
     trials_factor: int = 1                           # run this many times the profile's trials
     needs: tuple = ()                                # experiments run first (e.g. those that train
                                                      # the policies a deployment executes)
+    worlds: dict = field(default_factory=dict)       # named settings (name -> world overrides), used
+                                                     # instead of param/values; ``param`` names them
+    arms_only_named: bool = False                    # True: an arm runs only the methods it names
+    budgets: dict = field(default_factory=dict)      # profile -> method -> budget overrides of this
+                                                     # experiment only (e.g. a tinier smoke run)
 
     def settings(self):
         base = WorldConfig().replace(**self.world)
+        if self.worlds:
+            return [(name, base.replace(**w)) for name, w in self.worlds.items()]
         if self.param is None:
             return [(None, base)]
         return [(v, base.replace(**{self.param: v})) for v in self.values]
@@ -147,6 +155,7 @@ EXPERIMENTS = {
     **_fig4.specs(Experiment),        # Fig. 4: allocation under fading, the energy weight
     **_stress.specs(Experiment),      # Fig. 6 a, b, f: frozen deployment, the smoothness weight
     **_fig6s.specs(Experiment),       # Fig. 6 (c, d, e): two AAVs, a no-fly region, zero-shot
+    **_attribution.specs(Experiment),  # why the comparative claims fail: one arm per released deviation
 }
 SWEEPS = ("sweep_area", "sweep_noise", "sweep_density", "sweep_gain")
 # The broad sweep once more with GA as the paper ran it: the released fitness channel and
@@ -214,11 +223,12 @@ def shards(exp: Experiment, profile: Profile | str) -> list[Shard]:
     arms = exp.arms or {"": {}}
     out = []
     for arm, arm_options in arms.items():
-        for m in exp.methods:
+        for m in [m for m in exp.methods if not exp.arms_only_named or m in arm_options]:
             for value, world in exp.settings():
                 for first in range(0, n, block):
                     out.append(Shard(exp.name, profile.name, m, exp.param, value, world, exp.seed, first,
-                                     min(block, n - first), dict(profile.budgets.get(m, {})),
+                                     min(block, n - first),
+                                     {**profile.budgets.get(m, {}), **exp.budgets.get(profile.name, {}).get(m, {})},
                                      {**exp.options.get(m, {}), **arm_options.get(m, {})}, arm))
     return out
 

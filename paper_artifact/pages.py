@@ -14,7 +14,7 @@ from __future__ import annotations
 __all__ = ["NOTEBOOKS", "EXPERIMENTS_OF", "SOURCES", "PARAMETERS", "source"]
 
 NOTEBOOKS = ("l4v_default", "fig_area_noise", "fig_density_gain", "tab_compute", "fig_alloc_energy", "fig_traj",
-             "fig_stress", "fig_stress_structural")
+             "fig_stress", "fig_stress_structural", "attribution")
 
 # pages that are not their own source notebook, and their parameters
 SOURCES = {"fig_area_noise": "sweeps.ipynb", "fig_density_gain": "sweeps.ipynb"}
@@ -39,7 +39,9 @@ EXPERIMENTS_OF = {"l4v_default": ("l4v_default",), "fig_area_noise": ("sweep_are
                                  "stress_planners25"),
                   # Fig. 6 (c, d, e), in the background run's priority order: pretraining first
                   "fig_stress_structural": ("zeroshot", "zeroshot_ood_area", "zeroshot_ood_users", "zeroshot_reference",
-                                            "nofly", "fleet", "fleet_wsep")}
+                                            "nofly", "fleet", "fleet_wsep"),
+                  # the claims' statistics also read the sweeps, released_ga_* and power_* (computed or not)
+                  "attribution": ("attribution", "baselines_default")}
 
 
 def source(name: str) -> str:

@@ -158,6 +158,10 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     stochastic-channel protocol is ``l4v.solve``'s (``train_noise="resample"``: a fresh
     training draw per update, ``(seed, trial, "channel_train", update)`` per link)."""
     check_solve_args("l4v_fleet", budget, loss, train_noise, eval_rollouts)
+    for name in ("heading", "select"):          # the repair options of issue 15 are single-AAV ones
+        if name in budget and budget[name] != getattr(L4VConfig(), name):
+            raise ValueError(f"l4v_fleet: {name}={budget[name]!r} is an option of single-AAV L4V only "
+                             f"(l4v_fleet uses {getattr(L4VConfig(), name)!r})")
     fc = FleetConfig(fleet, d_sep, w_sep, aware, barrier_weight, barrier_buffer, barrier_hinge)
     cfg = replace(L4VConfig(), **{**LOSS_PRESETS[loss], **budget})
     if cfg.heuristic_allocation or cfg.energy_gamma:
@@ -188,7 +192,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
         rows_geo = None if geo is None else (geo[0][idx], geo[1][idx])
         return training_loss(policy, forward, scenarios[idx], world, cfg, fc, train_xi(idx, e), rows_geo)
 
-    updates, converged_at, history, train_seconds = train(mlp, opt, rollout_loss, cfg, B, progress)
+    updates, converged_at, history, train_seconds, _ = train(mlp, opt, rollout_loss, cfg, B, progress)
 
     R = 1 if eval_noise is None else eval_noise.shape[1]
     q0 = F.starts(scenarios, M)

@@ -37,13 +37,18 @@ def training_fading(world, train_noise, eval_noise, draw):
 
 
 def train(mlp: BatchedMLP, opt: MaskedAdam, rollout_loss, cfg, B: int, progress: bool = False, *,
-          checkpoint=None, fingerprint: str | None = None):
+          checkpoint=None, fingerprint: str | None = None, select: str = "last"):
     """The update loop shared by every per-scenario L4V (``solve``, ``l4v_fleet``): per update,
     every still-training scenario's rollout loss (``rollout_loss(idx, forward, update) ->
     (loss [len(idx)], executed slots)``, on its own rows of the weights through a ``Tape``),
     per-scenario clipping and one masked Adam step; a scenario whose loss has stopped changing
-    (``conv_tol`` for ``conv_patience`` updates) is frozen for good.  Returns ``(updates,
-    converged_at, history, training seconds per scenario)``.
+    (``conv_tol`` for ``conv_patience`` updates) is frozen for good.  A scenario whose loss or
+    gradient is not finite is stopped before its step, with its last finite weights
+    (``diverged_at``: that update; -1 if none).  ``select="best"``: afterwards every scenario
+    holds the weights of its training rollout with the fewest executed slots (then the lowest
+    loss), ``best_at`` the update of that rollout (the caller decides when that selection is
+    honest: a deterministic channel only).  Returns ``(updates, converged_at, history,
+    training seconds per scenario, {"diverged_at", "best_at"})``.
 
     ``checkpoint`` (a ``methods.rl.checkpoint.Checkpoint``; ``fingerprint``: what the run is a
     function of): the whole training state is saved there now and then, and a restarted run
@@ -55,11 +60,18 @@ def train(mlp: BatchedMLP, opt: MaskedAdam, rollout_loss, cfg, B: int, progress:
     converged_at = torch.full((B,), -1, dtype=torch.int64)
     hist_loss = torch.full((B, cfg.max_updates), math.nan, dtype=torch.float64)
     hist_slots = torch.full((B, cfg.max_updates), math.nan, dtype=torch.float64)
+    diverged_at = torch.full((B,), -1, dtype=torch.int64)
+    best_at = torch.full((B,), -1, dtype=torch.int64)
+    if select == "best":   # the weights of each scenario's best training rollout so far
+        best = [p.detach().clone() for p in opt.params]
+        best_key = torch.full((B, 2), math.inf, dtype=torch.float64)    # (slots, loss), lexicographic
+    else:
+        best, best_key = [], torch.zeros(0)
 
     # everything an update changes, in a fixed order (saved and restored in place: the
     # optimiser's parameters are the network's own tensors)
     state = [*opt.params, *opt.m, *opt.v, opt.steps, active, prev, stable, updates, converged_at,
-             hist_loss, hist_slots]
+             hist_loss, hist_slots, diverged_at, best_at, *best, best_key]
     start, elapsed = 0, 0.0
     if checkpoint is not None:
         saved = checkpoint.load(fingerprint)
@@ -85,10 +97,23 @@ def train(mlp: BatchedMLP, opt: MaskedAdam, rollout_loss, cfg, B: int, progress:
         dWs, dbs = tape.grads()
         grads = [g for pair in zip(dWs, dbs) for g in pair]
         clip_grad_norm_per_scenario(grads, cfg.grad_clip)
+        L = loss_i.detach().double()
+        finite = torch.isfinite(L) & torch.stack([g.reshape(len(idx), -1).isfinite().all(1) for g in grads]).all(0)
+        if select == "best":
+            slots = executed.detach().double()
+            improved = finite & ((slots < best_key[idx, 0]) | ((slots == best_key[idx, 0]) & (L < best_key[idx, 1])))
+            rows = idx[improved]
+            for keep, p in zip(best, [t for pair in zip(Ws, bs) for t in pair]):
+                keep[rows] = p.detach()[improved]
+            best_key[rows] = torch.stack((slots, L), 1)[improved]
+            best_at[rows] = e
+        if not bool(finite.all()):    # diverged: stop the scenario, keep its last finite weights
+            diverged_at[idx[~finite]] = e
+            active[idx[~finite]] = False
+            grads, idx, L, executed = [g[finite] for g in grads], idx[finite], L[finite], executed[finite]
         opt.step(grads, idx)
         updates[idx] += 1
 
-        L = loss_i.detach().double()
         hist_loss[idx, e] = L
         hist_slots[idx, e] = executed.double()
         close = (prev[idx] - L).abs() < cfg.conv_tol
@@ -98,13 +123,18 @@ def train(mlp: BatchedMLP, opt: MaskedAdam, rollout_loss, cfg, B: int, progress:
         converged_at[newly] = e - (cfg.conv_patience - 1)
         active[newly] = False
         bar.update(1)
-        bar.set_postfix(active=int(active.sum()), slots=int(executed.max()))
+        bar.set_postfix(active=int(active.sum()), slots=int(executed.max()) if len(executed) else 0)
         if not bool(active.any()):
             break
     bar.close()
+    seconds = (time.perf_counter() - t0) / B
+    if select == "best":
+        with torch.no_grad():
+            for p, keep in zip(opt.params, best):
+                p.copy_(keep)
     used = int(updates.max())
     return (updates, converged_at, {"loss": hist_loss[:, :used], "train_slots": hist_slots[:, :used]},
-            (time.perf_counter() - t0) / B)
+            seconds, {"diverged_at": diverged_at, "best_at": best_at})
 
 
 def _progress(total, enabled):
