@@ -23,8 +23,8 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from .world import (_STREAMS, Rollout, Scenarios, WorldConfig, backlog_bound, fading, sample_channel_noise,
-                    record_actions, service_rate, stack_padded, straight_line_rates, trial_indices)
+from .world import (_STREAMS, Rollout, Scenarios, WorldConfig, backlog_bound, sample_channel_noise,
+                    feedback_loop, service_rate, straight_line_rates, trial_indices)
 
 __all__ = ["starts", "fleet_noise", "fleet_evaluation_draws", "link_rates", "step", "observe", "obs_dim",
            "FleetRollout", "closed_loop_rollout", "lower_bound", "separation_pairs", "separation", "path_lengths"]
@@ -111,30 +111,10 @@ def closed_loop_rollout(policy, scenarios: Scenarios, world: WorldConfig, q0: to
     alloc [B,M,N]])`` from ``q0 [B,M,2]``, with ``noise [B,T,M,N,3]``.  A finished mission
     is frozen; with ``stop_when_done`` the arrays are padded with the final state."""
     scenarios.check_world(world)
-    T = world.horizon if slots is None else slots
-    xi_all = fading(noise, world)
-    users = scenarios.users
-    q, d = q0, scenarios.demand
-    rel = users.unsqueeze(1) - q.unsqueeze(-2)
-    done = torch.zeros(len(scenarios), dtype=torch.bool)
-    qs, ds, rs, acts = [q], [d], [], {}
-    for t in range(T):
-        a = policy(observe(q, rel, d))
-        live = (~done).to(q.dtype)
-        speed = a["speed"] * live.unsqueeze(-1)  # a finished mission hovers and is no longer served
-        q_new, d_new, r, rel_new = step(q, d, users, speed, a["heading"], world, a.get("alloc"),
-                                        None if xi_all is None else xi_all[:, t])
-        keep = done.unsqueeze(-1)
-        q = torch.where(keep.unsqueeze(-1), q, q_new)
-        d = torch.where(keep, d, d_new)
-        rel = torch.where(keep[..., None, None], rel, rel_new)
-        r = r * live.unsqueeze(-1)
-        record_actions(acts, speed, a)
-        qs.append(q), ds.append(d), rs.append(r)
-        done = done | (d.sum(-1) < world.done_threshold)
-        if stop_when_done and bool(done.all()):
-            break
-    positions, backlog, rates, acts = stack_padded(qs, ds, rs, acts, T)
+    positions, backlog, rates, acts = feedback_loop(
+        policy, scenarios.users, q0, scenarios.demand, world, step=step,
+        observe=lambda t, q, rel, d, prev: observe(q, rel, d), slots=slots, noise=noise,
+        stop_when_done=stop_when_done)
     return FleetRollout(positions, backlog, rates), acts
 
 

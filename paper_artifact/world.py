@@ -29,7 +29,7 @@ import torch
 __all__ = [
     "WorldConfig", "RowWorld", "Scenarios", "sample_scenarios", "sample_channel_noise", "evaluation_draws",
     "fading", "service_rate", "step", "observe", "obs_dim", "Rollout", "rollout",
-    "closed_loop_rollout", "freeze_after_completion", "completion_slots", "trial_indices", "completion_lower_bound",
+    "closed_loop_rollout", "feedback_loop", "freeze_after_completion", "completion_slots", "trial_indices", "completion_lower_bound",
     "propulsion_power", "energy_per_slot", "ROTARY_WING",
 ]
 
@@ -433,33 +433,52 @@ def closed_loop_rollout(policy, scenarios: Scenarios, world: WorldConfig, *,
     stacked actions (``speed``, ``heading`` ``[B,T]``, ``alloc`` ``[B,T,N]`` if given).
     """
     scenarios.check_world(world)
+    obs_fn = (lambda t, q, rel, d, prev: observe(q, rel, d)) if observe_fn is None else observe_fn
+    positions, backlog, rates, acts = feedback_loop(
+        policy, scenarios.users, scenarios.start, scenarios.demand, world, step=step, observe=obs_fn,
+        slots=slots, noise=noise, stop_when_done=stop_when_done)
+    return Rollout(positions, backlog, rates), acts
+
+
+def feedback_loop(policy, users: torch.Tensor, q0: torch.Tensor, d0: torch.Tensor, world: WorldConfig, *,
+                  step, observe, slots: int | None = None, noise: torch.Tensor | None = None,
+                  stop_when_done: bool = True):
+    """The closed loop itself, for any shape of the AAV state: one AAV (``q [B,2]``, this
+    module's ``step``) or a fleet (``q [B,M,2]``, ``fleet.step``).  ``observe(t, q, rel, d,
+    prev) -> obs``; ``step(q, d, users, speed, heading, world, alloc, xi) -> (q, d, r, rel)``.
+
+    The "frozen after completion" rule lives here: once a scenario's backlog is below
+    ``done_threshold`` its speed is 0, it is no longer served and its state no longer
+    changes.  Returns ``(positions, backlog, rates, actions)`` stacked along slot axis 1 and
+    padded with the final state up to ``slots`` (``stack_padded``)."""
     T = world.horizon if slots is None else slots
     xi_all = fading(noise, world)
-    users = scenarios.users
-    q, d = scenarios.start, scenarios.demand
-    rel = users - q.unsqueeze(-2)
-    done = torch.zeros(len(scenarios), dtype=torch.bool)
+    q, d = q0, d0
+    rel = users.reshape(users.shape[0], *([1] * (q.dim() - 2)), *users.shape[1:]) - q.unsqueeze(-2)
+    done = torch.zeros(len(q), dtype=torch.bool)
+
+    def rows(mask, like):   # a per-scenario [B] mask, broadcast against ``like``
+        return mask.reshape(-1, *([1] * (like.dim() - 1)))
+
     qs, ds, rs, acts = [q], [d], [], {}
     obs = None
     for t in range(T):
-        obs = observe(q, rel, d) if observe_fn is None else observe_fn(t, q, rel, d, obs)
+        obs = observe(t, q, rel, d, obs)
         a = policy(obs)
         live = (~done).to(q.dtype)
-        speed = a["speed"] * live  # a finished mission hovers and is no longer served
+        speed = a["speed"] * rows(live, a["speed"])  # a finished mission hovers and is no longer served
         q_new, d_new, r, rel_new = step(q, d, users, speed, a["heading"], world, a.get("alloc"),
                                         None if xi_all is None else xi_all[:, t])
-        keep = done.unsqueeze(-1)
-        q = torch.where(keep, q, q_new)
-        d = torch.where(keep, d, d_new)
-        rel = torch.where(keep.unsqueeze(-1), rel, rel_new)
-        r = r * live.unsqueeze(-1)
+        q = torch.where(rows(done, q), q, q_new)
+        d = torch.where(rows(done, d), d, d_new)
+        rel = torch.where(rows(done, rel), rel, rel_new)
+        r = r * rows(live, r)
         record_actions(acts, speed, a)
         qs.append(q), ds.append(d), rs.append(r)
         done = done | (d.sum(-1) < world.done_threshold)
         if stop_when_done and bool(done.all()):
             break
-    positions, backlog, rates, acts = stack_padded(qs, ds, rs, acts, T)
-    return Rollout(positions, backlog, rates), acts
+    return stack_padded(qs, ds, rs, acts, T)
 
 
 def record_actions(acts: dict, speed: torch.Tensor, a: dict) -> None:
