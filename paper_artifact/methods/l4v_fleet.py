@@ -192,7 +192,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
         rows_geo = None if geo is None else (geo[0][idx], geo[1][idx])
         return training_loss(policy, forward, scenarios[idx], world, cfg, fc, train_xi(idx, e), rows_geo)
 
-    updates, converged_at, history, train_seconds, _ = train(mlp, opt, rollout_loss, cfg, B, progress)
+    updates, converged_at, history, train_seconds, marks = train(mlp, opt, rollout_loss, cfg, B, progress)
 
     R = 1 if eval_noise is None else eval_noise.shape[1]
     q0 = F.starts(scenarios, M)
@@ -208,6 +208,8 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
                                   allocation="free" if cfg.learn_allocation else "equal",
                                   formation=fc.formation if M > 1 else 0)
         m["converged_at"] = converged_at.numpy()
+        m["diverged"] = (marks["diverged_at"] >= 0).numpy()     # the shared loop's divergence stop
+        m["diverged_at"] = marks["diverged_at"].numpy()
         tables.append(m)
         positions = roll.positions[:, :, 0] if M == 1 else roll.positions
         trajs.append({"positions": positions, "backlog": roll.backlog,
