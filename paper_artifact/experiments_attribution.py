@@ -60,7 +60,7 @@ READINGS = {"GA released, released scoring": ("GA released", "released_eval_slot
 
 SETTINGS = {"default": {}, "eta=0.5": {"eta": 0.5}, "L=25": {"area_size": 25.0}}
 # smoke (CI time): two layouts and a few updates / generations, since an untrained L4V
-# rolls out to the 500-slot horizon (about 100 s a shard at the smoke profile's 40 updates
+# rolls out to the 500-slot horizon (about 100 s a shard at 40 updates
 # on the loaded 2-core machine); quick and paper: the profile's trials and budgets
 TRIALS = {"smoke": 2}
 BUDGETS = {"smoke": {"l4v": {"max_updates": 3}, "ga": {"max_generations": 3}}}
