@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 __all__ = ["Stress", "structural_wired"]
 
-_NB = _FIG = "fig_stress_structural"
+_NB = _FIG = "fig_stress"
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from __future__ import annotations
 __all__ = ["NOTEBOOKS", "EXPERIMENTS_OF", "SOURCES", "PARAMETERS", "source"]
 
 NOTEBOOKS = ("l4v_default", "fig_area_noise", "fig_density_gain", "tab_compute", "fig_alloc_energy", "fig_traj",
-             "fig_stress", "fig_stress_structural", "attribution")
+             "fig_stress", "attribution")
 
 # pages that are not their own source notebook, and their parameters
 SOURCES = {"fig_area_noise": "sweeps.ipynb", "fig_density_gain": "sweeps.ipynb"}
@@ -34,12 +34,11 @@ EXPERIMENTS_OF = {"l4v_default": ("l4v_default",), "fig_area_noise": ("sweep_are
                   "tab_compute": ("baselines_default", "compute_single"),
                   "fig_traj": ("baselines_default",),
                   "fig_alloc_energy": ("energy_gamma", "energy_calibrated", "alloc_paired", "alloc_power"),
-                  # each deployment experiment runs the training it needs first (Experiment.needs)
+                  # each deployment experiment runs the training it needs first (Experiment.needs);
+                  # then Fig. 6 (c, d, e), in the background run's priority order: pretraining first
                   "fig_stress": ("stress_deploy", "stress_beta", "stress_deploy25", "stress_planners",
-                                 "stress_planners25"),
-                  # Fig. 6 (c, d, e), in the background run's priority order: pretraining first
-                  "fig_stress_structural": ("zeroshot", "zeroshot_ood_area", "zeroshot_ood_users", "zeroshot_reference",
-                                            "nofly", "fleet", "fleet_wsep"),
+                                 "stress_planners25", "zeroshot", "zeroshot_ood_area", "zeroshot_ood_users",
+                                 "zeroshot_reference", "nofly", "fleet", "fleet_wsep"),
                   # the claims' statistics also read the sweeps, released_ga_* and power_* (computed or not)
                   "attribution": ("attribution", "baselines_default")}
 

@@ -1,6 +1,6 @@
 """Fig. 6 (c, d, e): two AAVs under one radio budget (R3), a no-fly region (R4) and the
 zero-shot policy (R5, H3).  Measures (one function per claim id), tables and figures of
-``fig_stress_structural.ipynb``, from the rows of the experiments in
+``fig_stress.ipynb`` (panels c, d, e), from the rows of the experiments in
 ``experiments_structural``.  Statistics are over every (trial, evaluation draw) rollout;
 capped and collided runs count as 500 slots.
 """

@@ -177,7 +177,7 @@ def test_smoke_profile_renders_end_to_end(tmp_path):
     for cid in ("A1", "A2", "E1", "E2", "E3", "E4"):
         m = claims.measurement(cid, "smoke")
         assert m is not None and m["complete"], (cid, m)
-    for name in ("fig_stress", "fig_stress_extra"):                 # Fig. 6 a, b, f and beyond
+    for name in ("fig_stress", "fig_stress_extra", "fig_stress_structural"):   # Fig. 6, every panel
         assert (ROOT / "figures" / "smoke" / f"{name}.png").stat().st_size > 1000
     for cid in ("R1", "R2", "R6"):
         m = claims.measurement(cid, "smoke")
