@@ -16,7 +16,8 @@ from scipy import stats
 from . import experiments as ex
 from .measures import claim
 from .experiments_alloc_energy import C_V_CALIBRATED
-from .world import ROTARY_WING, WorldConfig, propulsion_power
+from .energy import ROTARY_WING, propulsion_power
+from .world import WorldConfig
 
 __all__ = ["load", "missing_text", "pairs", "pair_summary", "bootstrap_reduction", "measure_A1",
            "measure_A2", "energy_points", "measure_E1", "measure_E2", "measure_E3", "measure_E4",

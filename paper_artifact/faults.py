@@ -28,7 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .world import _STREAMS, WorldConfig, observe
+from .scenarios import _STREAMS
+from .world import WorldConfig, observe
 
 __all__ = ["KINDS", "ObservationFaults", "check", "draw"]
 

@@ -11,7 +11,7 @@
   AAV and a fleet are scored on shared draws.
 * ``M = 1`` is today's single-AAV model exactly: the same floating-point operations in the
   same order (tested against ``world.step``, ``world.closed_loop_rollout`` and
-  ``world.completion_lower_bound``).
+  ``bounds.completion_lower_bound``).
 
 The slot convention is ``world.py``'s: the action of slot ``t`` moves every AAV from
 ``q[t]`` to ``q[t+1]`` and the slot is served at ``q[t+1]``.
@@ -23,8 +23,10 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from .world import (_STREAMS, Rollout, Scenarios, WorldConfig, backlog_bound, sample_channel_noise,
-                    feedback_loop, service_rate, straight_line_rates, trial_indices)
+from .bounds import backlog_bound, straight_line_rates
+from .scenarios import _STREAMS
+from .world import (Rollout, Scenarios, WorldConfig, feedback_loop, sample_channel_noise, service_rate,
+                    trial_indices)
 
 __all__ = ["starts", "fleet_noise", "fleet_evaluation_draws", "link_rates", "step", "observe", "obs_dim",
            "FleetRollout", "closed_loop_rollout", "lower_bound", "separation_pairs", "separation", "path_lengths"]
@@ -121,9 +123,9 @@ def closed_loop_rollout(policy, scenarios: Scenarios, world: WorldConfig, q0: to
 def lower_bound(scenarios: Scenarios, world: WorldConfig, q0: torch.Tensor, *,
                 noise: torch.Tensor | None = None, allocation: str = "equal") -> torch.Tensor:
     """A certified lower bound on the completion slot of M AAVs from ``q0 [B,M,2]`` (int64 ``[B]``);
-    ``noise [B,T,M,N,3]`` fixes the draw.  For M = 1 it is ``world.completion_lower_bound``.
+    ``noise [B,T,M,N,3]`` fixes the draw.  For M = 1 it is ``bounds.completion_lower_bound``.
 
-    Proof (``world.completion_lower_bound``'s, per link).  After ``s`` moves AAV ``j`` is at
+    Proof (``bounds.completion_lower_bound``'s, per link).  After ``s`` moves AAV ``j`` is at
     least ``rho_{j,i}(s) = max(|q_j[0] - w_i| - s v_max, 0)`` from user ``i``, so the rate of
     link ``(j, i)`` is at most ``rbar_{j,i}[s] = ln(1 + eta xi_{j,i}[s] / (sigma2 max(rho^2,
     delta)^(nu/2)))`` per unit of ``N a_{j,i}``.  With a free allocation ``sum_j a_{j,i} <= 1``

@@ -32,7 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .world import Scenarios, WorldConfig, _trial_rng, trial_indices
+from .scenarios import Scenarios, _trial_rng, trial_indices
+from .world import WorldConfig
 
 __all__ = ["RHO", "RADIUS", "MARGIN", "BUFFER", "WEIGHT", "ObstacleScenarios", "sample_scenarios",
            "segment_distance", "clearance", "barrier", "observe", "OBS_EXTRA"]

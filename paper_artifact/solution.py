@@ -12,7 +12,9 @@ from dataclasses import dataclass, field
 import pandas as pd
 import torch
 
-from .world import Rollout, Scenarios, WorldConfig, completion_lower_bound, completion_slots, energy_per_slot
+from .bounds import completion_lower_bound
+from .energy import energy_per_slot
+from .world import Rollout, Scenarios, WorldConfig, completion_slots
 
 __all__ = ["Solution", "mission_metrics", "fleet_mission_metrics", "on_held_out_draws", "METRIC_COLUMNS",
            "check_budget"]

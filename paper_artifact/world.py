@@ -26,11 +26,17 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
+# The scenarios and their random streams live in ``scenarios``, the certified lower bound in
+# ``bounds``, the propulsion energy in ``energy``.  The scenario names are re-exported here:
+# nearly every caller takes a world and its scenarios together.
+from .scenarios import (Scenarios, evaluation_draws, sample_channel_noise, sample_scenarios,
+                        trial_generator, trial_indices)
+
 __all__ = [
     "WorldConfig", "RowWorld", "Scenarios", "sample_scenarios", "sample_channel_noise", "evaluation_draws",
+    "trial_indices", "trial_generator",
     "fading", "service_rate", "step", "observe", "obs_dim", "Rollout", "rollout",
-    "closed_loop_rollout", "feedback_loop", "freeze_after_completion", "completion_slots", "trial_indices", "completion_lower_bound",
-    "propulsion_power", "energy_per_slot", "ROTARY_WING",
+    "closed_loop_rollout", "feedback_loop", "freeze_after_completion", "completion_slots",
 ]
 
 
@@ -155,168 +161,6 @@ class RowWorld:
         for name in self.ROW_FIELDS:
             setattr(new, name, getattr(self, name)[rows])
         return new
-
-
-# ---------------------------------------------------------------------------
-# Scenarios
-# ---------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Scenarios:
-    """A batch of problem instances: users ``[B,N,2]``, demand ``[B,N]``, start ``[B,2]``."""
-
-    users: torch.Tensor
-    demand: torch.Tensor
-    start: torch.Tensor
-
-    def __post_init__(self):
-        for name in ("users", "demand", "start"):
-            if not isinstance(getattr(self, name), torch.Tensor):
-                raise ValueError(f"Scenarios.{name} must be a torch.Tensor, "
-                                 f"got {type(getattr(self, name)).__name__}")
-        u, d, s = self.users, self.demand, self.start
-        if u.dim() != 3 or u.shape[-1] != 2:
-            raise ValueError(f"Scenarios.users must have shape [B,N,2], got {list(u.shape)}")
-        B, N = u.shape[:2]
-        if B < 1 or N < 1:
-            raise ValueError(f"Scenarios.users needs B >= 1 and N >= 1, got {list(u.shape)}")
-        if list(d.shape) != [B, N]:
-            raise ValueError(f"Scenarios.demand must have shape [B,N]={[B, N]}, got {list(d.shape)}")
-        if list(s.shape) != [B, 2]:
-            raise ValueError(f"Scenarios.start must have shape [B,2]={[B, 2]}, got {list(s.shape)}")
-        for name in ("users", "demand", "start"):
-            t = getattr(self, name)
-            if not torch.is_floating_point(t) or not torch.isfinite(t).all():
-                raise ValueError(f"Scenarios.{name} must be finite floating point")
-        if (d < 0).any():
-            raise ValueError(f"Scenarios.demand must be >= 0, got min {d.min().item()}")
-
-    @classmethod
-    def from_arrays(cls, users, demand, start=None, dtype=torch.float32) -> "Scenarios":
-        """Build from array-likes; a single instance (``[N,2]``, ``[N]``) is batched."""
-        users = torch.as_tensor(np.asarray(users, dtype=np.float64), dtype=dtype)
-        demand = torch.as_tensor(np.asarray(demand, dtype=np.float64), dtype=dtype)
-        if users.dim() == 2:
-            users, demand = users[None], demand[None]
-        if start is None:
-            start = torch.zeros(users.shape[0], 2, dtype=dtype)
-        else:
-            start = torch.as_tensor(np.asarray(start, dtype=np.float64), dtype=dtype)
-            if start.dim() == 1:
-                start = start[None]
-        return cls(users, demand, start)
-
-    def __len__(self) -> int:
-        return self.users.shape[0]
-
-    @property
-    def num_users(self) -> int:
-        return self.users.shape[1]
-
-    def __getitem__(self, idx) -> "Scenarios":
-        if isinstance(idx, int):
-            idx = slice(idx, idx + 1)
-        return Scenarios(self.users[idx], self.demand[idx], self.start[idx])
-
-    def to(self, dtype=None) -> "Scenarios":
-        return Scenarios(self.users.to(dtype), self.demand.to(dtype), self.start.to(dtype))
-
-    @property
-    def dtype(self) -> torch.dtype:
-        return self.users.dtype
-
-    def check_world(self, world: WorldConfig) -> None:
-        if self.num_users != world.num_users:
-            raise ValueError(f"Scenarios have {self.num_users} users but "
-                             f"WorldConfig.num_users={world.num_users}")
-
-
-def _trial_rng(seed: int, index: int, stream: str) -> np.random.Generator:
-    # A counter-based seed: trial i's numbers depend on (seed, stream, i) only, so a
-    # trial can be re-run alone and a batch can grow without changing old trials.
-    for name, v in (("seed", seed), ("trial index", index)):
-        # int(1.5) would silently be seed 1: only whole numbers are seeds
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
-            raise ValueError(f"{name} must be a non-negative integer, got {v!r}")
-    return np.random.default_rng([int(seed), _STREAMS[stream], int(index)])
-
-
-# "channel" holds the held-out evaluation draws, "channel_train" the draws that training or
-# planning may sample: disjoint streams, so no evaluation draw is ever seen before scoring.
-_STREAMS = {"layout": 0, "channel": 1, "policy": 2, "method": 3, "observation": 4,
-            "channel_train": 5, "obstacle": 6, "pretrain": 7}
-# "obstacle": the no-fly-region layouts (obstacle.py); "pretrain": the layouts a zero-shot policy
-# is pretrained on, a stream no test layout is ever drawn from
-
-
-def trial_indices(first, n: int) -> list[int]:
-    """The trial indices of a batch of ``n`` scenarios: ``first, first+1, ...`` for an int
-    ``first``, or ``first`` itself, one index per scenario (a batch stacked from several
-    settings' blocks of trials, each numbered from its own ``first``)."""
-    if isinstance(first, (int, np.integer)) and not isinstance(first, bool):
-        return list(range(int(first), int(first) + n))
-    index = [int(i) for i in first]
-    if len(index) != n:
-        raise ValueError(f"first: {len(index)} trial indices for a batch of {n} scenarios")
-    return index
-
-
-def trial_generator(seed: int, index: int, stream: str) -> torch.Generator:
-    """A torch generator owned by one trial (used for network initialisation etc.)."""
-    g = torch.Generator()
-    g.manual_seed(int(_trial_rng(seed, index, stream).integers(2**63 - 1)))
-    return g
-
-
-def sample_scenarios(world: WorldConfig, n: int, seed: int, *, first: int = 0,
-                     dtype=torch.float32, stream: str = "layout") -> Scenarios:
-    """``n`` layouts: users uniform in ``[-L/2, L/2]^2``, demand uniform in ``[2, 4)``,
-    start at the origin (Sec. VI-A).  Scenario ``first + i`` depends only on ``(seed, first + i)``
-    (and ``stream``: ``"pretrain"`` draws the pretraining layouts, disjoint from every test layout)."""
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"sample_scenarios: n must be a positive integer, got {n!r}")
-    if stream not in ("layout", "pretrain"):
-        raise ValueError(f"sample_scenarios: stream must be 'layout' or 'pretrain', got {stream!r}")
-    N, L = world.num_users, world.area_size
-    users = np.empty((n, N, 2))
-    demand = np.empty((n, N))
-    for i in range(n):
-        rng = _trial_rng(seed, first + i, stream)
-        users[i] = (rng.random((N, 2)) - 0.5) * L
-        demand[i] = 2.0 + 2.0 * rng.random(N)
-    return Scenarios(torch.as_tensor(users, dtype=dtype), torch.as_tensor(demand, dtype=dtype),
-                     torch.zeros(n, 2, dtype=dtype))
-
-
-def sample_channel_noise(world: WorldConfig, n: int, slots: int, seed: int, *, first: int = 0,
-                         dtype=torch.float32, stream: str = "channel",
-                         draw: int | None = None) -> torch.Tensor:
-    """Standard normals ``[n, slots, N, 3]`` (eps, eps_r, eps_i of eq. fading), one
-    stream per trial so that trial ``first + i`` depends only on ``(seed, first + i)``.
-
-    ``stream="channel"`` is the held-out evaluation stream, ``"channel_train"`` the one
-    training and planning may use.  ``draw`` numbers further independent draws of a trial
-    (evaluation rollout ``r``, training update ``e``): ``(seed, trial, stream, draw)``;
-    ``draw=None`` is the original single draw of the evaluation stream."""
-    if stream not in ("channel", "channel_train"):
-        raise ValueError(f"sample_channel_noise: stream must be 'channel' or 'channel_train', got {stream!r}")
-
-    def rng(index):
-        if draw is None:
-            return _trial_rng(seed, index, stream)
-        return np.random.default_rng([int(seed), _STREAMS[stream], int(index), int(draw)])
-
-    eps = np.stack([rng(i).standard_normal((slots, world.num_users, 3))
-                    for i in trial_indices(first, n)])
-    return torch.as_tensor(eps, dtype=dtype)
-
-
-def evaluation_draws(world: WorldConfig, n: int, rollouts: int, seed: int, *, first: int = 0,
-                     dtype=torch.float32) -> torch.Tensor:
-    """The held-out evaluation draws ``[n, R, horizon, N, 3]``: rollout ``r`` of trial ``i``
-    is ``(seed, i, "channel", r)``, the same for every arm and method scored on it."""
-    return torch.stack([sample_channel_noise(world, n, world.horizon, seed, first=first, dtype=dtype,
-                                             draw=r) for r in range(rollouts)], 1)
 
 
 # ---------------------------------------------------------------------------
@@ -530,85 +374,3 @@ def freeze_after_completion(roll: Rollout, speed: torch.Tensor, world: WorldConf
     rates = torch.where(after[:, 1:, None], torch.zeros_like(roll.rates), roll.rates)
     speed = torch.where(after[:, 1:], torch.zeros_like(speed), speed)
     return Rollout(positions, backlog, rates), speed
-
-
-def completion_lower_bound(scenarios: Scenarios, world: WorldConfig, *,
-                           noise: torch.Tensor | None = None,
-                           allocation: str = "equal") -> torch.Tensor:
-    """A certified per-instance lower bound on the completion slot (int64 ``[B]``).
-
-    Claim: no feasible trajectory (``|q[t+1]-q[t]| <= v_max``) finishes before the
-    returned slot.
-
-    Proof.  Write ``r_i = |q[0] - w_i|``.  After ``s`` moves the AAV is at distance
-    ``|q[s] - w_i| >= rho_i(s) = max(r_i - s v_max, 0)`` from user ``i`` (triangle
-    inequality).  Under equal split the rate of user ``i`` in slot ``s`` depends only on
-    that distance (and on the fixed draw ``xi_i[s]``) and is non-increasing in it, so
-    ``R_i[s] <= Rbar_i[s] := ln(1 + eta xi_i[s] / (sigma2 max(rho_i(s)^2, delta)^(nu/2)))``.
-    The recursion ``d[t] = max(0, d[t-1] - tau R[t])`` with ``R >= 0`` unrolls to
-    ``d_i[t] = max(0, D_i - tau sum_{s<=t} R_i[s])``, which is non-increasing in every
-    ``R_i[s]``; hence ``d_i[t] >= dbar_i[t] := max(0, D_i - tau sum_{s<=t} Rbar_i[s])``
-    for every trajectory, and the total backlog is at least ``sum_i dbar_i[t]``.  The
-    mission cannot have succeeded at slot ``t`` while ``sum_i dbar_i[t] >= success_tol N``.
-    The bound is the first ``t >= 1`` with ``sum_i dbar_i[t] < success_tol N`` (capped at
-    the horizon, like ``completion_slots``).  ``Rbar_i`` is what user ``i`` receives by
-    flying straight at it at ``v_max`` and hovering on it, so each user's own term is
-    tight; the bound is loose only because it lets every user have the AAV at once.
-
-    With ``allocation="free"`` (learned allocation, ``0 <= a_i <= 1``) the per-user rate
-    factor ``N a_i`` is at most ``N``, and the same argument holds with ``Rbar`` scaled
-    by ``N``.  ``noise`` (``[B,T,N,3]``) fixes the fading draw of the rollouts compared.
-    """
-    if allocation not in ("equal", "free"):
-        raise ValueError(f"allocation must be 'equal' or 'free', got {allocation!r}")
-    scenarios.check_world(world)
-    dt = torch.float64
-    r0 = torch.linalg.vector_norm(scenarios.users.to(dt) - scenarios.start.to(dt).unsqueeze(1), dim=-1)
-    rbar = straight_line_rates(r0, world, noise) * (world.num_users if allocation == "free" else 1.0)
-    return backlog_bound(scenarios.demand, rbar, world)
-
-
-def straight_line_rates(r0: torch.Tensor, world: WorldConfig, noise: torch.Tensor | None = None) -> torch.Tensor:
-    """``Rbar [B, T, ...]`` of ``completion_lower_bound``: the equal-split rate of slot ``s`` at
-    distance ``rho(s) = max(r0 - s v_max, 0)`` from start distances ``r0 [B, ...]`` (float64), on
-    the draw ``noise [B, T, ..., 3]``."""
-    T = world.horizon
-    dt = torch.float64
-    s = torch.arange(1, T + 1, dtype=dt).view(1, T, *([1] * (r0.dim() - 1)))
-    rho = (r0.unsqueeze(1) - s * world.v_max).clamp(min=0.0)
-    path = (rho ** 2).clamp(min=world.delta) ** (world.nu / 2.0)
-    snr = world.eta / (world.sigma2 * path)
-    xi = fading(None if noise is None else noise.to(dt)[:, :T], world)
-    if xi is not None:
-        snr = snr * xi
-    return torch.log1p(snr)
-
-
-def backlog_bound(demand: torch.Tensor, rbar: torch.Tensor, world: WorldConfig) -> torch.Tensor:
-    """The first slot at which the backlog under the rate bounds ``rbar [B, T, N]`` can be below
-    ``success_tol N`` (the backlog recursion is monotone in every rate)."""
-    dt = torch.float64
-    dbar = (demand.to(dt).unsqueeze(1) - world.tau * rbar.cumsum(1)).clamp(min=0.0)
-    return completion_slots(torch.cat((demand.to(dt).unsqueeze(1), dbar), 1), world)
-
-
-# ---------------------------------------------------------------------------
-# Propulsion energy (eq. energy, Zeng & Zhang's rotary-wing model)
-# ---------------------------------------------------------------------------
-
-ROTARY_WING = dict(P0=79.86, Pi=88.63, U_tip=120.0, v0=4.03, d0=0.6, rho=1.225, s=0.05, A=0.503)
-
-
-def propulsion_power(v: torch.Tensor, c_v: float = 1.0, **constants) -> torch.Tensor:
-    """Eq. (energy) at speed ``c_v v``; about 168.5 W at hover with the standard constants."""
-    k = {**ROTARY_WING, **constants}
-    vb = c_v * v
-    v2 = vb * vb
-    induced = torch.sqrt(torch.sqrt(1.0 + v2 * v2 / (4.0 * k["v0"] ** 4)) - v2 / (2.0 * k["v0"] ** 2))
-    return (k["P0"] * (1.0 + 3.0 * v2 / k["U_tip"] ** 2) + k["Pi"] * induced
-            + 0.5 * k["d0"] * k["rho"] * k["s"] * k["A"] * v2 * vb)
-
-
-def energy_per_slot(v: torch.Tensor, world: WorldConfig, c_v: float = 1.0) -> torch.Tensor:
-    """Energy ``P(c_v v) tau`` of each slot (eq. j_energy's summand)."""
-    return propulsion_power(v, c_v) * world.tau

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 import torch
 
+from paper_artifact.bounds import completion_lower_bound
 from paper_artifact.methods import ga
-from paper_artifact.world import (Scenarios, WorldConfig, completion_lower_bound, completion_slots,
-                                  rollout, sample_scenarios, trial_generator)
+from paper_artifact.world import (Scenarios, WorldConfig, completion_slots, rollout, sample_scenarios,
+                                  trial_generator)
 
 torch.set_num_threads(1)
 

@@ -11,7 +11,7 @@ PACKAGE = Path(__file__).resolve().parent.parent / "paper_artifact"
 # Bottom to top; a module may import its own layer and those below.  The design's list,
 # with every other module placed where it belongs (a new module must be placed here).
 LAYERS = [
-    ("world", ["world", "fleet", "obstacle"]),
+    ("world", ["world", "scenarios", "bounds", "energy", "fleet", "obstacle"]),
     ("files", ["files", "provenance", "cli", "runlog"]),                     # paths, atomic writes, provenance
     ("nets", ["nets"]),
     ("solution", ["solution"]),

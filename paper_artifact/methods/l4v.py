@@ -61,8 +61,9 @@ import torch
 
 from ..nets import BatchedMLP, Tape
 from ..solution import Solution, check_budget, mission_metrics
-from ..world import (Scenarios, WorldConfig, closed_loop_rollout, energy_per_slot, evaluation_draws,
-                     obs_dim, observe, sample_channel_noise, service_rate, step, trial_indices)
+from ..energy import energy_per_slot
+from ..world import (Scenarios, WorldConfig, closed_loop_rollout, evaluation_draws, obs_dim, observe,
+                     sample_channel_noise, service_rate, step, trial_indices)
 from .l4v_train import optimizer, train, training_fading
 from .rl.checkpoint import fingerprint
 from .spec import Method, validate_config
