@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from paper_artifact.methods import l4v
+from paper_artifact.methods import l4v, l4v_loss
 from paper_artifact.world import WorldConfig, sample_scenarios
 
 from .easy import EASY
@@ -59,7 +59,7 @@ def test_select_best_is_refused_under_a_stochastic_channel():
 
 
 def test_vector_heading_has_no_seam():
-    seg = l4v._Segment()
+    seg = l4v_loss._Segment()
     for h in (math.pi - 0.01, -math.pi + 0.01):     # a small turn through the -x direction
         seg.add(torch.ones(1, dtype=torch.bool), torch.zeros(1, 2), torch.ones(1, 1),
                 {"heading": torch.tensor([h]), "speed": torch.zeros(1)})

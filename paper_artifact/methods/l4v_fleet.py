@@ -103,7 +103,7 @@ class FleetPolicy:
 def training_loss(policy: FleetPolicy, forward, scenarios: Scenarios, world: WorldConfig, cfg: L4VConfig,
                   fc: FleetConfig, xi: torch.Tensor | None = None, geo=None):
     """One closed-loop training rollout of every row; the per-row loss ``[B]`` and the executed
-    slots.  The terms are ``l4v.training_loss``'s (collected per slot, summed in float64 on
+    slots.  The terms are ``l4v_loss.training_loss``'s (collected per slot, summed in float64 on
     the stacked slots), summed over the AAVs, plus the separation penalty and the barrier."""
     users = scenarios.users
     M = fc.fleet
@@ -120,7 +120,7 @@ def training_loss(policy: FleetPolicy, forward, scenarios: Scenarios, world: Wor
         if not bool(alive.any()):
             break
 
-    def total(x):   # float64 sums over the slots, as in l4v._Segment.terms
+    def total(x):   # float64 sums over the slots, as in l4v_loss._Segment.terms
         return x.sum(1, dtype=torch.float64)
 
     m = torch.stack(al, 1).to(d.dtype)                                   # [B, slots]: alive before the slot

@@ -7,7 +7,7 @@ redraws the layout each episode): ``pretrain_layouts / pretrain_batch`` updates,
 fresh layouts ``(pretrain_seed, u B + b, "pretrain")`` with a fresh channel draw
 ``(pretrain_seed, u B + b, "channel_train")`` apiece (1,600 updates of one layout: 1,600
 layouts); the released loss on the full horizon with the early stop at completion
-(``l4v.training_loss``), AdamW, the gradient of the minibatch's mean loss clipped to norm
+(``l4v_loss.training_loss``), AdamW, the gradient of the minibatch's mean loss clipped to norm
 ``C``, no convergence stop.  The heads are the nominal ones (learned allocation included).
 Layouts come from the ``"pretrain"`` stream under seed 1, test layouts from the ``"layout"``
 stream under seed 0, so no test layout can be a pretraining layout (tested).  A process
@@ -37,7 +37,7 @@ from ..nets import BatchedMLP, MaskedAdam, Tape, clip_grad_norm_per_scenario
 from ..solution import Solution, check_budget, mission_metrics
 from ..world import (Scenarios, WorldConfig, closed_loop_rollout, evaluation_draws, fading, obs_dim, observe,
                      sample_channel_noise, sample_scenarios, trial_indices)
-from . import l4v
+from . import l4v, l4v_loss
 from .l4v import L4VConfig, L4VPolicy
 from .l4v_train import _progress
 from .spec import Method, variant_execute
@@ -102,7 +102,7 @@ def pretrain(world: WorldConfig, zc: ZeroShotConfig, cfg: L4VConfig, progress: b
         # the one network, seen by every layout of the minibatch: its rows are views of it
         tape = Tape([W.detach().expand(nb, -1, -1).requires_grad_() for W in mlp.weights],
                     [b.detach().expand(nb, -1).requires_grad_() for b in mlp.biases])
-        loss_i, executed = l4v.training_loss(policy, tape.forward, layouts, world, cfg, xi)
+        loss_i, executed = l4v_loss.training_loss(policy, tape.forward, layouts, world, cfg, xi)
         loss_i.sum().backward()
         dWs, dbs = tape.grads()
         grads = [g.mean(0, keepdim=True) for pair in zip(dWs, dbs) for g in pair]   # of the mean loss
