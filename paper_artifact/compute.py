@@ -31,7 +31,7 @@ import torch
 
 from . import methods as _methods
 from .files import ROOT
-from .world import Scenarios, WorldConfig, closed_loop_rollout
+from .world import Scenarios, WorldConfig, closed_loop_rollout, sample_scenarios
 
 __all__ = ["executor", "time_execution", "execution_table", "recorded_execution", "PAPER_TIMES",
            "compute_table", "formatted", "measure_claims"]
@@ -119,7 +119,7 @@ def execution_table(profile: str = "paper", data_root=None, repeats: int = 30) -
             continue
         table = ex._manifest.verified_table(s, data_root)
         artifacts = torch.load(path.with_suffix(".pt"), weights_only=True)
-        scen = ex.sample_scenarios(s.world, s.n, s.seed, first=s.first)
+        scen = sample_scenarios(s.world, s.n, s.seed, first=s.first)
         slots = max(1, math.floor(float(table.completion_slots.median()) + 0.5))
         kw = dict(slots=slots, repeats=repeats, budget=s.budget, seed=s.seed, first=s.first)
         single = time_execution(s.method, artifacts, scen, s.world, rows=[0], **kw)

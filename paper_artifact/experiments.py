@@ -1,240 +1,50 @@
-"""Experiment specs, profiles, shards and the result cache.
+"""Running experiments: shards computed, stored and read, and the command line.
 
-An ``Experiment`` names the methods, the world around which it varies one parameter,
-and the seed.  A ``Profile`` sets the number of trials and the budgets (``smoke`` for CI,
-``quick`` for a reviewer's first look, ``paper`` for the paper's trial counts and
-budgets).  Together they expand into ``Shard``s: one method on one setting for a block
-of trials.  A shard's result is a tidy table (one row per trial, the same metric
+What to run is ``specs`` (profiles, experiments, the table of them) and ``shard`` (an
+experiment expanded into shards, and one shard or a group of them solved); this module
+re-exports their names, so ``experiments`` is the one namespace a notebook, a test or a
+script needs.  A shard's result is a tidy table (one row per trial, the same metric
 columns for every method, plus provenance) written atomically to
 ``data/<profile>/shards/<method>/<key>__trials<i>-<j>.csv`` next to a ``.pt`` file
 with its trajectories and training traces.  The key hashes everything the result
 depends on, so a rerun skips finished shards, a changed spec recomputes only what
 changed, and an interrupted run resumes and loses nothing finished.
-
-Scenarios are paired: trial ``i`` of a setting is the same layout for every method
-(``sample_scenarios(world, ..., seed)``, scenario ``i`` depending only on ``(seed, i)``).
 """
 from __future__ import annotations
 
 import contextlib
 import dataclasses
 import datetime as _dt
-import functools
-import hashlib
-import inspect
 import json
 import os
 import sys
-import time
 import warnings
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
 import torch
 
-from . import experiments_alloc_energy as _fig4
 from . import experiments_stress as _stress
-from . import experiments_structural as _fig6s
-from . import experiments_attribution as _attribution
 from . import manifest as _manifest
-from . import methods as _methods
 from . import provenance as _prov
 from . import runlog
 from .cli import check_scheduler
 from .files import ROOT, atomic_write, canonical_json, clean_stale, json_digest
-from .methods.rl.checkpoint import Checkpoint
-from .solution import on_held_out_draws
-from .world import RowWorld, WorldConfig, sample_scenarios
+# ``run`` looks up ``get_experiment``, ``groups`` and ``run_group`` here: tests replace them here
+from .shard import CHECKPOINT_SECONDS, GROUP, Shard, checkpoint_path, groups, run_group, run_shard, shards
+from .specs import (ALL_METHODS, EXPERIMENTS, POWER, POWER_METHODS, PROFILES, RELEASED_GA, RELEASED_GA_SWEEPS,
+                    SWEEPS, Experiment, Profile, get_experiment, get_profile)
 
 __all__ = ["Profile", "PROFILES", "Experiment", "EXPERIMENTS", "Shard", "shards", "run",
            "run_shard", "run_group", "groups", "GROUP", "missing_shards", "load_artifacts",
            "provenance", "record_measurements", "checkpoint_path", "check_run_args", "check_scheduler",
-           "CHECKPOINT_SECONDS", "ROOT",
-           "get_profile", "get_experiment", "SWEEPS", "POWER", "RELEASED_GA_SWEEPS", "ALL_METHODS", "POWER_METHODS"]
-
-
-
-@dataclass(frozen=True)
-class Profile:
-    name: str
-    trials: int                                     # trials per setting
-    budgets: dict = field(default_factory=dict)     # method -> budget overrides
-
-
-# Budgets left out mean the method's own defaults, which are the paper's.  The smoke
-# and quick budgets (each method's ``budgets``) only shorten the search; they never change
-# what is optimised.  quick: every panel of every figure, 5 trials per setting, in 11 minutes
-# on the 2-core machine with --workers 2 (652 s measured end to end, target at most 20); the
-# curves are noisier and the learners shorter-trained than in the paper profile.  Sized from
-# a timed quick run: per setting about l4v 74 s at 150 updates, ddpg 42 s and dqn 28 s at 15
-# episodes, a2c 21 s at 100 episodes, ga 13 s at 200 generations (one core each).  L4V's
-# median training rollout at 80 updates is 58 slots on the paper's default layouts (53 at
-# 150, 48 at the paper's 2000; its training traces).
-PROFILES = {
-    "smoke": Profile("smoke", trials=3, budgets=_methods.budgets_of("smoke")),
-    "quick": Profile("quick", trials=5, budgets=_methods.budgets_of("quick")),
-    "paper": Profile("paper", trials=10, budgets={}),
-}
-
-
-def get_profile(name: str) -> Profile:
-    if name not in PROFILES:
-        raise ValueError(f"unknown profile {name!r}; valid: {', '.join(PROFILES)}")
-    return PROFILES[name]
-
-
-@dataclass(frozen=True)
-class Experiment:
-    """``methods`` on ``world`` (overrides of the default ``WorldConfig``), with ``param``
-    set to each of ``values`` in turn (``param=None``: the base world only)."""
-
-    name: str
-    methods: tuple
-    param: str | None = None
-    values: tuple = ()
-    world: dict = field(default_factory=dict)
-    seed: int = 0
-    trials: int | dict | None = None                 # None: the profile's (times trials_factor);
-                                                     # a dict: per profile name
-    arms: dict = field(default_factory=dict)         # arm name -> {method: solve() keywords}, added
-                                                     # to ``options``; every arm runs every method
-    options: dict = field(default_factory=dict)      # method -> extra solve() keywords
-    block: int | None = None                         # trials per shard (None: the profile's trials)
-    trials_factor: int = 1                           # run this many times the profile's trials
-    needs: tuple = ()                                # experiments run first (e.g. those that train
-                                                     # the policies a deployment executes)
-    worlds: dict = field(default_factory=dict)       # named settings (name -> world overrides), used
-                                                     # instead of param/values; ``param`` names them
-    arms_only_named: bool = False                    # True: an arm runs only the methods it names
-    budgets: dict = field(default_factory=dict)      # profile -> method -> budget overrides of this
-                                                     # experiment only (e.g. a tinier smoke run)
-
-    def settings(self):
-        base = WorldConfig().replace(**self.world)
-        if self.worlds:
-            return [(name, base.replace(**w)) for name, w in self.worlds.items()]
-        if self.param is None:
-            return [(None, base)]
-        return [(v, base.replace(**{self.param: v})) for v in self.values]
-
-
-# read from the method registry when used, so a registered method is in every experiment
-ALL_METHODS = _methods.selection("all")
-POWER_METHODS = _methods.selection("fast")      # minutes per setting, not hours
-
-EXPERIMENTS = {
-    "l4v_default": Experiment("l4v_default", methods=("l4v",)),
-    # every method on the same 10 default-configuration layouts (the baselines issue)
-    "baselines_default": Experiment("baselines_default", methods=ALL_METHODS),
-    # The broad sweeps (Figs. area/noise and density/gain): one parameter varied at a time
-    # around the default.  Values are written with the field's own type (10.0, not 10) so
-    # the default setting's shard key is the same in every sweep and it is computed once.
-    "sweep_area": Experiment("sweep_area", methods=ALL_METHODS, param="area_size",
-                             values=(5.0, 10.0, 15.0, 20.0, 25.0)),
-    "sweep_noise": Experiment("sweep_noise", methods=ALL_METHODS, param="sigma2",
-                              values=(0.05, 0.1, 0.15, 0.2, 0.25)),
-    "sweep_density": Experiment("sweep_density", methods=ALL_METHODS, param="num_users",
-                                values=(2, 4, 6, 8, 10)),
-    "sweep_gain": Experiment("sweep_gain", methods=ALL_METHODS, param="eta",
-                             values=(0.5, 1.0, 1.5, 2.0, 2.5)),
-    # The compute table's "single scenario alone" solve times: every method on the first
-    # default layout by itself (the batch-of-10 times come from baselines_default).
-    "compute_single": Experiment("compute_single", methods=ALL_METHODS, trials=1),
-    # More power where it is cheap: at the default and both ends of each sweep, 40 further
-    # paired layouts (trials 10-49) for the methods that take minutes, not hours.  Shards are
-    # blocks of the profile's trials, so the first block of each is the broad sweep's own
-    # shard (same key) and only the new layouts are computed.  The claims keep their
-    # paper-protocol (10-layout) verdicts; these say whether they would stand with more data.
-    **{f"power_{name}": Experiment(f"power_{name}", methods=POWER_METHODS, param=param,
-                                   values=values, trials_factor=5)
-       for name, param, values in (("area", "area_size", (5.0, 10.0, 25.0)),
-                                   ("noise", "sigma2", (0.05, 0.25)),
-                                   ("density", "num_users", (2, 10)),
-                                   ("gain", "eta", (0.5, 2.5)))},
-    **_fig4.specs(Experiment),        # Fig. 4: allocation under fading, the energy weight
-    **_stress.specs(Experiment),      # Fig. 6 a, b, f: frozen deployment, the smoothness weight
-    **_fig6s.specs(Experiment),       # Fig. 6 (c, d, e): two AAVs, a no-fly region, zero-shot
-    **_attribution.specs(Experiment),  # why the comparative claims fail: one arm per released deviation
-}
-SWEEPS = ("sweep_area", "sweep_noise", "sweep_density", "sweep_gain")
-# The broad sweep once more with GA as the paper ran it: the released fitness channel and
-# elitism (``GAConfig(fidelity="released")``), scored on the shared world model as every
-# method is, plus the released GA's own evaluation formula as an extra column
-# (``released_eval_slots``).  So every S-claim can be judged against GA as run here and
-# against GA as released (the attribution issue).
-RELEASED_GA = {"ga": {"fidelity": "released", "released_scoring": True}}
-EXPERIMENTS.update({f"released_ga_{name[6:]}": dataclasses.replace(
-    EXPERIMENTS[name], name=f"released_ga_{name[6:]}", methods=("ga",), options=RELEASED_GA) for name in SWEEPS})
-RELEASED_GA_SWEEPS = tuple(f"released_ga_{name[6:]}" for name in SWEEPS)
-POWER = ("power_area", "power_noise", "power_density", "power_gain")
-
-
-def get_experiment(name: str) -> Experiment:
-    if name not in EXPERIMENTS:
-        raise ValueError(f"unknown experiment {name!r}; valid: {', '.join(EXPERIMENTS)}")
-    return EXPERIMENTS[name]
-
-
-@dataclass(frozen=True)
-class Shard:
-    experiment: str
-    profile: str
-    method: str
-    param: str | None
-    value: object
-    world: WorldConfig
-    seed: int
-    first: int
-    n: int
-    budget: dict
-    options: dict
-    arm: str = ""          # not part of the key: the options say what the arm is
-
-    @property
-    def key(self) -> str:
-        spec = dict(method=self.method, world=dataclasses.asdict(self.world), seed=self.seed,
-                    first=self.first, n=self.n, budget=self.budget, options=self.options)
-        return hashlib.sha256(json.dumps(spec, sort_keys=True, default=str).encode()).hexdigest()[:12]
-
-    @property
-    def setting(self) -> str:
-        return "base" if self.param is None else f"{self.param}={self.value}"
-
-    def path(self, data_root: Path) -> Path:
-        # Not under the experiment's name: a shard is defined by its key alone, so the same
-        # method on the same setting is computed once and shared by every experiment that
-        # contains it (the default configuration appears in all four sweeps).
-        return (Path(data_root) / self.profile / "shards" / self.method
-                / f"{self.key}__trials{self.first}-{self.first + self.n - 1}.csv")
-
-
-def shards(exp: Experiment, profile: Profile | str) -> list[Shard]:
-    profile = get_profile(profile) if isinstance(profile, str) else profile
-    for m in exp.methods:
-        _methods.get(m)                                     # unknown method: fail before any work
-    if isinstance(exp.trials_factor, bool) or not isinstance(exp.trials_factor, int) or exp.trials_factor < 1:
-        raise ValueError(f"trials_factor must be a positive integer, got {exp.trials_factor!r}")
-    if isinstance(exp.seed, bool) or not isinstance(exp.seed, int) or exp.seed < 0:
-        raise ValueError(f"Experiment.seed must be a non-negative integer, got {exp.seed!r}")
-    n = exp.trials.get(profile.name) if isinstance(exp.trials, dict) else exp.trials
-    n = n or profile.trials * exp.trials_factor
-    block = exp.block or min(n, profile.trials)
-    arms = exp.arms or {"": {}}
-    out = []
-    for arm, arm_options in arms.items():
-        for m in [m for m in exp.methods if not exp.arms_only_named or m in arm_options]:
-            for value, world in exp.settings():
-                for first in range(0, n, block):
-                    out.append(Shard(exp.name, profile.name, m, exp.param, value, world, exp.seed, first,
-                                     min(block, n - first),
-                                     {**profile.budgets.get(m, {}), **exp.budgets.get(profile.name, {}).get(m, {})},
-                                     {**exp.options.get(m, {}), **arm_options.get(m, {})}, arm))
-    return out
+           "CHECKPOINT_SECONDS", "ROOT", "cpu_model",
+           "get_profile", "get_experiment", "SWEEPS", "POWER", "RELEASED_GA", "RELEASED_GA_SWEEPS", "ALL_METHODS",
+           "POWER_METHODS"]
 
 
 # ---------------------------------------------------------------------------
-# provenance and atomic writes
+# provenance
 # ---------------------------------------------------------------------------
 
 cpu_model = _prov.cpu_model
@@ -246,123 +56,8 @@ def provenance() -> dict:
 
 
 # ---------------------------------------------------------------------------
-# running
+# running: the shards' results stored, verified and read
 # ---------------------------------------------------------------------------
-
-# Shards of a method with ``solve_settings`` (DQN, DDPG) that differ only in area, noise
-# or gain are trained together, up to this many per group: each agent trains exactly as
-# alone (``methods.rl.env.stack_settings``; tested), but the group shares the lockstep loop's
-# per-slot overhead, which dominates a shard's tail when few of its agents are left.
-GROUP = 4
-
-
-def groups(todo: list[Shard], size: int = GROUP) -> list[list[Shard]]:
-    """``todo`` as units of work: shards of a groupable method with the same spec apart
-    from the area, noise and gain, in groups of at most ``size``; every other shard alone."""
-    if isinstance(size, bool) or not isinstance(size, int) or size < 1:
-        raise ValueError(f"group size must be a positive integer, got {size!r}")
-    out, open_ = [], {}
-    for s in todo:
-        if size == 1 or _methods.get(s.method).solve_settings is None:
-            out.append([s])
-            continue
-        shared = {k: v for k, v in dataclasses.asdict(s.world).items() if k not in RowWorld.ROW_FIELDS}
-        spec = json.dumps([s.profile, s.method, s.seed, s.first, s.n, s.budget, s.options, shared],
-                          sort_keys=True, default=str)
-        group = open_.get(spec)
-        if group is None or len(group) == size:
-            group = open_[spec] = []
-            out.append(group)
-        group.append(s)
-    return out
-
-
-def run_shard(shard: Shard):
-    """Solve one shard; returns ``(tidy table, artifacts dict)``.  Pure in its inputs,
-    so it can run in another process or on a Dask worker."""
-    return run_group([shard])[0]
-
-
-# A DQN/DDPG group trains for up to hours; it saves its whole training state this often
-# (``methods.rl.checkpoint.Checkpoint``, beside its shards) so that a killed run resumes where it was,
-# with identical results.  A save of a 40-agent group is about 60 MB and takes a second.
-CHECKPOINT_SECONDS = 600.0
-
-
-def checkpoint_path(group: list[Shard], data_root: Path) -> Path:
-    """Where ``group``'s training state is saved while it runs (removed once its shards are)."""
-    tag = hashlib.sha256(" ".join(s.key for s in group).encode()).hexdigest()[:12]
-    return group[0].path(data_root).parent / f"group-{tag}.ckpt"
-
-
-def run_group(group: list[Shard], progress: bool = False, checkpoint: Path | str | None = None,
-              log: Path | str | None = None, pretrained: dict | None = None):
-    """Solve the shards of one group (``groups``) in one run; returns each shard's
-    ``(table, artifacts)``, identical to ``run_shard``'s but for the timing columns:
-    ``shard_wall_seconds`` is the shard's share of the group's wall time and
-    ``train_seconds`` the group's training time per scenario.  The artifacts name the
-    group (``group``: its shard keys).  ``progress``: the method's own progress bar (its
-    episodes, updates or generations, with an ETA).  ``checkpoint``: a file for methods
-    that can resume (DQN, DDPG) to save their training to and resume from; the artifacts
-    then count the resumptions (``resumed``).  ``log``: the run log to note the start in
-    (``runlog``).  ``pretrained``: the trained policies deployment shards execute
-    (``experiments_stress.pretrained``).  Pure in its inputs, like ``run_shard``, but for that line."""
-    runlog.write(log, "start", group)
-    started = _dt.datetime.now(_dt.timezone.utc)
-    t0 = time.perf_counter()
-    first = group[0]
-    method = _methods.get(first.method)
-    sample = getattr(sys.modules[method.solve.__module__], "sample_scenarios", sample_scenarios)  # its own layouts (no-fly)
-    blocks = [(sample(s.world, s.n, s.seed, first=s.first), s.world) for s in group]
-    kwargs = dict(seed=first.seed, first=first.first, progress=progress, **first.options, **first.budget)
-    ckpt = None
-    if checkpoint is not None and "checkpoint" in inspect.signature(method.solve).parameters:
-        ckpt = kwargs["checkpoint"] = Checkpoint(checkpoint, every=CHECKPOINT_SECONDS, tag=_prov.git_commit())
-    if _stress.deploys(first):       # frozen deployment of trained policies or a planner (Fig. 6)
-        sols = [_stress.solve(first, *blocks[0], pretrained=pretrained, **kwargs)]
-    elif len(group) == 1:
-        solve = method.solve
-        if "eval_rollouts" in kwargs and "eval_rollouts" not in inspect.signature(solve).parameters:
-            solve = functools.partial(on_held_out_draws, solve)   # a planner on the shared held-out draws
-        sols = [solve(*blocks[0], **kwargs)]
-    else:
-        sols = method.solve_settings(blocks, **kwargs)
-    # a resumed group's wall time includes the training time its checkpoint carried
-    wall = time.perf_counter() - t0 + (ckpt.restored_seconds if ckpt is not None else 0.0)
-    out = []
-    for shard, sol in zip(group, sols):
-        table, artifacts = _result(shard, sol, wall / len(group), started)
-        if len(group) > 1:
-            artifacts["group"] = [s.key for s in group]
-        if ckpt is not None:
-            artifacts["resumed"] = ckpt.resumed
-        out.append((table, artifacts))
-    return out
-
-
-def _result(shard: Shard, sol, wall: float, started) -> tuple:
-    table = sol.metrics.copy()
-    table.insert(0, "method", shard.method)
-    table.insert(1, "param", shard.param or "")
-    table.insert(2, "value", shard.value if shard.value is not None else "")
-    table.insert(3, "arm", shard.arm)
-    for k, v in {**dataclasses.asdict(shard.world)}.items():
-        table[f"world.{k}"] = v
-    table["profile"] = shard.profile
-    table["seed"] = shard.seed
-    table["budget"] = json.dumps(shard.budget, sort_keys=True)
-    table["options"] = json.dumps(shard.options, sort_keys=True)
-    table["shard_key"] = shard.key
-    table["shard_wall_seconds"] = wall
-    table["started_utc"] = started.isoformat(timespec="seconds")
-    for k, v in provenance().items():
-        table[k] = v
-    artifacts = {"trajectories": {k: v.detach().cpu() for k, v in sol.trajectories.items()},
-                 "history": {k: v.detach().cpu() for k, v in sol.history.items()}}
-    net = getattr(sol.policy, "mlp", None)
-    if isinstance(net, torch.nn.Module):   # learned weights, e.g. for the gradient checks
-        artifacts["policy_state"] = {k: v.detach().cpu() for k, v in net.state_dict().items()}
-    return table, artifacts
 
 
 def _save(shard: Shard, data_root: Path, table: pd.DataFrame, artifacts: dict, allow_dirty=False) -> None:

@@ -88,7 +88,7 @@ def specs(Experiment):
 
 
 # ---------------------------------------------------------------------------
-# the hook experiments.run_group calls for a deployment shard
+# the hook shard.run_group calls for a deployment shard
 # ---------------------------------------------------------------------------
 
 TRAINED = ("l4v",)          # methods whose deployment executes trained weights

@@ -9,7 +9,7 @@ import torch
 from paper_artifact import compute
 from paper_artifact import experiments as ex
 from paper_artifact import methods
-from paper_artifact.world import WorldConfig, closed_loop_rollout, completion_slots
+from paper_artifact.world import WorldConfig, closed_loop_rollout, completion_slots, sample_scenarios
 
 torch.set_num_threads(1)   # the bit-for-bit comparisons below assume one thread, like the shards
 EASY = WorldConfig(num_users=2, area_size=4.0)
@@ -39,7 +39,7 @@ def solved(tmp_path_factory):
 @pytest.mark.parametrize("method", methods.BUILTIN)
 def test_executor_reproduces_the_executed_trajectory(solved, method):
     shard, art = solved(method)
-    scen = ex.sample_scenarios(shard.world, shard.n, shard.seed, first=shard.first)
+    scen = sample_scenarios(shard.world, shard.n, shard.seed, first=shard.first)
     ref = art["trajectories"]["positions"]
     for rows in (None, [1]):   # the whole batch, and one scenario alone (its own row)
         policy = compute.executor(method, art, scen, shard.world, rows, budget=shard.budget,
@@ -53,7 +53,7 @@ def test_executor_reproduces_the_executed_trajectory(solved, method):
 
 def test_time_execution_runs_exactly_the_requested_slots(solved, monkeypatch):
     shard, art = solved("tsp")
-    scen = ex.sample_scenarios(shard.world, shard.n, shard.seed)
+    scen = sample_scenarios(shard.world, shard.n, shard.seed)
     slots = int(completion_slots(art["trajectories"]["backlog"], shard.world).max()) + 5  # past the end
     calls = []
     real = compute.executor
@@ -72,7 +72,7 @@ def test_time_execution_runs_exactly_the_requested_slots(solved, monkeypatch):
 @pytest.mark.parametrize("method", ["l4v", "mpc"])
 def test_time_execution_positive_finite(solved, method):
     shard, art = solved(method)
-    scen = ex.sample_scenarios(shard.world, shard.n, shard.seed)
+    scen = sample_scenarios(shard.world, shard.n, shard.seed)
     out = compute.time_execution(method, art, scen, shard.world, slots=4, repeats=2, rows=[0],
                                  budget=shard.budget)
     assert out["repeats"] == 2 and out["batch"] == 1
@@ -81,7 +81,7 @@ def test_time_execution_positive_finite(solved, method):
 
 def test_unknown_method_and_bad_arguments(solved):
     shard, art = solved("tsp")
-    scen = ex.sample_scenarios(shard.world, shard.n, shard.seed)
+    scen = sample_scenarios(shard.world, shard.n, shard.seed)
     with pytest.raises(ValueError, match="valid: l4v, ga, dqn, a2c, ddpg, mpc, tsp, sca"):
         compute.executor("ppo", art, scen, shard.world)
     with pytest.raises(ValueError, match="slots"):
