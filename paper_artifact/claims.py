@@ -4,7 +4,8 @@ the notebook that measures it.
 Bands are transcribed from ``reference/preregistration.md``, where they were fixed
 before any result existed; nothing here is adjusted to a measurement.  A notebook records
 its measurements with ``experiments.record_measurements(name, profile, {claim_id: m})``,
-where ``m = {"value", "summary", "complete", "missing"}`` (see ``sweeps.measure_claims``).
+where ``m = {"value", "summary", "complete", "missing"}`` is what the claim's one home
+(``homes.home(claim_id)``) returned.
 ``verdict`` then gives one of
 
 * ``reproduced`` / ``not reproduced``: measured on complete data, inside / outside the band;

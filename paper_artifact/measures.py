@@ -3,10 +3,11 @@
 ``MEASURES[claim_id](rows) -> {"value", "summary", "complete", "missing"}``, the record
 that ``experiments.record_measurements`` stores under ``"claims"`` and that
 ``claims.verdict`` judges.  The notebook that draws a claim calls its measure on the rows
-it shows, so a figure, a table and a verdict cannot disagree.  The sweep claims (S1-S14)
-and the compute table's (T1-T4) are measured by ``sweeps.measure_claims`` and
-``compute.measure_claims``; what is here are the claims that sit across those
-(H1, H2), the theory checks (P1-P3), the default configuration (S15) and Fig. 5 (V1).
+it shows, so a figure, a table and a verdict cannot disagree.  The claims of a figure area
+(the sweeps' S1-S14, the compute table's T1-T4, Fig. 4's and Fig. 6's) are measured together
+by that area's function; ``homes.HOMES`` gives every claim id its one home, here or there.
+What is here are the claims that sit across those (H1, H2), the theory checks (P1-P3), the
+default configuration (S15), Fig. 5 (V1) and the attribution study's own claims (X1-X3).
 
 Fig. 5's instance is fixed by a rule on L4V's results alone (``v1_instance``), chosen
 before looking at the comparators (``second-half.md`` Sec. 3): the layout with the upper-
