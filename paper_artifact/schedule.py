@@ -1,0 +1,186 @@
+"""The measured cost of a profile beyond one machine: core-hours, the critical path, and a
+list-schedule simulation of the measured shard times on W workers.
+
+    python -m paper_artifact.schedule --profile paper [--workers 2 16 64] [--source manifest|runlog]
+
+A *unit* is what one worker computes in one go: a shard, or a group of DQN/DDPG shards
+trained together (``experiments.groups``).  Its seconds are measured ones: the manifest's
+``wall_seconds`` of every finished shard (a grouped shard records its share of the group's
+wall time, so a group's seconds are the sum over its committed shards; the group is read
+from the shard's artifact, key ``group``), or the ``end`` lines of the run log
+(``runlog``; there each shard is its own unit).  Nothing is recomputed.
+
+The simulation is a greedy list schedule (``simulate``): units are taken in order
+(longest first, LPT, or as given, e.g. the runner's submission order) and each goes to the
+worker that is free first; it ignores start-up, transfer and contention, so it is a
+prediction from measured shard times, not a measurement (``benchmarks/bench_schedule.py``
+compares it with a real ``LocalCluster``).  No schedule can beat
+``max(total / W, longest unit)``, reported beside it.  Units longer than ``SPLIT_SECONDS``
+(30 minutes on one core) are listed as candidates to split.
+"""
+from __future__ import annotations
+
+import argparse
+import heapq
+import json
+import math
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+from . import experiments as _exp
+from . import manifest as _manifest
+from . import methods as _methods
+from . import runlog
+from .files import ROOT, atomic_write
+
+__all__ = ["SPLIT_SECONDS", "simulate", "units", "units_from_runlog", "unmeasured", "report", "main"]
+
+SPLIT_SECONDS = 1800.0
+WORKERS = (2, 16, 64)
+
+
+def _check_times(times) -> list[float]:
+    out = []
+    for i, t in enumerate(times):
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            raise ValueError(f"unit seconds must be numbers, got {t!r} at position {i}") from None
+        if not math.isfinite(t) or t < 0:
+            raise ValueError(f"unit seconds must be finite and non-negative, got {t!r} at position {i}")
+        out.append(t)
+    return out
+
+
+def simulate(times, workers: int, order: str = "lpt") -> float:
+    """Makespan (seconds) of a greedy list schedule of ``times`` on ``workers`` identical
+    workers: each unit, in ``order`` (``"lpt"``: longest first; ``"given"``: as listed),
+    starts on the worker that is free first."""
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    if order not in ("lpt", "given"):
+        raise ValueError(f"order must be 'lpt' or 'given', got {order!r}")
+    times = _check_times(times)
+    if order == "lpt":
+        times = sorted(times, reverse=True)
+    free = [0.0] * workers             # the time each worker is next free (a heap)
+    for t in times:
+        heapq.heappush(free, heapq.heappop(free) + t)
+    return max(free)
+
+
+def units(data_root: Path | str | None = None, profile: str = "paper") -> pd.DataFrame:
+    """The units of work of ``profile``'s finished shards, from the manifest: columns
+    ``unit`` (the first shard key), ``method``, ``experiment``, ``settings`` (of its shards),
+    ``shards`` and ``seconds``, the longest first."""
+    import torch
+    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    entries = _manifest.entries(data_root, profile)
+    if not entries:
+        raise FileNotFoundError(f"no manifest of profile {profile!r} under {data_root}")
+    rows = []
+    for file, e in entries.items():
+        try:
+            sec = float(e["wall_seconds"])
+        except (KeyError, TypeError, ValueError):
+            raise ValueError(f"manifest entry {file}: wall_seconds must be a number, got "
+                             f"{e.get('wall_seconds')!r}") from None
+        _check_times([sec])
+        unit = e["key"]
+        if _methods.get(e["method"]).solve_settings is not None:    # maybe trained in a group
+            pt = data_root / profile / "shards" / Path(file).with_suffix(".pt")
+            group = torch.load(pt, weights_only=True, mmap=True).get("group") if pt.exists() else None
+            unit = group[0] if group else unit
+        rows.append(dict(unit=unit, method=e["method"], experiment=e["experiment"], setting=e["setting"],
+                         seconds=sec))
+    t = pd.DataFrame(rows)
+    out = t.groupby("unit", sort=False).agg(method=("method", "first"), experiment=("experiment", "first"),
+                                            settings=("setting", " ".join), shards=("seconds", "size"),
+                                            seconds=("seconds", "sum")).reset_index()
+    return out.sort_values("seconds", ascending=False, ignore_index=True)
+
+
+def units_from_runlog(path: Path | str) -> pd.DataFrame:
+    """The units of a run log: each shard's last ``end`` line (a rerun replaces an earlier
+    one), one unit per shard; the same columns as ``units``."""
+    log = runlog.read(path)
+    end = log[log.event == "end"].drop_duplicates("shard", keep="last")
+    if end.empty:
+        raise ValueError(f"run log {path}: no 'end' lines (no finished shard)")
+    bad = end[pd.to_numeric(end.wall_s, errors="coerce").isna()]
+    if len(bad):
+        raise ValueError(f"run log {path}: wall_s must be a number, got {bad.wall_s.iloc[0]!r} "
+                         f"(shard {bad.shard.iloc[0]})")
+    out = pd.DataFrame(dict(unit=end.shard, method=end.method, experiment=end.experiment, settings=end.setting,
+                            shards=1, seconds=_check_times(end.wall_s.astype(float))))
+    return out.sort_values("seconds", ascending=False, ignore_index=True)
+
+
+def unmeasured(data_root: Path | str | None = None, profile: str = "paper") -> dict:
+    """``{experiment: shards}`` of the profile's shards with no manifest entry (not computed:
+    their time is not in the schedule)."""
+    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    done = {e["key"] for e in _manifest.entries(data_root, profile).values()}
+    seen, out = set(), {}
+    for name, exp in _exp.EXPERIMENTS.items():
+        for s in _exp.shards(exp, profile):
+            if s.key not in done and s.key not in seen:
+                seen.add(s.key)
+                out[name] = out.get(name, 0) + 1
+    return out
+
+
+def report(table: pd.DataFrame, workers=WORKERS, split_seconds: float = SPLIT_SECONDS) -> dict:
+    """Core-hours, the critical path, the simulated wall time on each of ``workers`` and the
+    units longer than ``split_seconds``, of a ``units`` table."""
+    if "seconds" not in table:
+        raise ValueError(f"the units table needs a 'seconds' column; it has {list(table.columns)}")
+    sec = _check_times(table.seconds)
+    total, longest = sum(sec), max(sec, default=0.0)
+    crit = table.iloc[0] if len(table) else None
+    sims = {str(w): dict(lpt_seconds=simulate(sec, w), given_order_seconds=simulate(sec, w, "given"),
+                         lower_bound_seconds=max(total / w, longest)) for w in workers}
+    long = table[table.seconds > split_seconds]
+    return dict(units=len(table), shards=int(table.shards.sum()) if "shards" in table else len(table),
+                core_hours=total / 3600, critical_path_seconds=longest,
+                critical_path=None if crit is None else {k: crit[k] for k in ("unit", "method", "experiment", "settings")
+                                                         if k in crit},
+                simulated=sims, split_seconds=split_seconds,
+                longer_than_split=[{k: (float(v) if k == "seconds" else v) for k, v in r.items()}
+                                   for r in long.to_dict("records")])
+
+
+def main(argv=None) -> int:
+    from .cli import Parser, positive_int
+    ap = Parser(prog="python -m paper_artifact.schedule", description=__doc__.splitlines()[0])
+    ap.add_argument("--profile", default="paper", choices=list(_exp.PROFILES))
+    ap.add_argument("--data-root", default=None, help="the data folder (default: the repository's data/)")
+    ap.add_argument("--source", default="manifest", choices=("manifest", "runlog"))
+    ap.add_argument("--workers", nargs="+", type=positive_int, default=list(WORKERS))
+    ap.add_argument("--json", default=None, help="also write the report here")
+    args = ap.parse_args(argv)
+    root = Path(args.data_root) if args.data_root else ROOT / "data"
+    table = units(root, args.profile) if args.source == "manifest" else units_from_runlog(
+        root / args.profile / "run.log")
+    rep = report(table, args.workers)
+    rep["unmeasured_shards"] = unmeasured(root, args.profile)
+    print(f"{rep['shards']} measured shards in {rep['units']} units: {rep['core_hours']:.1f} core-hours; "
+          f"critical path {rep['critical_path_seconds'] / 3600:.2f} h ({rep['critical_path']})")
+    for w, s in rep["simulated"].items():
+        print(f"  {w:>3} workers: {s['lpt_seconds'] / 3600:6.2f} h simulated (LPT), lower bound "
+              f"{s['lower_bound_seconds'] / 3600:.2f} h")
+    print(f"units over {SPLIT_SECONDS / 60:.0f} min on one core: {len(rep['longer_than_split'])}")
+    for r in rep["longer_than_split"]:
+        print(f"  {r['seconds'] / 3600:5.2f} h  {r['method']:5} {r['experiment']:18} {r['settings']}")
+    if rep["unmeasured_shards"]:
+        print(f"not measured (no finished shard): {sum(rep['unmeasured_shards'].values())} shards, "
+              f"{json.dumps(rep['unmeasured_shards'])}")
+    if args.json:
+        atomic_write(Path(args.json), lambda tmp: Path(tmp).write_text(json.dumps(rep, indent=1, default=str)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,134 @@
+"""The schedule simulation of measured shard times (paper_artifact.schedule) and the floor
+benchmark's arithmetic counts (benchmarks/bench_floor.py), on hand-checkable inputs."""
+import csv
+import importlib.util
+from pathlib import Path
+from types import SimpleNamespace
+
+import pandas as pd
+import pytest
+import torch
+
+from paper_artifact import manifest, runlog, schedule
+from paper_artifact.world import WorldConfig
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _load(name):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_lpt_and_given_order_schedules_by_hand():
+    assert schedule.simulate([4, 3, 3, 2], 2) == 6          # {4, 2} and {3, 3}
+    assert schedule.simulate([1, 1, 2], 2, "given") == 3    # the 2 waits for a free worker
+    assert schedule.simulate([1, 1, 2], 2) == 2             # longest first: {2} and {1, 1}
+    assert schedule.simulate([4, 3, 3, 2], 1) == 12
+    assert schedule.simulate([5, 1], 64) == 5               # never below the longest unit
+    assert schedule.simulate([], 3) == 0
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(times=[1.0], workers=0), "workers must be a positive integer, got 0"),
+    (dict(times=[1.0], workers=True), "workers must be a positive integer, got True"),
+    (dict(times=[1.0, -2.0], workers=2), r"non-negative, got -2.0 at position 1"),
+    (dict(times=[float("nan")], workers=2), "finite"),
+    (dict(times=["x"], workers=2), "numbers, got 'x' at position 0"),
+    (dict(times=[1.0], workers=2, order="fifo"), "order must be 'lpt' or 'given', got 'fifo'"),
+])
+def test_simulate_refuses_bad_input_naming_it(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        schedule.simulate(**kwargs)
+
+
+def _manifest(root: Path, rows):
+    path = manifest.manifest_path(root, "test")
+    path.parent.mkdir(parents=True)
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=manifest.COLUMNS)
+        w.writeheader()
+        for file, key, method, setting, wall in rows:
+            w.writerow(dict(file=file, key=key, experiment="exp", method=method, setting=setting, first=0,
+                            rows=10, csv_sha256="", pt_sha256="", commit="c", wall_seconds=wall))
+
+
+def test_units_from_the_manifest_join_a_group_and_sum_its_shares(tmp_path):
+    _manifest(tmp_path, [("tsp/a__trials0-9.csv", "a", "tsp", "base", 2.0),
+                         ("dqn/b__trials0-9.csv", "b", "dqn", "eta=0.5", 1000.0),
+                         ("dqn/c__trials0-9.csv", "c", "dqn", "eta=1.5", 1000.0),
+                         ("dqn/d__trials0-9.csv", "d", "dqn", "base", 700.0)])
+    shards = tmp_path / "test" / "shards" / "dqn"
+    shards.mkdir(parents=True)
+    for key in "bc":        # trained together; d alone (its artifact names no group)
+        torch.save({"group": ["b", "c"]}, shards / f"{key}__trials0-9.pt")
+    torch.save({}, shards / "d__trials0-9.pt")
+    t = schedule.units(tmp_path, "test")
+    assert t[["unit", "shards", "seconds"]].values.tolist() == [["b", 2, 2000.0], ["d", 1, 700.0], ["a", 1, 2.0]]
+    assert t.settings[0] == "eta=0.5 eta=1.5"
+    rep = schedule.report(t, workers=(1, 2), split_seconds=1800)
+    assert rep["core_hours"] == pytest.approx(2702 / 3600)
+    assert rep["critical_path_seconds"] == 2000 and rep["critical_path"]["unit"] == "b"
+    assert rep["simulated"]["2"]["lpt_seconds"] == 2000 and rep["simulated"]["1"]["lpt_seconds"] == 2702
+    assert [r["unit"] for r in rep["longer_than_split"]] == ["b"]
+
+
+def test_a_bad_manifest_time_names_the_field_and_value(tmp_path):
+    _manifest(tmp_path, [("tsp/a__trials0-9.csv", "a", "tsp", "base", "soon")])
+    with pytest.raises(ValueError, match=r"tsp/a__trials0-9.csv: wall_seconds must be a number, got 'soon'"):
+        schedule.units(tmp_path, "test")
+    with pytest.raises(FileNotFoundError, match="no manifest of profile 'other'"):
+        schedule.units(tmp_path, "other")
+
+
+def _shard(key, setting="base"):
+    return SimpleNamespace(experiment="exp", method="tsp", setting=setting, first=0, n=10, key=key)
+
+
+def test_units_from_a_run_log_keep_each_shards_last_end(tmp_path):
+    log = tmp_path / "run.log"
+    runlog.write(log, "start", [_shard("a"), _shard("b")])
+    runlog.write(log, "end", [_shard("a")], wall=5.0, done=1, total=2)
+    runlog.write(log, "end", [_shard("b")], wall=3.0, done=2, total=2)
+    runlog.write(log, "end", [_shard("a")], wall=7.0, done=2, total=2)    # a rerun of a
+    t = schedule.units_from_runlog(log)
+    assert t[["unit", "seconds"]].values.tolist() == [["a", 7.0], ["b", 3.0]]
+    with open(log, "a") as f:
+        f.write("\t".join(["2026-01-01T00:00:00+00:00", "end", "exp", "tsp", "base", "0-9", "c", "x", "3/3"]) + "\n")
+    with pytest.raises(ValueError, match=r"wall_s must be a number, got 'x' \(shard c\)"):
+        schedule.units_from_runlog(log)
+
+
+def test_report_needs_seconds():
+    with pytest.raises(ValueError, match="needs a 'seconds' column"):
+        schedule.report(pd.DataFrame({"wall": [1.0]}))
+
+
+bench_floor = _load("bench_floor")
+
+
+def test_mac_counts_of_a_two_layer_mlp_by_hand():
+    dims = (3, 4, 2)                      # 3 -> 4 -> 2: 12 + 8 multiply-adds per input
+    f = bench_floor.forward(dims, 1)
+    assert f == [(1, 1, 3, 4), (1, 1, 4, 2)] and bench_floor.macs(f) == 20
+    assert bench_floor.macs(bench_floor.forward(dims, 5, batch=2)) == 2 * 5 * 20
+    # backward: both weight gradients (20) and the input gradient of the second layer (8)
+    assert bench_floor.macs(bench_floor.backward(dims, 1)) == 28
+    assert bench_floor.macs(bench_floor.backward(dims, 1, input_grad=True)) == 40
+    assert bench_floor.macs(bench_floor.backward(dims, 1, weights=False, input_grad=True)) == 20
+    assert bench_floor.params(dims) == 3 * 4 + 4 + 4 * 2 + 2
+
+
+def test_one_dqn_update_counted_by_hand():
+    world = WorldConfig()                 # 4 users: observation 14; 256 headings; minibatch 64
+    F = 14 * 64 + 64 * 64 + 64 * 32 + 32 * 256
+    grad_in = 64 * 64 + 64 * 32 + 32 * 256   # every layer but the first
+    sh = bench_floor.shapes("dqn", world)
+    # acting forward + target and online forwards + weight and input gradients of the minibatch
+    assert bench_floor.macs(sh["step"]) == F + 2 * 64 * F + 64 * F + 64 * grad_in
+    table = pd.DataFrame({"updates": [3, 4], "env_steps": [5, 6]})
+    c = bench_floor.counts("dqn", table, None, sh)
+    assert c["agent_updates"] == 7 and c["macs"] == 7 * bench_floor.macs(sh["step"])
+    assert c["optimiser_elements"] == 7 * bench_floor.params((14, 64, 64, 32, 256))
