@@ -20,7 +20,6 @@ compares it with a real ``LocalCluster``).  No schedule can beat
 """
 from __future__ import annotations
 
-import argparse
 import heapq
 import json
 import math
