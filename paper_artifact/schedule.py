@@ -73,7 +73,10 @@ def simulate(times, workers: int, order: str = "lpt") -> float:
 def units(data_root: Path | str | None = None, profile: str = "paper") -> pd.DataFrame:
     """The units of work of ``profile``'s finished shards, from the manifest: columns
     ``unit`` (the first shard key), ``method``, ``experiment``, ``settings`` (of its shards),
-    ``shards`` and ``seconds``, the longest first."""
+    ``shards``, ``seconds`` and ``as_run_seconds``, the longest first.  ``seconds`` sums the
+    committed shards' times (each shard counted once: their sum is the profile's core time);
+    ``as_run_seconds`` is the group's whole wall time as it ran (a share times the group's
+    size), longer where a shard of the group was later recomputed elsewhere."""
     import torch
     data_root = Path(data_root) if data_root is not None else ROOT / "data"
     entries = _manifest.entries(data_root, profile)
@@ -87,17 +90,17 @@ def units(data_root: Path | str | None = None, profile: str = "paper") -> pd.Dat
             raise ValueError(f"manifest entry {file}: wall_seconds must be a number, got "
                              f"{e.get('wall_seconds')!r}") from None
         _check_times([sec])
-        unit = e["key"]
+        unit, size = e["key"], 1
         if _methods.get(e["method"]).solve_settings is not None:    # maybe trained in a group
             pt = data_root / profile / "shards" / Path(file).with_suffix(".pt")
             group = torch.load(pt, weights_only=True, mmap=True).get("group") if pt.exists() else None
-            unit = group[0] if group else unit
+            unit, size = (group[0], len(group)) if group else (unit, 1)
         rows.append(dict(unit=unit, method=e["method"], experiment=e["experiment"], setting=e["setting"],
-                         seconds=sec))
+                         seconds=sec, as_run=sec * size))
     t = pd.DataFrame(rows)
     out = t.groupby("unit", sort=False).agg(method=("method", "first"), experiment=("experiment", "first"),
                                             settings=("setting", " ".join), shards=("seconds", "size"),
-                                            seconds=("seconds", "sum")).reset_index()
+                                            seconds=("seconds", "sum"), as_run_seconds=("as_run", "max")).reset_index()
     return out.sort_values("seconds", ascending=False, ignore_index=True)
 
 
@@ -139,6 +142,7 @@ def report(table: pd.DataFrame, workers=WORKERS, split_seconds: float = SPLIT_SE
     sec = _check_times(table.seconds)
     total, longest = sum(sec), max(sec, default=0.0)
     crit = table.iloc[0] if len(table) else None
+    as_run = float(table.as_run_seconds.max()) if "as_run_seconds" in table and len(table) else longest
     sims = {str(w): dict(lpt_seconds=simulate(sec, w), given_order_seconds=simulate(sec, w, "given"),
                          lower_bound_seconds=max(total / w, longest)) for w in workers}
     long = table[table.seconds > split_seconds]
@@ -146,7 +150,7 @@ def report(table: pd.DataFrame, workers=WORKERS, split_seconds: float = SPLIT_SE
                 core_hours=total / 3600, critical_path_seconds=longest,
                 critical_path=None if crit is None else {k: crit[k] for k in ("unit", "method", "experiment", "settings")
                                                          if k in crit},
-                simulated=sims, split_seconds=split_seconds,
+                longest_unit_as_run_seconds=as_run, simulated=sims, split_seconds=split_seconds,
                 longer_than_split=[{k: (float(v) if k == "seconds" else v) for k, v in r.items()}
                                    for r in long.to_dict("records")])
 
@@ -166,7 +170,8 @@ def main(argv=None) -> int:
     rep = report(table, args.workers)
     rep["unmeasured_shards"] = unmeasured(root, args.profile)
     print(f"{rep['shards']} measured shards in {rep['units']} units: {rep['core_hours']:.1f} core-hours; "
-          f"critical path {rep['critical_path_seconds'] / 3600:.2f} h ({rep['critical_path']})")
+          f"critical path {rep['critical_path_seconds'] / 3600:.2f} h ({rep['critical_path']}); longest "
+          f"group as it ran {rep['longest_unit_as_run_seconds'] / 3600:.2f} h")
     for w, s in rep["simulated"].items():
         print(f"  {w:>3} workers: {s['lpt_seconds'] / 3600:6.2f} h simulated (LPT), lower bound "
               f"{s['lower_bound_seconds'] / 3600:.2f} h")

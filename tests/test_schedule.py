@@ -62,15 +62,16 @@ def test_units_from_the_manifest_join_a_group_and_sum_its_shares(tmp_path):
                          ("dqn/d__trials0-9.csv", "d", "dqn", "base", 700.0)])
     shards = tmp_path / "test" / "shards" / "dqn"
     shards.mkdir(parents=True)
-    for key in "bc":        # trained together; d alone (its artifact names no group)
-        torch.save({"group": ["b", "c"]}, shards / f"{key}__trials0-9.pt")
+    for key in "bc":        # trained with e (recomputed elsewhere since); d alone (no group named)
+        torch.save({"group": ["b", "c", "e"]}, shards / f"{key}__trials0-9.pt")
     torch.save({}, shards / "d__trials0-9.pt")
     t = schedule.units(tmp_path, "test")
     assert t[["unit", "shards", "seconds"]].values.tolist() == [["b", 2, 2000.0], ["d", 1, 700.0], ["a", 1, 2.0]]
-    assert t.settings[0] == "eta=0.5 eta=1.5"
+    assert t.settings[0] == "eta=0.5 eta=1.5" and t.as_run_seconds.tolist() == [3000.0, 700.0, 2.0]
     rep = schedule.report(t, workers=(1, 2), split_seconds=1800)
     assert rep["core_hours"] == pytest.approx(2702 / 3600)
     assert rep["critical_path_seconds"] == 2000 and rep["critical_path"]["unit"] == "b"
+    assert rep["longest_unit_as_run_seconds"] == 3000
     assert rep["simulated"]["2"]["lpt_seconds"] == 2000 and rep["simulated"]["1"]["lpt_seconds"] == 2702
     assert [r["unit"] for r in rep["longer_than_split"]] == ["b"]
 
