@@ -1,6 +1,6 @@
 """A real multi-process Dask ``LocalCluster`` against the schedule simulation's prediction.
 
-    python benchmarks/bench_schedule.py [--experiment sweep_gain] [--methods ga a2c mpc sca tsp]
+    python benchmarks/bench_schedule.py [--experiment sweep_gain] [--methods ga mpc sca tsp]
                                         [--values 0.5 1.0] [--workers 2] [--out FILE]
 
 A few quick-profile shards are computed twice in one process, each time in a fresh scratch
@@ -12,7 +12,9 @@ serial shard times are fed to ``schedule.simulate`` for W workers (longest first
 runner's submission order); the table compares that prediction with the measured wall time.
 On a shared machine the workers also compete with other load for the cores: the load
 average is recorded, and the sum of the parallel run's own shard times (against the serial
-sum) shows how much each shard slowed down.  Results: ``benchmarks/results/bench_schedule.json``.
+sum) shows how much each shard slowed down.  The same file holds ``schedule.report`` of the
+committed paper-profile shards (core-hours, critical path, simulated wall time on 2, 16
+and 64 workers, units over 30 minutes, and the paper shards not yet computed).  Results: ``benchmarks/results/bench_schedule.json``.
 """
 from __future__ import annotations
 
@@ -44,7 +46,7 @@ def _run(exp, root: Path, workers: int):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--experiment", default="sweep_gain", choices=sorted(E.EXPERIMENTS))
-    ap.add_argument("--methods", nargs="+", default=["ga", "a2c", "mpc", "sca", "tsp"])
+    ap.add_argument("--methods", nargs="+", default=["ga", "mpc", "sca", "tsp"])
     ap.add_argument("--values", nargs="+", type=float, default=[0.5, 1.0])
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "bench_schedule.json"))
@@ -65,7 +67,9 @@ def main(argv=None) -> int:
     sim = dict(lpt_seconds=schedule.simulate(serial.seconds, args.workers),
                given_order_seconds=schedule.simulate(given, args.workers, "given"),
                lower_bound_seconds=max(serial.seconds.sum() / args.workers, serial.seconds.max()))
-    payload = dict(experiment=exp.name, profile="quick", methods=list(exp.methods), values=list(exp.values),
+    paper = schedule.report(schedule.units(profile="paper"))
+    paper["unmeasured_shards"] = schedule.unmeasured(profile="paper")
+    payload = dict(paper_profile=paper, experiment=exp.name, profile="quick", methods=list(exp.methods), values=list(exp.values),
                    workers=args.workers, units=len(serial), serial_wall_seconds=serial_wall,
                    serial_shard_seconds_sum=float(serial.seconds.sum()),
                    parallel_wall_seconds=parallel_wall,
