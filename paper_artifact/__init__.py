@@ -1,10 +1,13 @@
 """Reproducible artifact of "Learn for Variation: Efficient AAV Trajectory Learning
 through a Differentiable Wireless World Model" (L4V).
 
-Layers, each importing only those above it: ``world`` (the differentiable world model),
-``nets`` (batched per-scenario networks), ``solution`` (the common result type and its
-metrics), ``methods`` (one file per method), ``adjoint`` (the theory, executable),
-``evaluate`` (timings), ``experiments`` (specs, profiles, shards), ``plots``, ``claims``.
+Layers, bottom to top, each importing only its own and those below (the list that
+``tests/test_layers.py`` enforces): the world model (``world``, ``scenarios``, ``bounds``,
+``energy``, ``fleet``, ``obstacle``); files and provenance; ``nets``; ``solution``;
+``methods`` (one file per method, a registry) with the executable theory (``adjoint``);
+``experiments`` (specs, profiles, shards, pages, schedule); the measures of the claims
+(``measures``, ``homes`` and the per-figure modules); ``claims`` and the reports; the figures
+and notebook helpers; ``run`` (renders the notebooks).
 """
 import os as _os
 from pathlib import Path as _Path
