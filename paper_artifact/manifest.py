@@ -129,6 +129,17 @@ def _parse(data: bytes, name: str) -> pd.DataFrame:
         raise ShardError(f"shard {name} is unreadable: {str(err).strip()}") from None
 
 
+_PARSED: dict = {}     # content checksum -> parsed table: a report reads each shard several times
+
+
+def _parsed(sha: str, data: bytes, name: str) -> pd.DataFrame:
+    """``_parse`` of these bytes, once per content per process (a copy each call: callers may
+    modify what they get)."""
+    if sha not in _PARSED:
+        _PARSED[sha] = _parse(data, name)
+    return _PARSED[sha].copy()
+
+
 def verified_table(shard, data_root: Path) -> pd.DataFrame:
     """The rows of a shard whose CSV exists, verified against the manifest and its spec."""
     path = shard.path(data_root)
@@ -139,11 +150,11 @@ def verified_table(shard, data_root: Path) -> pd.DataFrame:
                          f"(adopt it with: python -m paper_artifact.manifest --profile {shard.profile} "
                          f"--add-missing)")
     data = path.read_bytes()
-    table = _parse(data, name)
+    sha = hashlib.sha256(data).hexdigest()
+    table = _parsed(sha, data, name)
     problems = _problems(shard, table)
     if int(e["rows"]) != len(table):
         problems.append(f"{len(table)} rows, the manifest lists {e['rows']}")
-    sha = hashlib.sha256(data).hexdigest()
     if sha != e["csv_sha256"]:
         problems.append(f"content checksum {sha[:12]}, the manifest lists {e['csv_sha256'][:12]}")
     if problems:
