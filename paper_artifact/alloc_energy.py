@@ -178,6 +178,9 @@ def measure_E3(points: pd.DataFrame, missing) -> dict:
     p = _sweep(points)
     if len(p) < 3:
         return claim(float("nan"), "too few points", _energy_missing(missing) or ["all"])
+    if p.completion_slots.nunique() < 2:     # e.g. no mission finished: every point at the cap
+        return claim(float("nan"), f"no line to fit: every one of the {len(p)} points has "
+                     f"{p.completion_slots.iloc[0]} slots", _energy_missing(missing))
     fit = stats.linregress(p.completion_slots.astype(float), p.energy)
     return claim(float(fit.rvalue ** 2),
                   f"R^2 = {fit.rvalue ** 2:.6f} over {len(p)} points; energy = {fit.slope:.4f} x slots "
@@ -297,7 +300,7 @@ def figure(alloc_pairs: pd.DataFrame, points: pd.DataFrame):
     if len(p):
         for g, q in p.groupby("gamma"):
             ax.scatter(q.completion_slots, q.energy, label=f"$\\gamma$={g:g}", s=22)
-        if len(p) >= 3:
+        if len(p) >= 3 and p.completion_slots.nunique() >= 2:
             fit = stats.linregress(p.completion_slots.astype(float), p.energy)
             x = np.linspace(p.completion_slots.min(), p.completion_slots.max(), 10)
             ax.plot(x, fit.intercept + fit.slope * x, color="k", lw=1,

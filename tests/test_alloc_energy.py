@@ -1,4 +1,5 @@
 """Fig. 4's measures on planted tables: the pairing, the counts, the fit and the verdicts."""
+import math
 import numpy as np
 import pandas as pd
 import pytest
@@ -68,6 +69,12 @@ def test_energy_measures():
     assert e4["value"]["monotone"] is False and claims.verdict("E4", e4) == "reproduced"
     c = ae.control_arm(pts)
     assert c[("updates", "gamma=0, conv_tol=0")].eq(2000).all()
+    # no mission finished (a short smoke training): one x value, no line; said, not a crash
+    capped = ae.energy_points(_energy_table({g: [500] * 5 for g in ("gamma=0", "gamma=1e-05", "gamma=0.0001",
+                                                                      "gamma=0.0003", "gamma=0.001")}))
+    e3 = ae.measure_E3(capped, [])
+    assert math.isnan(e3["value"]) and "no line to fit" in e3["summary"] and "500 slots" in e3["summary"]
+    assert claims.verdict("E3", e3) == "not reproduced"
 
 
 def test_power_facts_match_the_precomputed_ones():
