@@ -1,5 +1,4 @@
 """Shards, the result cache, resumption, provenance, Dask, and the smoke pipeline."""
-import os
 import re
 import socket
 import subprocess
@@ -147,12 +146,11 @@ def test_run_all_rejects_bad_arguments():
         assert len(r.stderr.strip().splitlines()) == 1 and "smoke, quick, paper" in r.stderr
 
 
-def test_smoke_profile_renders_end_to_end(tmp_path):
+def test_smoke_profile_renders_end_to_end(smoke_render):
     """``run_all.sh --profile smoke`` end to end: the real notebooks through papermill on
-    the project's kernel, writing the (git-ignored) smoke data, figures and HTML."""
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    r = subprocess.run([str(ROOT / "run_all.sh"), "--profile", "smoke", "--workers", "2"], cwd=ROOT, env=env,
-                       capture_output=True, text=True, timeout=3600)
+    the project's kernel, writing the (git-ignored) smoke data, figures and HTML.  The
+    render starts with the session and runs beside the other tests (``conftest.py``)."""
+    r = smoke_render
     assert r.returncode == 0, r.stderr[-2000:]
     for name in ("l4v_default_training", "l4v_default_trajectories", "l4v_default_vs_bound",
                  "l4v_default_prop2_growth", "l4v_default_descent", "fig_area_noise", "fig_density_gain",
