@@ -204,7 +204,12 @@ def test_the_guard_names_a_moved_value_and_a_changed_verdict(measured):
 
 
 def test_a_claim_that_gets_data_fails_until_the_baseline_is_updated(measured, monkeypatch):
-    # H3 ("no data" in the baseline) gets a notebook and a band, as a later issue will give it
+    # H3, as it stood before its figure existed ("no data" in the baseline), gets a notebook
+    # and a band, as the issue that builds its figure gives it
+    path = measured / "paper" / "claims-baseline.json"
+    base = json.loads(path.read_text())
+    base["claims"]["H3"] = {"machine": None, "summary": None, "value": None, "verdict": "no data"}
+    path.write_text(json.dumps(base))
     h3 = dataclasses.replace(claims.get("H3"), notebook="l4v_default", band=claims.Near(50.0))
     monkeypatch.setattr(claims, "CLAIMS", [h3 if c.id == "H3" else c for c in claims.CLAIMS])
     monkeypatch.setitem(claims._BY_ID, "H3", h3)
