@@ -33,7 +33,7 @@ from . import methods as _methods
 from .files import ROOT
 from .world import Scenarios, WorldConfig, closed_loop_rollout, sample_scenarios
 
-__all__ = ["executor", "time_execution", "execution_table", "recorded_execution", "PAPER_TIMES",
+__all__ = ["executor", "time_execution", "execution_table", "repeats_of", "REPEATS", "recorded_execution", "PAPER_TIMES",
            "compute_table", "formatted", "measure_claims"]
 
 
@@ -97,6 +97,16 @@ def time_execution(method: str, artifacts: dict, scenarios: Scenarios, world: Wo
     med = statistics.median(times)
     return {"seconds": med, "seconds_per_scenario": med / len(sub), "repeats": repeats,
             "slots": slots, "batch": len(sub), "torch_threads": torch.get_num_threads()}
+
+
+# warmed rollouts per execution timing: the paper's 30, except the smoke profile's CI-time
+# plumbing check (T4 then says the protocol was not followed)
+REPEATS = {"smoke": 3}
+
+
+def repeats_of(profile: str) -> int:
+    """The execution timing's repeats for ``profile`` (``REPEATS``, else the paper's 30)."""
+    return REPEATS.get(profile, 30)
 
 
 def execution_table(profile: str = "paper", data_root=None, repeats: int = 30) -> pd.DataFrame:
