@@ -29,9 +29,11 @@ class Profile:
     budgets: dict = field(default_factory=dict)     # method -> budget overrides
 
 
-# Budgets left out mean the method's own defaults, which are the paper's.  The smoke
-# and quick budgets (each method's ``budgets``) only shorten the search; they never change
-# what is optimised.  quick: every panel of every figure, 5 trials per setting, in 11 minutes
+# Budgets left out mean the method's own defaults, which are the paper's.  The quick
+# budgets (each method's ``budgets``) only shorten the search; they never change what is
+# optimised.  smoke is a plumbing check sized for CI: it also shortens L4V's training
+# rollouts to 100 slots (``train_slots``; evaluation keeps the 500-slot horizon), as the
+# smoke budgets of its structural variants do.  quick: every panel of every figure, 5 trials per setting, in 11 minutes
 # on the 2-core machine with --workers 2 (652 s measured end to end, target at most 20); the
 # curves are noisier and the learners shorter-trained than in the paper profile.  Sized from
 # a timed quick run: per setting about l4v 74 s at 150 updates, ddpg 42 s and dqn 28 s at 15

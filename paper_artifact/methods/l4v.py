@@ -350,4 +350,4 @@ def _execute(artifacts, scenarios, world, rows, budget=None, **_):
 METHOD = Method(
     name="l4v", label="L4V", config=L4VConfig, solve=solve, execute=_execute, role="proposed",
     trained=True, color="tab:blue", marker="o", fast=True, released_name="dso",
-    budgets={"smoke": {"max_updates": 10}, "quick": {"max_updates": 80}}, paper_times=(293.0, 0.053))
+    budgets={"smoke": {"max_updates": 10, "train_slots": 100}, "quick": {"max_updates": 80}}, paper_times=(293.0, 0.053))
