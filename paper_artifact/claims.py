@@ -275,7 +275,7 @@ def report(profile: str = "paper", *, data_root=None) -> str:
         src = "" if c.notebook is None else f"`{c.notebook}`" + (f" / `{c.figure}`" if c.figure else "")
         rows.append(f"| {c.id} | {_md(c.statement)} | {_md(c.paper)} | {_md(ours)} | {_md(c.band.describe())} "
                     f"| **{v}** | {evidence_report.second_cell(c, ctx)} | "
-                    f"{_md(evidence_report.why(c, v, ctx))} | {src} |")
+                    f"{_md(evidence_report.why(c, v, ctx, m))} | {src} |")
     tally = ", ".join(f"{n} {k}" for k, n in sorted(counts.items()))
     head = (f"Claims of the paper against this artifact's `{profile}`-profile results "
             f"({tally}). Bands are the pre-registered ones of `reference/preregistration.md`; "

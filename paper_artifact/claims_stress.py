@@ -35,6 +35,12 @@ class Panel:
                 return False
         return all(v.get(k) is expected for k, expected in self.flags.items())
 
+    def outside(self, v) -> list[str]:
+        """Every measured part outside its band (``median beta=0 29 slots``), flags included."""
+        out = [f"{key} {k} {v[key][k]:.4g}" for key, paper, ok in self._parts()
+               for k, p in paper.items() if k in v.get(key, {}) and not ok(p, v[key][k])]
+        return out + [f"{k} is {v.get(k)}, not {e}" for k, e in self.flags.items() if k in v and v[k] is not e]
+
     def describe(self) -> str:
         parts = ["medians " + "; ".join(f"{k}: {self.near(p).describe()}" for k, p in self.median.items()),
                  "success " + "; ".join(f"{k}: {p - RATE_PP:g} to {p + RATE_PP:g} %" for k, p in self.success.items())]

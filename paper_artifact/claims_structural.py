@@ -35,6 +35,10 @@ class Stress:
         ok = self._ok(v)
         return len(ok) == len(self.medians) + len(self.rates) + len(self.times) and all(ok.values())
 
+    def outside(self, v) -> list[str]:
+        """The measured quantities outside their band, each with its value."""
+        return [f"{k} {v[k]:.4g}" for k, good in self._ok(v).items() if not good]
+
     def describe(self) -> str:
         parts = [f"{k}: {self.near(p).describe()}" for k, p in self.medians.items()]
         parts += [f"{k}: {max(p - self.pp, 0):g} to {min(p + self.pp, 100):g} %" for k, p in self.rates.items()]

@@ -95,11 +95,20 @@ def _attribution_clause(key: str, ctx) -> str:
     return f"attribution study at {setting}: " + "; ".join(parts) if parts else ""
 
 
-def why(claim, verdict_here: str, ctx) -> str:
-    """The measured cause of a claim that is not reproduced, or "unknown"."""
+def why(claim, verdict_here: str, ctx, measured: dict | None = None) -> str:
+    """The measured cause of a claim that is not reproduced, or "unknown".  A band of several
+    parts first names the parts outside it (``outside``): a claim that fails on one of four
+    quantities reads differently from one that fails on all."""
     if verdict_here != "not reproduced":
         return ""
     parts = []
+    outside = getattr(claim.band, "outside", None)
+    if outside is not None and measured is not None and measured.get("value") is not None:
+        off = outside(measured["value"])
+        if off:
+            parts.append("outside its band: " + ", ".join(off) + (
+                " (a wall-clock time: the paper's on its GPU, this one on this machine's CPU)"
+                if any(" seconds" in o for o in off) else ""))
     v2 = second_verdict(claim, ctx)
     if v2:
         m = ctx["second"][claim.id]

@@ -42,6 +42,22 @@ def test_holds_ratio_and_wall_clock_bands():
     assert t.check({"l4v solve": 293.0}) and not t.check({"l4v solve": 293.5})
 
 
+def test_a_compound_band_names_the_parts_outside_it():
+    r5 = claims.get("R5").band      # median, complete %, two wall-clock times
+    v = {"median": 63.0, "complete %": 100.0, "pretrain seconds": 3322.0, "rollout seconds": 0.044}
+    assert not r5.check(v) and r5.outside(v) == ["pretrain seconds 3322"]
+    assert r5.outside({**v, "pretrain seconds": 400.0}) == [] and r5.check({**v, "pretrain seconds": 400.0})
+    r1 = claims.get("R1").band      # per-condition medians and success rates, and the monotone flag
+    v = {"median": {"nominal": 63.0, "mild": 36.0, "severe": 500.0},
+         "success %": {"nominal": 76.0, "mild": 68.0, "severe": 44.0}}
+    assert r1.outside(v) == ["median mild 36"]
+    from paper_artifact import evidence_report
+    why = evidence_report.why(claims.get("R5"), "not reproduced", {"second": {}, "stats": {"here": {}}},
+                              {"value": {"median": 63.0, "complete %": 100.0, "pretrain seconds": 3322.0,
+                                         "rollout seconds": 0.044}})
+    assert why.startswith("outside its band: pretrain seconds 3322 (a wall-clock time")
+
+
 def test_verdicts():
     c = claims.get("S15")
     assert claims.verdict(c, None) == "no data"
