@@ -114,8 +114,9 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
     experiment's methods (e.g. to spread one experiment over several processes).
     ``compute=False``: compute nothing, return the rows of the finished shards only
     (``missing_shards`` says what is absent), e.g. to render a partial paper run.
-    ``group``: how many DQN/DDPG shards may train together (``groups``; 1: each alone);
-    the rows are the same either way.  ``allow_dirty``: write paper-profile shards from a
+    ``group``: how many DQN/DDPG shards (of several settings) or L4V shards (blocks of
+    trials of one setting) may train together (``groups``; 1: each alone); the rows are
+    the same either way.  ``allow_dirty``: write paper-profile shards from a
     tree with uncommitted changes (default: the ``L4V_ALLOW_DIRTY`` environment variable,
     which ``run_all.sh --allow-dirty`` sets); otherwise that is refused before any work.
 
@@ -279,7 +280,8 @@ def main(argv=None) -> int:
     ap.add_argument("--methods", nargs="+", default=None, help="only these methods")
     ap.add_argument("--workers", type=positive_int, default=1, help="local worker processes (one per core)")
     ap.add_argument("--group", type=positive_int, default=GROUP,
-                    help="DQN/DDPG shards trained together (1: each alone); same rows either way")
+                    help="DQN/DDPG shards of several settings, or L4V blocks of trials of one setting, "
+                         "trained together (1: each alone); same rows either way")
     ap.add_argument("--values", nargs="+", default=None,
                     help="only these values of the varied parameter (e.g. to split a sweep over processes)")
     ap.add_argument("--arms", nargs="+", default=None,

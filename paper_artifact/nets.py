@@ -323,9 +323,17 @@ class Tape:
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return _TapedMLP.apply(x, self.part, *self.params)
 
-    def grads(self):
+    def grads(self, spans=None):
+        """``(dW, db)``.  ``spans`` (``[(rows, slots)]``, for a tape that was never
+        restricted): contract rows ``rows`` over their first ``slots`` slots only (the
+        records hold the slots in the order the backward pass met them: last to first).  A block
+        of trials trained with others (``l4v.solve_blocks``) then rounds as alone: its
+        later slots hold exact zeros, but a product or sum over more slots is blocked,
+        and so rounded, differently."""
         dWs = [torch.zeros_like(W) for W in self.Ws]
         dbs = [torch.zeros(W.shape[0], W.shape[2], dtype=W.dtype) for W in self.Ws]
+        if spans is not None and len(self.parts) > 1:
+            raise ValueError("Tape.grads: spans need an unrestricted tape (a rollout that kept all its rows)")
         for part in self.parts:
             rows = slice(None) if part.rows is None else part.rows
             for k, rec in enumerate(part.records):
@@ -333,6 +341,12 @@ class Tape:
                     continue
                 X = torch.cat([x for x, _ in rec], 1)   # [rows, slots, in]
                 G = torch.cat([g for _, g in rec], 1)   # [rows, slots, out]
-                dWs[k][rows] += torch.bmm(X.transpose(1, 2), G)
-                dbs[k][rows] += G.sum(1)
+                if spans is None:
+                    dWs[k][rows] += torch.bmm(X.transpose(1, 2), G)
+                    dbs[k][rows] += G.sum(1)
+                    continue
+                for r, T in spans:   # the backward recorded the slots last to first
+                    x, g = X[r, X.shape[1] - T:], G[r, G.shape[1] - T:]
+                    dWs[k][r] += torch.bmm(x.transpose(1, 2), g)
+                    dbs[k][r] += g.sum(1)
         return dWs, dbs

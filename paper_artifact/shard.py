@@ -102,18 +102,28 @@ GROUP = 4
 
 
 def groups(todo: list[Shard], size: int = GROUP) -> list[list[Shard]]:
-    """``todo`` as units of work: shards of a groupable method with the same spec apart
-    from the area, noise and gain, in groups of at most ``size``; every other shard alone."""
+    """``todo`` as units of work, in groups of at most ``size``: shards of a method that
+    groups over settings (DQN, DDPG) with the same spec apart from the area, noise and gain;
+    shards of a method that groups over trials (L4V) with the same spec apart from their
+    block of trials, each block of at most the method's ``group_rows``; every other shard
+    (a deployment of trained policies among them) alone."""
     if isinstance(size, bool) or not isinstance(size, int) or size < 1:
         raise ValueError(f"group size must be a positive integer, got {size!r}")
     out, open_ = [], {}
     for s in todo:
-        if size == 1 or _methods.get(s.method).solve_settings is None:
+        m = _methods.get(s.method)
+        trials = m.group_over == "trials"
+        if (size == 1 or m.solve_settings is None or _stress.deploys(s)
+                or (trials and s.n > m.group_rows)):
             out.append([s])
             continue
-        shared = {k: v for k, v in dataclasses.asdict(s.world).items() if k not in RowWorld.ROW_FIELDS}
-        spec = json.dumps([s.profile, s.method, s.seed, s.first, s.n, s.budget, s.options, shared],
-                          sort_keys=True, default=str)
+        world = dataclasses.asdict(s.world)
+        if trials:
+            spec = [s.profile, s.method, s.seed, s.n, s.budget, s.options, world]
+        else:
+            spec = [s.profile, s.method, s.seed, s.first, s.n, s.budget, s.options,
+                    {k: v for k, v in world.items() if k not in RowWorld.ROW_FIELDS}]
+        spec = json.dumps(spec, sort_keys=True, default=str)
         group = open_.get(spec)
         if group is None or len(group) == size:
             group = open_[spec] = []
@@ -170,6 +180,9 @@ def run_group(group: list[Shard], progress: bool = False, checkpoint: Path | str
         if "eval_rollouts" in kwargs and "eval_rollouts" not in inspect.signature(solve).parameters:
             solve = functools.partial(on_held_out_draws, solve)   # a planner on the shared held-out draws
         sols = [solve(*blocks[0], **kwargs)]
+    elif method.group_over == "trials":
+        kwargs.pop("first")
+        sols = method.solve_settings(blocks, firsts=[s.first for s in group], **kwargs)
     else:
         sols = method.solve_settings(blocks, **kwargs)
     # a resumed group's wall time includes the training time its checkpoint carried

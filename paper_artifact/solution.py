@@ -9,12 +9,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
 import pandas as pd
 import torch
 
 from .bounds import completion_lower_bound
 from .energy import energy_per_slot
-from .world import Rollout, Scenarios, WorldConfig, completion_slots
+from .world import Rollout, Scenarios, WorldConfig, completion_slots, trial_indices
 
 __all__ = ["Solution", "mission_metrics", "fleet_mission_metrics", "on_held_out_draws", "METRIC_COLUMNS",
            "check_budget"]
@@ -64,7 +65,7 @@ def mission_metrics(scenarios: Scenarios, world: WorldConfig, roll: Rollout, *,
         return x.expand(B) if x.dim() == 0 else x
 
     return pd.DataFrame({
-        "scenario": torch.arange(first, first + B).numpy(),
+        "scenario": np.asarray(trial_indices(first, B), dtype=np.int64),
         "rollout": rollout,
         "completion_slots": T.numpy(),
         "success": (roll.backlog[:, 1:world.horizon + 1].sum(-1) < world.done_threshold).any(1).numpy(),

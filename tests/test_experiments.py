@@ -236,6 +236,33 @@ def test_rl_shards_of_one_world_shape_are_grouped_with_the_same_rows(tmp_path):
     assert "group" not in torch.load(todo[1].path(tmp_path / "alone").with_suffix(".pt"), weights_only=True)
 
 
+def test_l4v_blocks_of_trials_train_together_with_the_same_rows(tmp_path):
+    """Blocks of one setting train as one batch (``l4v.solve_blocks``): every row, weight,
+    training history and trajectory equals the block trained alone, bit for bit."""
+    prof = ex.Profile("test", trials=6, budgets={"l4v": {"max_updates": 12, "train_slots": 60}})
+    fading = {"num_users": 3, "area_size": 4.0, "kappa": 0.15, "rician_k": 6.0}
+    exp = ex.Experiment("b", methods=("l4v",), world=fading, block=2, arms={
+        "learned": {"l4v": {"learn_allocation": True}}, "equal": {"l4v": {}}},
+        options={"l4v": {"train_noise": "resample", "eval_rollouts": 2}})
+    todo = ex.shards(exp, prof)
+    assert [len(g) for g in ex.groups(todo, 4)] == [3, 3]                  # one group per arm
+    assert {s.arm for s in ex.groups(todo, 4)[0]} == {"learned"}
+    long = ex.shards(ex.Experiment("c", methods=("l4v",), block=9), ex.Profile("t", trials=18))
+    assert ex.groups(long, 4) == [[s] for s in long]      # a block of 9 alone may drop rows: never grouped
+    grouped = ex.run(exp, prof, data_root=tmp_path / "grouped", group=4, progress=False)
+    alone = ex.run(exp, prof, data_root=tmp_path / "alone", group=1, progress=False)
+    cols = [c for c in alone.columns if c not in ("train_seconds", "exec_seconds", "shard_wall_seconds",
+                                                  "started_utc")]
+    pd.testing.assert_frame_equal(grouped[cols], alone[cols], check_exact=True)
+    assert len(alone) == 6 * 2 * 2 and alone.completion_slots.lt(500).any()
+    for s in todo:
+        g, a = (torch.load(s.path(tmp_path / d).with_suffix(".pt"), weights_only=True) for d in ("grouped", "alone"))
+        assert len(g["group"]) == 3 and "group" not in a
+        for part in ("policy_state", "history", "trajectories"):
+            assert g[part].keys() == a[part].keys()
+            assert all(torch.equal(g[part][k], a[part][k]) for k in a[part]), (s.key, part)
+
+
 def test_a_group_killed_mid_training_resumes_from_its_checkpoint(tmp_path, monkeypatch):
     from paper_artifact.methods.rl.checkpoint import Checkpoint
     prof = ex.Profile("test", trials=2, budgets={"dqn": {"max_episodes": 6, "max_slots": 30,

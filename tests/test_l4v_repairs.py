@@ -103,8 +103,8 @@ def test_a_diverged_scenario_is_stopped_and_flagged(scen, monkeypatch):
     calls = {"n": 0}
     real = l4v.training_loss
 
-    def poisoned(policy, forward, scenarios, world, cfg, xi=None):
-        loss, executed = real(policy, forward, scenarios, world, cfg, xi)
+    def poisoned(policy, forward, scenarios, world, cfg, xi=None, **kw):
+        loss, executed = real(policy, forward, scenarios, world, cfg, xi, **kw)
         calls["n"] += 1
         if calls["n"] == 4:               # update 3: scenario 1's loss (and so its gradient) is NaN
             loss = loss * torch.tensor([1.0, math.nan, 1.0], dtype=loss.dtype)

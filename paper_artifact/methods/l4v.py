@@ -63,12 +63,12 @@ from ..nets import BatchedMLP
 from ..solution import Solution, check_budget, mission_metrics
 from ..world import (Scenarios, WorldConfig, closed_loop_rollout, evaluation_draws, obs_dim,
                      sample_channel_noise, service_rate, step, trial_indices)
-from .l4v_loss import training_loss   # solve looks it up here (tests replace it)
+from .l4v_loss import MIN_DROP, training_loss   # solve looks training_loss up here (tests replace it)
 from .l4v_train import optimizer, train, training_fading
 from .rl.checkpoint import fingerprint
 from .spec import Method, validate_config
 
-__all__ = ["L4VConfig", "LOSS_PRESETS", "solve", "train", "training_loss", "L4VPolicy", "train_one_eager"]
+__all__ = ["L4VConfig", "LOSS_PRESETS", "solve", "solve_blocks", "train", "training_loss", "L4VPolicy", "train_one_eager"]
 
 
 @dataclass(frozen=True)
@@ -182,7 +182,7 @@ def check_solve_args(name: str, budget: dict, loss: str, train_noise, eval_rollo
 def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0,
           loss: str = "released", noise: torch.Tensor | None = None, train_noise: str | None = None,
           eval_rollouts: int = 1, progress: bool = False, init: dict | None = None, checkpoint=None,
-          **budget) -> Solution:
+          blocks: list[int] | None = None, **budget) -> Solution:
     """Train one L4V policy per scenario and execute it, frozen.
 
     ``budget`` overrides ``L4VConfig`` fields (e.g. ``max_updates``).  ``loss`` picks a
@@ -210,6 +210,11 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     ``checkpoint`` (a ``methods.rl.checkpoint.Checkpoint``): the whole training state is
     saved there now and then, and a restarted run resumes from it with exactly the rows of
     an uninterrupted run (a stochastic-channel shard trains for an hour or more).
+
+    ``blocks`` (row counts summing to ``B``; ``first`` then lists every row's trial index):
+    the rows are several blocks of trials (``solve_blocks``), trained as each block alone
+    (training rollouts keep every row, ``training_loss(compact=False)``, and gradients are
+    contracted block by block, ``train(blocks=...)``) and scored block by block.
     """
     check_solve_args("l4v", budget, loss, train_noise, eval_rollouts)
     scenarios.check_world(world)
@@ -243,38 +248,92 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
         stream="channel_train", draw=e))
 
     def rollout_loss(idx, forward, e):
-        return training_loss(policy, forward, scenarios[idx], world, cfg, train_xi(idx, e))
+        return training_loss(policy, forward, scenarios[idx], world, cfg, train_xi(idx, e), compact=blocks is None)
 
     fp = None if checkpoint is None else fingerprint(
         policy, scenarios, world, (cfg, loss, train_noise, init is not None), seed, first,
         modules=("paper_artifact.methods.l4v_loss", "paper_artifact.methods.l4v_train", "paper_artifact.nets",
                  "paper_artifact.world", "paper_artifact.energy"))
     updates, converged_at, history, train_seconds, marks = train(
-        mlp, opt, rollout_loss, cfg, B, progress, checkpoint=checkpoint, fingerprint=fp, select=cfg.select)
+        mlp, opt, rollout_loss, cfg, B, progress, checkpoint=checkpoint, fingerprint=fp, select=cfg.select,
+        blocks=blocks)
 
     R = 1 if eval_noise is None else eval_noise.shape[1]
+    spans, lo = [], 0
+    for n in blocks or [B]:   # each block executed and scored on its own, exactly as alone
+        rows = torch.arange(lo, lo + n)
+        spans.append((rows, policy if blocks is None else L4VPolicy(
+            mlp.select(rows), world, cfg.learn_allocation, cfg.heuristic_allocation, cfg.heading)))
+        lo += n
     tables, trajs = [], []
     for r in range(R):
-        eps = None if eval_noise is None else eval_noise[:, r]
-        t1 = time.perf_counter()
-        with torch.no_grad():
-            roll, acts = closed_loop_rollout(policy, scenarios, world, noise=eps)
-        exec_seconds = (time.perf_counter() - t1) / B
-        m = mission_metrics(scenarios, world, roll, train_seconds=train_seconds, exec_seconds=exec_seconds,
-                            updates=updates, noise=eps, first=first, rollout=r,
-                            allocation="free" if cfg.allocates else "equal")
-        m["converged_at"] = converged_at.numpy()
-        m["diverged"] = (marks["diverged_at"] >= 0).numpy()
-        m["diverged_at"] = marks["diverged_at"].numpy()
-        if cfg.select == "best":
-            m["selected_update"] = marks["best_at"].numpy()
-        tables.append(m)
-        trajs.append({"positions": roll.positions, "backlog": roll.backlog, **acts})
+        parts = []
+        for rows, pol in spans:
+            sc = scenarios if blocks is None else scenarios[rows]
+            eps = None if eval_noise is None else eval_noise[rows, r]
+            t1 = time.perf_counter()
+            with torch.no_grad():
+                roll, acts = closed_loop_rollout(pol, sc, world, noise=eps)
+            exec_seconds = (time.perf_counter() - t1) / len(rows)
+            m = mission_metrics(sc, world, roll, train_seconds=train_seconds, exec_seconds=exec_seconds,
+                                updates=updates[rows], noise=eps, first=first if blocks is None else
+                                [trials[i] for i in rows.tolist()], rollout=r,
+                                allocation="free" if cfg.allocates else "equal")
+            m["converged_at"] = converged_at[rows].numpy()
+            m["diverged"] = (marks["diverged_at"][rows] >= 0).numpy()
+            m["diverged_at"] = marks["diverged_at"][rows].numpy()
+            if cfg.select == "best":
+                m["selected_update"] = marks["best_at"][rows].numpy()
+            tables.append(m)
+            parts.append({"positions": roll.positions, "backlog": roll.backlog, **acts})
+        trajs.append({k: torch.cat([p[k] for p in parts]) for k in parts[0]})
     metrics = pd.concat(tables).sort_values(["scenario", "rollout"], kind="stable").reset_index(drop=True)
     trajectories = trajs[0] if R == 1 else {k: torch.stack([t[k] for t in trajs], 1) for k in trajs[0]}
     return Solution(
         method="l4v", metrics=metrics, trajectories=trajectories,
         history=history, policy=policy)
+
+
+def solve_blocks(blocks, *, firsts, seed: int, **kwargs) -> list[Solution]:
+    """Several blocks of trials of one setting (``[(scenarios, world)]``, block ``k``'s
+    trials numbered from ``firsts[k]``), trained as one batch; returns one ``Solution`` per
+    block, bit-identical to ``solve`` of that block alone but for the timing columns.
+
+    Why: a training slot costs about the same for 1 and for 40 scenarios (per-operation
+    overhead, not arithmetic, dominates at these sizes), so four blocks of five trials
+    train in about the time of one.  Exact because every row's arithmetic is its own (its
+    weights, draws and optimiser state; losses summed in float64), because the batch never
+    drops finished rows (a block of at most ``MIN_DROP`` rows alone never does either;
+    longer blocks are refused), because each block's weight gradients are contracted over
+    the slots its own rollouts ran (the batch runs until its slowest block completes) and
+    because each block is scored on its own (``solve(blocks=...)``)."""
+    worlds = {w for _, w in blocks}
+    if len(worlds) != 1:
+        raise ValueError(f"l4v.solve_blocks: the blocks must share one world, got {len(worlds)} different ones")
+    if len(firsts) != len(blocks):
+        raise ValueError(f"l4v.solve_blocks: {len(firsts)} firsts for {len(blocks)} blocks")
+    sizes = [len(sc) for sc, _ in blocks]
+    if max(sizes) > MIN_DROP:
+        raise ValueError(f"l4v.solve_blocks: blocks of at most {MIN_DROP} trials (alone, a longer one may drop "
+                         f"finished rows from its rollouts, which rounds differently), got {sizes}")
+    if kwargs.get("noise") is not None:
+        raise ValueError("l4v.solve_blocks: explicit noise is not supported; blocks use their held-out draws")
+    trials = [i for f, n in zip(firsts, sizes) for i in trial_indices(f, n)]
+    merged = Scenarios(*(torch.cat([getattr(sc, k) for sc, _ in blocks]) for k in ("users", "demand", "start")))
+    sol = solve(merged, blocks[0][1], seed=seed, first=trials, blocks=sizes, **kwargs)
+    out, lo = [], 0
+    for n in sizes:
+        rows = torch.arange(lo, lo + n)
+        block_trials = trials[lo:lo + n]
+        metrics = sol.metrics[sol.metrics.scenario.isin(block_trials)].reset_index(drop=True)
+        used = int(metrics.updates.max())    # the block's own history length, as alone
+        p = sol.policy
+        out.append(Solution(method=sol.method, metrics=metrics,
+                            trajectories={k: v[rows] for k, v in sol.trajectories.items()},
+                            history={k: v[rows, :used] for k, v in sol.history.items()},
+                            policy=L4VPolicy(p.mlp.select(rows), p.world, p.learn_allocation, p.heuristic, p.heading)))
+        lo += n
+    return out
 
 
 def train_one_eager(users, demand, world: WorldConfig, *, seed: int, index: int = 0,
@@ -349,5 +408,6 @@ def _execute(artifacts, scenarios, world, rows, budget=None, **_):
 
 METHOD = Method(
     name="l4v", label="L4V", config=L4VConfig, solve=solve, execute=_execute, role="proposed",
+    solve_settings=solve_blocks, group_over="trials", group_rows=MIN_DROP,
     trained=True, color="tab:blue", marker="o", fast=True, released_name="dso",
     budgets={"smoke": {"max_updates": 10, "train_slots": 100}, "quick": {"max_updates": 80}}, paper_times=(293.0, 0.053))

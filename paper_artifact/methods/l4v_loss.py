@@ -19,23 +19,25 @@ __all__ = ["training_loss"]
 
 
 def training_loss(policy: L4VPolicy, forward, scenarios: Scenarios, world: WorldConfig,
-                  cfg: L4VConfig, xi: torch.Tensor | None = None):
+                  cfg: L4VConfig, xi: torch.Tensor | None = None, compact: bool = True):
     """One closed-loop training rollout; returns the per-scenario loss ``[B]`` and the
     number of executed slots ``T'`` (the rollout of a scenario ends at its completion).
 
     With a ``Tape``'s ``forward`` the rollout drops its finished scenarios whenever half
-    of the rows still in it (and at least ``_MIN_DROP``) have finished: the batch otherwise
+    of the rows still in it (and at least ``MIN_DROP``) have finished: the batch otherwise
     runs until its slowest scenario completes, and one scenario that never does keeps all
     ``B`` networks running to the horizon.  A finished scenario's later slots have zero
     weight in every loss term (``m = 0`` below), so dropping them changes neither the loss
     nor the gradient, up to float rounding (autograd sums a state's gradient contributions
-    in another order once the state has been re-indexed)."""
+    in another order once the state has been re-indexed).  ``compact=False`` never drops a
+    row: blocks of trials trained together (``l4v.solve_blocks``) then round exactly as
+    each block alone, since a block of at most ``MIN_DROP`` rows is never compacted."""
     users = scenarios.users
     q, d = scenarios.start, scenarios.demand
     rel = users - q.unsqueeze(-2)
     B = len(scenarios)
     tape = getattr(forward, "__self__", None)
-    compact = isinstance(tape, Tape)
+    compact = compact and isinstance(tape, Tape)
     rows = torch.arange(B)  # the scenarios still in the rollout
     alive = torch.ones(B, dtype=torch.bool)
     segments, seg, prev = [], _Segment(), None
@@ -48,7 +50,7 @@ def training_loss(policy: L4VPolicy, forward, scenarios: Scenarios, world: World
         n = int(alive.sum())
         if n == 0:
             break
-        if compact and 2 * n <= len(alive) and len(alive) - n >= _MIN_DROP:
+        if compact and 2 * n <= len(alive) and len(alive) - n >= MIN_DROP:
             segments.append((rows, seg.terms(prev, cfg, world)))
             keep = alive.nonzero().squeeze(1)
             rows, prev, seg = rows[keep], seg.heading[-1][keep], _Segment()
@@ -79,7 +81,7 @@ def training_loss(policy: L4VPolicy, forward, scenarios: Scenarios, world: World
 # until the batch is large), costs a copy of the kept networks, and perturbs the float
 # rounding; small batches are therefore never compacted and stay bit-identical to their
 # scenarios run alone.
-_MIN_DROP = 8
+MIN_DROP = 8
 
 
 class _Segment:

@@ -37,7 +37,7 @@ def training_fading(world, train_noise, eval_noise, draw):
 
 
 def train(mlp: BatchedMLP, opt: MaskedAdam, rollout_loss, cfg, B: int, progress: bool = False, *,
-          checkpoint=None, fingerprint: str | None = None, select: str = "last"):
+          checkpoint=None, fingerprint: str | None = None, select: str = "last", blocks=None):
     """The update loop shared by every per-scenario L4V (``solve``, ``l4v_fleet``): per update,
     every still-training scenario's rollout loss (``rollout_loss(idx, forward, update) ->
     (loss [len(idx)], executed slots)``, on its own rows of the weights through a ``Tape``),
@@ -52,8 +52,14 @@ def train(mlp: BatchedMLP, opt: MaskedAdam, rollout_loss, cfg, B: int, progress:
 
     ``checkpoint`` (a ``methods.rl.checkpoint.Checkpoint``; ``fingerprint``: what the run is a
     function of): the whole training state is saved there now and then, and a restarted run
-    resumes from it with exactly the results of an uninterrupted one."""
+    resumes from it with exactly the results of an uninterrupted one.
+
+    ``blocks`` (row counts summing to ``B``; ``rollout_loss`` must then keep every row):
+    the rows are several blocks of trials trained together (``l4v.solve_blocks``); each
+    block's weight gradients are contracted over the slots its rollouts alone would have
+    run (``Tape.grads(spans)``), so every block trains exactly as alone."""
     active = torch.ones(B, dtype=torch.bool)
+    block_of = None if blocks is None else torch.repeat_interleave(torch.arange(len(blocks)), torch.tensor(blocks))
     prev = torch.full((B,), math.inf, dtype=torch.float64)
     stable = torch.zeros(B, dtype=torch.int64)
     updates = torch.zeros(B, dtype=torch.int64)
@@ -94,7 +100,7 @@ def train(mlp: BatchedMLP, opt: MaskedAdam, rollout_loss, cfg, B: int, progress:
         tape = Tape(Ws, bs)
         loss_i, executed = rollout_loss(idx, tape.forward, e)
         loss_i.sum().backward()
-        dWs, dbs = tape.grads()
+        dWs, dbs = tape.grads(None if blocks is None else _spans(block_of[idx], executed))
         grads = [g for pair in zip(dWs, dbs) for g in pair]
         clip_grad_norm_per_scenario(grads, cfg.grad_clip)
         L = loss_i.detach().double()
@@ -135,6 +141,16 @@ def train(mlp: BatchedMLP, opt: MaskedAdam, rollout_loss, cfg, B: int, progress:
     used = int(updates.max())
     return (updates, converged_at, {"loss": hist_loss[:, :used], "train_slots": hist_slots[:, :used]},
             seconds, {"diverged_at": diverged_at, "best_at": best_at})
+
+
+def _spans(block_of, executed):
+    """``[(rows, slots)]`` per block among the rolled-out rows: a block alone runs its
+    rollout until its last row completes, i.e. for the most executed slots among its rows."""
+    out = []
+    for b in block_of.unique():
+        rows = (block_of == b).nonzero().squeeze(1)
+        out.append((rows, int(executed[rows].max())))
+    return out
 
 
 def _progress(total, enabled):

@@ -29,8 +29,11 @@ class Method:
     """One method, as the rest of the package sees it.
 
     ``solve(scenarios, world, *, seed, first, progress, **budget) -> Solution`` (budget:
-    ``config`` fields); ``solve_settings`` (optional) trains several settings' shards in
-    one run.  ``execute(artifacts, scenarios, world, rows, *, budget, seed, first)``
+    ``config`` fields); ``solve_settings`` (optional) trains several shards in one run:
+    with ``group_over="settings"`` shards of several area, noise and gain settings
+    (``solve_settings(blocks, *, seed, first, ...)``, DQN, DDPG), with ``"trials"`` several
+    blocks of trials of one setting, each of at most ``group_rows`` trials
+    (``solve_settings(blocks, *, firsts, seed, ...)``, L4V).  ``execute(artifacts, scenarios, world, rows, *, budget, seed, first)``
     rebuilds the feedback policy ``obs -> {"speed", "heading"}`` the method executes from a
     shard's saved artifacts, for rows ``rows`` (an index tensor, or None: all) of the
     shard's scenarios (``compute``).  ``trained``: its solve time is ``train_seconds``
@@ -51,6 +54,8 @@ class Method:
     color: str
     marker: str
     solve_settings: Callable | None = None
+    group_over: str = "settings"
+    group_rows: int | None = None
     fast: bool = True
     budgets: dict = field(default_factory=dict)
     paper_times: tuple | None = None
@@ -61,6 +66,8 @@ class Method:
             raise ValueError(f"Method.name must be a lower-case identifier, got {self.name!r}")
         if self.role not in ROLES:
             raise ValueError(f"Method.role must be one of {', '.join(ROLES)}, got {self.role!r}")
+        if self.group_over not in ("settings", "trials"):
+            raise ValueError(f"Method.group_over must be 'settings' or 'trials', got {self.group_over!r}")
         for name in ("solve", "execute"):
             if not callable(getattr(self, name)):
                 raise ValueError(f"Method.{name} of {self.name!r} must be callable")
