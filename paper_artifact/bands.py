@@ -7,8 +7,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["Near", "Points", "AllWithin", "Holds", "Ratio", "Ratios", "AtMost", "Protocol", "NearEach",
+__all__ = ["off_band", "Near", "Points", "AllWithin", "Holds", "Ratio", "Ratios", "AtMost", "Protocol", "NearEach",
            "Percent", "Below", "Unmeasured"]
+
+
+def off_band(v: dict, paper: dict, ok) -> list[str]:
+    """``outside`` of a band of named parts: each measured part that fails ``ok(paper,
+    measured)``, as "name measured (paper value)"."""
+    return [f"{k} {v[k]:.4g} (paper {p:g})" for k, p in paper.items() if k in v and not ok(p, v[k])]
 
 
 @dataclass(frozen=True)
@@ -40,6 +46,9 @@ class Points:
 
     def fails_already(self, v) -> bool:  # a reduction below its band only drops with more comparators
         return any(v[k] < p - self.pp for k, p in self.paper.items() if k in v)
+
+    def outside(self, v) -> list[str]:
+        return off_band(v, self.paper, lambda p, x: abs(x - p) <= self.pp)
 
 
 @dataclass(frozen=True)
@@ -119,6 +128,9 @@ class AtMost:
     def fails_already(self, v) -> bool:
         return any(v[k] > p for k, p in self.paper.items() if k in v)
 
+    def outside(self, v) -> list[str]:
+        return off_band(v, self.paper, lambda p, x: x <= p)
+
 
 @dataclass(frozen=True)
 class Protocol:
@@ -145,6 +157,9 @@ class NearEach:
 
     def fails_already(self, v) -> bool:  # a value outside its band stays outside
         return any(not Near(p).check(v[k]) for k, p in self.paper.items() if k in v)
+
+    def outside(self, v) -> list[str]:
+        return off_band(v, self.paper, lambda p, x: Near(p).check(x))
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,9 @@ class Counts:
     def fails_already(self, v) -> bool:   # a count is final once its pairs all exist
         return any(v[k] != p for k, p in self.paper.items() if k in v)
 
+    def outside(self, v) -> list[str]:
+        return [f"{k} {v[k]} (paper {p})" for k, p in self.paper.items() if k in v and v[k] != p]
+
 
 @dataclass(frozen=True)
 class NearEach:
@@ -35,6 +38,10 @@ class NearEach:
 
     def describe(self) -> str:
         return "; ".join(f"{k}: {p * (1 - self.rel):.4g} to {p * (1 + self.rel):.4g}" for k, p in self.paper.items())
+
+    def outside(self, v) -> list[str]:
+        return [f"{k} {v[k]:.4g} (paper {p:g})" for k, p in self.paper.items()
+                if k in v and abs(v[k] - p) > self.rel * p]
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,7 @@ class Panel:
 
     def outside(self, v) -> list[str]:
         """Every measured part outside its band (``median beta=0 29 slots``), flags included."""
-        out = [f"{key} {k} {v[key][k]:.4g}" for key, paper, ok in self._parts()
+        out = [f"{key} {k} {v[key][k]:.4g} (paper {p:g})" for key, paper, ok in self._parts()
                for k, p in paper.items() if k in v.get(key, {}) and not ok(p, v[key][k])]
         return out + [f"{k} is {v.get(k)}, not {e}" for k, e in self.flags.items() if k in v and v[k] is not e]
 

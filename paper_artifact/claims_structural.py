@@ -36,8 +36,9 @@ class Stress:
         return len(ok) == len(self.medians) + len(self.rates) + len(self.times) and all(ok.values())
 
     def outside(self, v) -> list[str]:
-        """The measured quantities outside their band, each with its value."""
-        return [f"{k} {v[k]:.4g}" for k, good in self._ok(v).items() if not good]
+        """The measured quantities outside their band, each with its value and the paper's."""
+        paper = {**self.medians, **self.rates, **self.times}
+        return [f"{k} {v[k]:.4g} (paper {paper[k]:g})" for k, good in self._ok(v).items() if not good]
 
     def describe(self) -> str:
         parts = [f"{k}: {self.near(p).describe()}" for k, p in self.medians.items()]

@@ -45,17 +45,21 @@ def test_holds_ratio_and_wall_clock_bands():
 def test_a_compound_band_names_the_parts_outside_it():
     r5 = claims.get("R5").band      # median, complete %, two wall-clock times
     v = {"median": 63.0, "complete %": 100.0, "pretrain seconds": 3322.0, "rollout seconds": 0.044}
-    assert not r5.check(v) and r5.outside(v) == ["pretrain seconds 3322"]
+    assert not r5.check(v) and r5.outside(v) == ["pretrain seconds 3322 (paper 453)"]
     assert r5.outside({**v, "pretrain seconds": 400.0}) == [] and r5.check({**v, "pretrain seconds": 400.0})
     r1 = claims.get("R1").band      # per-condition medians and success rates, and the monotone flag
     v = {"median": {"nominal": 63.0, "mild": 36.0, "severe": 500.0},
          "success %": {"nominal": 76.0, "mild": 68.0, "severe": 44.0}}
-    assert r1.outside(v) == ["median mild 36"]
+    assert r1.outside(v) == ["median mild 36 (paper 117)"]
+    a1 = claims.get("A1").band      # two reductions, +-15 points each
+    assert a1.outside({"K=4": 39.6, "K=8": 36.4}) == ["K=4 39.6 (paper 22)"]
+    assert claims.get("A2").band.outside({"improved K=4": 5, "improved K=8": 4, "learned capped K=4": 1,
+                                          "regressed K=8": 1}) == ["improved K=4 5 (paper 4)"]
     from paper_artifact import evidence_report
     why = evidence_report.why(claims.get("R5"), "not reproduced", {"second": {}, "stats": {"here": {}}},
                               {"value": {"median": 63.0, "complete %": 100.0, "pretrain seconds": 3322.0,
                                          "rollout seconds": 0.044}})
-    assert why.startswith("outside its band: pretrain seconds 3322 (a wall-clock time")
+    assert why.startswith("outside its band: pretrain seconds 3322 (paper 453) (a wall-clock time")
 
 
 def test_verdicts():
