@@ -305,22 +305,27 @@ def feedback_loop(policy, users: torch.Tensor, q0: torch.Tensor, d0: torch.Tenso
         return mask.reshape(-1, *([1] * (like.dim() - 1)))
 
     qs, ds, rs, acts = [q], [d], [], {}
-    obs = None
+    obs, any_done = None, False
     for t in range(T):
         obs = observe(t, q, rel, d, obs)
         a = policy(obs)
-        live = (~done).to(q.dtype)
-        speed = a["speed"] * rows(live, a["speed"])  # a finished mission hovers and is no longer served
-        q_new, d_new, r, rel_new = step(q, d, users, speed, a["heading"], world, a.get("alloc"),
-                                        None if xi_all is None else xi_all[:, t])
-        q = torch.where(rows(done, q), q, q_new)
-        d = torch.where(rows(done, d), d, d_new)
-        rel = torch.where(rows(done, rel), rel, rel_new)
-        r = r * rows(live, r)
+        xi = None if xi_all is None else xi_all[:, t]
+        if not any_done:   # nothing to freeze yet: the masks below would be no-ops (x * 1, where(False))
+            speed = a["speed"]
+            q, d, r, rel = step(q, d, users, speed, a["heading"], world, a.get("alloc"), xi)
+        else:
+            live = (~done).to(q.dtype)
+            speed = a["speed"] * rows(live, a["speed"])  # a finished mission hovers and is no longer served
+            q_new, d_new, r, rel_new = step(q, d, users, speed, a["heading"], world, a.get("alloc"), xi)
+            q = torch.where(rows(done, q), q, q_new)
+            d = torch.where(rows(done, d), d, d_new)
+            rel = torch.where(rows(done, rel), rel, rel_new)
+            r = r * rows(live, r)
         record_actions(acts, speed, a)
         qs.append(q), ds.append(d), rs.append(r)
         done = done | (d.sum(-1) < world.done_threshold)
-        if stop_when_done and bool(done.all()):
+        any_done = bool(done.any())
+        if stop_when_done and any_done and bool(done.all()):
             break
     return stack_padded(qs, ds, rs, acts, T)
 
