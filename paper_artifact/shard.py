@@ -118,8 +118,9 @@ def groups(todo: list[Shard], size: int = GROUP) -> list[list[Shard]]:
             out.append([s])
             continue
         world = dataclasses.asdict(s.world)
-        if trials:
-            spec = [s.profile, s.method, s.seed, s.n, s.budget, s.options, world]
+        if trials:   # options that may differ row by row (loss weights) do not split groups
+            shared = {k: v for k, v in s.options.items() if k not in m.row_options}
+            spec = [s.profile, s.method, s.seed, s.n, s.budget, shared, world]
         else:
             spec = [s.profile, s.method, s.seed, s.first, s.n, s.budget, s.options,
                     {k: v for k, v in world.items() if k not in RowWorld.ROW_FIELDS}]
@@ -182,7 +183,11 @@ def run_group(group: list[Shard], progress: bool = False, checkpoint: Path | str
         sols = [solve(*blocks[0], **kwargs)]
     elif method.group_over == "trials":
         kwargs.pop("first")
-        sols = method.solve_settings(blocks, firsts=[s.first for s in group], **kwargs)
+        rows = {k: [s.options.get(k) for s in group] for k in method.row_options
+                if any(k in s.options for s in group)}
+        for k in rows:
+            kwargs.pop(k, None)
+        sols = method.solve_settings(blocks, firsts=[s.first for s in group], row_options=rows, **kwargs)
     else:
         sols = method.solve_settings(blocks, **kwargs)
     # a resumed group's wall time includes the training time its checkpoint carried

@@ -60,8 +60,8 @@ def test_interrupted_run_keeps_finished_shards_and_resumes(tmp_path, monkeypatch
             raise KeyboardInterrupt
         return real(group, **kw)
     monkeypatch.setattr(ex, "run_group", flaky)
-    with pytest.raises(KeyboardInterrupt):
-        ex.run(EXP, TINY, data_root=tmp_path, progress=False)
+    with pytest.raises(KeyboardInterrupt):      # group=1: one shard per unit of work
+        ex.run(EXP, TINY, data_root=tmp_path, progress=False, group=1)
     done = sorted(tmp_path.rglob("*__trials*.csv"))
     assert len(done) == 2 and not list(tmp_path.rglob("*.tmp"))
     monkeypatch.setattr(ex, "run_group", real)
@@ -261,6 +261,32 @@ def test_l4v_blocks_of_trials_train_together_with_the_same_rows(tmp_path):
         for part in ("policy_state", "history", "trajectories"):
             assert g[part].keys() == a[part].keys()
             assert all(torch.equal(g[part][k], a[part][k]) for k in a[part]), (s.key, part)
+
+
+def test_l4v_arms_that_differ_in_loss_weights_train_together_with_the_same_rows(tmp_path):
+    """Arms that differ only in the smoothness or energy weight (0 among them: a term left
+    out alone, multiplied by 0 together) train as one batch, each exactly as alone."""
+    prof = ex.Profile("test", trials=2, budgets={"l4v": {"max_updates": 15, "train_slots": 60}})
+    exp = ex.Experiment("w", methods=("l4v",), world={"num_users": 3, "area_size": 4.0}, block=2, arms={
+        "beta=0": {"l4v": {"smooth_beta": 0.0}}, "beta=0.04": {"l4v": {"smooth_beta": 0.04}},
+        "nominal": {"l4v": {}}, "gamma=1e-3": {"l4v": {"energy_gamma": 1e-3}},
+        "other loss": {"l4v": {"position_penalty": 0.0}}})
+    todo = ex.shards(exp, prof)
+    assert sorted(len(g) for g in ex.groups(todo, 4)) == [1, 4]     # another loss term: another group
+    grouped = ex.run(exp, prof, data_root=tmp_path / "grouped", group=4, progress=False)
+    alone = ex.run(exp, prof, data_root=tmp_path / "alone", group=1, progress=False)
+    cols = [c for c in alone.columns if c not in ("train_seconds", "exec_seconds", "shard_wall_seconds",
+                                                  "started_utc")]
+    pd.testing.assert_frame_equal(grouped[cols], alone[cols], check_exact=True)
+    assert alone.groupby("arm").completion_slots.apply(tuple).nunique() > 1      # the weights matter
+    for s in todo:
+        g, a = (torch.load(s.path(tmp_path / d).with_suffix(".pt"), weights_only=True) for d in ("grouped", "alone"))
+        assert all(torch.equal(g["policy_state"][k], a["policy_state"][k]) for k in a["policy_state"]), s.arm
+        assert all(torch.equal(g["history"][k], a["history"][k]) for k in a["history"]), s.arm
+    with pytest.raises(ValueError, match="row_weights may hold energy_gamma, smooth_beta, got 'lr'"):
+        from paper_artifact.methods import l4v
+        from paper_artifact.world import WorldConfig, sample_scenarios
+        l4v.solve(sample_scenarios(WorldConfig(), 1, 0), WorldConfig(), seed=0, row_weights={"lr": [1.0]})
 
 
 def test_a_group_killed_mid_training_resumes_from_its_checkpoint(tmp_path, monkeypatch):

@@ -63,7 +63,7 @@ from ..nets import BatchedMLP
 from ..solution import Solution, check_budget, mission_metrics
 from ..world import (Scenarios, WorldConfig, closed_loop_rollout, evaluation_draws, obs_dim,
                      sample_channel_noise, service_rate, step, trial_indices)
-from .l4v_loss import MIN_DROP, training_loss   # solve looks training_loss up here (tests replace it)
+from .l4v_loss import MIN_DROP, ROW_WEIGHTS, training_loss   # solve looks training_loss up here (tests replace it)
 from .l4v_train import optimizer, train, training_fading
 from .rl.checkpoint import fingerprint
 from .spec import Method, validate_config
@@ -182,7 +182,7 @@ def check_solve_args(name: str, budget: dict, loss: str, train_noise, eval_rollo
 def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0,
           loss: str = "released", noise: torch.Tensor | None = None, train_noise: str | None = None,
           eval_rollouts: int = 1, progress: bool = False, init: dict | None = None, checkpoint=None,
-          blocks: list[int] | None = None, **budget) -> Solution:
+          blocks: list[int] | None = None, row_weights: dict | None = None, **budget) -> Solution:
     """Train one L4V policy per scenario and execute it, frozen.
 
     ``budget`` overrides ``L4VConfig`` fields (e.g. ``max_updates``).  ``loss`` picks a
@@ -215,10 +215,13 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     the rows are several blocks of trials (``solve_blocks``), trained as each block alone
     (training rollouts keep every row, ``training_loss(compact=False)``, and gradients are
     contracted block by block, ``train(blocks=...)``) and scored block by block.
+    ``row_weights`` (``{name: one value per row}``, names in ``l4v_loss.ROW_WEIGHTS``): loss
+    weights that differ between the rows, e.g. the arms of the smoothness sweep.
     """
     check_solve_args("l4v", budget, loss, train_noise, eval_rollouts)
     scenarios.check_world(world)
     cfg = replace(L4VConfig(), **{**LOSS_PRESETS[loss], **budget})
+    weights = _row_weights(row_weights, len(scenarios), scenarios.dtype)
     B, N, dtype = len(scenarios), world.num_users, scenarios.dtype
     trials = trial_indices(first, B)
     eval_noise = None
@@ -248,10 +251,11 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
         stream="channel_train", draw=e))
 
     def rollout_loss(idx, forward, e):
-        return training_loss(policy, forward, scenarios[idx], world, cfg, train_xi(idx, e), compact=blocks is None)
+        return training_loss(policy, forward, scenarios[idx], world, cfg, train_xi(idx, e), compact=blocks is None,
+                             weights={k: w[idx] for k, w in weights.items()})
 
     fp = None if checkpoint is None else fingerprint(
-        policy, scenarios, world, (cfg, loss, train_noise, init is not None), seed, first,
+        policy, scenarios, world, (cfg, loss, train_noise, init is not None, row_weights), seed, first,
         modules=("paper_artifact.methods.l4v_loss", "paper_artifact.methods.l4v_train", "paper_artifact.nets",
                  "paper_artifact.world", "paper_artifact.energy"))
     updates, converged_at, history, train_seconds, marks = train(
@@ -268,7 +272,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     tables, trajs = [], []
     for r in range(R):
         parts = []
-        for rows, pol in spans:
+        for b, (rows, pol) in enumerate(spans):
             sc = scenarios if blocks is None else scenarios[rows]
             eps = None if eval_noise is None else eval_noise[rows, r]
             t1 = time.perf_counter()
@@ -284,6 +288,8 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
             m["diverged_at"] = marks["diverged_at"][rows].numpy()
             if cfg.select == "best":
                 m["selected_update"] = marks["best_at"][rows].numpy()
+            if blocks is not None:
+                m["_block"] = b      # blocks may share trial indices (arms): solve_blocks splits by this
             tables.append(m)
             parts.append({"positions": roll.positions, "backlog": roll.backlog, **acts})
         trajs.append({k: torch.cat([p[k] for p in parts]) for k in parts[0]})
@@ -294,10 +300,27 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
         history=history, policy=policy)
 
 
-def solve_blocks(blocks, *, firsts, seed: int, **kwargs) -> list[Solution]:
+def _row_weights(row_weights, B: int, dtype) -> dict:
+    """``solve``'s ``row_weights`` as tensors ``[B]``, each value checked as its config field."""
+    out = {}
+    for k, values in (row_weights or {}).items():
+        if k not in ROW_WEIGHTS:
+            raise ValueError(f"l4v: row_weights may hold {', '.join(ROW_WEIGHTS)}, got {k!r}")
+        if len(values) != B:
+            raise ValueError(f"l4v: row_weights[{k!r}] has {len(values)} values for {B} scenarios")
+        for v in values:
+            L4VConfig(**{k: v})
+        out[k] = torch.tensor([float(v) for v in values], dtype=dtype)
+    return out
+
+
+def solve_blocks(blocks, *, firsts, seed: int, row_options: dict | None = None, **kwargs) -> list[Solution]:
     """Several blocks of trials of one setting (``[(scenarios, world)]``, block ``k``'s
     trials numbered from ``firsts[k]``), trained as one batch; returns one ``Solution`` per
     block, bit-identical to ``solve`` of that block alone but for the timing columns.
+    ``row_options`` (``{name: one value per block}``, None: the default; names in
+    ``l4v_loss.ROW_WEIGHTS``): loss weights that differ between the blocks, e.g. the
+    shards of several arms of the smoothness sweep.
 
     Why: a training slot costs about the same for 1 and for 40 scenarios (per-operation
     overhead, not arithmetic, dominates at these sizes), so four blocks of five trials
@@ -320,12 +343,13 @@ def solve_blocks(blocks, *, firsts, seed: int, **kwargs) -> list[Solution]:
         raise ValueError("l4v.solve_blocks: explicit noise is not supported; blocks use their held-out draws")
     trials = [i for f, n in zip(firsts, sizes) for i in trial_indices(f, n)]
     merged = Scenarios(*(torch.cat([getattr(sc, k) for sc, _ in blocks]) for k in ("users", "demand", "start")))
-    sol = solve(merged, blocks[0][1], seed=seed, first=trials, blocks=sizes, **kwargs)
+    rows = {k: [getattr(L4VConfig(), k) if v is None else v for v, n in zip(values, sizes) for _ in range(n)]
+            for k, values in (row_options or {}).items()}
+    sol = solve(merged, blocks[0][1], seed=seed, first=trials, blocks=sizes, row_weights=rows, **kwargs)
     out, lo = [], 0
-    for n in sizes:
+    for b, n in enumerate(sizes):
         rows = torch.arange(lo, lo + n)
-        block_trials = trials[lo:lo + n]
-        metrics = sol.metrics[sol.metrics.scenario.isin(block_trials)].reset_index(drop=True)
+        metrics = sol.metrics[sol.metrics._block == b].drop(columns="_block").reset_index(drop=True)
         used = int(metrics.updates.max())    # the block's own history length, as alone
         p = sol.policy
         out.append(Solution(method=sol.method, metrics=metrics,
@@ -408,6 +432,6 @@ def _execute(artifacts, scenarios, world, rows, budget=None, **_):
 
 METHOD = Method(
     name="l4v", label="L4V", config=L4VConfig, solve=solve, execute=_execute, role="proposed",
-    solve_settings=solve_blocks, group_over="trials", group_rows=MIN_DROP,
+    solve_settings=solve_blocks, group_over="trials", group_rows=MIN_DROP, row_options=ROW_WEIGHTS,
     trained=True, color="tab:blue", marker="o", fast=True, released_name="dso",
     budgets={"smoke": {"max_updates": 10, "train_slots": 100}, "quick": {"max_updates": 80}}, paper_times=(293.0, 0.053))

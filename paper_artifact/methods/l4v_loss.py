@@ -15,11 +15,12 @@ from ..world import Scenarios, WorldConfig, observe, step
 if TYPE_CHECKING:
     from .l4v import L4VConfig, L4VPolicy
 
-__all__ = ["training_loss"]
+__all__ = ["training_loss", "ROW_WEIGHTS", "MIN_DROP"]
 
 
 def training_loss(policy: L4VPolicy, forward, scenarios: Scenarios, world: WorldConfig,
-                  cfg: L4VConfig, xi: torch.Tensor | None = None, compact: bool = True):
+                  cfg: L4VConfig, xi: torch.Tensor | None = None, compact: bool = True,
+                  weights: dict | None = None):
     """One closed-loop training rollout; returns the per-scenario loss ``[B]`` and the
     number of executed slots ``T'`` (the rollout of a scenario ends at its completion).
 
@@ -31,7 +32,15 @@ def training_loss(policy: L4VPolicy, forward, scenarios: Scenarios, world: World
     nor the gradient, up to float rounding (autograd sums a state's gradient contributions
     in another order once the state has been re-indexed).  ``compact=False`` never drops a
     row: blocks of trials trained together (``l4v.solve_blocks``) then round exactly as
-    each block alone, since a block of at most ``MIN_DROP`` rows is never compacted."""
+    each block alone, since a block of at most ``MIN_DROP`` rows is never compacted.
+
+    ``weights``: per-row values ``[B]`` of loss weights (``ROW_WEIGHTS``) in place of
+    ``cfg``'s, for arms trained together.  A term whose weight is 0 in some rows is then
+    evaluated for them and multiplied by 0, which adds exactly nothing (the term is finite)
+    to the loss and exact zeros to the gradient, as leaving it out does."""
+    weights = weights or {}
+    gamma, beta = (weights.get(k, getattr(cfg, k)) for k in ROW_WEIGHTS)
+    energy, smooth = (bool((w != 0).any()) if torch.is_tensor(w) else bool(w) for w in (gamma, beta))
     users = scenarios.users
     q, d = scenarios.start, scenarios.demand
     rel = users - q.unsqueeze(-2)
@@ -51,13 +60,13 @@ def training_loss(policy: L4VPolicy, forward, scenarios: Scenarios, world: World
         if n == 0:
             break
         if compact and 2 * n <= len(alive) and len(alive) - n >= MIN_DROP:
-            segments.append((rows, seg.terms(prev, cfg, world)))
+            segments.append((rows, seg.terms(prev, cfg, world, energy, smooth)))
             keep = alive.nonzero().squeeze(1)
             rows, prev, seg = rows[keep], seg.heading[-1][keep], _Segment()
             q, d, rel, users, alive = q[keep], d[keep], rel[keep], users[keep], alive[keep]
             xi = None if xi is None else xi[keep]
             tape.restrict(rows)
-    segments.append((rows, seg.terms(prev, cfg, world)))
+    segments.append((rows, seg.terms(prev, cfg, world, energy, smooth)))
 
     def total(key):  # a term summed over the segments, per scenario
         acc = torch.zeros(B, dtype=torch.float64)
@@ -70,11 +79,15 @@ def training_loss(policy: L4VPolicy, forward, scenarios: Scenarios, world: World
     loss = scale * total("stage")
     if cfg.preact_l2:
         loss = loss + cfg.preact_l2 * total("preact")
-    if cfg.energy_gamma:
-        loss = loss + cfg.energy_gamma * total("energy")
-    if cfg.smooth_beta:
-        loss = loss + cfg.smooth_beta * total("smooth") / (executed - 1).clamp(min=1)
+    if energy:
+        loss = loss + gamma * total("energy")
+    if smooth:
+        loss = loss + beta * total("smooth") / (executed - 1).clamp(min=1)
     return loss, executed
+
+
+# the loss weights that may differ between the rows of one batch (``weights``)
+ROW_WEIGHTS = ("energy_gamma", "smooth_beta")
 
 
 # Dropping a few rows saves next to nothing (a slot's cost is mostly per-op overhead
@@ -98,9 +111,10 @@ class _Segment:
         self.alive.append(alive), self.q.append(q), self.d.append(d)
         self.z.append(a.get("z")), self.heading.append(a["heading"]), self.speed.append(a["speed"])
 
-    def terms(self, prev_heading, cfg: L4VConfig, world: WorldConfig) -> dict:
-        """Per-row sums of the loss terms; ``prev_heading`` is the heading of the slot
-        before the segment (None for the rollout's first)."""
+    def terms(self, prev_heading, cfg: L4VConfig, world: WorldConfig, energy: bool, smooth: bool) -> dict:
+        """Per-row sums of the loss terms (the energy and smoothness terms only where
+        asked); ``prev_heading`` is the heading of the slot before the segment (None for
+        the rollout's first)."""
         # Sums over slots in float64, exact for float32 terms: a scenario's loss then does
         # not depend on the batch it is in (how many slots the batch ran, where its rollout
         # was split), as with running sums slot by slot, whose trailing terms are exact
@@ -116,9 +130,9 @@ class _Segment:
         out = {"executed": total(m), "stage": total(m * cost)}
         if cfg.preact_l2:
             out["preact"] = total(m * torch.stack(self.z, 1) ** 2)
-        if cfg.energy_gamma:
+        if energy:
             out["energy"] = total(m * energy_per_slot(torch.stack(self.speed, 1), world, cfg.c_v))
-        if cfg.smooth_beta:  # (theta[t] - theta[t-1])^2 for every slot that has a predecessor
+        if smooth:  # (theta[t] - theta[t-1])^2 for every slot that has a predecessor
             first = [] if prev_heading is None else [prev_heading]
             h = torch.stack(first + self.heading, 1)
             dh = h[:, 1:] - h[:, :-1]        # one per slot with a predecessor: the last ones

@@ -33,7 +33,8 @@ class Method:
     with ``group_over="settings"`` shards of several area, noise and gain settings
     (``solve_settings(blocks, *, seed, first, ...)``, DQN, DDPG), with ``"trials"`` several
     blocks of trials of one setting, each of at most ``group_rows`` trials
-    (``solve_settings(blocks, *, firsts, seed, ...)``, L4V).  ``execute(artifacts, scenarios, world, rows, *, budget, seed, first)``
+    (``solve_settings(blocks, *, firsts, seed, row_options, ...)``, L4V), whose options may
+    differ in the fields ``row_options`` (per-row loss weights: several arms in one batch).  ``execute(artifacts, scenarios, world, rows, *, budget, seed, first)``
     rebuilds the feedback policy ``obs -> {"speed", "heading"}`` the method executes from a
     shard's saved artifacts, for rows ``rows`` (an index tensor, or None: all) of the
     shard's scenarios (``compute``).  ``trained``: its solve time is ``train_seconds``
@@ -56,6 +57,7 @@ class Method:
     solve_settings: Callable | None = None
     group_over: str = "settings"
     group_rows: int | None = None
+    row_options: tuple = ()
     fast: bool = True
     budgets: dict = field(default_factory=dict)
     paper_times: tuple | None = None
