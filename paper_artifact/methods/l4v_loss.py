@@ -111,10 +111,13 @@ class _Segment:
         self.alive.append(alive), self.q.append(q), self.d.append(d)
         self.z.append(a.get("z")), self.heading.append(a["heading"]), self.speed.append(a["speed"])
 
-    def terms(self, prev_heading, cfg: L4VConfig, world: WorldConfig, energy: bool, smooth: bool) -> dict:
-        """Per-row sums of the loss terms (the energy and smoothness terms only where
-        asked); ``prev_heading`` is the heading of the slot before the segment (None for
-        the rollout's first)."""
+    def terms(self, prev_heading, cfg: L4VConfig, world: WorldConfig, energy: bool | None = None,
+              smooth: bool | None = None) -> dict:
+        """Per-row sums of the loss terms (the energy and smoothness terms where asked; None:
+        where ``cfg``'s weight is not 0); ``prev_heading`` is the heading of the slot before
+        the segment (None for the rollout's first)."""
+        energy = bool(cfg.energy_gamma) if energy is None else energy
+        smooth = bool(cfg.smooth_beta) if smooth is None else smooth
         # Sums over slots in float64, exact for float32 terms: a scenario's loss then does
         # not depend on the batch it is in (how many slots the batch ran, where its rollout
         # was split), as with running sums slot by slot, whose trailing terms are exact
