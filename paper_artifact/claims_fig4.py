@@ -6,6 +6,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .bands import off_band
+
 __all__ = ["Counts", "NearEach", "Within", "Flag", "fig4_claims"]
 
 
@@ -24,7 +26,7 @@ class Counts:
         return any(v[k] != p for k, p in self.paper.items() if k in v)
 
     def outside(self, v) -> list[str]:
-        return [f"{k} {v[k]} (paper {p})" for k, p in self.paper.items() if k in v and v[k] != p]
+        return off_band(v, self.paper, lambda p, x: x == p)
 
 
 @dataclass(frozen=True)
@@ -40,8 +42,7 @@ class NearEach:
         return "; ".join(f"{k}: {p * (1 - self.rel):.4g} to {p * (1 + self.rel):.4g}" for k, p in self.paper.items())
 
     def outside(self, v) -> list[str]:
-        return [f"{k} {v[k]:.4g} (paper {p:g})" for k, p in self.paper.items()
-                if k in v and abs(v[k] - p) > self.rel * p]
+        return off_band(v, self.paper, lambda p, x: abs(x - p) <= self.rel * p)
 
 
 @dataclass(frozen=True)

@@ -343,15 +343,14 @@ def solve_blocks(blocks, *, firsts, seed: int, row_options: dict | None = None, 
         raise ValueError("l4v.solve_blocks: explicit noise is not supported; blocks use their held-out draws")
     trials = [i for f, n in zip(firsts, sizes) for i in trial_indices(f, n)]
     merged = Scenarios(*(torch.cat([getattr(sc, k) for sc, _ in blocks]) for k in ("users", "demand", "start")))
-    rows = {k: [getattr(L4VConfig(), k) if v is None else v for v, n in zip(values, sizes) for _ in range(n)]
-            for k, values in (row_options or {}).items()}
-    sol = solve(merged, blocks[0][1], seed=seed, first=trials, blocks=sizes, row_weights=rows, **kwargs)
-    out, lo = [], 0
+    weights = {k: [getattr(L4VConfig(), k) if v is None else v for v, n in zip(values, sizes) for _ in range(n)]
+               for k, values in (row_options or {}).items()}
+    sol = solve(merged, blocks[0][1], seed=seed, first=trials, blocks=sizes, row_weights=weights, **kwargs)
+    out, lo, p = [], 0, sol.policy
     for b, n in enumerate(sizes):
         rows = torch.arange(lo, lo + n)
         metrics = sol.metrics[sol.metrics._block == b].drop(columns="_block").reset_index(drop=True)
         used = int(metrics.updates.max())    # the block's own history length, as alone
-        p = sol.policy
         out.append(Solution(method=sol.method, metrics=metrics,
                             trajectories={k: v[rows] for k, v in sol.trajectories.items()},
                             history={k: v[rows, :used] for k, v in sol.history.items()},

@@ -34,8 +34,8 @@ class Method:
     (``solve_settings(blocks, *, seed, first, ...)``, DQN, DDPG), with ``"trials"`` several
     blocks of trials of one setting, each of at most ``group_rows`` trials
     (``solve_settings(blocks, *, firsts, seed, row_options, ...)``, L4V), whose options may
-    differ in the fields ``row_options`` (per-row loss weights: several arms in one batch).  ``execute(artifacts, scenarios, world, rows, *, budget, seed, first)``
-    rebuilds the feedback policy ``obs -> {"speed", "heading"}`` the method executes from a
+    differ in the fields ``row_options`` (per-row loss weights: several arms in one batch).
+    ``execute(artifacts, scenarios, world, rows, *, budget, seed, first)`` rebuilds the feedback policy ``obs -> {"speed", "heading"}`` the method executes from a
     shard's saved artifacts, for rows ``rows`` (an index tensor, or None: all) of the
     shard's scenarios (``compute``).  ``trained``: its solve time is ``train_seconds``
     (else it solves online: ``exec_seconds``).  ``fast``: a setting takes minutes, not
