@@ -295,11 +295,13 @@ def main(argv=None) -> int:
     for name in args.experiment:
         exp = get_experiment(name)
         if args.values is not None:
-            def match(text):             # "5" picks 5.0: compared as numbers
-                try:
-                    return next(v for v in exp.values if float(v) == float(text))
-                except (ValueError, StopIteration):
-                    return None
+            def match(text):             # "5" picks 5.0: numbers compared as numbers, names as text
+                def same(v):
+                    try:
+                        return float(v) == float(text)
+                    except (TypeError, ValueError):
+                        return str(v) == text
+                return next((v for v in exp.values if same(v)), None)
             bad = [v for v in args.values if match(v) is None]
             if bad:
                 ap.error(f"--values {bad} are not values of {exp.name} ({exp.param}: "

@@ -330,7 +330,7 @@ def test_values_option_picks_settings_by_number(monkeypatch, capsys):
 
     def fake_run(exp, profile, **kw):
         seen.append(exp.values)
-        return pd.DataFrame({"method": [], "value": [], "completion_slots": []})
+        return pd.DataFrame({"method": [], "arm": [], "value": [], "completion_slots": []})
     monkeypatch.setattr(ex, "run", fake_run)
     assert ex.main(["sweep_area", "--values", "5", "25.0"]) == 0
     assert seen == [(5.0, 25.0)]
@@ -338,6 +338,12 @@ def test_values_option_picks_settings_by_number(monkeypatch, capsys):
         with pytest.raises(SystemExit):
             ex.main(["sweep_area", "--values", bad])
         assert re.search(rf"--values \['{bad}'\] are not values of sweep_area", capsys.readouterr().err)
+    # named settings (the attribution study's) are picked by name
+    assert ex.main(["attribution", "--profile", "smoke", "--values", "default", "L=25"]) == 0
+    assert seen[-1] == ("default", "L=25")
+    with pytest.raises(SystemExit):
+        ex.main(["attribution", "--profile", "smoke", "--values", "L=7"])
+    assert "--values ['L=7'] are not values of attribution" in capsys.readouterr().err
 
 
 def test_arms_option_keeps_only_the_named_arms(monkeypatch, capsys):
