@@ -82,7 +82,8 @@ class Experiment:
     def settings(self):
         base = WorldConfig().replace(**self.world)
         if self.worlds:
-            return [(name, base.replace(**w)) for name, w in self.worlds.items()]
+            # named worlds, in the order of ``values`` (which --values may narrow)
+            return [(name, base.replace(**self.worlds[name])) for name in self.values]
         if self.param is None:
             return [(None, base)]
         return [(v, base.replace(**{self.param: v})) for v in self.values]

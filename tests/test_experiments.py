@@ -344,6 +344,11 @@ def test_values_option_picks_settings_by_number(monkeypatch, capsys):
     with pytest.raises(SystemExit):
         ex.main(["attribution", "--profile", "smoke", "--values", "L=7"])
     assert "--values ['L=7'] are not values of attribution" in capsys.readouterr().err
+    # and the narrowed values are the settings that get shards (named worlds included)
+    import dataclasses
+    from paper_artifact import shard
+    narrowed = dataclasses.replace(ex.get_experiment("attribution"), values=("L=25",))
+    assert {(s.value, s.world.area_size) for s in shard.shards(narrowed, "smoke")} == {("L=25", 25.0)}
 
 
 def test_arms_option_keeps_only_the_named_arms(monkeypatch, capsys):
