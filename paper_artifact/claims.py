@@ -337,17 +337,19 @@ def main(argv=None) -> int:
     ap.add_argument("--profile", default="paper", choices=list(PROFILES))
     what = ap.add_mutually_exclusive_group()
     what.add_argument("--check", action="store_true",
-                      help="compare every claim's verdict and value with the committed baseline; exit 1 if any moved")
+                      help="compare every claim's verdict and value with the committed baseline, and every "
+                           "measured record's shards with the committed ones; exit 1 if any moved or is stale")
     what.add_argument("--update-baseline", action="store_true",
                       help="accept today's verdicts and values as the baseline (data/<profile>/claims-baseline.json)")
     args = ap.parse_args(argv)
     try:
         if args.check:
-            found = guard.problems(args.profile)
-            for line in found:
+            found, old = guard.problems(args.profile), guard.stale(args.profile)
+            for line in found + old:
                 print(line, file=sys.stderr)
-            print(f"{len(CLAIMS) + len(OWN)} claims, {len(found)} moved from the baseline")
-            return 1 if found else 0
+            print(f"{len(CLAIMS) + len(OWN)} claims, {len(found)} moved from the baseline; "
+                  f"{len(old)} stale record(s)")
+            return 1 if found or old else 0
         paths = [guard.update_baseline(args.profile)] if args.update_baseline else write_report(args.profile)
     except ValueError as err:          # a damaged or unknown measured record: one line, nothing written
         ap.exit(1, f"{ap.prog}: error: {' '.join(str(err).split())}\n")

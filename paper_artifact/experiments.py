@@ -262,7 +262,9 @@ def record_measurements(name: str, profile: str, values: dict, *, data_root=None
     # the digest binds every value to its summary text: an edited record no longer verifies
     payload = {"notebook": name, "profile": profile, "values": values, "values_sha256": json_digest(values),
                "recorded_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-               **provenance()}
+               **provenance(),
+               # the shards this kernel read or found missing: what makes the record stale
+               "inputs": {k: v for k, v in sorted(_manifest.INPUTS.items()) if k.startswith(f"{profile}/")}}
     atomic_write(path, lambda tmp: Path(tmp).write_text(json.dumps(payload, indent=2, default=float)))
     return path
 

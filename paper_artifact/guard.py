@@ -11,6 +11,10 @@ after a claim gets its first data).  ``problems`` then lists, per claim:
   committed rows, so only float formatting may differ);
 * a claim missing from the baseline, or a baseline claim the registry no longer has.
 
+``stale`` lists the measured records whose inputs changed since they were rendered (a
+shard adopted, replaced or removed since): their verdicts are not today's data's until
+the notebook is rendered again.
+
 Wall-clock claims (``Claim.wall_clock``) are re-measured by whoever renders them: their
 values are never compared, and their verdicts (judged by the pre-registered band) only
 when the rendering machine is the baseline's, which is recorded beside each of them.
@@ -25,7 +29,7 @@ from . import claims as _claims
 from .files import atomic_write
 from .files import ROOT
 
-__all__ = ["REL_TOL", "baseline_path", "current", "problems", "update_baseline"]
+__all__ = ["REL_TOL", "baseline_path", "current", "problems", "stale", "update_baseline"]
 
 REL_TOL = 1e-9
 
@@ -101,4 +105,23 @@ def problems(profile: str = "paper", *, data_root=None, path=None, ids=None) -> 
         elif not wall and _moved(b["value"], n["value"], REL_TOL):
             out.append(f"{cid}: value moved from {_short(b['value'])} to {_short(n['value'])} "
                        f"(tolerance {REL_TOL:g} relative; {fix})")
+    return out
+
+
+def stale(profile: str = "paper", *, data_root=None) -> list[str]:
+    """One line per measured record rendered from other shards than the committed ones
+    (each record keeps the shards its kernel read or found missing: ``manifest.INPUTS``);
+    a record without that list is stale too (rendered before records kept it)."""
+    from . import manifest
+    out = []
+    for name, rec in sorted(_claims.records(profile, data_root=data_root).items()):
+        fix = f"re-render: ./run_all.sh --profile {profile} --only {name} --no-compute"
+        if "inputs" not in rec:
+            out.append(f"{name}: its record does not list the shards it read ({fix})")
+            continue
+        changed = manifest.changed_inputs(rec["inputs"], profile, data_root)
+        if changed:
+            more = f" and {len(changed) - 3} more" if len(changed) > 3 else ""
+            out.append(f"{name}: rendered from other shards than the committed ones: "
+                       f"{'; '.join(changed[:3])}{more} ({fix})")
     return out

@@ -38,11 +38,18 @@ import pandas as pd
 from .files import atomic_write, sha256_file
 from .files import ROOT
 
-__all__ = ["ShardError", "COLUMNS", "manifest_path", "entries", "check", "verified_table",
-           "record", "add_missing", "verify_all"]
+__all__ = ["ShardError", "COLUMNS", "INPUTS", "manifest_path", "entries", "check", "verified_table",
+           "record", "add_missing", "verify_all", "changed_inputs"]
 
 COLUMNS = ["file", "key", "experiment", "method", "setting", "first", "rows", "csv_sha256",
            "pt_sha256", "commit", "wall_seconds"]
+
+
+# Every shard this process looked for, by profile and manifest name: the checksum of the
+# CSV it read, or None where the shard was missing.  A notebook's measured record keeps
+# them (``experiments.record_measurements``), so a render that shards adopted since would
+# change is found stale (``changed_inputs``), instead of its old verdicts standing.
+INPUTS: dict[str, str | None] = {}
 
 
 class ShardError(ValueError):
@@ -159,6 +166,7 @@ def verified_table(shard, data_root: Path) -> pd.DataFrame:
         problems.append(f"content checksum {sha[:12]}, the manifest lists {e['csv_sha256'][:12]}")
     if problems:
         raise ShardError(f"shard {name} is damaged: " + "; ".join(problems))
+    INPUTS[f"{shard.profile}/{_rel(shard, data_root)}"] = sha
     return table
 
 
@@ -167,6 +175,7 @@ def check(shard, data_root: Path) -> str:
     or unlisted CSV raises ``ShardError``."""
     path = shard.path(data_root)
     if not path.exists():
+        INPUTS.setdefault(f"{shard.profile}/{_rel(shard, data_root)}", None)
         return "missing"
     verified_table(shard, data_root)
     e = entries(data_root, shard.profile)[_rel(shard, data_root)]
@@ -257,6 +266,25 @@ def add_missing(profile: str, data_root: Path | None = None) -> tuple[list[str],
     if new:
         _add(data_root, profile, new)
     return added, refused
+
+
+def changed_inputs(inputs: dict, profile: str, data_root: Path | None = None) -> list[str]:
+    """The shards of ``inputs`` (``{name: checksum or None}``, as a record keeps ``INPUTS``)
+    that are not what they were: missing then and finished now, read then and gone or
+    changed now.  Empty: a render from these inputs would read the same rows."""
+    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    now, out = entries(data_root, profile), []
+    for key, then in sorted(inputs.items()):
+        prof, _, rel = key.partition("/")
+        if prof != profile:
+            continue
+        e = now.get(rel)
+        current = e["csv_sha256"] if e is not None and (data_root / profile / "shards" / rel).exists() else None
+        if current != then:
+            out.append(f"{rel}: " + ("missing then, finished now" if then is None else
+                                     "read then, missing now" if current is None else
+                                     f"read as {then[:12]}, now {current[:12]}"))
+    return out
 
 
 def verify_all(profile: str, data_root: Path | None = None) -> list[str]:

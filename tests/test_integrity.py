@@ -246,6 +246,45 @@ def test_a_planted_change_fails_the_suite(measured):
     assert '"ddpg": 10.8' in r.stdout or "ddpg" in r.stdout
 
 
+def test_every_committed_record_was_rendered_from_the_committed_shards():
+    # a shard adopted after a notebook's render (e.g. the released-faithful GA at the
+    # default, whose X1 / X2 verdicts stood "incomplete" until re-rendered) makes it stale
+    assert guard.stale("paper") == []
+
+
+def test_a_record_is_stale_when_its_inputs_change(tmp_path):
+    root = tmp_path / "data"
+    (root / "paper" / "shards" / "tsp").mkdir(parents=True)
+    committed = manifest.entries(ROOT / "data", "paper")
+    rel = next(r for r in committed if r.startswith("tsp/"))
+    shutil.copy(ROOT / "data" / "paper" / "manifest.csv", root / "paper" / "manifest.csv")
+    gone = "tsp/000000000000__trials0-9.csv"          # looked for, not there
+    inputs = {f"paper/{rel}": committed[rel]["csv_sha256"], f"paper/{gone}": None}
+    saved = dict(manifest.INPUTS)
+    manifest.INPUTS.clear()
+    manifest.INPUTS.update(inputs)
+    try:
+        ex.record_measurements("l4v_default", "paper", {"claims": {}}, data_root=root)
+    finally:
+        manifest.INPUTS.clear()
+        manifest.INPUTS.update(saved)
+    assert json.loads((root / "paper" / "measured" / "l4v_default.json").read_text())["inputs"] == inputs
+    # its read shard is gone from disk: stale, named
+    (line,) = guard.stale("paper", data_root=root)
+    assert line.startswith(f"l4v_default: rendered from other shards than the committed ones: {rel}: "
+                           "read then, missing now") and "--only l4v_default --no-compute" in line
+    shutil.copy(ROOT / "data" / "paper" / "shards" / rel, root / "paper" / "shards" / rel)
+    assert guard.stale("paper", data_root=root) == []
+    # a shard that was missing at the render and is finished now
+    rows = pd.read_csv(root / "paper" / "manifest.csv")
+    extra = rows[rows.file == rel].assign(file=gone)
+    pd.concat([rows, extra]).to_csv(root / "paper" / "manifest.csv", index=False)
+    manifest._CACHE.clear()
+    shutil.copy(ROOT / "data" / "paper" / "shards" / rel, root / "paper" / "shards" / gone)
+    (line,) = guard.stale("paper", data_root=root)
+    assert f"{gone}: missing then, finished now" in line
+
+
 # --- provenance, the kernel's checkout, stale temporary files --------------------------
 
 def test_paper_shards_refuse_a_dirty_tree_before_any_work(tmp_path, monkeypatch):
