@@ -57,3 +57,22 @@ def test_bench_rl_runs_every_arm_and_writes_its_table(tmp_path):
     # the arms restore the code they swapped out
     assert loop.FLUSH_DENORMALS is True
     assert replay.ReplayBuffer.gather is not bench_rl._advanced_index_gather
+
+
+def test_bench_pretrain_checks_it_timed_the_committed_pretraining(tmp_path, monkeypatch, capsys):
+    bench = _load("bench_pretrain")
+    with pytest.raises(SystemExit):
+        bench.main(["--arm", "k=7"])
+    assert "--arm 'k=7' is not an arm of zeroshot" in capsys.readouterr().err
+    # a shortened pretraining (2 layouts) is not the committed one: timed, and refused
+    configs = bench.l4v_zeroshot.configs
+
+    def short(world, budget):
+        pre_world, zc, cfg, lb = configs(world, budget)
+        return pre_world, bench.l4v_zeroshot.replace(zc, pretrain_layouts=2), cfg, lb
+    monkeypatch.setattr(bench.l4v_zeroshot, "configs", short)
+    out = tmp_path / "bench_pretrain.json"
+    assert bench.main(["--out", str(out)]) == 1
+    rec = json.loads(out.read_text())
+    assert rec["updates"] == 2 and rec["bit_identical_to_committed"] is False and rec["seconds"] > 0
+    assert rec["committed_shard_pretrain_seconds"] > 0 and rec["paper_seconds"] == 453.0

@@ -42,7 +42,7 @@ from .l4v import L4VConfig, L4VPolicy
 from .l4v_train import _progress
 from .spec import Method, variant_execute
 
-__all__ = ["ZeroShotConfig", "pretrain", "frozen_policy", "solve", "PRETRAIN_SEED"]
+__all__ = ["ZeroShotConfig", "configs", "pretrain", "frozen_policy", "solve", "PRETRAIN_SEED"]
 
 PRETRAIN_SEED = 1   # no test layout is drawn under it (and none from the "pretrain" stream)
 
@@ -144,20 +144,27 @@ class frozen_policy:
         return a
 
 
-def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0, train_noise: str | None = None,
-          eval_rollouts: int = 1, progress: bool = False, **budget) -> Solution:
-    """Pretrain (or reuse) the one policy and test it on ``scenarios`` (see the module
-    docstring).  ``budget``: ``ZeroShotConfig`` and ``L4VConfig`` fields."""
+def configs(world: WorldConfig, budget: dict):
+    """``(pretraining world, ZeroShotConfig, L4VConfig, the L4V fields of budget)`` of a
+    test world and a shard's budget: what ``pretrain`` is called with (also by
+    ``benchmarks/bench_pretrain.py``, which times it alone)."""
     zfields = {f.name for f in dataclasses.fields(ZeroShotConfig)}
     check_budget("l4v_zeroshot", budget, sorted(zfields | {f.name for f in dataclasses.fields(L4VConfig)}))
     zc = ZeroShotConfig(**{k: v for k, v in budget.items() if k in zfields})
     lb = {k: v for k, v in budget.items() if k not in zfields}
     check_budget("l4v_zeroshot", lb, L4VConfig)        # its integers are whole numbers
     cfg = replace(L4VConfig(), **lb, learn_allocation=True)
+    return world.replace(num_users=zc.pretrain_users, area_size=zc.pretrain_area), zc, cfg, lb
+
+
+def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0, train_noise: str | None = None,
+          eval_rollouts: int = 1, progress: bool = False, **budget) -> Solution:
+    """Pretrain (or reuse) the one policy and test it on ``scenarios`` (see the module
+    docstring).  ``budget``: ``ZeroShotConfig`` and ``L4VConfig`` fields."""
+    pre_world, zc, cfg, lb = configs(world, budget)
     scenarios.check_world(world)
     if not world.deterministic_channel and train_noise != "resample":
         raise ValueError("l4v_zeroshot: a stochastic world needs train_noise='resample' (fresh draws per update)")
-    pre_world = world.replace(num_users=zc.pretrain_users, area_size=zc.pretrain_area)
     pre = pretrain(pre_world, zc, cfg, progress)
     extra = {"pretrain_seconds": pre["seconds"], "pretrain_layouts": zc.pretrain_layouts,
              "pretrain_updates": zc.pretrain_updates,
