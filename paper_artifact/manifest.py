@@ -278,6 +278,13 @@ def changed_inputs(inputs: dict, profile: str, data_root: Path | None = None) ->
         prof, _, rel = key.partition("/")
         if prof != profile:
             continue
+        if rel.startswith("file:"):      # a result file beside the shards (a benchmark's), by checksum
+            path = data_root.parent / rel[5:]
+            current = sha256_file(path) if path.exists() else None
+            if current != then:
+                out.append(f"{rel[5:]}: " + ("absent then, present now" if then is None else
+                                            "read then, missing now" if current is None else "changed since"))
+            continue
         e = now.get(rel)
         current = e["csv_sha256"] if e is not None and (data_root / profile / "shards" / rel).exists() else None
         if current != then:

@@ -13,7 +13,8 @@ from . import experiments as ex
 from .world import WorldConfig
 
 __all__ = ["load", "missing_text", "fleet_rows", "fleet_summary", "fleet_pairs", "nofly_summary",
-           "zeroshot_rows", "zeroshot_summary", "amortisation", "ood_table", "pretrain_trace", "measure_R3",
+           "zeroshot_rows", "zeroshot_summary", "amortisation", "ood_table", "pretrain_trace", "pretrain_timing",
+           "measure_R3",
            "measure_R4", "measure_R5", "measure_H3", "notebook_claims", "figure", "figure_paths"]
 
 HORIZON = WorldConfig().horizon
@@ -203,17 +204,57 @@ def pretrain_trace(profile: str) -> pd.DataFrame:
     return pd.DataFrame()
 
 
-def measure_R5(zeroshot: pd.DataFrame, missing) -> dict:
+BENCH_PRETRAIN = "benchmarks/results/bench_pretrain.json"
+
+
+def pretrain_timing(profile: str, root=None) -> dict | None:
+    """The zero-shot pretraining timed alone (``benchmarks/bench_pretrain.py``), when its
+    record is of this profile's committed zero-shot shard and pretrained that shard's policy
+    bit for bit; else None.  A shard records the wall time its pretraining took beside
+    whatever else ran (3322 s for the committed one, on a shared core), so R5's wall-clock
+    part is judged on the dedicated timing, which says what else ran (load average)."""
+    import json
+    from . import manifest
+    from . import shard as _shard
+    from .files import ROOT, sha256_file
+    if profile != "paper":
+        return None
+    root = ROOT if root is None else root
+    path = root / BENCH_PRETRAIN
+    manifest.INPUTS[f"{profile}/file:{BENCH_PRETRAIN}"] = sha256_file(path) if path.exists() else None
+    if not path.exists():
+        return None
+    rec = json.loads(path.read_text())
+    base = [s for s in _shard.shards(ex.get_experiment("zeroshot"), profile) if s.arm == "zero-shot"]
+    if not base or not rec.get("bit_identical_to_committed") or rec.get("shard") != base[0].path(root / "data").with_suffix(".pt").name:
+        return None
+    return {"seconds": float(rec["seconds"]), "load": rec.get("load_average_before"),
+            "recorded_utc": rec.get("recorded_utc"), "machine": rec.get("machine")}
+
+
+def measure_R5(zeroshot: pd.DataFrame, missing, timing: dict | None = None) -> dict:
+    """R5 from the zero-shot rollouts; the pretraining time from ``timing`` (``pretrain_timing``)
+    where given, else the one the shard recorded."""
     z = zeroshot[zeroshot.arm == "zero-shot"] if len(zeroshot) else zeroshot
     if not len(z):
         return _claim({}, "no rollouts", [s.arm for s in missing if s.arm == "zero-shot"] or ["zero-shot"])
     st = _stats(z)
     done = int(z.success.astype(bool).sum())
+    recorded = float(z.pretrain_seconds.iloc[0])
     value = {"complete %": 100.0 * done / len(z), "median": st["median"], "q25": st["q25"], "q75": st["q75"],
-             "rollout seconds": float(z.exec_seconds.median()), "pretrain seconds": float(z.pretrain_seconds.iloc[0])}
+             "rollout seconds": float(z.exec_seconds.median()),
+             "pretrain seconds": recorded if timing is None else timing["seconds"]}
+    machine = z.machine.iloc[0] if "machine" in z else "an unrecorded machine"
+    if timing is None:
+        where = f"pretraining {recorded:.4g} s as the shard recorded it, on {machine} (one thread)"
+    else:
+        load = f", load average {timing['load'][0]:.1f}" if timing.get("load") else ""
+        where = (f"pretraining {timing['seconds']:.4g} s timed alone ({BENCH_PRETRAIN}, one thread, the committed "
+                 f"policy bit for bit{load}; the shard recorded {recorded:.4g} s beside other work) on "
+                 f"{timing.get('machine') or machine}")
+        value["pretrain seconds recorded"] = recorded
     text = (f"{done}/{len(z)} complete; median {st['median']:g} (IQR {st['q25']:g}-{st['q75']:g}); median rollout "
-            f"{1e3 * value['rollout seconds']:.3g} ms (batch 1, warmed); pretraining {value['pretrain seconds']:.4g} s "
-            f"on {z.machine.iloc[0] if 'machine' in z else 'an unrecorded machine'} (one thread)")
+            f"{1e3 * value['rollout seconds']:.3g} ms (batch 1, warmed); {where}")
     return _claim(value, text, [s.arm for s in missing if s.arm == "zero-shot"])
 
 
@@ -228,9 +269,10 @@ def measure_H3(zeroshot: pd.DataFrame, missing) -> dict:
 
 
 def notebook_claims(fleet: pd.DataFrame, fleet_missing, nofly: pd.DataFrame, nofly_missing,
-                    zeroshot: pd.DataFrame, zeroshot_missing) -> dict:
+                    zeroshot: pd.DataFrame, zeroshot_missing, pretrain: dict | None = None) -> dict:
+    """``pretrain``: the dedicated pretraining timing (``pretrain_timing``), or None."""
     return {"R3": measure_R3(fleet, fleet_missing), "R4": measure_R4(nofly, nofly_missing),
-            "R5": measure_R5(zeroshot, zeroshot_missing), "H3": measure_H3(zeroshot, zeroshot_missing)}
+            "R5": measure_R5(zeroshot, zeroshot_missing, pretrain), "H3": measure_H3(zeroshot, zeroshot_missing)}
 
 
 # ---------------------------------------------------------------------------

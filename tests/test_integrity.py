@@ -283,6 +283,15 @@ def test_a_record_is_stale_when_its_inputs_change(tmp_path):
     shutil.copy(ROOT / "data" / "paper" / "shards" / rel, root / "paper" / "shards" / gone)
     (line,) = guard.stale("paper", data_root=root)
     assert f"{gone}: missing then, finished now" in line
+    # a result file beside the shards (the pretraining benchmark's), by checksum
+    rows.to_csv(root / "paper" / "manifest.csv", index=False)
+    manifest._CACHE.clear()
+    (root / "paper" / "shards" / gone).unlink()
+    bench = "benchmarks/results/bench_pretrain.json"
+    assert manifest.changed_inputs({f"paper/file:{bench}": None}, "paper", root) == []
+    (tmp_path / bench).parent.mkdir(parents=True)
+    (tmp_path / bench).write_text("{}")
+    assert manifest.changed_inputs({f"paper/file:{bench}": None}, "paper", root) == [f"{bench}: absent then, present now"]
 
 
 # --- provenance, the kernel's checkout, stale temporary files --------------------------

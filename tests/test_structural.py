@@ -5,6 +5,7 @@ import pandas as pd
 import pytest
 
 from paper_artifact import claims, structural as st
+from paper_artifact import experiments as ex
 
 
 def _rows(arm, slots, value=None, **cols):
@@ -74,6 +75,30 @@ def test_zeroshot_measures_and_verdicts():
     summary = st.zeroshot_summary(rows).set_index("arm")
     assert summary.loc["zero-shot", "completed"] == 60 and summary.loc["zero-shot", "pretrain s"] == 400
     assert claims.verdict("R5", st.measure_R5(z.iloc[:0], [])) == "incomplete"
+
+    # the dedicated pretraining timing, where given, is the one judged; the shard's is kept beside it
+    timed = st.measure_R5(slow, [], {"seconds": 300.0, "load": [2.0, 2.0, 2.0], "machine": "test machine"})
+    assert timed["value"]["pretrain seconds"] == 300.0 and timed["value"]["pretrain seconds recorded"] == 500.0
+    assert claims.verdict("R5", timed) == "reproduced" and "timed alone" in timed["summary"]
+    assert claims.verdict("R5", st.measure_R5(z, [], {"seconds": 900.0})) == "not reproduced"
+
+
+def test_pretrain_timing_is_used_only_for_the_committed_shard_bit_for_bit(tmp_path):
+    import json
+    from paper_artifact import shard
+    assert st.pretrain_timing("smoke") is None
+    assert st.pretrain_timing("paper", root=tmp_path) is None            # no benchmark record
+    base = [s for s in shard.shards(ex.get_experiment("zeroshot"), "paper") if s.arm == "zero-shot"][0]
+    rec = {"shard": base.path(tmp_path / "data").with_suffix(".pt").name, "seconds": 299.0,
+           "bit_identical_to_committed": True, "load_average_before": [1.0, 1.0, 1.0], "machine": "m"}
+    path = tmp_path / st.BENCH_PRETRAIN
+    path.parent.mkdir(parents=True)
+    path.write_text(json.dumps(rec))
+    assert st.pretrain_timing("paper", root=tmp_path)["seconds"] == 299.0
+    path.write_text(json.dumps({**rec, "bit_identical_to_committed": False}))
+    assert st.pretrain_timing("paper", root=tmp_path) is None            # another computation
+    path.write_text(json.dumps({**rec, "shard": "000000000000__trials0-19.pt"}))
+    assert st.pretrain_timing("paper", root=tmp_path) is None            # another shard
 
 
 def test_several_experiments_run_in_one_process_in_order(monkeypatch):
