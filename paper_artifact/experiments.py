@@ -254,15 +254,22 @@ def load_artifacts(exp: Experiment | str, profile: Profile | str, *, data_root=N
     return out
 
 
-def record_measurements(name: str, profile: str, values: dict, *, data_root=None) -> Path:
-    """Store the numbers a notebook measured (for the claims report), with provenance."""
+def record_measurements(name: str, profile: str, values: dict, *, data_root=None,
+                        provenance_of: dict | None = None) -> Path:
+    """Store the numbers a notebook measured (for the claims report), with provenance.
+    ``provenance_of``: an earlier record whose measurement this one carries over unchanged
+    (``tab_compute --no-compute``: timings are not re-taken), so its time, commit and
+    machine are kept, with this render's beside them."""
     data_root = Path(data_root) if data_root is not None else ROOT / "data"
     path = data_root / profile / "measured" / f"{name}.json"
     values = canonical_json(values)
+    now = {"recorded_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"), **provenance()}
+    if provenance_of is not None:
+        now = {**{k: provenance_of[k] for k in now if k in provenance_of},
+               "rendered_utc": now["recorded_utc"], "rendered_commit": now["git_commit"]}
     # the digest binds every value to its summary text: an edited record no longer verifies
     payload = {"notebook": name, "profile": profile, "values": values, "values_sha256": json_digest(values),
-               "recorded_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-               **provenance(),
+               **now,
                # the shards this kernel read or found missing: what makes the record stale
                "inputs": {k: v for k, v in sorted(_manifest.INPUTS.items()) if k.startswith(f"{profile}/")}}
     atomic_write(path, lambda tmp: Path(tmp).write_text(json.dumps(payload, indent=2, default=float)))

@@ -246,6 +246,18 @@ def test_a_planted_change_fails_the_suite(measured):
     assert '"ddpg": 10.8' in r.stdout or "ddpg" in r.stdout
 
 
+def test_a_carried_over_measurement_keeps_its_provenance(tmp_path):
+    # tab_compute --no-compute re-records the timings it did not re-take: their time,
+    # commit and machine stay the timed render's; this render's are beside them
+    old = {"recorded_utc": "2026-01-01T00:00:00+00:00", "git_commit": "a" * 40, "machine": "timed machine",
+           "torch_threads": 1}
+    path = ex.record_measurements("tab_compute", "paper", {"claims": {}}, data_root=tmp_path, provenance_of=old)
+    rec = json.loads(path.read_text())
+    assert {k: rec[k] for k in old} == old
+    assert rec["rendered_commit"] == ex.provenance()["git_commit"] and rec["rendered_utc"] > old["recorded_utc"]
+    assert "inputs" in rec
+
+
 def test_every_committed_record_was_rendered_from_the_committed_shards():
     # a shard adopted after a notebook's render (e.g. the released-faithful GA at the
     # default, whose X1 / X2 verdicts stood "incomplete" until re-rendered) makes it stale
