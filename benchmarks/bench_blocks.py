@@ -29,6 +29,7 @@ from paper_artifact import experiments as E  # noqa: E402
 from paper_artifact.experiments_alloc_energy import FADING  # noqa: E402
 from paper_artifact.files import atomic_write  # noqa: E402
 from paper_artifact.methods import l4v  # noqa: E402
+from paper_artifact.provenance import speed_probe  # noqa: E402
 from paper_artifact.world import WorldConfig, sample_scenarios  # noqa: E402
 
 TIMING = ("train_seconds", "exec_seconds")
@@ -47,7 +48,7 @@ def main(argv=None) -> int:
     kw = dict(seed=0, train_noise="resample", eval_rollouts=5, learn_allocation=True, max_updates=args.updates)
     firsts = [b * args.trials for b in range(args.blocks)]
     blocks = [(sample_scenarios(world, args.trials, 0, first=f), world) for f in firsts]
-    load_before = list(os.getloadavg())
+    load_before, speed = list(os.getloadavg()), speed_probe()
     t = time.perf_counter()
     alone = [l4v.solve(sc, w, first=f, **kw) for (sc, w), f in zip(blocks, firsts)]
     alone_s = time.perf_counter() - t
@@ -62,7 +63,7 @@ def main(argv=None) -> int:
     payload = dict(world=dict(num_users=args.users, **FADING), blocks=args.blocks, trials_per_block=args.trials,
                    updates=args.updates, alone_seconds=alone_s, together_seconds=together_s,
                    speedup=alone_s / together_s, bit_identical=exact, mean_training_rollout_slots_per_block=slots,
-                   load_average_before=load_before, load_average_after=list(os.getloadavg()),
+                   load_average_before=load_before, load_average_after=list(os.getloadavg()), machine_speed=speed,
                    recorded_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **E.provenance())
     print(f"{args.blocks} blocks x {args.trials} trials, K={args.users}, {args.updates} updates: alone {alone_s:.1f} s, "
           f"together {together_s:.1f} s, x{alone_s / together_s:.2f}; bit-identical: {exact}; "

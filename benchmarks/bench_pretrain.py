@@ -8,7 +8,7 @@ beside other work.  This times ``l4v_zeroshot.pretrain`` for the paper-profile s
 ``--arm`` of the ``zeroshot`` experiment, in one single-threaded process, and checks that
 it pretrains the committed policy bit for bit (its weights against the shard's
 ``policy_state``), so the time is of the same computation.  The load average before and
-after says what else ran.  Results: ``benchmarks/results/bench_pretrain.json``.
+after says what else ran, and ``provenance.speed_probe`` how fast the machine ran that day.  Results: ``benchmarks/results/bench_pretrain.json``.
 """
 from __future__ import annotations
 
@@ -27,6 +27,7 @@ from paper_artifact import experiments as E  # noqa: E402
 from paper_artifact import shard as S  # noqa: E402
 from paper_artifact.files import ROOT, atomic_write  # noqa: E402
 from paper_artifact.methods import l4v_zeroshot  # noqa: E402
+from paper_artifact.provenance import speed_probe  # noqa: E402
 
 NOT_BUDGET = ("train_noise", "eval_rollouts")   # solve's own arguments, not the pretraining's
 
@@ -46,7 +47,7 @@ def main(argv=None) -> int:
     path = s.path(ROOT / "data").with_suffix(".pt")
     committed = torch.load(path, weights_only=True)["policy_state"]
     rows = E._read(s, ROOT / "data")
-    load_before = list(os.getloadavg())
+    load_before, speed = list(os.getloadavg()), speed_probe()
     t = time.perf_counter()
     pre = l4v_zeroshot.pretrain(pre_world, zc, cfg)
     seconds = time.perf_counter() - t
@@ -56,7 +57,7 @@ def main(argv=None) -> int:
                    committed_shard_pretrain_seconds=float(rows.pretrain_seconds.iloc[0]),
                    mean_training_rollout_slots=float(pre["train_slots"].nanmean()),
                    bit_identical_to_committed=exact, load_average_before=load_before,
-                   load_average_after=list(os.getloadavg()),
+                   load_average_after=list(os.getloadavg()), machine_speed=speed,
                    recorded_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **E.provenance())
     print(f"zeroshot {args.arm}: pretraining {zc.pretrain_updates} updates of {zc.pretrain_batch} layout(s) in "
           f"{seconds:.1f} s (paper 453 s on a GPU; the committed shard recorded "

@@ -16,7 +16,8 @@ from pathlib import Path
 
 from .files import ROOT
 
-__all__ = ["ROOT", "SOURCES", "COMMIT", "DIRTY", "git_commit", "source_commit", "sources_dirty", "cpu_model", "record"]
+__all__ = ["ROOT", "SOURCES", "COMMIT", "DIRTY", "git_commit", "source_commit", "sources_dirty", "cpu_model", "record",
+           "speed_probe"]
 
 SOURCES = ("paper_artifact", ":(glob)notebooks/*.ipynb", "environment.lock", "pyproject.toml")
 
@@ -80,3 +81,44 @@ def record() -> dict:
         "machine": f"{cpu_model()} x{os.cpu_count()} ({platform.system()} {platform.machine()})",
         "torch_threads": torch.get_num_threads(),
     }
+
+
+def speed_probe() -> dict:
+    """How fast this machine runs, now, the three kinds of work the methods do: a Python
+    loop step (ns), one small torch op (microseconds: the dispatch that bounds L4V's and
+    the RL agents' per-slot work) and a 512 x 512 float32 matmul (GFLOP/s), each the best
+    of 5 short repeats, on one thread.  The same CPU model has run several times slower
+    on some days than on others (a shared host), so a timing means little without it;
+    the timing benchmarks record it beside every wall time.  About 0.3 s."""
+    import time
+    import torch
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        def best(fn, n):
+            out = []
+            for _ in range(5):
+                t = time.perf_counter()
+                fn(n)
+                out.append((time.perf_counter() - t) / n)
+            return min(out)
+
+        def loop(n):
+            s = 0
+            for i in range(n):
+                s += i
+
+        x, a = torch.zeros(4), torch.randn(512, 512)
+
+        def op(n):
+            for _ in range(n):
+                torch.add(x, 1.0)
+
+        def mm(n):
+            for _ in range(n):
+                a @ a
+        mm(2)
+        return {"python_loop_ns": 1e9 * best(loop, 100_000), "torch_small_op_us": 1e6 * best(op, 2_000),
+                "matmul_512_gflops": 2 * 512 ** 3 / best(mm, 5) / 1e9}
+    finally:
+        torch.set_num_threads(threads)

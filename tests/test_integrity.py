@@ -422,3 +422,11 @@ def test_a_stochastic_shard_has_one_row_per_trial_and_rollout():
                          "rollout": list(range(R)) * shard.n, "shard_key": shard.key})
     assert _problems(shard, good) == []
     assert _problems(shard, good.iloc[:-1]) and _problems(shard, good.assign(rollout=0))
+
+
+def test_the_speed_probe_measures_the_three_kinds_of_work():
+    import torch
+    threads = torch.get_num_threads()
+    p = provenance.speed_probe()
+    assert set(p) == {"python_loop_ns", "torch_small_op_us", "matmul_512_gflops"}
+    assert all(v > 0 and v == v for v in p.values()) and torch.get_num_threads() == threads
