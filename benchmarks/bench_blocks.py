@@ -15,7 +15,6 @@ Results: ``benchmarks/results/bench_blocks.json``.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -27,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from paper_artifact import experiments as E  # noqa: E402
 from paper_artifact.experiments_alloc_energy import FADING  # noqa: E402
-from paper_artifact.files import atomic_write  # noqa: E402
+from paper_artifact.files import write_json  # noqa: E402
 from paper_artifact.methods import l4v  # noqa: E402
 from paper_artifact.provenance import speed_probe  # noqa: E402
 from paper_artifact.world import WorldConfig, sample_scenarios  # noqa: E402
@@ -68,9 +67,7 @@ def main(argv=None) -> int:
     print(f"{args.blocks} blocks x {args.trials} trials, K={args.users}, {args.updates} updates: alone {alone_s:.1f} s, "
           f"together {together_s:.1f} s, x{alone_s / together_s:.2f}; bit-identical: {exact}; "
           f"load {load_before} -> {payload['load_average_after']}")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(out, lambda tmp: Path(tmp).write_text(json.dumps(payload, indent=1, default=float)))
+    write_json(args.out, payload)
     return 0 if exact else 1
 
 

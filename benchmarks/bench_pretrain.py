@@ -13,7 +13,6 @@ after says what else ran, and ``provenance.speed_probe`` how fast the machine ra
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -25,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from paper_artifact import experiments as E  # noqa: E402
 from paper_artifact import shard as S  # noqa: E402
-from paper_artifact.files import ROOT, atomic_write  # noqa: E402
+from paper_artifact.files import ROOT, write_json  # noqa: E402
 from paper_artifact.methods import l4v_zeroshot  # noqa: E402
 from paper_artifact.provenance import speed_probe  # noqa: E402
 
@@ -63,9 +62,7 @@ def main(argv=None) -> int:
           f"{seconds:.1f} s (paper 453 s on a GPU; the committed shard recorded "
           f"{payload['committed_shard_pretrain_seconds']:.0f} s); bit-identical to the committed policy: {exact}; "
           f"load {load_before} -> {payload['load_average_after']}")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(out, lambda tmp: Path(tmp).write_text(json.dumps(payload, indent=1, default=float)))
+    write_json(args.out, payload)
     return 0 if exact else 1
 
 

@@ -8,7 +8,7 @@ import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["ROOT", "atomic_write", "clean_stale", "sha256_file", "canonical_json", "json_digest"]
+__all__ = ["ROOT", "atomic_write", "write_json", "clean_stale", "sha256_file", "canonical_json", "json_digest"]
 
 # the repository (this checkout): data/, figures/, notebooks/, reference/ live under it
 ROOT = Path(__file__).resolve().parent.parent
@@ -34,6 +34,16 @@ def atomic_write(path: Path, write) -> None:
 
 # <name>.<pid>.<random>.tmp (atomic_write) and .<notebook>.<pid>.partial.ipynb (run.render)
 _PID = re.compile(r"\.(\d+)\.[^.]*\.tmp$|\.(\d+)\.partial\.ipynb$")
+
+
+def write_json(path, payload) -> Path:
+    """``payload`` as indented JSON at ``path`` (its folder made), atomically: a benchmark's
+    result file."""
+    import json
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(path, lambda tmp: Path(tmp).write_text(json.dumps(payload, indent=1, default=float)))
+    return path
 
 
 def _alive(pid: int) -> bool:
