@@ -50,7 +50,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from paper_artifact import experiments as E  # noqa: E402
-from paper_artifact.files import ROOT, atomic_write  # noqa: E402
+from paper_artifact.files import ROOT, write_json  # noqa: E402
 from paper_artifact.methods import a2c, ddpg, dqn, ga_fitness, get, l4v  # noqa: E402
 from paper_artifact.nets import HIDDEN  # noqa: E402
 from paper_artifact.world import RowWorld, WorldConfig, obs_dim, sample_scenarios, step  # noqa: E402
@@ -382,8 +382,7 @@ def main(argv=None) -> int:
     payload = {"rows": rows, "quick": args.quick, "repeats": repeats, "load_average_before": load_before,
                "load_average_after": list(os.getloadavg()), "bench_wall_s": time.perf_counter() - t0,
                "recorded_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **E.provenance()}
-    out = Path(args.out)
-    atomic_write(out, lambda tmp: Path(tmp).write_text(json.dumps(payload, indent=1, default=float)))
+    out = write_json(args.out, payload)
     print(f"wrote {out}")
     return 0
 

@@ -23,7 +23,6 @@ the single-threaded mission rollout (it excludes time spent descheduled).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import platform
@@ -37,7 +36,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from paper_artifact.experiments import cpu_model  # noqa: E402
-from paper_artifact.files import atomic_write  # noqa: E402
+from paper_artifact.files import write_json  # noqa: E402
 from paper_artifact.methods import l4v  # noqa: E402
 from paper_artifact.nets import BatchedMLP, Tape  # noqa: E402
 from paper_artifact.world import (WorldConfig, closed_loop_rollout, obs_dim,  # noqa: E402
@@ -282,8 +281,7 @@ def main(argv=None):
     print(f"one mission ({mi['mission_slots']} slots, batch 1, no grad): median {mi['median_ms']:.2f} ms "
           f"(CPU {mi['median_cpu_ms']:.2f} ms, {1e3 * mi['ms_per_slot']:.0f} us/slot; target <= 5 ms; "
           f"paper {PAPER_EXEC_MS:.0f} ms on GPU)")
-    out = Path(args.out)
-    atomic_write(out, lambda tmp: Path(tmp).write_text(json.dumps(info, indent=1, default=float)))
+    out = write_json(args.out, info)
     print(f"wrote {out}")
 
 

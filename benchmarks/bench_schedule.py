@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
 import sys
 import tempfile
@@ -33,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from paper_artifact import experiments as E  # noqa: E402
 from paper_artifact import schedule  # noqa: E402
-from paper_artifact.files import atomic_write  # noqa: E402
+from paper_artifact.files import write_json  # noqa: E402
 
 
 def _run(exp, root: Path, workers: int):
@@ -84,8 +83,7 @@ def main(argv=None) -> int:
           f"simulated {sim['given_order_seconds']:.1f} s (runner's order), {sim['lpt_seconds']:.1f} s (LPT), "
           f"lower bound {sim['lower_bound_seconds']:.1f} s; shards {payload['shard_slowdown_in_parallel']:.2f}x "
           f"slower in parallel; load {load_before} -> {payload['load_average_after']}")
-    out = Path(args.out)
-    atomic_write(out, lambda tmp: Path(tmp).write_text(json.dumps(payload, indent=1, default=float)))
+    out = write_json(args.out, payload)
     print(f"wrote {out}")
     return 0
 
