@@ -39,7 +39,7 @@ from .files import atomic_write, sha256_file
 from .files import ROOT
 
 __all__ = ["ShardError", "COLUMNS", "INPUTS", "manifest_path", "entries", "check", "verified_table",
-           "record", "add_missing", "verify_all", "changed_inputs"]
+           "record", "add_missing", "verify_all", "note_file", "changed_inputs"]
 
 COLUMNS = ["file", "key", "experiment", "method", "setting", "first", "rows", "csv_sha256",
            "pt_sha256", "commit", "wall_seconds"]
@@ -266,6 +266,16 @@ def add_missing(profile: str, data_root: Path | None = None) -> tuple[list[str],
     if new:
         _add(data_root, profile, new)
     return added, refused
+
+
+def note_file(profile: str, rel: str, data_root: Path | None = None) -> Path:
+    """Record in ``INPUTS`` a result file a notebook reads beside the shards (``rel``: its
+    path in the repository, e.g. a benchmark's JSON) by its checksum, or None if absent;
+    returns its path."""
+    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    path = data_root.parent / rel
+    INPUTS[f"{profile}/file:{rel}"] = sha256_file(path) if path.exists() else None
+    return path
 
 
 def changed_inputs(inputs: dict, profile: str, data_root: Path | None = None) -> list[str]:

@@ -216,12 +216,11 @@ def pretrain_timing(profile: str, root=None) -> dict | None:
     import json
     from . import manifest
     from . import shard as _shard
-    from .files import ROOT, sha256_file
+    from .files import ROOT
     if profile != "paper":
         return None
     root = ROOT if root is None else root
-    path = root / BENCH_PRETRAIN
-    manifest.INPUTS[f"{profile}/file:{BENCH_PRETRAIN}"] = sha256_file(path) if path.exists() else None
+    path = manifest.note_file(profile, BENCH_PRETRAIN, root / "data")
     if not path.exists():
         return None
     rec = json.loads(path.read_text())
