@@ -4,7 +4,7 @@
 
 Each table replaces the text between ``<!-- NAME:start -->`` and ``<!-- NAME:end -->`` in
 the file ``BLOCKS`` names (``default`` in ``README.md``, ``sweeps`` and ``compute`` in
-``docs/results.md``, ``budget`` in ``docs/performance.md``), so no number in them is
+``docs/results.md``, ``budget`` and ``overhead`` in ``docs/performance.md``), so no number in them is
 typed by hand: the default-layout comparison and the four sweep tables come from the
 finished shards, the compute table from what ``tab_compute`` recorded, the budget table
 from ``benchmarks/results/sweep_budget.json``.  ``run_all.sh --profile paper`` calls it after
@@ -27,7 +27,7 @@ from . import sweeps
 from .files import ROOT, atomic_write
 from .world import WorldConfig
 
-__all__ = ["BLOCKS", "markdown", "default_table", "sweep_tables", "compute_table", "budget_table",
+__all__ = ["BLOCKS", "markdown", "default_table", "sweep_tables", "compute_table", "budget_table", "overhead_table",
            "blocks", "update", "files", "write_all"]
 
 LABELS = _methods.Attribute("label")     # every method's display label, from the registry
@@ -38,7 +38,7 @@ SWEEP_TITLES = {"sweep_area": ("L", "Service-area side L (Fig. area/noise a, b)"
                 "sweep_gain": ("eta", "Unit-distance gain eta (Fig. density/gain c, d)")}
 # each generated block and the file (relative to the repository) it lives in
 BLOCKS = {"default": "README.md", "sweeps": "docs/results.md", "compute": "docs/results.md",
-          "budget": "docs/performance.md"}
+          "budget": "docs/performance.md", "overhead": "docs/performance.md"}
 
 
 def markdown(rows: list[list], header: list) -> str:
@@ -154,9 +154,55 @@ def budget_table(path=None) -> str:
                else "Every setting of every method is measured."))
 
 
+OVERHEAD_LABELS = {"dqn": "DQN", "ddpg": "DDPG", "l4v_mission": "L4V, one mission"}
+
+
+def overhead_table(path=None) -> str:
+    """Where the time goes beyond the floor (``benchmarks/bench_overhead.py``): the steady slot
+    against its floor, its dispatched ops, and the lockstep-group model of DQN and DDPG."""
+    path = Path(path) if path is not None else ROOT / "benchmarks" / "results" / "bench_overhead.json"
+    if not path.exists():
+        return "_`benchmarks/bench_overhead.py` has not been run yet._"
+    rec = json.loads(path.read_text())
+    rows = [[OVERHEAD_LABELS[r["method"]], r["batch"], f"{r['mean_batch']:.1f}", r["unit"],
+             f"{r['steady_ms_per_unit']:.3f}", f"{r['floor_ms_per_unit']:.3f}", f"{r['steady_floor_ratio']:.2f}",
+             f"{r['ops_per_slot']:.0f}", f"{r['excess_us_per_op']:.1f}", f"{r['small_op_dispatch_us']:.1f}",
+             f"{r['ops_per_slot_within_1_5x']:.0f}"] for r in rec["results"]]
+    body = markdown(rows, ["method", "batch", "mean active", "unit", "steady ms per unit", "floor ms per unit",
+                           "steady / floor", "ops per slot", "us per op beyond the floor", "one small op (us)",
+                           "ops per slot that 1.5x the floor allows"])
+    lines = []
+    for m, g in rec.get("group_models", {}).items():
+        big = [x for x in g["groups"] if x["agents"] > 10]
+        ten = [x for x in g["groups"] if x["agents"] == 10]
+        one = {x["num_users"]: x for x in g["one_group_per_observation_size"]}
+        pts = "; ".join(f"{x['steady_slot_ms']:.2f} ms at {x['mean_active_agents']:.0f} active agents "
+                        f"({x['steady_slot_ms'] / x['mean_active_agents'] / x['floor_ms_per_agent_update']:.2f}x)"
+                        for x in g["measured"])
+        lines.append(
+            f"* **{OVERHEAD_LABELS[m]}**: one steady lockstep slot takes {pts}. Applied to the "
+            f"{len(g['groups'])} committed lockstep groups at their mean active agents: "
+            f"**{g['model_floor_ratio']:.2f}x** the floor in all; "
+            + (f"the groups of {'-'.join(str(n) for n in sorted({min(x['agents'] for x in big), max(x['agents'] for x in big)}))} agents "
+               f"(mean active {min(x['mean_active_agents'] for x in big):.1f}-"
+               f"{max(x['mean_active_agents'] for x in big):.1f}) "
+               f"{min(x['model_floor_ratio'] for x in big):.2f}-{max(x['model_floor_ratio'] for x in big):.2f}x; "
+               if big else "")
+            + (f"the 10-agent shards (mean active {min(x['mean_active_agents'] for x in ten):.1f}-"
+               f"{max(x['mean_active_agents'] for x in ten):.1f}) {min(x['model_floor_ratio'] for x in ten):.2f}-"
+               f"{max(x['model_floor_ratio'] for x in ten):.2f}x. " if ten else "")
+            + (f"Every K = 4 shard in one group ({one[4]['agents']} agents, mean active "
+               f"{one[4]['mean_active_agents']:.1f}): **{one[4]['model_floor_ratio']:.2f}x**, a group that would run "
+               f"{one[4]['model_seconds'] / 3600:.1f} h on one core." if 4 in one else ""))
+    return (f"{body}\n\n" + "\n".join(lines) + f"\n\n{rec['machine']}, torch {rec['torch']}, 1 thread, load average "
+            f"{rec['load_average_before'][0]:.1f} -> {rec['load_average_after'][0]:.1f}, commit {rec['git_commit'][:12]}, "
+            f"{rec['recorded_utc']}")
+
+
 def blocks(profile: str = "paper", data_root=None) -> dict:
     return {"default": default_table(profile, data_root), "sweeps": sweep_tables(profile, data_root),
-            "compute": compute_table(profile, data_root), "budget": budget_table()}
+            "compute": compute_table(profile, data_root), "budget": budget_table(),
+            "overhead": overhead_table()}
 
 
 def update(text: str, generated: dict) -> str:

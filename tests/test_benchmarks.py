@@ -76,3 +76,21 @@ def test_bench_pretrain_checks_it_timed_the_committed_pretraining(tmp_path, monk
     rec = json.loads(out.read_text())
     assert rec["updates"] == 2 and rec["bit_identical_to_committed"] is False and rec["seconds"] > 0
     assert rec["committed_shard_pretrain_seconds"] > 0 and rec["paper_seconds"] == 453.0
+
+
+def test_bench_overhead_times_every_phase_of_a_mission_and_restores_what_it_patched(tmp_path):
+    from paper_artifact import world as W
+    from paper_artifact.methods import l4v
+    bench = _load("bench_overhead")
+    before = (W.step, W.observe, W.feedback_loop, l4v.L4VPolicy.__dict__["__call__"])
+    out = tmp_path / "overhead.json"
+    assert bench.main(["--quick", "--methods", "l4v_mission", "--out", str(out)]) == 0
+    assert (W.step, W.observe, W.feedback_loop, l4v.L4VPolicy.__dict__["__call__"]) == before
+    (r,) = json.loads(out.read_text())["results"]
+    slots = r["mission_slots"] * r["runs"]
+    phases = {p["phase"]: p for p in r["phases"]}
+    # one observation, one policy call and one world step per slot of every timed mission
+    assert all(phases[k]["calls"] == slots for k in ("observation", "policy", "world step"))
+    assert phases["policy"]["top_ops_per_slot"]["aten::baddbmm"] == 4       # the 4 layers' products
+    assert r["ops_per_slot"] == sum(p["ops_per_slot"] for p in r["phases"] if p["steady"]) > 0
+    assert r["steady_slot_ms"] > r["floor_slot_ms"] > 0

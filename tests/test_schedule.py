@@ -133,3 +133,66 @@ def test_one_dqn_update_counted_by_hand():
     c = bench_floor.counts("dqn", table, None, sh)
     assert c["agent_updates"] == 7 and c["macs"] == 7 * bench_floor.macs(sh["step"])
     assert c["optimiser_elements"] == 7 * bench_floor.params((14, 64, 64, 32, 256))
+
+
+bench_overhead = _load("bench_overhead")
+
+
+class _Thing:
+    def work(self, x):
+        return x + 1
+
+
+def test_phase_timer_counts_calls_and_restores_what_it_patched():
+    orig = _Thing.__dict__["work"]
+    with bench_overhead.Timed({"work": (_Thing, "work")}) as timed:
+        assert _Thing().work(1) == 2 and _Thing().work(2) == 3
+        assert _Thing.__dict__["work"] is not orig
+    assert _Thing.__dict__["work"] is orig
+    assert timed.calls["work"] == 2 and timed.seconds["work"] > 0
+
+
+def test_op_counts_are_top_level_ops_of_the_innermost_phase():
+    import torch
+    from torch.profiler import ProfilerActivity, profile, record_function
+    x = torch.ones(3, 3)
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        with record_function("outer"):
+            torch.add(x, x)
+            with record_function("inner"):
+                x.mul(2)
+                x @ x              # aten::matmul calls aten::mm inside it: one top-level op
+        torch.sub(x, x)            # outside every phase
+    ops, kinds = bench_overhead.count_ops(prof, {"outer", "inner"})
+    assert ops["outer"] == 1 and ops["inner"] == 2 and ops[None] == 1
+    assert kinds["inner"]["aten::matmul"] == 1 and "aten::mm" not in kinds["inner"]
+
+
+def test_interpolation_is_piecewise_linear_and_extends_both_ends():
+    pts = [(10.0, 1.0), (40.0, 4.0), (130.0, 5.0)]
+    assert bench_overhead.interpolate(pts, 20.0) == pytest.approx(2.0)
+    assert bench_overhead.interpolate(pts, 85.0) == pytest.approx(4.5)
+    assert bench_overhead.interpolate(pts, 0.0) == pytest.approx(0.0)          # the first segment, extended
+    assert bench_overhead.interpolate(pts, 220.0) == pytest.approx(6.0)        # the last one
+
+
+def test_group_model_by_hand(monkeypatch):
+    # steady slot 1.5 ms at 10 active agents and 3.5 ms at 30; floor 0.05 and 0.07 ms per agent-update
+    runs = [dict(method="dqn", mean_batch=10.0, steady_slot_ms=1.5, floor_ms_per_unit=0.05),
+            dict(method="dqn", mean_batch=30.0, steady_slot_ms=3.5, floor_ms_per_unit=0.07)]
+    group = dict(shards=["k"], num_users=4, agents=40, lockstep_slots=1000, agent_slots=20_000, agent_updates=19_000,
+                 as_run_seconds=1.0)
+    monkeypatch.setattr(bench_overhead, "committed_groups", lambda method: [group])
+    # the same shard's rows, as the regrouping reads them: two agents stopping at slots 1000, 500
+    monkeypatch.setattr(bench_overhead, "_rows", lambda method, key: pd.DataFrame(
+        {"env_steps": [1000, 500], "updates": [990, 490]}))
+    m = bench_overhead.group_model(runs)
+    (g,) = m["groups"]
+    assert g["mean_active_agents"] == 20.0                                    # 20 000 agent-slots / 1000 slots
+    assert g["model_seconds"] == pytest.approx(1000 * 2.5e-3)                 # T(20) = 2.5 ms
+    assert g["floor_seconds"] == pytest.approx(19_000 * 6e-5)                 # f(20) = 0.06 ms
+    assert m["model_floor_ratio"] == pytest.approx(2.5 / 1.14)
+    (r,) = m["one_group_per_observation_size"]
+    assert (r["lockstep_slots"], r["agent_slots"], r["agent_updates"]) == (1000, 1500, 1480)
+    # 1.5 active agents: T = 1.5 - 0.1 * 8.5 ms, f = 0.05 - 0.001 * 8.5 ms (the first segment, extended)
+    assert r["model_floor_ratio"] == pytest.approx(1000 * 0.65e-3 / (1480 * 0.0415e-3))
