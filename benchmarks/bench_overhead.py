@@ -49,6 +49,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_floor as BF  # noqa: E402
 from paper_artifact import experiments as E  # noqa: E402
+from paper_artifact import manifest  # noqa: E402
 from paper_artifact import world as W  # noqa: E402
 from paper_artifact.files import ROOT, write_json  # noqa: E402
 from paper_artifact.methods import ddpg, dqn, get, l4v  # noqa: E402
@@ -60,7 +61,8 @@ EPISODES = {"full": 2, "quick": 1}      # DQN/DDPG training episodes per agent
 MISSION_RUNS = {"full": 30, "quick": 5}
 
 # phase name -> (owner, attribute): what the timer wraps.  Each phase is reported exclusive
-# of the phases inside it (``CHILDREN``); the container's own remainder is the loop's own work.
+# of the phases inside it (``NESTED``, else inside the method's ``CONTAINER``); the container's
+# own remainder is the loop's own work.
 def phases_of(method: str) -> dict:
     if method == "l4v_mission":
         return {"closed loop": (W, "feedback_loop"), "observation": (W, "observe"), "world step": (W, "step"),
@@ -76,8 +78,8 @@ def phases_of(method: str) -> dict:
 
 LEARNERS = {"dqn": (dqn, dqn.DQNLearner), "ddpg": (ddpg, ddpg.DDPGLearner)}
 CONTAINER = {"dqn": "training loop", "ddpg": "training loop", "l4v_mission": "closed loop"}
-NESTED = {"Adam": "update"}
-PER_UPDATE = ("update", "Adam", "replay sample")          # phase -> the phase it runs inside (else: inside the container)
+NESTED = {"Adam": "update"}                  # phase -> the phase it runs inside (else: the container)
+PER_UPDATE = ("update", "Adam", "replay sample")   # phases that run once per update, not once per slot
 # A paper run compacts once per agent over up to 2000 episodes, the short run over one or two;
 # set-up (networks, streams) and the final scoring are once per run.  Neither is per slot.
 NOT_STEADY = ("compaction", "compaction (loop)", "set-up and scoring")
@@ -283,19 +285,20 @@ def committed_groups(method: str) -> list[dict]:
     """Every committed paper lockstep group of ``method`` (from its shards' artifacts, key
     ``group``): agents, lockstep slots (the largest ``env_steps``: a row that stops at slot e
     stepped e slots), agent-slots and agent-updates, and its wall time as it ran."""
-    man = pd.read_csv(ROOT / "data" / "paper" / "manifest.csv")
-    files = {r.key: ROOT / "data" / "paper" / "shards" / r.file for r in man[man.method == method].itertuples()}
+    files = _shard_files(method)
     seen, out = set(), []
     for key, csv in sorted(files.items()):
         group = torch.load(csv.with_suffix(".pt"), weights_only=True, mmap=True).get("group") or [key]
         if tuple(group) in seen or not all(k in files for k in group):
             continue
         seen.add(tuple(group))
-        t = pd.concat([pd.read_csv(files[k]) for k in group])
-        out.append(dict(shards=list(group), num_users=int(t["world.num_users"].iloc[0]), agents=len(t), lockstep_slots=int(t.env_steps.max()),
-                        agent_slots=int(t.env_steps.sum()), agent_updates=int(t.updates.sum()),
+        tables = [_rows(method, k) for k in group]
+        t = pd.concat(tables)
+        out.append(dict(shards=list(group), num_users=int(t["world.num_users"].iloc[0]), agents=len(t),
+                        lockstep_slots=int(t.env_steps.max()), agent_slots=int(t.env_steps.sum()),
+                        agent_updates=int(t.updates.sum()),
                         # each shard records its share of the group's wall time
-                        as_run_seconds=float(sum(pd.read_csv(files[k]).shard_wall_seconds.iloc[0] for k in group))))
+                        as_run_seconds=float(sum(x.shard_wall_seconds.iloc[0] for x in tables))))
     return out
 
 
@@ -341,10 +344,14 @@ def group_model(runs: list[dict]) -> dict:
                 model_floor_ratio=None if not floor else total / floor, one_group_per_observation_size=regrouped)
 
 
+def _shard_files(method: str) -> dict:
+    """``{shard key: table path}`` of ``method``'s committed paper shards (the manifest)."""
+    shards = ROOT / "data" / "paper" / "shards"
+    return {e["key"]: shards / f for f, e in manifest.entries(ROOT / "data", "paper").items() if e["method"] == method}
+
+
 def _rows(method: str, key: str) -> pd.DataFrame:
-    man = pd.read_csv(ROOT / "data" / "paper" / "manifest.csv")
-    (f,) = man[(man.method == method) & (man.key == key)].file
-    return pd.read_csv(ROOT / "data" / "paper" / "shards" / f)
+    return pd.read_csv(_shard_files(method)[key])
 
 
 def report(r: dict) -> None:

@@ -157,6 +157,12 @@ def budget_table(path=None) -> str:
 OVERHEAD_LABELS = {"dqn": "DQN", "ddpg": "DDPG", "l4v_mission": "L4V, one mission"}
 
 
+def _span(rows: list[dict], key: str, fmt: str) -> str:
+    """``min-max`` of ``key`` over ``rows``, each formatted with ``fmt``."""
+    values = [r[key] for r in rows]
+    return f"{min(values):{fmt}}-{max(values):{fmt}}"
+
+
 def overhead_table(path=None) -> str:
     """Where the time goes beyond the floor (``benchmarks/bench_overhead.py``): the steady slot
     against its floor, its dispatched ops, and the lockstep-group model of DQN and DDPG."""
@@ -184,13 +190,10 @@ def overhead_table(path=None) -> str:
             f"{len(g['groups'])} committed lockstep groups at their mean active agents: "
             f"**{g['model_floor_ratio']:.2f}x** the floor in all; "
             + (f"the groups of {'-'.join(str(n) for n in sorted({min(x['agents'] for x in big), max(x['agents'] for x in big)}))} agents "
-               f"(mean active {min(x['mean_active_agents'] for x in big):.1f}-"
-               f"{max(x['mean_active_agents'] for x in big):.1f}) "
-               f"{min(x['model_floor_ratio'] for x in big):.2f}-{max(x['model_floor_ratio'] for x in big):.2f}x; "
+               f"(mean active {_span(big, 'mean_active_agents', '.1f')}) {_span(big, 'model_floor_ratio', '.2f')}x; "
                if big else "")
-            + (f"the 10-agent shards (mean active {min(x['mean_active_agents'] for x in ten):.1f}-"
-               f"{max(x['mean_active_agents'] for x in ten):.1f}) {min(x['model_floor_ratio'] for x in ten):.2f}-"
-               f"{max(x['model_floor_ratio'] for x in ten):.2f}x. " if ten else "")
+            + (f"the 10-agent shards (mean active {_span(ten, 'mean_active_agents', '.1f')}) "
+               f"{_span(ten, 'model_floor_ratio', '.2f')}x. " if ten else "")
             + (f"Every K = 4 shard in one group ({one[4]['agents']} agents, mean active "
                f"{one[4]['mean_active_agents']:.1f}): **{one[4]['model_floor_ratio']:.2f}x**, a group that would run "
                f"{one[4]['model_seconds'] / 3600:.1f} h on one core." if 4 in one else ""))
