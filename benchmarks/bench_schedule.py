@@ -12,9 +12,10 @@ serial shard times are fed to ``schedule.simulate`` for W workers (longest first
 runner's submission order); the table compares that prediction with the measured wall time.
 On a shared machine the workers also compete with other load for the cores: the load
 average is recorded, and the sum of the parallel run's own shard times (against the serial
-sum) shows how much each shard slowed down.  The same file holds ``schedule.report`` of the
-committed paper-profile shards (core-hours, critical path, simulated wall time on 2, 16
-and 64 workers, units over 30 minutes, and the paper shards not yet computed).  Results: ``benchmarks/results/bench_schedule.json``.
+sum) shows how much each shard slowed down.  The cost of the committed paper-profile shards
+(core-hours, critical path, simulated wall time on 2, 16 and 64 workers) is not stored
+here: ``paper_artifact.report`` generates it from the manifest into the README's schedule
+block, beside this measurement.  Results: ``benchmarks/results/bench_schedule.json``.
 """
 from __future__ import annotations
 
@@ -66,9 +67,7 @@ def main(argv=None) -> int:
     sim = dict(lpt_seconds=schedule.simulate(serial.seconds, args.workers),
                given_order_seconds=schedule.simulate(given, args.workers, "given"),
                lower_bound_seconds=max(serial.seconds.sum() / args.workers, serial.seconds.max()))
-    paper = schedule.report(schedule.units(profile="paper"))
-    paper["unmeasured_shards"] = schedule.unmeasured(profile="paper")
-    payload = dict(paper_profile=paper, experiment=exp.name, profile="quick", methods=list(exp.methods), values=list(exp.values),
+    payload = dict(experiment=exp.name, profile="quick", methods=list(exp.methods), values=list(exp.values),
                    workers=args.workers, units=len(serial), serial_wall_seconds=serial_wall,
                    serial_shard_seconds_sum=float(serial.seconds.sum()),
                    parallel_wall_seconds=parallel_wall,

@@ -4,10 +4,11 @@
 
 Each table replaces the text between ``<!-- NAME:start -->`` and ``<!-- NAME:end -->`` in
 the file ``BLOCKS`` names (``default`` in ``README.md``, ``sweeps`` and ``compute`` in
-``docs/results.md``, ``budget`` and ``overhead`` in ``docs/performance.md``), so no number in them is
-typed by hand: the default-layout comparison and the four sweep tables come from the
-finished shards, the compute table from what ``tab_compute`` recorded, the budget table
-from ``benchmarks/results/sweep_budget.json``.  ``run_all.sh --profile paper`` calls it after
+``docs/results.md``, ``budget`` and ``overhead`` in ``docs/performance.md``, ``schedule`` in ``README.md``), so no
+number in them is typed by hand: the default-layout comparison and the four sweep tables
+come from the finished shards, the compute table from what ``tab_compute`` recorded, the
+budget table from ``benchmarks/results/sweep_budget.json``, the schedule from the manifest's
+recorded wall times and ``benchmarks/results/bench_schedule.json``.  ``run_all.sh --profile paper`` calls it after
 rendering; ``tests/test_claims.py`` checks that the committed files are current.
 """
 from __future__ import annotations
@@ -28,7 +29,7 @@ from .files import ROOT, atomic_write
 from .world import WorldConfig
 
 __all__ = ["BLOCKS", "markdown", "default_table", "sweep_tables", "compute_table", "budget_table", "overhead_table",
-           "blocks", "update", "files", "write_all"]
+           "schedule_summary", "blocks", "update", "files", "write_all"]
 
 LABELS = _methods.Attribute("label")     # every method's display label, from the registry
 METHODS = _methods.METHODS               # every registered method, in display order
@@ -38,7 +39,7 @@ SWEEP_TITLES = {"sweep_area": ("L", "Service-area side L (Fig. area/noise a, b)"
                 "sweep_gain": ("eta", "Unit-distance gain eta (Fig. density/gain c, d)")}
 # each generated block and the file (relative to the repository) it lives in
 BLOCKS = {"default": "README.md", "sweeps": "docs/results.md", "compute": "docs/results.md",
-          "budget": "docs/performance.md", "overhead": "docs/performance.md"}
+          "budget": "docs/performance.md", "overhead": "docs/performance.md", "schedule": "README.md"}
 
 
 def markdown(rows: list[list], header: list) -> str:
@@ -202,10 +203,64 @@ def overhead_table(path=None) -> str:
             f"{rec['recorded_utc']}")
 
 
+# the runners that are not methods of the registry (Fig. 6's fleet and zero-shot policy)
+UNIT_LABELS = {"l4v_fleet": "L4V fleet", "l4v_zeroshot": "L4V zero-shot"}
+
+
+def _hours(seconds: float) -> str:
+    return f"{seconds / 3600:.1f} h"
+
+
+def schedule_summary(profile: str = "paper", data_root=None, cluster_path=None) -> str:
+    """The cost of the committed paper-profile shards beyond one machine (``schedule.report``
+    of the manifest: core-hours, critical path, units over 30 minutes, the simulated wall time
+    on 2/16/64 workers, what is not computed yet) and the real ``LocalCluster`` measurement
+    of ``benchmarks/bench_schedule.py`` against its simulation."""
+    from . import schedule
+    table = schedule.units(data_root, profile)
+    if not len(table):
+        return f"_No finished shard of the {profile} profile yet._"
+    rep = schedule.report(table)
+    label = lambda m: UNIT_LABELS.get(m, LABELS.get(m, m))     # noqa: E731
+    crit, sims = rep["critical_path"], rep["simulated"]
+    long = pd.DataFrame(rep["longer_than_split"])
+    by_method = ", ".join(f"{label(m)} {n}" for m, n in long.method.value_counts().items()) if len(long) else ""
+    decided = [w for w, s in sims.items() if math.isclose(s["lpt_seconds"], rep["critical_path_seconds"])]
+    missing = schedule.unmeasured(data_root, profile)
+    text = (f"The committed {profile}-profile shards (`python -m paper_artifact.schedule --profile {profile}`, "
+            f"from the manifest's recorded wall times): {rep['shards']} shards in {rep['units']} units of work "
+            f"(a DQN/DDPG group, or L4V blocks trained as one batch, is one unit), "
+            f"**{rep['core_hours']:.1f} core-hours**. The critical path is the longest unit, {label(crit['method'])} "
+            f"of `{crit['experiment']}` ({crit['settings']}), **{_hours(rep['critical_path_seconds'])}**; "
+            f"{len(long)} units exceed {rep['split_seconds'] / 60:.0f} minutes on one core"
+            + (f" ({by_method})" if by_method else "") + ". A greedy longest-first schedule of these measured "
+            "times (a simulation, not a run) gives "
+            + ", ".join(f"**{_hours(s['lpt_seconds'])} on {w} cores**" for w, s in sims.items())
+            + (f"; from {decided[0]} workers on, the critical path alone decides" if decided else "") + ". "
+            + (f"{sum(missing.values())} shards of the {profile} profile are not computed yet ("
+               + ", ".join(f"{e} {n}" for e, n in missing.items()) + "): their time is in none of these numbers."
+               if missing else f"Every shard of the {profile} profile is computed."))
+    path = Path(cluster_path) if cluster_path is not None else ROOT / "benchmarks" / "results" / "bench_schedule.json"
+    if not path.exists():
+        return text + "\n\n_`benchmarks/bench_schedule.py` has not been run yet._"
+    rec = json.loads(path.read_text())
+    sim = rec["simulated"]["given_order_seconds"]
+    slowed = sim * rec["shard_slowdown_in_parallel"]
+    return (text + f"\n\nA real {rec['workers']}-worker `LocalCluster` on {rec['units']} {rec['profile']} shards of "
+            f"`{rec['experiment']}` (`benchmarks/bench_schedule.py`) took **{rec['parallel_wall_seconds']:.1f} s** "
+            f"against {sim:.1f} s simulated from the same shards' serial times ({rec['serial_wall_seconds']:.1f} s "
+            f"serial). Inside the cluster each shard ran {rec['shard_slowdown_in_parallel']:.2f}x slower than alone "
+            f"(the processes share this machine's cores and memory bandwidth), which accounts for {slowed:.1f} s; "
+            f"the rest is the cluster's start-up. The simulation assumes independent cores: on real cluster nodes "
+            f"it predicts the wall time, here it is a lower bound. {rec['machine']}, load average "
+            f"{rec['load_average_before'][0]:.1f} -> {rec['load_average_after'][0]:.1f}, commit "
+            f"{rec['git_commit'][:12]}, {rec['recorded_utc']}")
+
+
 def blocks(profile: str = "paper", data_root=None) -> dict:
     return {"default": default_table(profile, data_root), "sweeps": sweep_tables(profile, data_root),
             "compute": compute_table(profile, data_root), "budget": budget_table(),
-            "overhead": overhead_table()}
+            "overhead": overhead_table(), "schedule": schedule_summary(profile, data_root)}
 
 
 def update(text: str, generated: dict) -> str:

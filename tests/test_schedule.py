@@ -76,6 +76,30 @@ def test_units_from_the_manifest_join_a_group_and_sum_its_shares(tmp_path):
     assert [r["unit"] for r in rep["longer_than_split"]] == ["b"]
 
 
+def test_schedule_block_states_the_manifests_numbers(tmp_path, monkeypatch):
+    """The README's schedule block is generated from the manifest (and the cluster record),
+    so its core-hours, critical path, long units and simulated wall times move with them."""
+    import json
+
+    from paper_artifact import report
+    _manifest(tmp_path, [("tsp/a__trials0-9.csv", "a", "tsp", "base", 2.0),
+                         ("dqn/d__trials0-9.csv", "d", "dqn", "base", 7200.0)])
+    monkeypatch.setattr(schedule, "unmeasured", lambda root, profile: {"sweep_gain": 3})
+    cluster = tmp_path / "cluster.json"
+    text = report.schedule_summary("test", tmp_path, cluster)
+    assert "2 shards in 2 units" in text and "**2.0 core-hours**" in text
+    assert "DQN of `exp` (base), **2.0 h**; 1 units exceed 30 minutes on one core (DQN 1)" in text
+    assert "**2.0 h on 2 cores**, **2.0 h on 16 cores**" in text and "from 2 workers on, the critical path" in text
+    assert "3 shards of the test profile are not computed yet (sweep_gain 3)" in text
+    assert text.endswith("_`benchmarks/bench_schedule.py` has not been run yet._")
+    cluster.write_text(json.dumps(dict(
+        simulated={"given_order_seconds": 30.0}, shard_slowdown_in_parallel=1.5, workers=2, units=8,
+        profile="quick", experiment="sweep_gain", parallel_wall_seconds=50.0, serial_wall_seconds=60.0,
+        machine="m", load_average_before=[1.0], load_average_after=[2.0], git_commit="abc", recorded_utc="t")))
+    text = report.schedule_summary("test", tmp_path, cluster)
+    assert "took **50.0 s** against 30.0 s simulated" in text and "which accounts for 45.0 s" in text
+
+
 def test_a_bad_manifest_time_names_the_field_and_value(tmp_path):
     _manifest(tmp_path, [("tsp/a__trials0-9.csv", "a", "tsp", "base", "soon")])
     with pytest.raises(ValueError, match=r"tsp/a__trials0-9.csv: wall_seconds must be a number, got 'soon'"):
