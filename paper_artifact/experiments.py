@@ -35,7 +35,7 @@ from .shard import CHECKPOINT_SECONDS, GROUP, Shard, checkpoint_path, groups, ru
 from .specs import (ALL_METHODS, EXPERIMENTS, POWER, POWER_METHODS, PROFILES, RELEASED_GA, RELEASED_GA_SWEEPS,
                     SWEEPS, Experiment, Profile, get_experiment, get_profile)
 
-__all__ = ["Profile", "PROFILES", "Experiment", "EXPERIMENTS", "Shard", "shards", "run",
+__all__ = ["Profile", "PROFILES", "Experiment", "EXPERIMENTS", "Shard", "shards", "run", "run_many",
            "run_shard", "run_group", "groups", "GROUP", "missing_shards", "load_artifacts",
            "provenance", "record_measurements", "checkpoint_path", "check_run_args", "check_scheduler",
            "CHECKPOINT_SECONDS", "ROOT", "cpu_model",
@@ -158,10 +158,75 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
     from tqdm.auto import tqdm
     bar = tqdm(total=len(todo_all), initial=len(todo_all) - len(todo), desc=f"{exp.name} [{profile.name}]",
                unit="shard", disable=not progress)
-    units = groups(todo, group)
-    trained = _stress.pretrained(todo, data_root)
-    n_done = len(todo_all) - len(todo)      # for the run log (the bar counts nothing when disabled)
-    if todo and (scheduler or workers > 1):
+    _compute(groups(todo, group), len(todo_all), len(todo_all) - len(todo), data_root, log, bar,
+             scheduler=scheduler, workers=workers, progress=progress, allow_dirty=allow_dirty)
+    bar.close()
+    table = pd.concat([_read(s, data_root) for s in todo_all], ignore_index=True)
+    table.insert(0, "experiment", exp.name)
+    return table
+
+
+def run_many(experiments, profile: Profile | str, *, data_root: Path | str | None = None, scheduler: str | None = None,
+             progress: bool = True, workers: int = 1, group: int = GROUP, allow_dirty: bool | None = None) -> int:
+    """Compute every unfinished shard of ``experiments`` (names or ``Experiment``s) as one pool of work, and
+    return how many shards were computed.  ``run`` computes one experiment at a time, so a
+    cluster idles while each experiment waits for its own longest unit; here every unit of
+    every experiment goes to the workers together.  Experiments that others need
+    (``Experiment.needs``: the training a deployment executes) come first, in waves: a wave
+    starts when the one it needs has finished.  A shard two experiments share is computed
+    once; each experiment's units are the ones ``run`` would make, so the rows are the same."""
+    profile = get_profile(profile) if isinstance(profile, str) else profile
+    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    if allow_dirty is None:
+        allow_dirty = os.environ.get("L4V_ALLOW_DIRTY") == "1"
+    exps, todo_names = {}, list(experiments)
+    while todo_names:                     # every experiment named, and what it needs
+        exp = todo_names.pop(0)
+        exp = exp if isinstance(exp, Experiment) else get_experiment(exp)
+        if exp.name not in exps:
+            exps[exp.name] = check_run_args(exp, None, workers, group, scheduler)
+            todo_names += list(exp.needs)
+    wave = {}
+
+    def level(name):
+        if name not in wave:
+            wave[name] = 1 + max((level(n) for n in exps[name].needs), default=-1)
+        return wave[name]
+    waves = sorted({level(n) for n in exps})
+    seen, plans = set(), []
+    for w in waves:
+        units, todo = [], []
+        for name in (n for n in exps if wave[n] == w):
+            mine = [s for s in missing_shards(exps[name], profile, data_root=data_root) if s.key not in seen]
+            seen.update(s.key for s in mine)
+            todo += mine
+            units += groups(mine, group)
+        plans.append((units, todo))
+    total = sum(len(t) for _, t in plans)
+    if total and profile.name == "paper" and _prov.DIRTY and not allow_dirty:
+        raise RuntimeError(_DIRTY)
+    for s in (s for _, t in plans for s in t):
+        if _manifest.check(s, data_root) == "unfinished":
+            warnings.warn(f"recomputing {_manifest._name(s.path(data_root))}: its artifact is missing "
+                          f"or not the one the manifest lists")
+    clean_stale(data_root / profile.name)
+    from tqdm.auto import tqdm
+    bar = tqdm(total=total, desc=f"{len(exps)} experiments [{profile.name}]", unit="shard", disable=not progress)
+    log, n_done = data_root / profile.name / "run.log", 0
+    for units, todo in plans:
+        _compute(units, total, n_done, data_root, log, bar, scheduler=scheduler, workers=workers,
+                 progress=progress, allow_dirty=allow_dirty)
+        n_done += len(todo)
+    bar.close()
+    return total
+
+def _compute(units: list, total: int, n_done: int, data_root: Path, log: Path, bar, *, scheduler=None,
+             workers: int = 1, progress: bool = True, allow_dirty: bool = False) -> None:
+    """Compute and save ``units`` (groups of shards): in this process, or on a Dask cluster
+    (``scheduler``, or ``workers`` local processes) with every unit submitted at once.
+    ``total``/``n_done``: the run log's count of the shards the caller is computing."""
+    trained = _stress.pretrained([s for g in units for s in g], data_root)
+    if units and (scheduler or workers > 1):
         from dask.distributed import Client, LocalCluster, as_completed
         with contextlib.ExitStack() as stack:
             if scheduler:
@@ -179,13 +244,13 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
             futures = {client.submit(run_group, g, checkpoint=None if scheduler else checkpoint_path(g, data_root),
                                      log=None if scheduler else log, pretrained=trained, pure=False): g for g in units}
             if scheduler:
-                runlog.write(log, "queued", todo)
+                runlog.write(log, "queued", [s for g in units for s in g])
             for fut in as_completed(futures):
                 for s, (table, artifacts) in zip(futures[fut], _logged(fut.result, futures[fut], log)):
                     _save(s, data_root, table, artifacts, allow_dirty)
                     bar.update(1)
                     n_done += 1
-                    runlog.write(log, "end", [s], wall=table.shard_wall_seconds.iloc[0], done=n_done, total=len(todo_all))
+                    runlog.write(log, "end", [s], wall=table.shard_wall_seconds.iloc[0], done=n_done, total=total)
                 checkpoint_path(futures[fut], data_root).unlink(missing_ok=True)
     else:
         for g in units:
@@ -196,12 +261,8 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
                 _save(s, data_root, table, artifacts, allow_dirty)
                 bar.update(1)
                 n_done += 1
-                runlog.write(log, "end", [s], wall=table.shard_wall_seconds.iloc[0], done=n_done, total=len(todo_all))
+                runlog.write(log, "end", [s], wall=table.shard_wall_seconds.iloc[0], done=n_done, total=total)
             ckpt.unlink(missing_ok=True)     # only once every shard of the group is saved
-    bar.close()
-    table = pd.concat([_read(s, data_root) for s in todo_all], ignore_index=True)
-    table.insert(0, "experiment", exp.name)
-    return table
 
 
 def _logged(solve, group, log):
@@ -280,7 +341,8 @@ def main(argv=None) -> int:
     """``python -m paper_artifact.experiments EXPERIMENT [EXPERIMENT ...] --profile P``: compute
     shards without a notebook (e.g. in the background, before rendering).  Several experiments
     run one after the other in this one process, so that what a method caches in a process (a
-    pretrained zero-shot policy) is computed once for all of them."""
+    pretrained zero-shot policy) is computed once for all of them; with ``--workers N`` or
+    ``--scheduler`` they are first computed together (``run_many``)."""
     from .cli import Parser, positive_int
     ap = Parser(prog="python -m paper_artifact.experiments")
     ap.add_argument("experiment", nargs="+", choices=sorted(EXPERIMENTS))
@@ -328,6 +390,9 @@ def main(argv=None) -> int:
                 ap.error(f"--arms {bad} are not arms of {exp.name} ({', '.join(exp.arms) or 'it has none'})")
             exp = dataclasses.replace(exp, arms={a: exp.arms[a] for a in args.arms})
         exps.append(exp)
+    if len(exps) > 1 and (args.scheduler or args.workers > 1):    # the workers take every experiment's units at once
+        run_many(exps, args.profile, scheduler=args.scheduler, workers=args.workers, group=args.group,
+                 allow_dirty=args.allow_dirty)
     for exp in exps:
         table = run(exp, args.profile, scheduler=args.scheduler, workers=args.workers, group=args.group,
                     allow_dirty=args.allow_dirty)

@@ -11,7 +11,7 @@ notebook of ``notebooks/`` with papermill, ``PARAMETERS[name]`` injected into it
 """
 from __future__ import annotations
 
-__all__ = ["NOTEBOOKS", "EXPERIMENTS_OF", "SOURCES", "PARAMETERS", "source"]
+__all__ = ["NOTEBOOKS", "EXPERIMENTS_OF", "PAPER_ONLY_OF", "SOURCES", "PARAMETERS", "source", "experiments_of"]
 
 NOTEBOOKS = ("l4v_default", "fig_area_noise", "fig_density_gain", "tab_compute", "fig_alloc_energy", "fig_traj",
              "fig_stress", "attribution")
@@ -39,8 +39,19 @@ EXPERIMENTS_OF = {"l4v_default": ("l4v_default",), "fig_area_noise": ("sweep_are
                   "fig_stress": ("stress_deploy", "stress_beta", "stress_deploy25", "stress_planners",
                                  "stress_planners25", "zeroshot", "zeroshot_ood_area", "zeroshot_ood_users",
                                  "zeroshot_reference", "nofly", "fleet", "fleet_wsep"),
-                  # the claims' statistics also read the sweeps, released_ga_* and power_* (computed or not)
+                  # the claims' statistics also read the sweeps, released_ga_* and power_* (PAPER_ONLY_OF)
                   "attribution": ("attribution", "baselines_default")}
+# Computed before the page in the paper profile only: the claims' second verdicts (GA as released
+# over the broad sweep, X3) and the 50-layout view (the power experiments).  At the smoke and
+# quick budgets they are 245 small shards each, beyond what CI and a first look should take; there
+# the page reads whichever of them exist.
+PAPER_ONLY_OF = {"attribution": ("released_ga_area", "released_ga_noise", "released_ga_density", "released_ga_gain",
+                                 "power_area", "power_noise", "power_density", "power_gain")}
+
+
+def experiments_of(name: str, profile: str) -> tuple:
+    """The experiments the runner computes before page ``name`` in ``profile``."""
+    return EXPERIMENTS_OF.get(name, ()) + (PAPER_ONLY_OF.get(name, ()) if profile == "paper" else ())
 
 
 def source(name: str) -> str:

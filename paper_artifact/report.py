@@ -4,11 +4,12 @@
 
 Each table replaces the text between ``<!-- NAME:start -->`` and ``<!-- NAME:end -->`` in
 the file ``BLOCKS`` names (``default`` in ``README.md``, ``sweeps`` and ``compute`` in
-``docs/results.md``, ``budget`` and ``overhead`` in ``docs/performance.md``, ``schedule`` in ``README.md``), so no
+``docs/results.md``, ``budget`` and ``overhead`` in ``docs/performance.md``, ``schedule`` and ``pages`` in ``README.md``), so no
 number in them is typed by hand: the default-layout comparison and the four sweep tables
 come from the finished shards, the compute table from what ``tab_compute`` recorded, the
 budget table from ``benchmarks/results/sweep_budget.json``, the schedule from the manifest's
-recorded wall times and ``benchmarks/results/bench_schedule.json``.  ``run_all.sh --profile paper`` calls it after
+recorded wall times and ``benchmarks/results/bench_schedule.json``, each page's cost from
+papermill's record of its last render and the manifest.  ``run_all.sh --profile paper`` calls it after
 rendering; ``tests/test_claims.py`` checks that the committed files are current.
 """
 from __future__ import annotations
@@ -29,7 +30,7 @@ from .files import ROOT, atomic_write
 from .world import WorldConfig
 
 __all__ = ["BLOCKS", "markdown", "default_table", "sweep_tables", "compute_table", "budget_table", "overhead_table",
-           "schedule_summary", "blocks", "update", "files", "write_all"]
+           "schedule_summary", "pages_table", "blocks", "update", "files", "write_all"]
 
 LABELS = _methods.Attribute("label")     # every method's display label, from the registry
 METHODS = _methods.METHODS               # every registered method, in display order
@@ -39,7 +40,7 @@ SWEEP_TITLES = {"sweep_area": ("L", "Service-area side L (Fig. area/noise a, b)"
                 "sweep_gain": ("eta", "Unit-distance gain eta (Fig. density/gain c, d)")}
 # each generated block and the file (relative to the repository) it lives in
 BLOCKS = {"default": "README.md", "sweeps": "docs/results.md", "compute": "docs/results.md",
-          "budget": "docs/performance.md", "overhead": "docs/performance.md", "schedule": "README.md"}
+          "budget": "docs/performance.md", "overhead": "docs/performance.md", "schedule": "README.md", "pages": "README.md"}
 
 
 def markdown(rows: list[list], header: list) -> str:
@@ -237,6 +238,12 @@ def schedule_summary(profile: str = "paper", data_root=None, cluster_path=None) 
             "times (a simulation, not a run) gives "
             + ", ".join(f"**{_hours(s['lpt_seconds'])} on {w} cores**" for w, s in sims.items())
             + (f"; from {decided[0]} workers on, the critical path alone decides" if decided else "") + ". "
+            + ("`run_all.sh --workers N` (or `--scheduler`) submits every page's units at once "
+               "(`experiments.run_many`; an experiment another needs goes first); computing one experiment at a "
+               "time, each waiting for its own longest unit, would take "
+               + ", ".join(f"{_hours(s['one_experiment_at_a_time_seconds'])} on {w} workers" for w, s in sims.items()
+                           if "one_experiment_at_a_time_seconds" in s) + ". "
+               if all("one_experiment_at_a_time_seconds" in s for s in sims.values()) else "")
             + (f"{sum(missing.values())} shards of the {profile} profile are not computed yet ("
                + ", ".join(f"{e} {n}" for e, n in missing.items()) + "): their time is in none of these numbers."
                if missing else f"Every shard of the {profile} profile is computed."))
@@ -257,10 +264,55 @@ def schedule_summary(profile: str = "paper", data_root=None, cluster_path=None) 
             f"{rec['git_commit'][:12]}, {rec['recorded_utc']}")
 
 
+def _page_shards(profile: str) -> dict:
+    """``{page: [shard keys]}``: what the runner computes before each page (with what its
+    experiments need first), a shard shared by several pages counted once, for the first."""
+    from . import pages
+    seen, out = set(), {}
+    for name in pages.NOTEBOOKS:
+        out[name], todo = [], list(pages.experiments_of(name, profile))
+        while todo:
+            exp = ex.get_experiment(todo.pop(0))
+            todo = list(exp.needs) + todo
+            for s in ex.shards(exp, profile):
+                if s.key not in seen:
+                    seen.add(s.key)
+                    out[name].append(s.key)
+    return out
+
+
+def pages_table(profile: str = "paper", data_root=None, executed=None) -> str:
+    """Per rendered page: its last render's execution time (papermill's own record in the
+    executed notebook), and its share of recomputing the profile: the committed shards'
+    recorded core-hours and how many of its shards are not computed yet."""
+    from . import manifest
+    executed = Path(executed) if executed is not None else ROOT / "notebooks" / "executed" / profile
+    root = Path(data_root) if data_root is not None else ROOT / "data"
+    wall = {e["key"]: float(e["wall_seconds"]) for e in manifest.entries(root, profile).values()}
+    rows, total_h, total_missing, total_render = [], 0.0, 0, 0.0
+    for name, keys in _page_shards(profile).items():
+        nb = executed / f"{name}.ipynb"
+        meta = json.loads(nb.read_text())["metadata"].get("papermill", {}) if nb.exists() else {}
+        render = meta.get("duration")
+        hours = sum(wall[k] for k in keys if k in wall) / 3600
+        missing = sum(k not in wall for k in keys)
+        total_h, total_missing, total_render = total_h + hours, total_missing + missing, total_render + (render or 0)
+        rows.append([f"`{name}`", "-" if render is None else f"{render:.0f} s ({meta['end_time'][:10]})",
+                     len(keys), f"{hours:.1f}", missing or "-"])
+    rows.append(["all", f"{total_render:.0f} s", sum(r[2] for r in rows), f"{total_h:.1f}", total_missing or "-"])
+    return (markdown(rows, ["page", "last render (execution, date)", "shards it computes first",
+                            "their core-hours (committed, recorded)", "not computed yet"])
+            + f"\n\nRender: papermill's execution time in `notebooks/executed/{profile}/NAME.ipynb` (kernel start and "
+            "HTML export not included), on the machine as loaded that day. Core-hours: the committed shards' "
+            "recorded wall times, one core each (`data/" + profile + "/manifest.csv`); a shard several pages read "
+            "counts for the first.")
+
+
 def blocks(profile: str = "paper", data_root=None) -> dict:
     return {"default": default_table(profile, data_root), "sweeps": sweep_tables(profile, data_root),
             "compute": compute_table(profile, data_root), "budget": budget_table(),
-            "overhead": overhead_table(), "schedule": schedule_summary(profile, data_root)}
+            "overhead": overhead_table(), "schedule": schedule_summary(profile, data_root),
+            "pages": pages_table(profile, data_root)}
 
 
 def update(text: str, generated: dict) -> str:

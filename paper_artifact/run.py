@@ -9,10 +9,14 @@ require.js; the notebooks write math as plain text), and ``index.html`` beside i
 every notebook, the figures each one saved and the claims report.  A failing notebook
 stops the run with a one-line message naming the notebook and the failing cell.
 
-Before a notebook runs, its experiments (``EXPERIMENTS_OF``) are computed here, in this
+Before a notebook runs, its experiments (``pages.experiments_of``: ``EXPERIMENTS_OF``, and in
+the paper profile ``PAPER_ONLY_OF``) are computed here, in this
 process, so their progress bars (shards done of total, the method's own episodes or
 updates, with an ETA) reach the terminal instead of disappearing inside the kernel; the
-notebook then finds every shard cached.  ``data/<profile>/run.log`` records each shard's
+notebook then finds every shard cached.  With ``--workers N`` or ``--scheduler``, the
+experiments of every page named are first computed together, as one pool of work
+(``experiments.run_many``), so the workers are not idle while one experiment waits for its
+longest unit.  ``data/<profile>/run.log`` records each shard's
 start, end and wall time (``runlog``).
 
 The kernel imports the package of the checkout it runs for, whatever its environment
@@ -164,11 +168,21 @@ def main(argv=None) -> int:
             check_scheduler(args.scheduler)
         except (ValueError, RuntimeError) as err:
             ap.error(f"--scheduler: {err}")
+    if args.compute and (args.scheduler or args.workers > 1):
+        # every page's experiments as one pool of work first: a cluster never idles while one
+        # experiment waits for its longest unit (the pages below then find their shards cached)
+        names = list(dict.fromkeys(e for name in args.only for e in pages.experiments_of(name, args.profile)))
+        try:
+            ex.run_many(names, args.profile, scheduler=args.scheduler, workers=args.workers,
+                        allow_dirty=args.allow_dirty)
+        except RuntimeError as err:
+            print(f"run_all.sh: error: {err}", file=sys.stderr)
+            return 1
     for name in args.only:
         t0 = time.perf_counter()
         try:
             if args.compute:
-                for exp in EXPERIMENTS_OF.get(name, ()):
+                for exp in pages.experiments_of(name, args.profile):
                     ex.run(exp, args.profile, scheduler=args.scheduler, workers=args.workers,
                            allow_dirty=args.allow_dirty)
             out = render(name, args.profile, scheduler=args.scheduler, workers=args.workers,

@@ -15,7 +15,11 @@ The simulation is a greedy list schedule (``simulate``): units are taken in orde
 worker that is free first; it ignores start-up, transfer and contention, so it is a
 prediction from measured shard times, not a measurement (``benchmarks/bench_schedule.py``
 compares it with a real ``LocalCluster``).  No schedule can beat
-``max(total / W, longest unit)``, reported beside it.  Units longer than ``SPLIT_SECONDS``
+``max(total / W, longest unit)``, reported beside it.  ``run_all.sh`` (and ``python -m
+paper_artifact.experiments`` with several experiments) computes one experiment at a time, each
+waiting for its own longest unit: ``one_experiment_at_a_time_seconds`` sums the experiments'
+own schedules, the prediction for today's runner; the all-at-once schedule is what a scheduler
+that took every experiment's units together would reach.  Units longer than ``SPLIT_SECONDS``
 (30 minutes on one core) are listed as candidates to split.
 """
 from __future__ import annotations
@@ -145,6 +149,11 @@ def report(table: pd.DataFrame, workers=WORKERS, split_seconds: float = SPLIT_SE
     as_run = float(table.as_run_seconds.max()) if "as_run_seconds" in table and len(table) else longest
     sims = {str(w): dict(lpt_seconds=simulate(sec, w), given_order_seconds=simulate(sec, w, "given"),
                          lower_bound_seconds=max(total / w, longest)) for w in workers}
+    if "experiment" in table and len(table):
+        # the runner computes one experiment at a time: each waits for its own longest unit
+        for w in workers:
+            sims[str(w)]["one_experiment_at_a_time_seconds"] = sum(
+                simulate(g.seconds.tolist(), w) for _, g in table.groupby("experiment", sort=False))
     long = table[table.seconds > split_seconds]
     return dict(units=len(table), shards=int(table.shards.sum()) if "shards" in table else len(table),
                 core_hours=total / 3600, critical_path_seconds=longest,

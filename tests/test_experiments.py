@@ -106,13 +106,38 @@ def test_dask_local_cluster_gives_identical_rows(tmp_path):
         dist = ex.run(EXP, TINY, data_root=tmp_path / "dask", scheduler=cluster.scheduler_address,
                       progress=False)
     own = ex.run(EXP, TINY, data_root=tmp_path / "workers", workers=2, progress=False)
+    assert ex.run_many([EXP], TINY, data_root=tmp_path / "many", workers=2, progress=False) == 4
+    many = ex.run(EXP, TINY, data_root=tmp_path / "many", compute=False, progress=False)
     cols = ["method", "value", "scenario", "completion_slots", "delivered", "energy", "path_length",
             "updates", "shard_key"]
     pd.testing.assert_frame_equal(local[cols], dist[cols])
     pd.testing.assert_frame_equal(local[cols], own[cols])
+    pd.testing.assert_frame_equal(local[cols], many[cols])
     for bad in (0, 1.5, True):
         with pytest.raises(ValueError, match=f"workers must be a positive integer, got {bad!r}"):
             ex.run(EXP, TINY, data_root=tmp_path / "bad", workers=bad)
+
+
+def test_run_many_computes_each_shared_shard_once_and_needs_first(tmp_path, monkeypatch):
+    """Several experiments as one pool: a shard two of them share is computed once, an
+    experiment another needs goes in an earlier wave, and the rows are ``run``'s."""
+    shared = ex.Experiment("tiny_shared", methods=("l4v",), world={"num_users": 2, "area_size": 3.0}, block=1)
+    after = ex.Experiment("tiny_after", methods=("l4v",), world={"num_users": 2, "area_size": 5.0}, block=1,
+                          needs=("tiny",))
+    monkeypatch.setitem(ex.EXPERIMENTS, "tiny", EXP)
+    waves, real = [], ex._compute
+    monkeypatch.setattr(ex, "_compute", lambda units, *a, **k: (waves.append([s.key for g in units for s in g]),
+                                                                real(units, *a, **k)))
+    assert ex.run_many([after, shared], TINY, data_root=tmp_path, progress=False) == 6
+    keys = lambda e: [s.key for s in ex.shards(e, TINY)]                           # noqa: E731
+    assert sorted(waves[0]) == sorted(keys(EXP)) and sorted(waves[1]) == sorted(keys(after))
+    assert set(keys(shared)) <= set(waves[0])                   # the L = 3 blocks of "tiny": computed once
+    assert ex.run_many([after, shared], TINY, data_root=tmp_path, progress=False) == 0
+    cols = ["method", "value", "scenario", "completion_slots", "delivered", "energy", "path_length", "updates",
+            "shard_key"]
+    alone = ex.run(EXP, TINY, data_root=tmp_path / "alone", progress=False)
+    pd.testing.assert_frame_equal(alone[cols], ex.run(EXP, TINY, data_root=tmp_path, compute=False,
+                                                      progress=False)[cols])
 
 
 def test_partial_results_without_computing(tmp_path):

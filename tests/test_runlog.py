@@ -89,3 +89,16 @@ def test_runner_computes_before_rendering_and_not_with_no_compute(monkeypatch, t
     calls.clear()
     assert run.main(["--profile", "smoke", "--only", "l4v_default", "--no-compute"]) == 0
     assert calls == [("render", "l4v_default")]
+    # with workers, every page's experiments first as one pool (then each page finds them cached);
+    # the paper profile adds the attribution page's paper-only experiments
+    monkeypatch.setattr(ex, "run_many", lambda names, profile, **kw: calls.append(("many", tuple(names), profile)))
+    from paper_artifact import report          # the paper profile's README tables and index: not rewritten here
+    monkeypatch.setattr(report, "blocks", lambda profile: {})
+    monkeypatch.setattr(report, "write_all", lambda **kw: [])
+    monkeypatch.setattr(run, "write_index", lambda profile: ex.ROOT / "index.html")
+    for profile in ("smoke", "paper"):
+        calls.clear()
+        assert run.main(["--profile", profile, "--only", "tab_compute", "attribution", "--workers", "2"]) == 0
+        extra = pages.PAPER_ONLY_OF["attribution"] if profile == "paper" else ()
+        assert calls[0] == ("many", ("baselines_default", "compute_single", "attribution") + extra, profile)
+        assert [c for c in calls if c[0] == "run"][-1] == ("run", (extra or ("baselines_default",))[-1], profile)
