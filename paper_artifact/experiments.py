@@ -220,6 +220,7 @@ def run_many(experiments, profile: Profile | str, *, data_root: Path | str | Non
     bar.close()
     return total
 
+
 def _compute(units: list, total: int, n_done: int, data_root: Path, log: Path, bar, *, scheduler=None,
              workers: int = 1, progress: bool = True, allow_dirty: bool = False) -> None:
     """Compute and save ``units`` (groups of shards): in this process, or on a Dask cluster
