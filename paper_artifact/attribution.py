@@ -12,7 +12,8 @@ an arm's run as a further row.
 * ``arm_table``: one setting, one row per arm: median (IQR), success, diverged runs, the
   simulator rollouts and seconds per scenario, the paired comparison with the method's
   artifact arm (``diff_*``: positive reduction = the arm is faster) and, for a comparator's
-  arm, L4V's paired reduction against it (``l4v_*``, the paper's L4V: its artifact arm);
+  arm, L4V's paired reduction against it (``l4v_*``, the paper's L4V: its artifact arm) and
+  the repaired L4V's (``rep_*``, the arm ``REPAIRED``: every L4V repair on);
 * ``rollouts``: how many rollouts of the world model each method's row cost (compute is not
   equal across methods; ``ROLLOUT_KIND`` says what one is);
 * ``released_sweep``: the broad sweep's rows with GA's replaced by the released GA's, so
@@ -31,7 +32,7 @@ import pandas as pd
 from . import stats
 from .experiments_attribution import ALL_ARMS as ARMS, READINGS, SETTINGS
 
-__all__ = ["ARMS", "READINGS", "SETTINGS", "ROLLOUT_KIND", "artifact_arm", "with_readings", "rollouts",
+__all__ = ["ARMS", "READINGS", "SETTINGS", "REPAIRED", "ROLLOUT_KIND", "artifact_arm", "with_readings", "rollouts",
            "arm_table", "tables", "display", "compute_cost", "released_sweep"]
 
 # what one counted rollout of each method is (they are not equally expensive)
@@ -45,6 +46,7 @@ ROLLOUT_KIND = {
     "a2c": "training episode (up to 500 slots); then one evaluation",
     "ddpg": "training episode (up to 500 slots, one update per slot); then one evaluation",
 }
+REPAIRED = "L4V repaired"    # the L4V arm with every repair on, compared with each comparator arm too
 _STAT = ("reduction_pct", "ci_low", "ci_high", "better", "tie", "worse", "wilcoxon_p")
 
 
@@ -113,6 +115,9 @@ def arm_table(rows: pd.DataFrame) -> pd.DataFrame:
     present = [a for a in (*ARMS, *READINGS) if (rows.arm == a).any()]
     l4v_arm = artifact_arm("l4v")
     l4v = _by_scenario(rows[rows.arm == l4v_arm]) if l4v_arm in present else None
+    # L4V with all its repairs against the same comparator arms: does repairing L4V restore the
+    # paper's comparison?
+    repaired = _by_scenario(rows[rows.arm == REPAIRED]) if REPAIRED in present else None
     out = []
     for name in present:
         r = rows[rows.arm == name]
@@ -129,6 +134,8 @@ def arm_table(rows: pd.DataFrame) -> pd.DataFrame:
             row.update(_compare("diff", s, _by_scenario(rows[rows.arm == base])))
         if l4v is not None and method != "l4v":
             row.update(_compare("l4v", l4v, s))
+        if repaired is not None and method != "l4v":
+            row.update(_compare("rep", repaired, s))
         out.append(row)
     return pd.DataFrame(out)
 
@@ -140,8 +147,9 @@ def tables(rows: pd.DataFrame) -> dict:
 
 def display(t: pd.DataFrame) -> pd.DataFrame:
     """An ``arm_table`` as the cells a reader sees: median (IQR), success, diverged runs,
-    rollouts and seconds per scenario, the comparison with the method's artifact arm and
-    L4V's reduction against the arm (reduction [95 % CI], better/tie/worse, Wilcoxon p)."""
+    rollouts and seconds per scenario, the comparison with the method's artifact arm,
+    L4V's reduction against the arm (reduction [95 % CI], better/tie/worse, Wilcoxon p) and the
+    repaired L4V's (``REPAIRED``)."""
     def cmp(r, p):
         if pd.isna(r.get(f"{p}_reduction_pct", np.nan)):
             return "–", "–", "–"
@@ -150,13 +158,14 @@ def display(t: pd.DataFrame) -> pd.DataFrame:
                 f"{r[f'{p}_wilcoxon_p']:.2g} ({r[f'{p}_verdict']})")
     rows = []
     for r in t.to_dict("records"):
-        d, l4v = cmp(r, "diff"), cmp(r, "l4v")
+        d, l4v, rep = cmp(r, "diff"), cmp(r, "l4v"), cmp(r, "rep")
         rows.append({"arm": r["arm"], "median (IQR)": f"{r['median']:g} ({r['q25']:g}-{r['q75']:g})",
                      "success": f"{round(r['success'] * r['n'])}/{r['n']}", "diverged": r["diverged"],
                      "rollouts / scenario": f"{r['rollouts']:.4g}", "seconds / scenario": f"{r['seconds']:.3g}",
                      "vs artifact arm: reduction [95 % CI]": d[0], "better/tie/worse": d[1], "Wilcoxon p": d[2],
                      "L4V vs arm: reduction [95 % CI]": l4v[0], "L4V better/tie/worse": l4v[1],
-                     "L4V Wilcoxon p": l4v[2]})
+                     "L4V Wilcoxon p": l4v[2], "L4V repaired vs arm: reduction [95 % CI]": rep[0],
+                     "L4V repaired better/tie/worse": rep[1], "L4V repaired Wilcoxon p": rep[2]})
     return pd.DataFrame(rows)
 
 

@@ -41,9 +41,16 @@ def test_arm_table_pairs_each_arm_with_its_artifact_arm_and_with_l4v():
     rows = pd.DataFrame(_rows("GA", base) + _rows("GA released", base + 30, released_eval_slots=base + 20)
                         + _rows("L4V", base + 5, diverged=[False] * 10)
                         + _rows("L4V best", base + 5 - (np.arange(10) % 2), diverged=[True] + [False] * 9)
+                        + _rows(at.REPAIRED, base - 2)
                         ).sample(frac=1.0, random_state=0)              # order must not matter
     t = at.arm_table(rows).set_index("arm")
-    assert list(t.index) == ["GA", "GA released", "L4V", "L4V best", "GA released, released scoring"]
+    assert list(t.index) == ["GA", "GA released", "L4V", "L4V best", at.REPAIRED, "GA released, released scoring"]
+    # the repaired L4V against each comparator arm, never against an L4V arm
+    assert t.at["GA", "rep_better"] == 10 and t.at["GA", "rep_verdict"] == "lower"
+    assert t.at["GA released", "rep_reduction_pct"] == pytest.approx(100 * (1 - 52.5 / 84.5))
+    assert pd.isna(t.at["L4V best", "rep_verdict"]) and t.at[at.REPAIRED, "diff_better"] == 10
+    shown = at.display(t.reset_index()).set_index("arm")
+    assert shown.at["GA", "L4V repaired better/tie/worse"] == "10/0/0" and shown.at["L4V", "L4V repaired Wilcoxon p"] == "–"
     assert t.at["GA released", "diff_worse"] == 10 and t.at["GA released", "diff_verdict"] == "higher"
     assert pd.isna(t.at["GA", "diff_verdict"])                         # no comparison with itself
     assert t.at["GA", "l4v_worse"] == 10 and t.at["GA released", "l4v_better"] == 10
