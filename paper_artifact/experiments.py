@@ -35,7 +35,7 @@ from .shard import CHECKPOINT_SECONDS, GROUP, Shard, checkpoint_path, groups, ru
 from .specs import (ALL_METHODS, EXPERIMENTS, POWER, POWER_METHODS, PROFILES, RELEASED_GA, RELEASED_GA_SWEEPS,
                     SWEEPS, Experiment, Profile, get_experiment, get_profile)
 
-__all__ = ["Profile", "PROFILES", "Experiment", "EXPERIMENTS", "Shard", "shards", "run", "run_many",
+__all__ = ["Profile", "PROFILES", "Experiment", "EXPERIMENTS", "Shard", "shards", "run", "run_many", "with_needs",
            "run_shard", "run_group", "groups", "GROUP", "missing_shards", "load_artifacts",
            "provenance", "record_measurements", "checkpoint_path", "check_run_args", "check_scheduler",
            "CHECKPOINT_SECONDS", "ROOT", "cpu_model",
@@ -166,6 +166,21 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
     return table
 
 
+def with_needs(experiments) -> list[Experiment]:
+    """``experiments`` (names or ``Experiment``s) and, before each, what it needs
+    (``Experiment.needs``, recursively), each experiment once, in that order."""
+    out = {}
+
+    def add(exp):
+        exp = exp if isinstance(exp, Experiment) else get_experiment(exp)
+        if exp.name not in out:
+            for name in exp.needs:
+                add(name)
+            out.setdefault(exp.name, exp)
+    for exp in experiments:
+        add(exp)
+    return list(out.values())
+
 def run_many(experiments, profile: Profile | str, *, data_root: Path | str | None = None, scheduler: str | None = None,
              progress: bool = True, workers: int = 1, group: int = GROUP, allow_dirty: bool | None = None) -> int:
     """Compute every unfinished shard of ``experiments`` (names or ``Experiment``s) as one pool of work, and
@@ -179,13 +194,7 @@ def run_many(experiments, profile: Profile | str, *, data_root: Path | str | Non
     data_root = Path(data_root) if data_root is not None else ROOT / "data"
     if allow_dirty is None:
         allow_dirty = os.environ.get("L4V_ALLOW_DIRTY") == "1"
-    exps, todo_names = {}, list(experiments)
-    while todo_names:                     # every experiment named, and what it needs
-        exp = todo_names.pop(0)
-        exp = exp if isinstance(exp, Experiment) else get_experiment(exp)
-        if exp.name not in exps:
-            exps[exp.name] = check_run_args(exp, None, workers, group, scheduler)
-            todo_names += list(exp.needs)
+    exps = {e.name: check_run_args(e, None, workers, group, scheduler) for e in with_needs(experiments)}
     wave = {}
 
     def level(name):

@@ -241,8 +241,8 @@ def schedule_summary(profile: str = "paper", data_root=None, cluster_path=None) 
             + ("`run_all.sh --workers N` (or `--scheduler`) submits every page's units at once "
                "(`experiments.run_many`; an experiment another needs goes first); computing one experiment at a "
                "time, each waiting for its own longest unit, would take "
-               + ", ".join(f"{_hours(s['one_experiment_at_a_time_seconds'])} on {w} workers" for w, s in sims.items()
-                           if "one_experiment_at_a_time_seconds" in s) + ". "
+               + ", ".join(f"{_hours(s['one_experiment_at_a_time_seconds'])} on {w} workers" for w, s in sims.items())
+               + ". "
                if all("one_experiment_at_a_time_seconds" in s for s in sims.values()) else "")
             + (f"{sum(missing.values())} shards of the {profile} profile are not computed yet ("
                + ", ".join(f"{e} {n}" for e, n in missing.items()) + "): their time is in none of these numbers."
@@ -270,10 +270,8 @@ def _page_shards(profile: str) -> dict:
     from . import pages
     seen, out = set(), {}
     for name in pages.NOTEBOOKS:
-        out[name], todo = [], list(pages.experiments_of(name, profile))
-        while todo:
-            exp = ex.get_experiment(todo.pop(0))
-            todo = list(exp.needs) + todo
+        out[name] = []
+        for exp in ex.with_needs(pages.experiments_of(name, profile)):
             for s in ex.shards(exp, profile):
                 if s.key not in seen:
                     seen.add(s.key)

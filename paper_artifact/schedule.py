@@ -15,11 +15,11 @@ The simulation is a greedy list schedule (``simulate``): units are taken in orde
 worker that is free first; it ignores start-up, transfer and contention, so it is a
 prediction from measured shard times, not a measurement (``benchmarks/bench_schedule.py``
 compares it with a real ``LocalCluster``).  No schedule can beat
-``max(total / W, longest unit)``, reported beside it.  ``run_all.sh`` (and ``python -m
-paper_artifact.experiments`` with several experiments) computes one experiment at a time, each
-waiting for its own longest unit: ``one_experiment_at_a_time_seconds`` sums the experiments'
-own schedules, the prediction for today's runner; the all-at-once schedule is what a scheduler
-that took every experiment's units together would reach.  Units longer than ``SPLIT_SECONDS``
+``max(total / W, longest unit)``, reported beside it.  ``one_experiment_at_a_time_seconds``
+sums the experiments' own schedules: the wall time of a runner that computes one experiment at
+a time, each waiting for its own longest unit (``experiments.run`` called per experiment).  The
+all-at-once schedule is the prediction for ``experiments.run_many``, which ``run_all.sh
+--workers N`` and ``python -m paper_artifact.experiments`` with several experiments use.  Units longer than ``SPLIT_SECONDS``
 (30 minutes on one core) are listed as candidates to split.
 """
 from __future__ import annotations
@@ -150,7 +150,7 @@ def report(table: pd.DataFrame, workers=WORKERS, split_seconds: float = SPLIT_SE
     sims = {str(w): dict(lpt_seconds=simulate(sec, w), given_order_seconds=simulate(sec, w, "given"),
                          lower_bound_seconds=max(total / w, longest)) for w in workers}
     if "experiment" in table and len(table):
-        # the runner computes one experiment at a time: each waits for its own longest unit
+        # experiments computed one at a time (``run`` per experiment): each waits for its longest unit
         for w in workers:
             sims[str(w)]["one_experiment_at_a_time_seconds"] = sum(
                 simulate(g.seconds.tolist(), w) for _, g in table.groupby("experiment", sort=False))
