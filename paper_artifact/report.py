@@ -245,7 +245,8 @@ def schedule_summary(profile: str = "paper", data_root=None, cluster_path=None) 
                + ". "
                if all("one_experiment_at_a_time_seconds" in s for s in sims.values()) else "")
             + (f"{sum(missing.values())} shards of the {profile} profile are not computed yet ("
-               + ", ".join(f"{e} {n}" for e, n in missing.items()) + "): their time is in none of these numbers."
+               + ", ".join(f"{e} {n}" for e, n in missing.items()) + "): their time is in none of these numbers. "
+               + _projection(table, schedule.projected(data_root, profile), sims)
                if missing else f"Every shard of the {profile} profile is computed."))
     path = Path(cluster_path) if cluster_path is not None else ROOT / "benchmarks" / "results" / "bench_schedule.json"
     if not path.exists():
@@ -262,6 +263,26 @@ def schedule_summary(profile: str = "paper", data_root=None, cluster_path=None) 
             f"it predicts the wall time, here it is a lower bound. {rec['machine']}, load average "
             f"{rec['load_average_before'][0]:.1f} -> {rec['load_average_after'][0]:.1f}, commit "
             f"{rec['git_commit'][:12]}, {rec['recorded_utc']}")
+
+
+def _projection(table: pd.DataFrame, proj: pd.DataFrame, sims: dict) -> str:
+    """The sentence on the shards not computed yet: their projected core-hours by basis
+    (``schedule.projected``) and the whole profile's simulated wall time with them."""
+    from . import schedule
+    known = proj[proj.seconds.notna()]
+    units = known.drop_duplicates("unit").unit_seconds.tolist()
+    total = table.seconds.sum() + known.seconds.sum()
+    by_basis = known.groupby("basis", sort=False).seconds.agg(["size", "sum"])
+    text = ("Projected as the median seconds per trial of the committed shards nearest in spec, times their "
+            "trials (`schedule.projected`; " + "; ".join(f"{int(r['size'])} from {b}, {r['sum'] / 3600:.1f} core-hours"
+                                                      for b, r in by_basis.iterrows())
+            + f"), they would add about {known.seconds.sum() / 3600:.1f} core-hours: the whole profile about "
+            f"**{total / 3600:.1f} core-hours**, simulated at "
+            + ", ".join(f"{_hours(schedule.simulate(table.seconds.tolist() + units, int(w)))} on {w} cores"
+                        for w in sims) + ". These are projections, not measurements.")
+    if len(known) < len(proj):
+        text += f" {len(proj) - len(known)} shards have no committed shard of their method to project from."
+    return text
 
 
 def _page_shards(profile: str) -> dict:

@@ -21,6 +21,13 @@ a time, each waiting for its own longest unit (``experiments.run`` called per ex
 all-at-once schedule is the prediction for ``experiments.run_many``, which ``run_all.sh
 --workers N`` and ``python -m paper_artifact.experiments`` with several experiments use.  Units longer than ``SPLIT_SECONDS``
 (30 minutes on one core) are listed as candidates to split.
+
+``projected`` gives each shard not computed yet a time from the measured ones, so the
+whole profile's cost can be stated before all of it exists: the median seconds per trial of
+the committed shards nearest in spec (``BASES``, nearest first: the same setting and options
+in another block of trials; the same options at another setting; the same setting with the
+method's plain options; the method anywhere), times its trials.  It is a
+projection, labelled as one wherever it is shown, and never mixed into the measured numbers.
 """
 from __future__ import annotations
 
@@ -38,7 +45,8 @@ from . import methods as _methods
 from . import runlog
 from .files import ROOT, atomic_write
 
-__all__ = ["SPLIT_SECONDS", "simulate", "units", "units_from_runlog", "unmeasured", "report", "main"]
+__all__ = ["SPLIT_SECONDS", "BASES", "simulate", "units", "units_from_runlog", "unmeasured", "projected", "report",
+           "main"]
 
 SPLIT_SECONDS = 1800.0
 WORKERS = (2, 16, 64)
@@ -138,6 +146,53 @@ def unmeasured(data_root: Path | str | None = None, profile: str = "paper") -> d
     return out
 
 
+def _same(*fields):
+    return lambda a, b: all(getattr(a, f) == getattr(b, f) for f in fields)
+
+
+# how a shard not computed yet borrows a measured time, nearest spec first: (basis, match)
+BASES = (("another block of the same setting and options", _same("method", "world", "seed", "budget", "options")),
+         ("the same options at another setting", _same("method", "seed", "budget", "options")),
+         ("the same setting with the method's plain options",
+          lambda a, b: _same("method", "world", "budget")(a, b) and not b.options),
+         ("the same method", _same("method")))
+
+
+def projected(data_root: Path | str | None = None, profile: str = "paper") -> pd.DataFrame:
+    """The profile's shards with no manifest entry, each with a projected ``seconds``: the
+    median seconds per trial of the committed shards of its nearest ``BASES`` level (column
+    ``basis``; ``based_on`` counts them) times its trials; ``unit`` and ``unit_seconds``
+    group them as the runner would train them (``shard.groups``; a unit of several shards
+    sums their projections).  A shard whose method has no committed shard at all has basis
+    ``"none"`` and no seconds (NaN)."""
+    from .shard import groups
+    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    entries = _manifest.entries(data_root, profile)
+    wall = {e["key"]: float(e["wall_seconds"]) for e in entries.values()}
+    spec = {}
+    for exp in _exp.EXPERIMENTS.values():
+        for s in _exp.shards(exp, profile):
+            spec.setdefault(s.key, s)
+    measured = [(spec[k], sec / spec[k].n) for k, sec in wall.items() if k in spec]
+    todo = [s for k, s in spec.items() if k not in wall]
+    rows = []
+    for unit in groups(todo):
+        for s in unit:
+            for basis, match in BASES:
+                per_trial = [t for b, t in measured if match(s, b)]
+                if per_trial:
+                    break
+            else:
+                basis, per_trial = "none", []
+            rows.append(dict(key=s.key, unit=unit[0].key, experiment=s.experiment, method=s.method,
+                             setting=s.setting, arm=s.arm, trials=s.n, basis=basis, based_on=len(per_trial),
+                             seconds=float(pd.Series(per_trial).median()) * s.n if per_trial else float("nan")))
+    out = pd.DataFrame(rows, columns=["key", "unit", "experiment", "method", "setting", "arm", "trials", "basis",
+                                      "based_on", "seconds"])
+    out["unit_seconds"] = out.groupby("unit").seconds.transform("sum")
+    return out
+
+
 def report(table: pd.DataFrame, workers=WORKERS, split_seconds: float = SPLIT_SECONDS) -> dict:
     """Core-hours, the critical path, the simulated wall time on each of ``workers`` and the
     units longer than ``split_seconds``, of a ``units`` table."""
@@ -190,6 +245,12 @@ def main(argv=None) -> int:
     if rep["unmeasured_shards"]:
         print(f"not measured (no finished shard): {sum(rep['unmeasured_shards'].values())} shards, "
               f"{json.dumps(rep['unmeasured_shards'])}")
+        proj = projected(root, args.profile)
+        rep["projected_unmeasured"] = {b: dict(shards=len(g), core_hours=g.seconds.sum() / 3600)
+                                       for b, g in proj.groupby("basis")}
+        print(f"  projected from measured shards (not a measurement): {proj.seconds.sum() / 3600:.1f} core-hours")
+        for b, r in rep["projected_unmeasured"].items():
+            print(f"    {r['shards']:4} shards {r['core_hours']:6.2f} core-hours  basis: {b}")
     if args.json:
         atomic_write(Path(args.json), lambda tmp: Path(tmp).write_text(json.dumps(rep, indent=1, default=str)))
     return 0

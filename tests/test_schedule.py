@@ -85,12 +85,18 @@ def test_schedule_block_states_the_manifests_numbers(tmp_path, monkeypatch):
     _manifest(tmp_path, [("tsp/a__trials0-9.csv", "a", "tsp", "base", 2.0),
                          ("dqn/d__trials0-9.csv", "d", "dqn", "base", 7200.0)])
     monkeypatch.setattr(schedule, "unmeasured", lambda root, profile: {"sweep_gain": 3})
+    monkeypatch.setattr(schedule, "projected", lambda root, profile: pd.DataFrame(dict(
+        unit=["x", "x", "y"], basis=[schedule.BASES[0][0]] * 2 + ["none"], seconds=[1800.0, 1800.0, float("nan")],
+        unit_seconds=[3600.0, 3600.0, float("nan")])))
     cluster = tmp_path / "cluster.json"
     text = report.schedule_summary("test", tmp_path, cluster)
     assert "2 shards in 2 units" in text and "**2.0 core-hours**" in text
     assert "DQN of `exp` (base), **2.0 h**; 1 units exceed 30 minutes on one core (DQN 1)" in text
     assert "**2.0 h on 2 cores**, **2.0 h on 16 cores**" in text and "from 2 workers on, the critical path" in text
     assert "3 shards of the test profile are not computed yet (sweep_gain 3)" in text
+    assert "2 from another block of the same setting and options, 1.0 core-hours" in text
+    assert "the whole profile about **3.0 core-hours**, simulated at 2.0 h on 2 cores" in text
+    assert "1 shards have no committed shard of their method" in text
     assert text.endswith("_`benchmarks/bench_schedule.py` has not been run yet._")
     cluster.write_text(json.dumps(dict(
         simulated={"given_order_seconds": 30.0}, shard_slowdown_in_parallel=1.5, workers=2, units=8,
@@ -220,3 +226,40 @@ def test_group_model_by_hand(monkeypatch):
     assert (r["lockstep_slots"], r["agent_slots"], r["agent_updates"]) == (1000, 1500, 1480)
     # 1.5 active agents: T = 1.5 - 0.1 * 8.5 ms, f = 0.05 - 0.001 * 8.5 ms (the first segment, extended)
     assert r["model_floor_ratio"] == pytest.approx(1000 * 0.65e-3 / (1480 * 0.0415e-3))
+
+
+def test_projected_borrows_the_nearest_measured_spec(tmp_path):
+    """A shard not computed yet gets the per-trial time of the nearest measured spec (another
+    block of its setting, then its options elsewhere, then its setting's plain method, then the
+    method), and none where its method has no measured shard; the README's sentence says so."""
+    from paper_artifact import experiments as ex
+    from paper_artifact import report
+
+    def shard(exp, method, setting, first=0, arm=None):
+        return next(s for s in ex.shards(ex.get_experiment(exp), "paper") if s.method == method
+                    and s.setting == setting and s.first == first and (arm is None or s.arm == arm))
+    plain, released = shard("sweep_gain", "ga", "eta=2.5"), shard("released_ga_gain", "ga", "eta=2.5")
+    path = manifest.manifest_path(tmp_path, "paper")
+    path.parent.mkdir(parents=True)
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=manifest.COLUMNS)
+        w.writeheader()
+        for s, wall in ((plain, 100.0), (released, 1000.0)):
+            w.writerow(dict(file=f"ga/{s.key}__trials0-9.csv", key=s.key, experiment=s.experiment, method="ga",
+                            setting=s.setting, first=0, rows=10, csv_sha256="", pt_sha256="", commit="c",
+                            wall_seconds=wall))
+    p = schedule.projected(tmp_path, "paper").set_index("key")
+    assert plain.key not in p.index and released.key not in p.index      # measured: not projected
+    expect = {shard("power_gain", "ga", "eta=2.5", first=10).key: (BASIS[0], 100.0),
+              shard("released_ga_gain", "ga", "eta=2.0").key: (BASIS[1], 1000.0),
+              shard("attribution", "ga", "setting=eta=0.5", arm="GA log2").key: (BASIS[3], 550.0)}   # median of 10 and 100 / trial
+    for key, (basis, seconds) in expect.items():
+        assert (p.loc[key, "basis"], p.loc[key, "seconds"]) == (basis, pytest.approx(seconds))
+    sca = p[p.method == "sca"]
+    assert len(sca) and (sca.basis == "none").all() and sca.seconds.isna().all()
+    text = report._projection(pd.DataFrame({"seconds": [100.0, 1000.0]}), p.reset_index(), {"2": None})
+    assert f"{int((p.basis == BASIS[0]).sum())} from {BASIS[0]}" in text
+    assert "have no committed shard of their method" in text and "projections, not measurements" in text
+
+
+BASIS = [b for b, _ in schedule.BASES]
