@@ -27,7 +27,8 @@ import pandas as pd
 from . import attribution, stats, sweeps
 
 __all__ = ["LOWEST", "REDUCTION", "READINGS", "load", "reading_tables", "common_layouts", "setting_stats",
-           "lowest", "second_measurements", "x3", "same_setting", "power_table", "PAPER_REDUCTIONS"]
+           "lowest", "second_measurements", "x3", "same_setting", "power_table", "PAPER_REDUCTIONS",
+           "ATTRIBUTION_IN_SWEEP", "repaired_table"]
 
 # the sweep claims this module reads, by sweep
 LOWEST = {"sweep_area": "S1", "sweep_noise": "S5", "sweep_density": "S8", "sweep_gain": "S12"}
@@ -164,6 +165,48 @@ def same_setting(data: dict) -> pd.DataFrame:
             rows.append({"method": m if reading == "here" else "ga (released-faithful)", "layouts": len(common),
                          "identical": int(same.sum()), "median_eta_0.5": float(x.completion_slots.median()),
                          "median_sigma2_0.2": float(y.completion_slots.median())})
+    return pd.DataFrame(rows)
+
+
+# the attribution study's settings as points of the broad sweep (the same worlds and seed, so the
+# same 10 layouts), and the paper's stated reduction of L4V there
+ATTRIBUTION_IN_SWEEP = {"default": ("sweep_density", 4, "35 % (X2's target; S9: 35-46 % over K)"),
+                        "eta=0.5": ("sweep_gain", 0.5, "64 % (S13)"),
+                        "L=25": ("sweep_area", 25.0, "65 % (S2)")}
+_COLS = ["method", "value", "scenario", "completion_slots"]
+
+
+def repaired_table(data: dict, readings: dict) -> pd.DataFrame:
+    """Does repairing L4V restore the paper's comparison?  At each attribution setting, in
+    each reading: the paper's L4V and the repaired L4V (``attribution.REPAIRED``, every repair
+    on) against the strongest paper comparator of the broad sweep there, on the same layouts
+    (``setting_stats``: reduction, interval, counts, p, "L4V lowest?").  The pairing is checked,
+    not assumed: the study's setting must be the sweep's world with the sweep's seed (layout ``i``
+    depends only on them), else the setting is refused."""
+    from . import experiments as ex
+    attr = data["attribution"]
+    study = ex.get_experiment("attribution")
+    rows = []
+    for setting, (sweep, value, paper) in ATTRIBUTION_IN_SWEEP.items():
+        exp = ex.get_experiment(sweep)
+        if dict(study.settings())[setting] != dict(exp.settings()).get(value) or study.seed != exp.seed:
+            raise ValueError(f"attribution setting {setting!r} is not {sweep} at {value:g} (world or seed "
+                             "differ): its layouts are not the sweep's, so no paired comparison")
+        arms = attr[attr.value == setting] if len(attr) else attr
+        for reading, tabs in readings.items():
+            table = tabs[sweep][0]
+            if not len(table):
+                continue
+            t = table[np.isclose(table.value.astype(float), value)]
+            for arm, l4v in (("L4V", t[t.method == "l4v"]),
+                             (attribution.REPAIRED, arms[arms.arm == attribution.REPAIRED] if len(arms) else arms)):
+                if not len(l4v):
+                    continue
+                both = pd.concat([t[t.method != "l4v"][_COLS], l4v.assign(method="l4v", value=value)[_COLS]],
+                                 ignore_index=True)
+                st = setting_stats(both.assign(value=value))
+                for r in st.to_dict("records") if len(st) else ():
+                    rows.append({"setting": setting, "reading": reading, "arm": arm, "paper": paper, **r})
     return pd.DataFrame(rows)
 
 

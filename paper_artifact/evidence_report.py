@@ -38,7 +38,8 @@ def context(profile: str = "paper", *, data_root=None) -> dict:
     st = {r: {n: evidence.setting_stats(t) for n, (t, _) in tabs.items()} for r, tabs in readings.items()}
     attr = data["attribution"]
     return {"data": data, "readings": readings, "stats": st, "second": evidence.second_measurements(readings),
-            "attribution": attribution.tables(attr) if len(attr) else {}}
+            "attribution": attribution.tables(attr) if len(attr) else {},
+            "repaired": evidence.repaired_table(data, readings)}
 
 
 def second_cell(claim, ctx) -> str:
@@ -92,6 +93,13 @@ def _attribution_clause(key: str, ctx) -> str:
     if "GA released" in t.index and "l4v_reduction_pct" in t and not math.isnan(t.at["GA released", "l4v_reduction_pct"]):
         parts.append("L4V against the released-faithful GA " + _interval(
             {k: t.at["GA released", f"l4v_{k}"] for k in ("reduction_pct", "ci_low", "ci_high")}))
+    rep = ctx.get("repaired")
+    if rep is not None and len(rep):
+        r = rep[(rep.setting == setting) & (rep.arm == attribution.REPAIRED)]
+        if len(r):
+            parts.append(f"{attribution.REPAIRED} against the strongest paper comparator " + ", ".join(
+                f"{evidence.READINGS[x.reading]}: {_interval(x._asdict())} vs {x.against.upper()} ({x.lowest})"
+                for x in r.itertuples()) + f" (paper: {r.paper.iloc[0]})")
     return f"attribution study at {setting}: " + "; ".join(parts) if parts else ""
 
 
@@ -170,6 +178,37 @@ def _sweep_tables(ctx) -> str:
     return "\n".join(out)
 
 
+def _repaired(ctx) -> str:
+    t = ctx.get("repaired")
+    if t is None or not len(t):
+        return "No finished shards of the repaired L4V and the sweep at the attribution settings yet.\n"
+    rows = ["| setting | comparators | L4V arm | median | strongest | reduction [95 % CI] | better/tie/worse | "
+            "Wilcoxon p | L4V lowest? | paper |", "|" + "---|" * 10]
+    for r in t.to_dict("records"):
+        rows.append("| " + " | ".join(_md(x) for x in [r["setting"], evidence.READINGS[r["reading"]], r["arm"],
+                                                        f"{r['median_a']:g}", *_cells(r),
+                                                        r["paper"]]) + " |")
+    return ("At the attribution study's three settings, the paper's L4V (the claims' one) and the repaired L4V "
+            f"(`{attribution.REPAIRED}`: the best training rollout's policy, the heading without the seam at ±π, "
+            "no early stop) against the strongest paper comparator of the broad sweep there, paired on the "
+            f"sweep's layouts ({'/'.join(str(n) for n in sorted(set(t.n)))} of them; checked: the study's settings "
+            "are the sweep's worlds and seed), as run here and with "
+            "GA replaced by the released-faithful GA. *paper*: the reduction the paper states there. The claims "
+            "keep the paper's L4V.\n\n" + "\n".join(rows) + "\n" + _mpc_note(t))
+
+
+def _mpc_note(t) -> str:
+    """Where MPC is what stands against the repaired L4V once GA is the released-faithful one:
+    the released code has no MPC (no code, CSV or figure), so its numbers cannot be traced."""
+    r = t[(t.reading == "released") & (t.arm == attribution.REPAIRED) & (t.against == "mpc")]
+    if not len(r):
+        return ""
+    return (f"\nWith GA as released, the strongest paper comparator left against the repaired L4V is MPC at "
+            f"{', '.join(r.setting)}. The released code contains no MPC (no code, result table or figure; "
+            "`docs/methods.md`), so the paper's MPC numbers cannot be traced to a run; this artifact's MPC, the "
+            "plain reading of the paper's one sentence on it, is the only one measured.\n")
+
+
 def _same_setting(ctx) -> str:
     t = evidence.same_setting(ctx["data"])
     if not len(t):
@@ -242,5 +281,6 @@ def sections(ctx, profile: str = "paper", *, data_root=None) -> str:
             "here; right: with GA replaced by the released-faithful GA (`released_ga_*`; a setting without its "
             "shard names what is absent). A forest plot of every quantitative claim, band and interval, is "
             f"`figures/{profile}/claims_forest.png` (`notebooks/attribution.ipynb`).\n\n" + _sweep_tables(ctx) +
+            "\n## Does repairing L4V restore the comparison?\n\n" + _repaired(ctx) +
             "\n## One physical setting in two sweeps\n\n" + _same_setting(ctx) +
             "\n## More layouts: the power experiments\n\n" + _power(ctx))

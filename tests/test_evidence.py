@@ -130,3 +130,27 @@ def test_the_forest_figure_draws_one_row_per_item():
                         "hi": -1.0, "plo": math.nan, "phi": math.nan, "band_lo": -1.0, "band_hi": 1.0}])
     fig = forest.figure(it)
     assert [t.get_text() for t in fig.axes[0].get_yticklabels()] == ["S2 5"]
+
+
+def test_the_repaired_l4v_is_compared_on_the_sweeps_layouts_and_the_pairing_is_checked(monkeypatch):
+    """The repaired L4V replaces the sweep's L4V at the attribution setting, against the same
+    comparators and layouts; a setting whose world is not the sweep's is refused."""
+    sweep = _sweep({4: {"l4v": BASE, "ga": BASE + 5, "mpc": BASE + 2, **FAR}}, "num_users")
+    released = _sweep({4: {"l4v": BASE, "ga": BASE + 40, "mpc": BASE + 2, **FAR}}, "num_users")
+    attr = pd.DataFrame([{"arm": arm, "method": "l4v", "value": "default", "scenario": i, "completion_slots": x}
+                         for arm, slots in (("L4V", BASE), ("L4V repaired", BASE - 20)) for i, x in enumerate(slots)])
+    empty = (pd.DataFrame(), [])
+    readings = {"here": {"sweep_density": (sweep, []), "sweep_gain": empty, "sweep_area": empty},
+                "released": {"sweep_density": (released, []), "sweep_gain": empty, "sweep_area": empty}}
+    t = evidence.repaired_table({"attribution": attr}, readings).set_index(["reading", "arm"])
+    assert len(t) == 4 and (t.setting == "default").all()
+    assert t.loc[("here", "L4V"), "against"] == "mpc" and t.loc[("here", "L4V"), "median_a"] == 54.5
+    rep = t.loc[("released", "L4V repaired")]
+    assert rep.against == "mpc" and rep.median_a == 34.5 and rep.lowest == "lowest" and rep.better == 10
+    assert rep.reduction_pct == pytest.approx(100 * (1 - 34.5 / 56.5))
+    text = evidence_report._repaired({"repaired": t.reset_index()})
+    assert "| default | against the released-faithful GA | L4V repaired | 34.5 | MPC 56.5 |" in text
+    assert "the strongest paper comparator left against the repaired L4V is MPC at default" in text
+    monkeypatch.setitem(evidence.ATTRIBUTION_IN_SWEEP, "default", ("sweep_density", 6, "x"))  # another world
+    with pytest.raises(ValueError, match="attribution setting 'default' is not sweep_density at 6"):
+        evidence.repaired_table({"attribution": attr}, readings)
