@@ -28,7 +28,7 @@ from . import attribution, stats, sweeps
 
 __all__ = ["LOWEST", "REDUCTION", "READINGS", "load", "reading_tables", "common_layouts", "setting_stats",
            "lowest", "second_measurements", "x3", "same_setting", "power_table", "PAPER_REDUCTIONS",
-           "ATTRIBUTION_IN_SWEEP", "repaired_table"]
+           "ATTRIBUTION_IN_SWEEP", "REPAIRED_READINGS", "repaired_table"]
 
 # the sweep claims this module reads, by sweep
 LOWEST = {"sweep_area": "S1", "sweep_noise": "S5", "sweep_density": "S8", "sweep_gain": "S12"}
@@ -174,12 +174,20 @@ ATTRIBUTION_IN_SWEEP = {"default": ("sweep_density", 4, "35 % (X2's target; S9: 
                         "eta=0.5": ("sweep_gain", 0.5, "64 % (S13)"),
                         "L=25": ("sweep_area", 25.0, "65 % (S2)")}
 _COLS = ["method", "value", "scenario", "completion_slots"]
+# repaired_table's comparator sets: (reading, comparators) -> label; the last is what the released
+# code itself contains (it has no MPC)
+REPAIRED_READINGS = {"here": ("here", sweeps.COMPARATORS, READINGS["here"]),
+                     "released": ("released", sweeps.COMPARATORS, READINGS["released"]),
+                     "released, no MPC": ("released", tuple(m for m in sweeps.COMPARATORS if m != "mpc"),
+                                          "the released code's comparators (released-faithful GA, DQN, A2C, "
+                                          "DDPG; it has no MPC)")}
 
 
 def repaired_table(data: dict, readings: dict) -> pd.DataFrame:
     """Does repairing L4V restore the paper's comparison?  At each attribution setting, in
-    each reading: the paper's L4V and the repaired L4V (``attribution.REPAIRED``, every repair
-    on) against the strongest paper comparator of the broad sweep there, on the same layouts
+    each of ``REPAIRED_READINGS``: the paper's L4V and the repaired L4V (``attribution.REPAIRED``,
+    every repair on) against the strongest of those comparators in the broad sweep there, on the
+    same layouts
     (``setting_stats``: reduction, interval, counts, p, "L4V lowest?").  The pairing is checked,
     not assumed: the study's setting must be the sweep's world with the sweep's seed (layout ``i``
     depends only on them), else the setting is refused."""
@@ -193,8 +201,8 @@ def repaired_table(data: dict, readings: dict) -> pd.DataFrame:
             raise ValueError(f"attribution setting {setting!r} is not {sweep} at {value:g} (world or seed "
                              "differ): its layouts are not the sweep's, so no paired comparison")
         arms = attr[attr.value == setting] if len(attr) else attr
-        for reading, tabs in readings.items():
-            table = tabs[sweep][0]
+        for reading, (source, against, _) in REPAIRED_READINGS.items():
+            table = readings[source][sweep][0]
             if not len(table):
                 continue
             t = table[np.isclose(table.value.astype(float), value)]
@@ -204,7 +212,7 @@ def repaired_table(data: dict, readings: dict) -> pd.DataFrame:
                     continue
                 both = pd.concat([t[t.method != "l4v"][_COLS], l4v.assign(method="l4v", value=value)[_COLS]],
                                  ignore_index=True)
-                st = setting_stats(both.assign(value=value))
+                st = setting_stats(both.assign(value=value), against)
                 for r in st.to_dict("records") if len(st) else ():
                     rows.append({"setting": setting, "reading": reading, "arm": arm, "paper": paper, **r})
     return pd.DataFrame(rows)

@@ -28,6 +28,8 @@ _NO_GA = {"S3"}                      # A2C and DDPG only
 # noise sweep's sigma^2 = 0.2 is the same physical setting), the default K = 4
 ATTRIBUTION_SETTING = {"sweep_area": "L=25", "sweep_noise": "eta=0.5", "sweep_gain": "eta=0.5",
                        "sweep_density": "default", "H1": "L=25"}
+_REPAIRED_SHORT = {"here": "as run here", "released": "against the released-faithful GA",
+                   "released, no MPC": "against the released code's comparators (no MPC)"}
 _PARAM = {"sweep_area": "L", "sweep_noise": "sigma^2", "sweep_density": "K", "sweep_gain": "eta"}
 
 
@@ -98,7 +100,7 @@ def _attribution_clause(key: str, ctx) -> str:
         r = rep[(rep.setting == setting) & (rep.arm == attribution.REPAIRED)]
         if len(r):
             parts.append(f"{attribution.REPAIRED} against the strongest paper comparator " + ", ".join(
-                f"{evidence.READINGS[x.reading]}: {_interval(x._asdict())} vs {x.against.upper()} ({x.lowest})"
+                f"{_REPAIRED_SHORT[x.reading]}: {_interval(x._asdict())} vs {x.against.upper()} ({x.lowest})"
                 for x in r.itertuples()) + f" (paper: {r.paper.iloc[0]})")
     return f"attribution study at {setting}: " + "; ".join(parts) if parts else ""
 
@@ -185,7 +187,8 @@ def _repaired(ctx) -> str:
     rows = ["| setting | comparators | L4V arm | median | strongest | reduction [95 % CI] | better/tie/worse | "
             "Wilcoxon p | L4V lowest? | paper |", "|" + "---|" * 10]
     for r in t.to_dict("records"):
-        rows.append("| " + " | ".join(_md(x) for x in [r["setting"], evidence.READINGS[r["reading"]], r["arm"],
+        rows.append("| " + " | ".join(_md(x) for x in [r["setting"], evidence.REPAIRED_READINGS[r["reading"]][2],
+                                                        r["arm"],
                                                         f"{r['median_a']:g}", *_cells(r),
                                                         r["paper"]]) + " |")
     return ("At the attribution study's three settings, the paper's L4V (the claims' one) and the repaired L4V "
@@ -193,7 +196,8 @@ def _repaired(ctx) -> str:
             "no early stop) against the strongest paper comparator of the broad sweep there, paired on the "
             f"sweep's layouts ({'/'.join(str(n) for n in sorted(set(t.n)))} of them; checked: the study's settings "
             "are the sweep's worlds and seed), as run here and with "
-            "GA replaced by the released-faithful GA. *paper*: the reduction the paper states there. The claims "
+            "GA replaced by the released-faithful GA, and against only what the released code contains (no MPC). "
+            "*paper*: the reduction the paper states there. The claims "
             "keep the paper's L4V.\n\n" + "\n".join(rows) + "\n" + _mpc_note(t))
 
 
@@ -203,10 +207,17 @@ def _mpc_note(t) -> str:
     r = t[(t.reading == "released") & (t.arm == attribution.REPAIRED) & (t.against == "mpc")]
     if not len(r):
         return ""
-    return (f"\nWith GA as released, the strongest paper comparator left against the repaired L4V is MPC at "
+    text = (f"\nWith GA as released, the strongest paper comparator left against the repaired L4V is MPC at "
             f"{', '.join(r.setting)}. The released code contains no MPC (no code, result table or figure; "
             "`docs/methods.md`), so the paper's MPC numbers cannot be traced to a run; this artifact's MPC, the "
-            "plain reading of the paper's one sentence on it, is the only one measured.\n")
+            "plain reading of the paper's one sentence on it, is the only one measured.")
+    own = t[(t.reading == "released, no MPC") & t.setting.isin(r.setting)].set_index(["setting", "arm"])
+    if len(own):
+        text += (" Against the comparators the released code contains, L4V's reduction there is " + "; ".join(
+            f"{s}: {_interval(own.loc[(s, 'L4V')])} (repaired {_interval(own.loc[(s, attribution.REPAIRED)])}), "
+            f"paper {own.loc[(s, 'L4V'), 'paper']}" for s in r.setting
+            if (s, "L4V") in own.index and (s, attribution.REPAIRED) in own.index) + ".")
+    return text + "\n"
 
 
 def _same_setting(ctx) -> str:

@@ -143,7 +143,9 @@ def test_the_repaired_l4v_is_compared_on_the_sweeps_layouts_and_the_pairing_is_c
     readings = {"here": {"sweep_density": (sweep, []), "sweep_gain": empty, "sweep_area": empty},
                 "released": {"sweep_density": (released, []), "sweep_gain": empty, "sweep_area": empty}}
     t = evidence.repaired_table({"attribution": attr}, readings).set_index(["reading", "arm"])
-    assert len(t) == 4 and (t.setting == "default").all()
+    assert len(t) == 6 and (t.setting == "default").all()
+    no_mpc = t.loc[("released, no MPC", "L4V")]                       # the released code has no MPC
+    assert no_mpc.against == "ga" and no_mpc.reduction_pct == pytest.approx(100 * (1 - 54.5 / 94.5))
     assert t.loc[("here", "L4V"), "against"] == "mpc" and t.loc[("here", "L4V"), "median_a"] == 54.5
     rep = t.loc[("released", "L4V repaired")]
     assert rep.against == "mpc" and rep.median_a == 34.5 and rep.lowest == "lowest" and rep.better == 10
@@ -151,6 +153,7 @@ def test_the_repaired_l4v_is_compared_on_the_sweeps_layouts_and_the_pairing_is_c
     text = evidence_report._repaired({"repaired": t.reset_index()})
     assert "| default | against the released-faithful GA | L4V repaired | 34.5 | MPC 56.5 |" in text
     assert "the strongest paper comparator left against the repaired L4V is MPC at default" in text
+    assert "Against the comparators the released code contains, L4V's reduction there is default: 42 %" in text
     monkeypatch.setitem(evidence.ATTRIBUTION_IN_SWEEP, "default", ("sweep_density", 6, "x"))  # another world
     with pytest.raises(ValueError, match="attribution setting 'default' is not sweep_density at 6"):
         evidence.repaired_table({"attribution": attr}, readings)
