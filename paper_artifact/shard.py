@@ -139,7 +139,8 @@ def run_shard(shard: Shard):
     return run_group([shard])[0]
 
 
-# A DQN/DDPG group trains for up to hours; it saves its whole training state this often
+# A DQN/DDPG group trains for up to hours (an L4V or GA shard for up to one or two); it saves
+# its whole training state this often
 # (``methods.rl.checkpoint.Checkpoint``, beside its shards) so that a killed run resumes where it was,
 # with identical results.  A save of a 40-agent group is about 60 MB and takes a second.
 CHECKPOINT_SECONDS = 600.0
@@ -159,7 +160,8 @@ def run_group(group: list[Shard], progress: bool = False, checkpoint: Path | str
     ``train_seconds`` the group's training time per scenario.  The artifacts name the
     group (``group``: its shard keys).  ``progress``: the method's own progress bar (its
     episodes, updates or generations, with an ETA).  ``checkpoint``: a file for methods
-    that can resume (DQN, DDPG) to save their training to and resume from; the artifacts
+    that can resume (DQN, DDPG, L4V, GA: a ``checkpoint`` argument) to save their training to
+    and resume from; the artifacts
     then count the resumptions (``resumed``).  ``log``: the run log to note the start in
     (``runlog``).  ``pretrained``: the trained policies deployment shards execute
     (``experiments_stress.pretrained``).  Pure in its inputs, like ``run_shard``, but for that line."""
@@ -180,6 +182,9 @@ def run_group(group: list[Shard], progress: bool = False, checkpoint: Path | str
         solve = method.solve
         if "eval_rollouts" in kwargs and "eval_rollouts" not in inspect.signature(solve).parameters:
             solve = functools.partial(on_held_out_draws, solve)   # a planner on the shared held-out draws
+            if ckpt is not None:   # one solve per draw: a single save would be resumed by the wrong one
+                kwargs.pop("checkpoint")
+                ckpt = None
         sols = [solve(*blocks[0], **kwargs)]
     elif method.group_over == "trials":
         kwargs.pop("first")

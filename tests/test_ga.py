@@ -177,6 +177,39 @@ def test_patience_stops_a_trial_and_freezes_it():
         assert (hist[i, :n - 4] > hist[i, n - 5]).any() or n == 5
 
 
+def test_an_interrupted_run_resumes_from_its_checkpoint_with_identical_results(tmp_path, monkeypatch):
+    """Killed after a save (here inside a generation's evaluation, one trial already stopped
+    by ``patience``) and restarted, a run goes on from the save: same plans, rows and
+    histories as an uninterrupted run; a save of another run is never resumed."""
+    from paper_artifact.methods.rl.checkpoint import Checkpoint
+    kw = dict(seed=0, population=20, max_generations=60, patience=4)
+    ref = ga.solve(EASY, WORLD, **kw)
+    stop = int(ref.metrics.updates.min()) + 3          # a generation after the first trial stopped
+    real, calls = ga._evaluate, []
+
+    def killed(*a, **k):
+        calls.append(1)
+        if len(calls) == stop + 1:                     # the initial population is call 1
+            raise KeyboardInterrupt
+        return real(*a, **k)
+    monkeypatch.setattr(ga, "_evaluate", killed)
+    with pytest.raises(KeyboardInterrupt):
+        ga.solve(EASY, WORLD, checkpoint=Checkpoint(tmp_path / "run.ckpt", every=0), **kw)
+    monkeypatch.setattr(ga, "_evaluate", real)
+    ckpt = Checkpoint(tmp_path / "run.ckpt", every=0)
+    out = ga.solve(EASY, WORLD, checkpoint=ckpt, **kw)
+    assert ckpt.resumed == 1 and ckpt.restored_seconds > 0
+    timing = ["train_seconds", "exec_seconds"]
+    assert out.metrics.drop(columns=timing).equals(ref.metrics.drop(columns=timing))
+    assert torch.equal(out.policy, ref.policy)
+    assert all(torch.equal(out.trajectories[k], ref.trajectories[k]) for k in ref.trajectories)
+    assert all(torch.allclose(out.history[k], ref.history[k], equal_nan=True, rtol=0, atol=0) for k in ref.history)
+    other = Checkpoint(tmp_path / "run.ckpt", every=0)
+    with pytest.warns(UserWarning, match="another run"):
+        ga.solve(EASY, WORLD, checkpoint=other, **{**kw, "max_generations": 50})
+    assert other.resumed == 0
+
+
 @pytest.mark.slow
 def test_speed_batched_vs_loops():
     """Fitness evaluations per second: all trials x population at once, against a Python

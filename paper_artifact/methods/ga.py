@@ -87,6 +87,7 @@ from ..solution import Solution, check_budget, mission_metrics
 from ..world import Scenarios, WorldConfig, freeze_after_completion, rollout, trial_generator
 from .ga_fitness import (PENALTY, RELEASED_EVALUATION, FitnessChannel, fitness, fitness_reference,  # noqa: F401
                          fitness_reference_released)
+from .rl.checkpoint import fingerprint
 from .spec import Method, replay_executor, validate_config
 
 __all__ = ["GAConfig", "FitnessChannel", "RELEASED", "RELEASED_EVALUATION", "solve", "fitness",
@@ -247,35 +248,64 @@ def _evaluate(genes, scen, rows_scen, world, cfg):
                    cfg.penalty, cfg.channel)
 
 
+# what a GA run's state is between two generations (saved and restored by ``checkpoint``)
+_STATE = ("pop", "fit", "slots", "hof", "hof_fit", "hof_slots", "active", "stale", "updates", "hist_fit",
+          "hist_slots", "evaluations")
+
+
 def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0,
-          progress: bool = False, **budget) -> Solution:
+          progress: bool = False, checkpoint=None, **budget) -> Solution:
     """Evolve one population per scenario and execute each one's best plan.
 
     ``budget`` overrides ``GAConfig`` fields (e.g. ``max_generations``, ``population``).
     Scenario ``i``'s result depends only on ``(seed, first + i)`` and its own layout.
+    ``checkpoint`` (a ``methods.rl.checkpoint.Checkpoint``): the whole state between two
+    generations (populations, hall of fame, histories, every trial's generator) is saved when
+    due and resumed from, so a run killed after a save ends exactly as an uninterrupted one
+    (tested); a paper-budget shard of the released-faithful GA runs for up to an hour.
     """
     check_budget("ga", budget, GAConfig)
     scenarios.check_world(world)
     cfg = replace(GAConfig(), **budget)
     B, P, G, dtype = len(scenarios), cfg.population, world.horizon, scenarios.dtype
     gens = [trial_generator(seed, first + i, "method") for i in range(B)]
-    hist_fit = torch.full((B, cfg.max_generations), math.nan, dtype=torch.float64)
-    hist_slots = torch.full((B, cfg.max_generations), math.nan, dtype=torch.float64)
-    evaluations = torch.zeros(B, dtype=torch.int64)
+    fp = None if checkpoint is None else fingerprint(
+        cfg, scenarios, world, cfg, seed, first, modules=("paper_artifact.methods.ga_fitness", "paper_artifact.world"))
+    saved = None if checkpoint is None else checkpoint.load(fp)
 
-    t0 = time.perf_counter()
-    pop = smart_init(scenarios, world, P, cfg.init_noise, gens)                        # [B,P,G,2]
-    fit, slots = _evaluate(pop.flatten(0, 1), scenarios, torch.arange(B).repeat_interleave(P), world, cfg)
-    fit, slots = fit.view(B, P), slots.view(B, P)
-    evaluations += P
-    best = fit.argmin(1)                                       # hall of fame: first best
-    hof, hof_fit, hof_slots = pop[torch.arange(B), best], fit[torch.arange(B), best], slots[torch.arange(B), best]
-    active = torch.ones(B, dtype=torch.bool)
-    stale = torch.zeros(B, dtype=torch.int64)
-    updates = torch.zeros(B, dtype=torch.int64)
+    t0 = time.perf_counter() - (saved["elapsed"] if saved else 0.0)
+    if saved:
+        st, start = saved["state"], saved["next_generation"]
+        pop, fit, slots, hof, hof_fit, hof_slots, active, stale, updates, hist_fit, hist_slots, evaluations = (
+            st[k] for k in _STATE)
+        for g, state in zip(gens, saved["generators"], strict=True):
+            g.set_state(state)
+    else:
+        start = 1
+        hist_fit = torch.full((B, cfg.max_generations), math.nan, dtype=torch.float64)
+        hist_slots = torch.full((B, cfg.max_generations), math.nan, dtype=torch.float64)
+        evaluations = torch.zeros(B, dtype=torch.int64)
+        pop = smart_init(scenarios, world, P, cfg.init_noise, gens)                    # [B,P,G,2]
+        fit, slots = _evaluate(pop.flatten(0, 1), scenarios, torch.arange(B).repeat_interleave(P), world, cfg)
+        fit, slots = fit.view(B, P), slots.view(B, P)
+        evaluations += P
+        best = fit.argmin(1)                                   # hall of fame: first best
+        hof, hof_fit, hof_slots = pop[torch.arange(B), best], fit[torch.arange(B), best], slots[torch.arange(B), best]
+        active = torch.ones(B, dtype=torch.bool)
+        stale = torch.zeros(B, dtype=torch.int64)
+        updates = torch.zeros(B, dtype=torch.int64)
 
     bar = _progress(cfg.max_generations, progress)
-    for gen in range(1, cfg.max_generations + 1):
+    bar.update(start - 1)
+    for gen in range(start, cfg.max_generations + 1):
+        if checkpoint is not None and checkpoint.due():
+            values = (pop, fit, slots, hof, hof_fit, hof_slots, active, stale, updates, hist_fit, hist_slots,
+                      evaluations)
+            checkpoint.save({"fingerprint": fp, "next_generation": gen, "elapsed": time.perf_counter() - t0,
+                             "state": {k: v.clone() for k, v in zip(_STATE, values, strict=True)},
+                             "generators": [g.get_state() for g in gens]})
+        if not bool(active.any()):
+            break
         idx = active.nonzero().squeeze(1)
         A, rows = len(idx), torch.arange(len(idx))
         mutpb = cfg.mutation_prob * ((1 - gen / cfg.max_generations) if cfg.mutation_decay else 1.0)
@@ -325,8 +355,6 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
             active[idx[stale[idx] >= cfg.patience]] = False
         bar.update(1)
         bar.set_postfix(active=int(active.sum()), best_slots=int(hof_slots.min()))
-        if not bool(active.any()):
-            break
     bar.close()
     train_seconds = (time.perf_counter() - t0) / B
 
