@@ -36,6 +36,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from paper_artifact.experiments import cpu_model  # noqa: E402
+from paper_artifact.experiments import provenance  # noqa: E402
 from paper_artifact.files import write_json  # noqa: E402
 from paper_artifact.methods import l4v  # noqa: E402
 from paper_artifact.nets import BatchedMLP, Tape  # noqa: E402
@@ -253,9 +254,10 @@ def main(argv=None):
     torch.set_num_threads(args.threads[0])
     world = WorldConfig()
 
+    # the commit, versions and machine the numbers belong to, beside this run's own fields
     info = dict(torch=torch.__version__, threads=args.threads, cpu=cpu_model(),
                 cpu_count=os.cpu_count(), python=platform.python_version(), quick=q,
-                load_before=load())
+                load_before=load(), **{k: v for k, v in provenance().items() if k not in ("torch", "python")})
     t0 = time.perf_counter()
     info["exactness_float64"] = exactness(world)
     info["throughput"] = throughput(args, world)
