@@ -28,6 +28,12 @@ _NO_GA = {"S3"}                      # A2C and DDPG only
 # noise sweep's sigma^2 = 0.2 is the same physical setting), the default K = 4
 ATTRIBUTION_SETTING = {"sweep_area": "L=25", "sweep_noise": "eta=0.5", "sweep_gain": "eta=0.5",
                        "sweep_density": "default", "H1": "L=25"}
+# where the study's setting is not a point of the claim's own sweep
+_ELSEWHERE = {"sweep_noise": " (the gain sweep's eta = 0.5, physically sigma^2 = 0.2 for every method but the "
+                             "released-faithful GA, whose fitness drops sigma^2, and S6 states 14-41 % over the "
+                             "noise sweep)"}
+# the claims on the collection rate, which the study's completion times do not explain
+_RATE_CLAIMS = {"S4", "S10"}
 _REPAIRED_SHORT = {"here": "as run here", "released": "against the released-faithful GA",
                    "released, no MPC": "against the released code's comparators (no MPC)"}
 _PARAM = {"sweep_area": "L", "sweep_noise": "sigma^2", "sweep_density": "K", "sweep_gain": "eta"}
@@ -99,10 +105,15 @@ def _attribution_clause(key: str, ctx) -> str:
     if rep is not None and len(rep):
         r = rep[(rep.setting == setting) & (rep.arm == attribution.REPAIRED)]
         if len(r):
+            # readings that measure the same thing (GA is not the strongest in either) are said once
+            said = {}
+            for x in r.itertuples():
+                said.setdefault(f"{_interval(x._asdict())} vs {x.against.upper()} ({x.lowest})", []).append(
+                    _REPAIRED_SHORT[x.reading])
             parts.append(f"{attribution.REPAIRED} against the strongest paper comparator " + ", ".join(
-                f"{_REPAIRED_SHORT[x.reading]}: {_interval(x._asdict())} vs {x.against.upper()} ({x.lowest})"
-                for x in r.itertuples()) + f" (paper: {r.paper.iloc[0]})")
-    return f"attribution study at {setting}: " + "; ".join(parts) if parts else ""
+                f"{' and '.join(who)}: {what}" for what, who in said.items()) + f" (paper: {r.paper.iloc[0]})")
+    where = f"attribution study at {setting}" + (_ELSEWHERE.get(key, "") if parts else "")
+    return f"{where}: " + "; ".join(parts) if parts else ""
 
 
 def why(claim, verdict_here: str, ctx, measured: dict | None = None) -> str:
@@ -135,7 +146,7 @@ def why(claim, verdict_here: str, ctx, measured: dict | None = None) -> str:
         if st is not None and len(st):
             parts.append("L4V's reduction as run here: " + "; ".join(
                 f"{_PARAM[sweep]}={r['value']:g}: {_interval(r)} vs {r['against'].upper()}" for r in st.to_dict("records")))
-    if claim.id in CLAIM_SWEEP and claim.id not in _NO_GA or claim.id == "H1":
+    if claim.id in CLAIM_SWEEP and claim.id not in _NO_GA | _RATE_CLAIMS or claim.id == "H1":
         parts.append(_attribution_clause(sweep or "H1", ctx))
     parts = [p for p in parts if p]
     return "; ".join(parts) if parts else "unknown"

@@ -25,8 +25,9 @@ all-at-once schedule is the prediction for ``experiments.run_many``, which ``run
 ``projected`` gives each shard not computed yet a time from the measured ones, so the
 whole profile's cost can be stated before all of it exists: the median seconds per trial of
 the committed shards nearest in spec (``BASES``, nearest first: the same setting and options
-in another block of trials; the same options at another setting; the same setting with the
-method's plain options; the method anywhere), times its trials.  It is a
+in another block of trials; the same setting with these options and more on; the same
+options at another setting; the same setting with the method's plain options; the method
+anywhere), times its trials.  It is a
 projection, labelled as one wherever it is shown, and never mixed into the measured numbers.
 """
 from __future__ import annotations
@@ -152,6 +153,9 @@ def _same(*fields):
 
 # how a shard not computed yet borrows a measured time, nearest spec first: (basis, match)
 BASES = (("another block of the same setting and options", _same("method", "world", "seed", "budget", "options")),
+         ("the same setting with these options and more",
+          lambda a, b: _same("method", "world", "seed", "budget")(a, b) and b.options != a.options
+          and all(k in b.options and b.options[k] == v for k, v in a.options.items())),
          ("the same options at another setting", _same("method", "seed", "budget", "options")),
          ("the same setting with the method's plain options",
           lambda a, b: _same("method", "world", "budget")(a, b) and not b.options),

@@ -230,8 +230,9 @@ def test_group_model_by_hand(monkeypatch):
 
 def test_projected_borrows_the_nearest_measured_spec(tmp_path):
     """A shard not computed yet gets the per-trial time of the nearest measured spec (another
-    block of its setting, then its options elsewhere, then its setting's plain method, then the
-    method), and none where its method has no measured shard; the README's sentence says so."""
+    block of its setting, then its setting with more options on, then its options elsewhere,
+    then its setting's plain method, then the method), and none where its method has no
+    measured shard; the README's sentence says so."""
     from paper_artifact import experiments as ex
     from paper_artifact import report
 
@@ -239,20 +240,23 @@ def test_projected_borrows_the_nearest_measured_spec(tmp_path):
         return next(s for s in ex.shards(ex.get_experiment(exp), "paper") if s.method == method
                     and s.setting == setting and s.first == first and (arm is None or s.arm == arm))
     plain, released = shard("sweep_gain", "ga", "eta=2.5"), shard("released_ga_gain", "ga", "eta=2.5")
+    repaired = shard("attribution", "l4v", "setting=default", arm="L4V repaired")
     path = manifest.manifest_path(tmp_path, "paper")
     path.parent.mkdir(parents=True)
     with open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=manifest.COLUMNS)
         w.writeheader()
-        for s, wall in ((plain, 100.0), (released, 1000.0)):
-            w.writerow(dict(file=f"ga/{s.key}__trials0-9.csv", key=s.key, experiment=s.experiment, method="ga",
-                            setting=s.setting, first=0, rows=10, csv_sha256="", pt_sha256="", commit="c",
-                            wall_seconds=wall))
+        for s, wall in ((plain, 100.0), (released, 1000.0), (repaired, 3000.0)):
+            w.writerow(dict(file=f"{s.method}/{s.key}__trials0-9.csv", key=s.key, experiment=s.experiment,
+                            method=s.method, setting=s.setting, first=0, rows=10, csv_sha256="", pt_sha256="",
+                            commit="c", wall_seconds=wall))
     p = schedule.projected(tmp_path, "paper").set_index("key")
-    assert plain.key not in p.index and released.key not in p.index      # measured: not projected
+    assert not {plain.key, released.key, repaired.key} & set(p.index)      # measured: not projected
     expect = {shard("power_gain", "ga", "eta=2.5", first=10).key: (BASIS[0], 100.0),
-              shard("released_ga_gain", "ga", "eta=2.0").key: (BASIS[1], 1000.0),
-              shard("attribution", "ga", "setting=eta=0.5", arm="GA log2").key: (BASIS[3], 550.0)}   # median of 10 and 100 / trial
+              # no early stop is one of the repaired arm's options: its time, not L4V's
+              shard("attribution", "l4v", "setting=default", arm="L4V no early stop").key: (BASIS[1], 3000.0),
+              shard("released_ga_gain", "ga", "eta=2.0").key: (BASIS[2], 1000.0),
+              shard("attribution", "ga", "setting=eta=0.5", arm="GA log2").key: (BASIS[4], 550.0)}   # median of 10 and 100 / trial
     for key, (basis, seconds) in expect.items():
         assert (p.loc[key, "basis"], p.loc[key, "seconds"]) == (basis, pytest.approx(seconds))
     sca = p[p.method == "sca"]
@@ -260,6 +264,8 @@ def test_projected_borrows_the_nearest_measured_spec(tmp_path):
     text = report._projection(pd.DataFrame({"seconds": [100.0, 1000.0]}), p.reset_index(), {"2": None})
     assert f"{int((p.basis == BASIS[0]).sum())} from {BASIS[0]}" in text
     assert "have no committed shard of their method" in text and "projections, not measurements" in text
+    plain_basis = p.reset_index().assign(basis=BASIS[3])
+    assert "are likely low" in report._projection(pd.DataFrame({"seconds": [1.0]}), plain_basis, {"2": None})
 
 
 BASIS = [b for b, _ in schedule.BASES]
