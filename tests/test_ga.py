@@ -11,6 +11,8 @@ from paper_artifact.methods import ga
 from paper_artifact.world import (Scenarios, WorldConfig, completion_slots, rollout, sample_scenarios,
                                   trial_generator)
 
+from .resume import killed_then_resumed
+
 torch.set_num_threads(1)
 
 WORLD = WorldConfig(num_users=2)
@@ -177,7 +179,7 @@ def test_patience_stops_a_trial_and_freezes_it():
         assert (hist[i, :n - 4] > hist[i, n - 5]).any() or n == 5
 
 
-def test_an_interrupted_run_resumes_from_its_checkpoint_with_identical_results(tmp_path, monkeypatch):
+def test_an_interrupted_run_resumes_from_its_checkpoint_with_identical_results(tmp_path):
     """Killed after a save (here inside a generation's evaluation, one trial already stopped
     by ``patience``) and restarted, a run goes on from the save: same plans, rows and
     histories as an uninterrupted run; a save of another run is never resumed."""
@@ -185,19 +187,9 @@ def test_an_interrupted_run_resumes_from_its_checkpoint_with_identical_results(t
     kw = dict(seed=0, population=20, max_generations=60, patience=4)
     ref = ga.solve(EASY, WORLD, **kw)
     stop = int(ref.metrics.updates.min()) + 3          # a generation after the first trial stopped
-    real, calls = ga._evaluate, []
-
-    def killed(*a, **k):
-        calls.append(1)
-        if len(calls) == stop + 1:                     # the initial population is call 1
-            raise KeyboardInterrupt
-        return real(*a, **k)
-    monkeypatch.setattr(ga, "_evaluate", killed)
-    with pytest.raises(KeyboardInterrupt):
-        ga.solve(EASY, WORLD, checkpoint=Checkpoint(tmp_path / "run.ckpt", every=0), **kw)
-    monkeypatch.setattr(ga, "_evaluate", real)
-    ckpt = Checkpoint(tmp_path / "run.ckpt", every=0)
-    out = ga.solve(EASY, WORLD, checkpoint=ckpt, **kw)
+    # the initial population is the first evaluation
+    out, ckpt = killed_then_resumed(ga, "_evaluate", stop + 1, lambda **c: ga.solve(EASY, WORLD, **kw, **c),
+                                    tmp_path / "run.ckpt")
     assert ckpt.resumed == 1 and ckpt.restored_seconds > 0
     timing = ["train_seconds", "exec_seconds"]
     assert out.metrics.drop(columns=timing).equals(ref.metrics.drop(columns=timing))

@@ -11,6 +11,7 @@ from paper_artifact.world import WorldConfig, obs_dim, sample_scenarios
 
 torch.set_num_threads(1)
 from .easy import EASY, assert_common_guarantees
+from .resume import killed_then_resumed
 
 
 @pytest.fixture(scope="module")
@@ -137,7 +138,7 @@ def test_bad_budget_and_method_names():
         get("ppo")
 
 
-def test_an_interrupted_run_resumes_from_its_checkpoint_with_identical_results(tmp_path, monkeypatch):
+def test_an_interrupted_run_resumes_from_its_checkpoint_with_identical_results(tmp_path):
     """A stochastic-channel shard trains for an hour or more: killed after a save and
     restarted, it goes on from the save and ends with exactly the uninterrupted rows."""
     from paper_artifact.methods.rl.checkpoint import Checkpoint
@@ -145,19 +146,8 @@ def test_an_interrupted_run_resumes_from_its_checkpoint_with_identical_results(t
     sc = sample_scenarios(world, 2, seed=0)
     kw = dict(seed=0, train_noise="resample", eval_rollouts=2, max_updates=6, conv_tol=0.0)
     ref = l4v.solve(sc, world, **kw)
-    real, calls = l4v.training_loss, []
-
-    def killed_at_the_fourth_update(*a, **k):
-        calls.append(1)
-        if len(calls) == 4:
-            raise KeyboardInterrupt
-        return real(*a, **k)
-    monkeypatch.setattr(l4v, "training_loss", killed_at_the_fourth_update)
-    with pytest.raises(KeyboardInterrupt):
-        l4v.solve(sc, world, checkpoint=Checkpoint(tmp_path / "run.ckpt", every=0), **kw)
-    monkeypatch.setattr(l4v, "training_loss", real)
-    ckpt = Checkpoint(tmp_path / "run.ckpt", every=0)
-    out = l4v.solve(sc, world, checkpoint=ckpt, **kw)
+    out, ckpt = killed_then_resumed(l4v, "training_loss", 4, lambda **c: l4v.solve(sc, world, **kw, **c),
+                                    tmp_path / "run.ckpt")
     assert ckpt.resumed == 1
     timing = ["train_seconds", "exec_seconds"]
     assert out.metrics.drop(columns=timing).equals(ref.metrics.drop(columns=timing))
