@@ -174,13 +174,12 @@ ATTRIBUTION_IN_SWEEP = {"default": ("sweep_density", 4, "35 % (X2's target; S9: 
                         "eta=0.5": ("sweep_gain", 0.5, "64 % (S13)"),
                         "L=25": ("sweep_area", 25.0, "65 % (S2)")}
 _COLS = ["method", "value", "scenario", "completion_slots"]
-# repaired_table's comparator sets: (reading, comparators) -> label; the last is what the released
-# code itself contains (it has no MPC)
+# repaired_table's readings: name -> (the reading its tables come from, the comparators, label);
+# the last is what the released code itself contains (it has no MPC)
 REPAIRED_READINGS = {"here": ("here", sweeps.COMPARATORS, READINGS["here"]),
                      "released": ("released", sweeps.COMPARATORS, READINGS["released"]),
                      "released, no MPC": ("released", tuple(m for m in sweeps.COMPARATORS if m != "mpc"),
-                                          "the released code's comparators (released-faithful GA, DQN, A2C, "
-                                          "DDPG; it has no MPC)")}
+                                          "against the released code's comparators (no MPC)")}
 
 
 def repaired_table(data: dict, readings: dict) -> pd.DataFrame:
@@ -210,7 +209,7 @@ def repaired_table(data: dict, readings: dict) -> pd.DataFrame:
                              (attribution.REPAIRED, arms[arms.arm == attribution.REPAIRED] if len(arms) else arms)):
                 if not len(l4v):
                     continue
-                both = pd.concat([t[t.method != "l4v"][_COLS], l4v.assign(method="l4v", value=value)[_COLS]],
+                both = pd.concat([t[t.method != "l4v"][_COLS], l4v.assign(method="l4v")[_COLS]],
                                  ignore_index=True)
                 st = setting_stats(both.assign(value=value), against)
                 for r in st.to_dict("records") if len(st) else ():

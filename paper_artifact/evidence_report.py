@@ -34,8 +34,6 @@ _ELSEWHERE = {"sweep_noise": " (the gain sweep's eta = 0.5, physically sigma^2 =
                              "noise sweep)"}
 # the claims on the collection rate, which the study's completion times do not explain
 _RATE_CLAIMS = {"S4", "S10"}
-_REPAIRED_SHORT = {"here": "as run here", "released": "against the released-faithful GA",
-                   "released, no MPC": "against the released code's comparators (no MPC)"}
 _PARAM = {"sweep_area": "L", "sweep_noise": "sigma^2", "sweep_density": "K", "sweep_gain": "eta"}
 
 
@@ -109,7 +107,7 @@ def _attribution_clause(key: str, ctx) -> str:
             said = {}
             for x in r.itertuples():
                 said.setdefault(f"{_interval(x._asdict())} vs {x.against.upper()} ({x.lowest})", []).append(
-                    _REPAIRED_SHORT[x.reading])
+                    evidence.REPAIRED_READINGS[x.reading][2])
             parts.append(f"{attribution.REPAIRED} against the strongest paper comparator " + ", ".join(
                 f"{' and '.join(who)}: {what}" for what, who in said.items()) + f" (paper: {r.paper.iloc[0]})")
     where = f"attribution study at {setting}" + (_ELSEWHERE.get(key, "") if parts else "")

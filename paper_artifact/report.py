@@ -280,8 +280,8 @@ def _projection(table: pd.DataFrame, proj: pd.DataFrame, sims: dict) -> str:
             f"**{total / 3600:.1f} core-hours**, simulated at "
             + ", ".join(f"{_hours(schedule.simulate(table.seconds.tolist() + units, int(w)))} on {w} cores"
                         for w in sims) + ". These are projections, not measurements.")
-    if schedule.BASES[3][0] in by_basis.index:
-        text += (f" Those from {schedule.BASES[3][0]} are likely low: an option that makes the missions longer (a "
+    if schedule.PLAIN_BASIS in by_basis.index:
+        text += (f" Those from {schedule.PLAIN_BASIS} are likely low: an option that makes the missions longer (a "
                  "harsher fitness channel, no early stop) makes every simulated rollout longer.")
     if len(known) < len(proj):
         text += f" {len(proj) - len(known)} shards have no committed shard of their method to project from."

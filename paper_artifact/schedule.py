@@ -46,8 +46,8 @@ from . import methods as _methods
 from . import runlog
 from .files import ROOT, atomic_write
 
-__all__ = ["SPLIT_SECONDS", "BASES", "simulate", "units", "units_from_runlog", "unmeasured", "projected", "report",
-           "main"]
+__all__ = ["SPLIT_SECONDS", "BASES", "PLAIN_BASIS", "simulate", "units", "units_from_runlog", "unmeasured",
+           "projected", "report", "main"]
 
 SPLIT_SECONDS = 1800.0
 WORKERS = (2, 16, 64)
@@ -151,14 +151,15 @@ def _same(*fields):
     return lambda a, b: all(getattr(a, f) == getattr(b, f) for f in fields)
 
 
+# the basis that ignores the shard's options (likely low where they lengthen the missions)
+PLAIN_BASIS = "the same setting with the method's plain options"
 # how a shard not computed yet borrows a measured time, nearest spec first: (basis, match)
 BASES = (("another block of the same setting and options", _same("method", "world", "seed", "budget", "options")),
          ("the same setting with these options and more",
           lambda a, b: _same("method", "world", "seed", "budget")(a, b) and b.options != a.options
           and all(k in b.options and b.options[k] == v for k, v in a.options.items())),
          ("the same options at another setting", _same("method", "seed", "budget", "options")),
-         ("the same setting with the method's plain options",
-          lambda a, b: _same("method", "world", "budget")(a, b) and not b.options),
+         (PLAIN_BASIS, lambda a, b: _same("method", "world", "budget")(a, b) and not b.options),
          ("the same method", _same("method")))
 
 

@@ -264,7 +264,7 @@ def test_projected_borrows_the_nearest_measured_spec(tmp_path):
     text = report._projection(pd.DataFrame({"seconds": [100.0, 1000.0]}), p.reset_index(), {"2": None})
     assert f"{int((p.basis == BASIS[0]).sum())} from {BASIS[0]}" in text
     assert "have no committed shard of their method" in text and "projections, not measurements" in text
-    plain_basis = p.reset_index().assign(basis=BASIS[3])
+    plain_basis = p.reset_index().assign(basis=schedule.PLAIN_BASIS)
     assert "are likely low" in report._projection(pd.DataFrame({"seconds": [1.0]}), plain_basis, {"2": None})
 
 
