@@ -170,6 +170,22 @@ def test_readme_claims_tally_is_current():
     assert sum(map(int, counts)) == len(claims.CLAIMS)
 
 
+INTERVAL = re.compile(r"-?\d+(?:\.\d+)? % \[-?\d+(?:\.\d+)?, -?\d+(?:\.\d+)?\]")
+
+
+def test_prose_intervals_are_the_generated_ones():
+    """The README's outcome paragraph and docs/ prose quote paired intervals by hand; each one
+    quoted must be one the generated claims report states, so prose cannot outlive the result
+    it quotes (a changed shard regenerates CLAIMS.md, and a stale quote then fails here)."""
+    generated = (experiments.ROOT / "CLAIMS.md").read_text()
+    quoted = {rel: INTERVAL.findall((experiments.ROOT / rel).read_text())
+              for rel in ("README.md", "docs/results.md", "docs/performance.md", "docs/methods.md")}
+    assert quoted["README.md"], "the README outcome paragraph quotes no interval: the pattern broke"
+    stale = {rel: [q for q in qs if q not in generated] for rel, qs in quoted.items()}
+    assert not any(stale.values()), f"quoted intervals the claims report does not state: {stale}"
+    assert "99 % [98, 99]" not in generated and INTERVAL.findall("x 99 % [98, 99] y")     # can fail
+
+
 def test_result_blocks_move_with_their_files(tmp_path):
     (tmp_path / "docs").mkdir()
     for rel in set(report.BLOCKS.values()):
