@@ -33,7 +33,7 @@ from . import stats
 from .experiments_attribution import ALL_ARMS as ARMS, READINGS, SETTINGS
 
 __all__ = ["ARMS", "READINGS", "SETTINGS", "REPAIRED", "ROLLOUT_KIND", "artifact_arm", "with_readings", "rollouts",
-           "arm_table", "tables", "display", "compute_cost", "released_sweep"]
+           "machines", "arm_table", "tables", "display", "compute_cost", "released_sweep"]
 
 # what one counted rollout of each method is (they are not equally expensive)
 ROLLOUT_KIND = {
@@ -107,6 +107,12 @@ def _compare(prefix: str, a: pd.Series, b: pd.Series) -> dict:
     return {**{f"{prefix}_{k}": c[k] for k in _STAT}, f"{prefix}_verdict": stats.verdict(c)}
 
 
+def machines(rows: pd.DataFrame) -> str:
+    """The machines the rows were computed on (their provenance column), joined: shards of one
+    table can come from different machines, and seconds compare only within one."""
+    return "; ".join(sorted(set(rows.machine.dropna()))) if "machine" in rows else "not recorded"
+
+
 def arm_table(rows: pd.DataFrame) -> pd.DataFrame:
     """One setting's rows (with their ``arm`` column, readings added by ``with_readings``):
     one row per arm present, in ``ARMS`` / ``READINGS`` order."""
@@ -128,7 +134,7 @@ def arm_table(rows: pd.DataFrame) -> pd.DataFrame:
                "success": float(r.success.astype(bool).mean()),
                "diverged": int(r.diverged.fillna(False).astype(bool).sum()) if "diverged" in r else 0,
                "rollouts": float(r.rollouts.median()),
-               "seconds": float((r.train_seconds + r.exec_seconds).median())}
+               "seconds": float((r.train_seconds + r.exec_seconds).median()), "machine": machines(r)}
         base = artifact_arm(method)
         if base in present and base != name:
             row.update(_compare("diff", s, _by_scenario(rows[rows.arm == base])))
@@ -162,7 +168,7 @@ def display(t: pd.DataFrame) -> pd.DataFrame:
         rows.append({"arm": r["arm"], "median (IQR)": f"{r['median']:g} ({r['q25']:g}-{r['q75']:g})",
                      "success": f"{round(r['success'] * r['n'])}/{r['n']}", "diverged": r["diverged"],
                      "rollouts / scenario": f"{r['rollouts']:.4g}", "seconds / scenario": f"{r['seconds']:.3g}",
-                     "vs artifact arm: reduction [95 % CI]": d[0], "better/tie/worse": d[1], "Wilcoxon p": d[2],
+                     "machine": r["machine"], "vs artifact arm: reduction [95 % CI]": d[0], "better/tie/worse": d[1], "Wilcoxon p": d[2],
                      "L4V vs arm: reduction [95 % CI]": l4v[0], "L4V better/tie/worse": l4v[1],
                      "L4V Wilcoxon p": l4v[2], "L4V repaired vs arm: reduction [95 % CI]": rep[0],
                      "L4V repaired better/tie/worse": rep[1], "L4V repaired Wilcoxon p": rep[2]})
@@ -171,10 +177,12 @@ def display(t: pd.DataFrame) -> pd.DataFrame:
 
 def compute_cost(rows: pd.DataFrame, by: str = "method") -> pd.DataFrame:
     """Per ``by`` (method or arm): median simulator rollouts and seconds per scenario
-    (training + execution, one core), beside what a rollout is."""
+    (training + execution, one core) and the machines they were measured on, beside what a
+    rollout is."""
     t = rows.assign(rollouts=rollouts(rows), seconds=rows.train_seconds + rows.exec_seconds)
     g = t.groupby(by, sort=False).agg(method=("method", "first"), n=("scenario", "size"),
                                       rollouts=("rollouts", "median"), seconds=("seconds", "median"))
+    g["machine"] = [machines(t[t[by] == k]) for k in g.index]
     g["rollout"] = g.method.map(ROLLOUT_KIND)
     return g.reset_index() if by != "method" else g.drop(columns="method").reset_index()
 

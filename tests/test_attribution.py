@@ -96,3 +96,15 @@ def test_a_comparators_released_arm_is_one_line():
     arms = with_artifact_arms({"GA": ("ga", {}), "A2C released": ("a2c", {"max_slots": 1000})})
     assert list(arms) == ["GA", "A2C", "A2C released"] and arms["A2C"] == ("a2c", {})
     assert at.artifact_arm("ga") == "GA" and at.artifact_arm("l4v") == "L4V"
+
+
+def test_seconds_name_the_machines_they_were_measured_on():
+    """Shards of one table can come from different machines; the seconds say which."""
+    rows = pd.DataFrame(_rows("GA", np.arange(50.0, 60.0), machine=["cpu A"] * 5 + ["cpu B"] * 5)
+                        + _rows("L4V", np.arange(40.0, 50.0), machine=["cpu A"] * 10))
+    t = at.arm_table(rows).set_index("arm")
+    assert t.at["GA", "machine"] == "cpu A; cpu B" and t.at["L4V", "machine"] == "cpu A"
+    assert at.display(t.reset_index()).set_index("arm").at["GA", "machine"] == "cpu A; cpu B"
+    cost = at.compute_cost(rows).set_index("method")
+    assert cost.at["ga", "machine"] == "cpu A; cpu B" and cost.at["l4v", "seconds"] == 2.5
+    assert at.machines(rows.drop(columns="machine")) == "not recorded"

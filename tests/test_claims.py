@@ -175,9 +175,13 @@ INTERVAL = re.compile(r"-?\d+(?:\.\d+)? % \[-?\d+(?:\.\d+)?, -?\d+(?:\.\d+)?\]")
 
 def test_prose_intervals_are_the_generated_ones():
     """The README's outcome paragraph and docs/ prose quote paired intervals by hand; each one
-    quoted must be one the generated claims report states, so prose cannot outlive the result
-    it quotes (a changed shard regenerates CLAIMS.md, and a stale quote then fails here)."""
-    generated = (experiments.ROOT / "CLAIMS.md").read_text()
+    quoted must be one the generated claims report or a rendered page's output states, so prose
+    cannot outlive the result it quotes (a changed shard regenerates both, and a stale quote then
+    fails here)."""
+    generated = (experiments.ROOT / "CLAIMS.md").read_text() + "".join(   # + the rendered pages' outputs
+        json.dumps(c.get("outputs", [])) for nb in sorted((experiments.ROOT / "notebooks" / "executed" / "paper")
+                                                         .glob("*.ipynb"))
+        for c in json.loads(nb.read_text())["cells"])
     quoted = {rel: INTERVAL.findall((experiments.ROOT / rel).read_text())
               for rel in ("README.md", "docs/results.md", "docs/performance.md", "docs/methods.md")}
     assert quoted["README.md"], "the README outcome paragraph quotes no interval: the pattern broke"
