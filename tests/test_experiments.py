@@ -12,6 +12,7 @@ import torch
 
 from paper_artifact import experiments as ex
 from paper_artifact.files import atomic_write
+from .rounding import frames_equal, tensors_equal
 
 torch.set_num_threads(1)
 TINY = ex.Profile("test", trials=2, budgets={"l4v": {"max_updates": 3, "train_slots": 40}})
@@ -278,14 +279,14 @@ def test_l4v_blocks_of_trials_train_together_with_the_same_rows(tmp_path):
     alone = ex.run(exp, prof, data_root=tmp_path / "alone", group=1, progress=False)
     cols = [c for c in alone.columns if c not in ("train_seconds", "exec_seconds", "shard_wall_seconds",
                                                   "started_utc")]
-    pd.testing.assert_frame_equal(grouped[cols], alone[cols], check_exact=True)
+    frames_equal(grouped[cols], alone[cols])          # bit for bit on AVX-512 (tests/rounding.py)
     assert len(alone) == 6 * 2 * 2 and alone.completion_slots.lt(500).any()
     for s in todo:
         g, a = (torch.load(s.path(tmp_path / d).with_suffix(".pt"), weights_only=True) for d in ("grouped", "alone"))
         assert len(g["group"]) == 3 and "group" not in a
         for part in ("policy_state", "history", "trajectories"):
             assert g[part].keys() == a[part].keys()
-            assert all(torch.equal(g[part][k], a[part][k]) for k in a[part]), (s.key, part)
+            assert all(tensors_equal(g[part][k], a[part][k]) for k in a[part]), (s.key, part)
 
 
 def test_l4v_arms_that_differ_in_loss_weights_train_together_with_the_same_rows(tmp_path):
@@ -302,12 +303,12 @@ def test_l4v_arms_that_differ_in_loss_weights_train_together_with_the_same_rows(
     alone = ex.run(exp, prof, data_root=tmp_path / "alone", group=1, progress=False)
     cols = [c for c in alone.columns if c not in ("train_seconds", "exec_seconds", "shard_wall_seconds",
                                                   "started_utc")]
-    pd.testing.assert_frame_equal(grouped[cols], alone[cols], check_exact=True)
+    frames_equal(grouped[cols], alone[cols])
     assert alone.groupby("arm").completion_slots.apply(tuple).nunique() > 1      # the weights matter
     for s in todo:
         g, a = (torch.load(s.path(tmp_path / d).with_suffix(".pt"), weights_only=True) for d in ("grouped", "alone"))
-        assert all(torch.equal(g["policy_state"][k], a["policy_state"][k]) for k in a["policy_state"]), s.arm
-        assert all(torch.equal(g["history"][k], a["history"][k]) for k in a["history"]), s.arm
+        assert all(tensors_equal(g["policy_state"][k], a["policy_state"][k]) for k in a["policy_state"]), s.arm
+        assert all(tensors_equal(g["history"][k], a["history"][k]) for k in a["history"]), s.arm
     with pytest.raises(ValueError, match="row_weights may hold energy_gamma, smooth_beta, got 'lr'"):
         from paper_artifact.methods import l4v
         from paper_artifact.world import WorldConfig, sample_scenarios

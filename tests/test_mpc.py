@@ -8,6 +8,7 @@ from paper_artifact.world import (WorldConfig, sample_channel_noise,
                                   sample_scenarios)
 
 from .easy import EASY, EASY_SCENARIOS, assert_common_guarantees
+from .rounding import BITWISE
 
 torch.set_num_threads(1)
 
@@ -47,8 +48,10 @@ def test_same_result_and_independent_of_the_batch(easy_solution):
     again = mpc.solve(EASY_SCENARIOS, EASY, seed=0)
     assert torch.equal(again.trajectories["positions"], easy_solution.trajectories["positions"])
     alone = mpc.solve(EASY_SCENARIOS[2], EASY, seed=0, first=2)
+    # on AVX2 the batch changes the rounding and MPC's closed loop amplifies it (tests/rounding.py):
+    # measured up to 0.017 in position there, the same missions
     assert torch.allclose(alone.trajectories["positions"][0], easy_solution.trajectories["positions"][2],
-                          atol=1e-5)
+                          atol=1e-5 if BITWISE else 0.05)
     assert alone.metrics.completion_slots[0] == easy_solution.metrics.completion_slots[2]
 
 

@@ -1,6 +1,7 @@
 """Regression: re-running a committed paper-profile shard of the default configuration
 (experiment ``baselines_default``) gives the committed rows, in every column but timing
-and provenance.  tsp, sca and mpc take seconds and run by default; the trained methods
+and provenance (bit for bit on the AVX-512 machines that computed them; to rounding, or for MPC
+to a slot, on another instruction set: ``tests/rounding.py``).  tsp, sca and mpc take seconds and run by default; the trained methods
 take minutes to hours and are marked slow (``pytest -m slow``)."""
 import io
 
@@ -10,6 +11,8 @@ import torch
 
 from paper_artifact import experiments as ex
 from paper_artifact.verify import ADDED, EXCLUDED
+
+from .rounding import BITWISE, frames_equal, tensors_equal
 
 # Wall-clock times and where/when/with what the shard was computed: the only columns
 # allowed to differ between two runs of the same shard (the same list verify uses).
@@ -55,8 +58,17 @@ def test_committed_default_shard_is_reproduced(method, one_thread):
         if c in fresh and c not in committed:
             assert (fresh[c].isna() if v == "" else fresh[c] == v).all(), c
     keep = [c for c in committed.columns if c not in UNCOMPARED]
-    pd.testing.assert_frame_equal(fresh[keep], committed[keep], check_exact=True)
-    # and the saved trajectories, bit for bit
     saved = torch.load(path.with_suffix(".pt"), weights_only=True)["trajectories"]
+    if method == "mpc" and not BITWISE:
+        # MPC's closed loop amplifies another instruction set's rounding (tests/rounding.py):
+        # measured on AVX2, its trajectories part and one mission of ten ends a slot later; the
+        # missions must still agree to that slot, every one succeed as committed, the median hold
+        slots = fresh.completion_slots - committed.completion_slots
+        assert slots.abs().max() <= 1 and (slots != 0).sum() <= 2, slots.tolist()
+        assert (fresh.success == committed.success).all()
+        assert abs(fresh.completion_slots.median() - committed.completion_slots.median()) <= 1
+        return
+    frames_equal(fresh[keep], committed[keep])       # bit for bit on AVX-512, else to rounding
+    # and the saved trajectories, bit for bit (to rounding off AVX-512)
     for k, v in saved.items():
-        assert torch.equal(artifacts["trajectories"][k], v), f"{method}: trajectories[{k!r}] differ"
+        assert tensors_equal(artifacts["trajectories"][k], v), f"{method}: trajectories[{k!r}] differ"

@@ -1,0 +1,34 @@
+"""Where "bit for bit" is promised, and what is promised elsewhere.
+
+torch's vectorised CPU kernels are chosen by instruction set (``torch.backends.cpu.
+get_cpu_capability()``), and they add in different orders. The committed shards were computed
+on AVX-512 machines; there a shard re-runs bit for bit, and a scenario's result does not depend
+on the batch it is solved in (bit for bit for L4V, to 1e-5 for MPC; measured, and tested). On an AVX2 machine (measured: an AMD
+EPYC) sums round differently, and differently with the batch size, so the same computation
+agrees only to rounding: about 1e-9 relative in L4V's and SCA's floats, 1e-4 in SCA's float32
+headings. MPC's closed loop amplifies that rounding: its trajectories part, and a mission can end
+a slot earlier or later. The tests say so per case instead of skipping: exact where the
+instruction set is the one that promises it, and to rounding (or to a slot) elsewhere.
+"""
+import pandas as pd
+import torch
+
+CPU = torch.backends.cpu.get_cpu_capability()
+BITWISE = CPU == "AVX512"          # where the equalities were measured bit for bit
+RTOL = 1e-5                        # floats elsewhere: float32 trajectories, float64 metrics
+ATOL = 1e-3                        # float32 headings and positions after a few hundred slots
+
+
+def frames_equal(a: pd.DataFrame, b: pd.DataFrame) -> None:
+    """Bit for bit on AVX-512; elsewhere integers and text exactly, floats to ``RTOL``."""
+    if BITWISE:
+        pd.testing.assert_frame_equal(a, b, check_exact=True)
+    else:
+        pd.testing.assert_frame_equal(a, b, check_exact=False, rtol=RTOL, atol=1e-9)
+
+
+def tensors_equal(a: torch.Tensor, b: torch.Tensor) -> bool:
+    """Bit for bit on AVX-512; elsewhere to ``RTOL`` / ``ATOL`` (NaN where NaN)."""
+    if BITWISE or not a.is_floating_point():
+        return torch.equal(a, b)
+    return a.shape == b.shape and torch.allclose(a, b, rtol=RTOL, atol=ATOL, equal_nan=True)
