@@ -182,7 +182,7 @@ def compute_cost(rows: pd.DataFrame, by: str = "method") -> pd.DataFrame:
     t = rows.assign(rollouts=rollouts(rows), seconds=rows.train_seconds + rows.exec_seconds)
     g = t.groupby(by, sort=False).agg(method=("method", "first"), n=("scenario", "size"),
                                       rollouts=("rollouts", "median"), seconds=("seconds", "median"))
-    g["machine"] = [machines(t[t[by] == k]) for k in g.index]
+    g["machine"] = [machines(part) for _, part in t.groupby(by, sort=False)]     # g's order
     g["rollout"] = g.method.map(ROLLOUT_KIND)
     return g.reset_index() if by != "method" else g.drop(columns="method").reset_index()
 

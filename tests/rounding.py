@@ -2,13 +2,16 @@
 
 torch's vectorised CPU kernels are chosen by instruction set (``torch.backends.cpu.
 get_cpu_capability()``), and they add in different orders. The committed shards were computed
-on AVX-512 machines; there a shard re-runs bit for bit, and a scenario's result does not depend
-on the batch it is solved in (bit for bit for L4V, to 1e-5 for MPC; measured, and tested). On an AVX2 machine (measured: an AMD
-EPYC) sums round differently, and differently with the batch size, so the same computation
-agrees only to rounding: about 1e-9 relative in L4V's and SCA's floats, 1e-4 in SCA's float32
-headings. MPC's closed loop amplifies that rounding: its trajectories part, and a mission can end
-a slot earlier or later. The tests say so per case instead of skipping: exact where the
-instruction set is the one that promises it, and to rounding (or to a slot) elsewhere.
+on Intel Xeons, where these tests passed bit for bit: a shard re-runs exactly, and a scenario's
+result does not depend on the batch it is solved in (exactly for L4V, to 1e-5 for MPC). That
+those Xeons ran torch's AVX-512 kernels is inferred from their kind, not read off them. On an
+AVX2 machine (measured: an AMD EPYC) sums round differently, and differently with the batch
+size; ``ATEN_CPU_CAPABILITY=default`` restores MPC's batch independence there, MKL's own switches
+do not. So the same computation agrees only to rounding there, measured: L4V's floats to about
+1e-12 relative, SCA's to 2e-6 (path length; energy 7e-10), its float32 headings to 2e-4. MPC's
+closed loop amplifies that rounding: its trajectories part, and a mission can end a slot earlier
+or later. The tests say so per case instead of skipping: exact where the instruction set is the
+one that promised it, to rounding (or for MPC to a slot) elsewhere.
 """
 import pandas as pd
 import torch

@@ -186,7 +186,7 @@ def test_prose_intervals_are_the_generated_ones():
               for rel in ("README.md", "docs/results.md", "docs/performance.md", "docs/methods.md")}
     assert quoted["README.md"], "the README outcome paragraph quotes no interval: the pattern broke"
     stale = {rel: [q for q in qs if q not in generated] for rel, qs in quoted.items()}
-    assert not any(stale.values()), f"quoted intervals the claims report does not state: {stale}"
+    assert not any(stale.values()), f"quoted intervals neither the claims report nor a rendered page states: {stale}"
     assert "99 % [98, 99]" not in generated and INTERVAL.findall("x 99 % [98, 99] y")     # can fail
 
 

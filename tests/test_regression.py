@@ -1,8 +1,9 @@
 """Regression: re-running a committed paper-profile shard of the default configuration
 (experiment ``baselines_default``) gives the committed rows, in every column but timing
-and provenance (bit for bit on the AVX-512 machines that computed them; to rounding, or for MPC
-to a slot, on another instruction set: ``tests/rounding.py``).  tsp, sca and mpc take seconds and run by default; the trained methods
-take minutes to hours and are marked slow (``pytest -m slow``)."""
+and provenance (bit for bit on the Intel Xeons (AVX-512) that computed them; to rounding, or for
+MPC to a slot, on another instruction set: ``tests/rounding.py``).  tsp, sca and mpc take
+seconds and run by default; the trained methods take minutes to hours and are marked slow
+(``pytest -m slow``)."""
 import io
 
 import pandas as pd
@@ -57,8 +58,6 @@ def test_committed_default_shard_is_reproduced(method, one_thread):
     for c, v in added.items():
         if c in fresh and c not in committed:
             assert (fresh[c].isna() if v == "" else fresh[c] == v).all(), c
-    keep = [c for c in committed.columns if c not in UNCOMPARED]
-    saved = torch.load(path.with_suffix(".pt"), weights_only=True)["trajectories"]
     if method == "mpc" and not BITWISE:
         # MPC's closed loop amplifies another instruction set's rounding (tests/rounding.py):
         # measured on AVX2, its trajectories part and one mission of ten ends a slot later; the
@@ -68,7 +67,9 @@ def test_committed_default_shard_is_reproduced(method, one_thread):
         assert (fresh.success == committed.success).all()
         assert abs(fresh.completion_slots.median() - committed.completion_slots.median()) <= 1
         return
+    keep = [c for c in committed.columns if c not in UNCOMPARED]
     frames_equal(fresh[keep], committed[keep])       # bit for bit on AVX-512, else to rounding
     # and the saved trajectories, bit for bit (to rounding off AVX-512)
+    saved = torch.load(path.with_suffix(".pt"), weights_only=True)["trajectories"]
     for k, v in saved.items():
         assert tensors_equal(artifacts["trajectories"][k], v), f"{method}: trajectories[{k!r}] differ"
