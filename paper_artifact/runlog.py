@@ -30,7 +30,9 @@ def write(path: Path | str | None, event: str, shards, *, wall: float | None = N
     lines = []
     for s in shards:
         fields = [now, event, s.experiment, s.method, s.setting, f"{s.first}-{s.first + s.n - 1}", s.key,
-                  "" if wall is None else f"{wall:.1f}",
+                  # milliseconds: a small shard on a fast idle core (a TSP block) takes under 50 ms,
+                  # which one decimal would log as a wall time of 0.0
+                  "" if wall is None else f"{wall:.3f}",
                   "" if done is None else f"{done}/{total}"]
         lines.append("\t".join(fields) + (f"\t{note}" if note else "") + "\n")
     path = Path(path)
