@@ -16,7 +16,7 @@ from pathlib import Path
 
 from .files import ROOT
 
-__all__ = ["ROOT", "SOURCES", "COMMIT", "DIRTY", "git_commit", "source_commit", "sources_dirty", "cpu_model", "record",
+__all__ = ["ROOT", "SOURCES", "COMMIT", "DIRTY", "git_commit", "source_commit", "sources_dirty", "cpu_model", "machine", "record",
            "speed_probe"]
 
 SOURCES = ("paper_artifact", ":(glob)notebooks/*.ipynb", "environment.lock", "pyproject.toml")
@@ -67,6 +67,11 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+def machine() -> str:
+    """The machine as every row names it: CPU model, core count, system."""
+    return f"{cpu_model()} x{os.cpu_count()} ({platform.system()} {platform.machine()})"
+
+
 def record() -> dict:
     """What every result row and measurement carries."""
     import numpy
@@ -78,7 +83,7 @@ def record() -> dict:
         "torch": torch.__version__,
         "numpy": numpy.__version__,
         "pandas": pd.__version__,
-        "machine": f"{cpu_model()} x{os.cpu_count()} ({platform.system()} {platform.machine()})",
+        "machine": machine(),
         "torch_threads": torch.get_num_threads(),
     }
 

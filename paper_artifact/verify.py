@@ -10,16 +10,22 @@ ones under ``data/<profile>/``: every row, every column, exactly, and the saved
 trajectories, training traces and policy weights (``.pt``), exactly.  Columns that record
 when, where and how long a shard ran (``EXCLUDED``: wall and training seconds, start time,
 commit, machine, versions, thread count) are expected to differ and are not compared.
-Prints ``equal`` or ``DIFFERS`` per shard, with each difference (column, trial, committed
-and recomputed value); exits 1 if any shard differs.
 
-The recomputation runs on as many torch threads as the committed rows record (1 for every
-committed shard), because a float sum's order, and so its last bits, can depend on it.
+Per shard it prints ``equal`` (bit for bit), ``equal to rounding`` (every difference is a
+float within ``RTOL`` relative, a float tensor within ``RTOL`` / ``ATOL``; integers and text
+equal) or ``DIFFERS`` with each difference beyond rounding (column, trial, committed and
+recomputed value).  The recomputation runs on as many torch threads as the committed rows
+record (1 for every committed shard), because a float sum's order, and so its last bits, can
+depend on it.  So can the instruction set: torch picks its vectorised CPU kernels by it
+(``CPU``), and the bit-for-bit promise was measured on AVX-512 kernels only (``BITWISE``; see
+tests/rounding.py for what was measured elsewhere).  Exit status 0 when every shard is equal,
+or, where the kernels are not AVX-512, equal to rounding; 1 otherwise.
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import sys
 import tempfile
 from dataclasses import dataclass, field
@@ -30,7 +36,7 @@ import torch
 
 from . import experiments as ex
 
-__all__ = ["EXCLUDED", "select", "diff_rows", "diff_artifacts", "verify", "main"]
+__all__ = ["EXCLUDED", "CPU", "BITWISE", "RTOL", "ATOL", "select", "diff_rows", "diff_artifacts", "verify", "main"]
 
 EXCLUDED = ("shard_wall_seconds", "train_seconds", "exec_seconds", "started_utc", "git_commit",
             "python", "torch", "numpy", "pandas", "machine", "torch_threads")
@@ -38,6 +44,10 @@ EXCLUDED = ("shard_wall_seconds", "train_seconds", "exec_seconds", "started_utc"
 # agent trains exactly as alone, tested), so a shard recomputed alone may differ there
 ARTIFACTS_EXCLUDED = ("group", "resumed")
 SHOW = 10  # differences printed per shard
+CPU = torch.backends.cpu.get_cpu_capability()    # the vector kernels torch runs here
+BITWISE = CPU == "AVX512"          # where a re-run was measured bit for bit
+RTOL = 1e-5                        # "to rounding": floats (float32 trajectories, float64 metrics)
+ATOL = 1e-3                        # and float32 headings and positions after a few hundred slots
 # Columns added since the older committed shards were computed, with the value such a shard
 # implies (its one rollout, no arm; an L4V run that did not diverge): a recomputed shard carrying exactly that is not a difference.
 ADDED = {"rollout": 0, "arm": "", "diverged": False, "diverged_at": -1}
@@ -73,12 +83,16 @@ def _read(path: Path) -> pd.DataFrame:
     return pd.read_csv(path, keep_default_na=False, na_values=[""], dtype=TEXT_COLUMNS)
 
 
-def _same(a, b) -> bool:
-    return a == b or (pd.isna(a) and pd.isna(b))
+def _same(a, b, rtol: float = 0.0) -> bool:
+    if a == b or (pd.isna(a) and pd.isna(b)):
+        return True
+    floats = isinstance(a, float) and isinstance(b, float)     # integers and text stay exact
+    return bool(rtol) and floats and math.isclose(a, b, rel_tol=rtol, abs_tol=1e-9)
 
 
-def diff_rows(old: pd.DataFrame, new: pd.DataFrame) -> list[str]:
-    """Every difference between two shard tables, outside ``EXCLUDED``, as text."""
+def diff_rows(old: pd.DataFrame, new: pd.DataFrame, rtol: float = 0.0) -> list[str]:
+    """Every difference between two shard tables, outside ``EXCLUDED``, as text; with
+    ``rtol``, floats that agree to ``rtol`` relative are not differences."""
     cols_old, cols_new = [c for c in old if c not in EXCLUDED], [c for c in new if c not in EXCLUDED]
     out = [f"column {c}: only in the committed shard" for c in cols_old if c not in cols_new]
     implied = [c for c in cols_new if c not in cols_old and c in ADDED
@@ -89,13 +103,22 @@ def diff_rows(old: pd.DataFrame, new: pd.DataFrame) -> list[str]:
     trial = old["scenario"] if "scenario" in old else pd.Series(range(len(old)))
     for c in [c for c in cols_old if c in cols_new]:
         for i, (a, b) in enumerate(zip(old[c], new[c])):
-            if not _same(a, b):
+            if not _same(a, b, rtol):
                 out.append(f"column {c}, trial {trial.iloc[i]}: committed {a!r}, recomputed {b!r}")
     return out
 
 
-def diff_artifacts(old: dict, new: dict) -> list[str]:
-    """Every saved tensor (trajectories, training traces, weights) that is not bit-equal."""
+def _close(x: torch.Tensor, y: torch.Tensor, rtol: float) -> bool:
+    if not x.is_floating_point():
+        return torch.equal(x, y)
+    if not rtol:
+        return bool(((x == y) | (x.isnan() & y.isnan())).all())
+    return torch.allclose(x, y, rtol=rtol, atol=ATOL, equal_nan=True)
+
+
+def diff_artifacts(old: dict, new: dict, rtol: float = 0.0) -> list[str]:
+    """Every saved tensor (trajectories, training traces, weights) that is not bit-equal; with
+    ``rtol``, float tensors within ``rtol`` / ``ATOL`` are not differences."""
     out = []
     for part in sorted((set(old) | set(new)) - set(ARTIFACTS_EXCLUDED)):
         a, b = old.get(part), new.get(part)
@@ -109,20 +132,31 @@ def diff_artifacts(old: dict, new: dict) -> list[str]:
                 out.append(f"{part}.{k}: only in the {'recomputed' if x is None else 'committed'} shard")
             elif x.shape != y.shape:
                 out.append(f"{part}.{k}: shape {tuple(x.shape)} committed, {tuple(y.shape)} recomputed")
-            elif not bool(((x == y) | (x.isnan() & y.isnan()) if x.is_floating_point() else (x == y)).all()):
+            elif not _close(x, y, rtol):
                 gap = (x.double() - y.double()).abs().nan_to_num(float("inf")).max().item()
-                out.append(f"{part}.{k}: not bit-equal (largest difference {gap:.3g})")
+                out.append(f"{part}.{k}: not {'within rounding' if rtol else 'bit-equal'} (largest difference {gap:.3g})")
     return out
 
 
 @dataclass
 class Result:
     shard: ex.Shard
-    differences: list = field(default_factory=list)
+    differences: list = field(default_factory=list)     # every difference, bit for bit
+    beyond_rounding: list = field(default_factory=list)  # those not within RTOL / ATOL
+    machines: str = ""                                   # where the committed shard was computed
 
     @property
     def equal(self) -> bool:
         return not self.differences
+
+    @property
+    def equal_to_rounding(self) -> bool:
+        return not self.beyond_rounding
+
+    @property
+    def accepted(self) -> bool:
+        """Bit-equal, or equal to rounding where bit-equality was never promised."""
+        return self.equal or (self.equal_to_rounding and not BITWISE)
 
 
 def verify(exp, profile: str = "paper", *, methods=None, values=None, data_root=None, scratch=None,
@@ -145,14 +179,19 @@ def verify(exp, profile: str = "paper", *, methods=None, values=None, data_root=
     try:
         with tempfile.TemporaryDirectory(prefix="l4v-verify-") as tmp:
             root = Path(scratch) if scratch is not None else Path(tmp)
-            ex.run(exp, profile, data_root=root, workers=workers, progress=progress)
+            # a scratch result, never a committed one: checking uncommitted code against the
+            # committed shards is what verify is for, so a dirty tree is allowed (its rows say so)
+            ex.run(exp, profile, data_root=root, workers=workers, progress=progress, allow_dirty=True)
             out = []
             for s in chosen:
                 old, new = s.path(data_root), s.path(root)
-                d = diff_rows(_read(old), _read(new))
-                d += diff_artifacts(torch.load(old.with_suffix(".pt"), weights_only=True),
-                                    torch.load(new.with_suffix(".pt"), weights_only=True))
-                out.append(Result(s, d))
+                rows = _read(old), _read(new)
+                arts = (torch.load(old.with_suffix(".pt"), weights_only=True),
+                        torch.load(new.with_suffix(".pt"), weights_only=True))
+                d = diff_rows(*rows) + diff_artifacts(*arts)
+                far = diff_rows(*rows, rtol=RTOL) + diff_artifacts(*arts, rtol=RTOL) if d else []
+                where = "; ".join(sorted(set(rows[0].machine.dropna()))) if "machine" in rows[0] else "not recorded"
+                out.append(Result(s, d, far, where))
             return out
     finally:
         torch.set_num_threads(before)
@@ -175,18 +214,26 @@ def main(argv=None) -> int:
     except ValueError as err:
         print(f"verify: error: {err}", file=sys.stderr)
         return 2
+    from .provenance import COMMIT, DIRTY, machine
+    print(f"recomputed with commit {COMMIT[:12]}{' (with uncommitted changes)' if DIRTY else ''} on {machine()}, torch's {CPU} kernels "
+          + ("(where re-runs were measured bit for bit)" if BITWISE else
+             "(re-runs were measured bit for bit on AVX-512 kernels only: here a difference within "
+             f"rounding, floats to {RTOL:g} relative, is accepted)"))
     for r in results:
         s = r.shard
-        print(f"{s.method} {s.setting} trials {s.first}-{s.first + s.n - 1} ({s.path(Path('data')).name}): "
-              + ("equal" if r.equal else f"DIFFERS in {len(r.differences)} place(s)"))
-        for line in r.differences[:SHOW]:
+        verdict = ("equal" if r.equal else
+                   f"equal to rounding ({len(r.differences)} value(s) not bit-equal)" if r.equal_to_rounding else
+                   f"DIFFERS in {len(r.beyond_rounding)} place(s) beyond rounding")
+        print(f"{s.method} {s.setting} trials {s.first}-{s.first + s.n - 1} ({s.path(Path('data')).name}, "
+              f"committed on {r.machines}): {verdict}")
+        for line in r.beyond_rounding[:SHOW]:
             print(f"    {line}")
-        if len(r.differences) > SHOW:
-            print(f"    ... and {len(r.differences) - SHOW} more")
-    n_eq = sum(r.equal for r in results)
-    print(f"{n_eq} of {len(results)} shards equal (rows, trajectories, training traces and weights; "
-          f"not compared, as they record when, where and how long a shard ran: {', '.join(EXCLUDED)})")
-    return 0 if n_eq == len(results) else 1
+        if len(r.beyond_rounding) > SHOW:
+            print(f"    ... and {len(r.beyond_rounding) - SHOW} more")
+    n_eq, n_round = sum(r.equal for r in results), sum(r.equal_to_rounding and not r.equal for r in results)
+    print(f"{n_eq} of {len(results)} shards equal, {n_round} equal to rounding (rows, trajectories, training traces "
+          f"and weights; not compared, as they record when, where and how long a shard ran: {', '.join(EXCLUDED)})")
+    return 0 if all(r.accepted for r in results) else 1
 
 
 if __name__ == "__main__":

@@ -11,15 +11,13 @@ do not. So the same computation agrees only to rounding there, measured: L4V's f
 1e-12 relative, SCA's to 2e-6 (path length; energy 7e-10), its float32 headings to 2e-4. MPC's
 closed loop amplifies that rounding: its trajectories part, and a mission can end a slot earlier
 or later. The tests say so per case instead of skipping: exact where the instruction set is the
-one that promised it, to rounding (or for MPC to a slot) elsewhere.
+one that promised it, to rounding (or for MPC to a slot) elsewhere. The rule and its tolerances
+are ``paper_artifact.verify``'s, so a reviewer's spot check and the tests accept the same.
 """
 import pandas as pd
 import torch
 
-CPU = torch.backends.cpu.get_cpu_capability()
-BITWISE = CPU == "AVX512"          # where the equalities were measured bit for bit
-RTOL = 1e-5                        # floats elsewhere: float32 trajectories, float64 metrics
-ATOL = 1e-3                        # float32 headings and positions after a few hundred slots
+from paper_artifact.verify import ATOL, BITWISE, RTOL
 
 
 def frames_equal(a: pd.DataFrame, b: pd.DataFrame) -> None:

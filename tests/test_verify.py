@@ -85,3 +85,31 @@ def test_diff_rows_names_column_trial_and_values():
     assert verify.diff_rows(a, b.assign(x=[2.0, float("nan")])) == ["column x, trial 0: committed 1.0, recomputed 2.0"]
     assert verify.diff_rows(a, b.iloc[:1]) == ["rows: 2 committed, 1 recomputed"]
     assert verify.diff_rows(a, b.assign(y=1)) == ["column y: only in the recomputed shard"]
+
+
+def test_diff_rows_with_rtol_forgives_only_float_rounding():
+    a = pd.DataFrame({"scenario": [0, 1], "x": [1.0, 2.0], "slots": [40, 50], "arm": ["", "a"]})
+    near = a.assign(x=[1.0 + 1e-7, 2.0])
+    assert verify.diff_rows(a, near) == ["column x, trial 0: committed 1.0, recomputed 1.0000001"]
+    assert verify.diff_rows(a, near, rtol=verify.RTOL) == []
+    assert verify.diff_rows(a, a.assign(x=[1.001, 2.0]), rtol=verify.RTOL) != []   # beyond rounding
+    assert verify.diff_rows(a, a.assign(slots=[41, 50]), rtol=verify.RTOL) != []   # integers stay exact
+    assert verify.diff_rows(a, a.assign(arm=["", "b"]), rtol=verify.RTOL) != []    # so does text
+
+
+@pytest.mark.parametrize("bitwise, status", [(True, 1), (False, 0)])
+def test_a_rounding_difference_is_accepted_only_where_bits_were_not_promised(committed, tmp_path, capsys,
+                                                                              monkeypatch, bitwise, status):
+    import shutil
+    shutil.copytree(committed, tmp_path / "data")
+    pt = _shard(tmp_path / "data", "tsp").with_suffix(".pt")
+    art = torch.load(pt, weights_only=True)
+    art["trajectories"]["positions"][0, 3, 0] += 1e-6        # a last-bits change, not a new path
+    torch.save(art, pt)
+    monkeypatch.setattr(verify, "BITWISE", bitwise)
+    assert verify.main(ARGS + ["--data", str(tmp_path / "data")]) == status
+    out = capsys.readouterr().out
+    assert "tsp base trials 0-2" in out and "equal to rounding (1 value(s) not bit-equal)" in out
+    assert "1 of 2 shards equal, 1 equal to rounding" in out
+    machine = pd.read_csv(_shard(tmp_path / "data", "tsp")).machine.iloc[0]
+    assert f"committed on {machine}): equal to rounding" in out           # names where it was computed
