@@ -221,8 +221,10 @@ def main(argv=None) -> int:
              f"rounding, floats to {RTOL:g} relative, is accepted)"))
     for r in results:
         s = r.shard
+        n_rows = sum(d.startswith("column ") for d in r.differences)
         verdict = ("equal" if r.equal else
-                   f"equal to rounding ({len(r.differences)} value(s) not bit-equal)" if r.equal_to_rounding else
+                   f"equal to rounding ({n_rows} table value(s) and {len(r.differences) - n_rows} saved "
+                   "tensor(s) not bit-equal)" if r.equal_to_rounding else
                    f"DIFFERS in {len(r.beyond_rounding)} place(s) beyond rounding")
         print(f"{s.method} {s.setting} trials {s.first}-{s.first + s.n - 1} ({s.path(Path('data')).name}, "
               f"committed on {r.machines}): {verdict}")

@@ -109,7 +109,7 @@ def test_a_rounding_difference_is_accepted_only_where_bits_were_not_promised(com
     monkeypatch.setattr(verify, "BITWISE", bitwise)
     assert verify.main(ARGS + ["--data", str(tmp_path / "data")]) == status
     out = capsys.readouterr().out
-    assert "tsp base trials 0-2" in out and "equal to rounding (1 value(s) not bit-equal)" in out
+    assert "tsp base trials 0-2" in out and "equal to rounding (0 table value(s) and 1 saved tensor(s) not bit-equal)" in out
     assert "1 of 2 shards equal, 1 equal to rounding" in out
     machine = pd.read_csv(_shard(tmp_path / "data", "tsp")).machine.iloc[0]
     assert f"committed on {machine}): equal to rounding" in out           # names where it was computed
