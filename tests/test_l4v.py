@@ -159,3 +159,40 @@ def test_an_interrupted_run_resumes_from_its_checkpoint_with_identical_results(t
     with pytest.warns(UserWarning, match="another run"):
         l4v.solve(sc, world, checkpoint=other, **{**kw, "max_updates": 5})
     assert other.resumed == 0
+
+
+def test_a_rollout_that_half_finishes_in_its_last_training_slot(monkeypatch):
+    # Half of 16 rows (>= MIN_DROP) finish in the last slot the training rollout runs: the
+    # rollout used to drop them there and then evaluate the empty segment that follows
+    # ("stack expects a non-empty TensorList", a paper-profile power_area L4V shard at L = 25).
+    # Nothing runs after the last slot, so nothing is dropped: the loss equals the
+    # never-compacted rollout's bit for bit.
+    from paper_artifact.methods import l4v_loss
+    from paper_artifact.nets import Tape
+    from paper_artifact.scenarios import Scenarios
+    w = WorldConfig(num_users=3, area_size=5.0)
+    s = sample_scenarios(w, 16, seed=3)
+    tiny = torch.full((8, 3), 1.01 * w.done_threshold / 3)     # served within one slot
+    s = Scenarios(s.users, torch.cat([tiny, s.demand[8:]]), s.start)
+    drops = []
+    real = Tape.restrict
+
+    def restrict(self, rows):            # records each drop of finished rows (rows kept)
+        if rows is not None:
+            drops.append(len(rows))
+        real(self, rows)
+    monkeypatch.setattr(Tape, "restrict", restrict)
+
+    def loss(slots, compact):
+        mlp = BatchedMLP(16, obs_dim(3), 2, seed=0, first=0)
+        tape = Tape([W.detach().requires_grad_() for W in mlp.weights],
+                    [b.detach().requires_grad_() for b in mlp.biases])
+        return l4v_loss.training_loss(l4v.L4VPolicy(mlp, w, learn_allocation=False), tape.forward, s, w,
+                                      l4v.L4VConfig(train_slots=slots), compact=compact)
+    loss(2, True)
+    assert drops == [8]                 # the tiny rows do finish in the first slot: 8 rows kept
+    drops.clear()
+    last, plain = loss(1, True), loss(1, False)
+    assert drops == []                  # ... and when it is the last slot, none is dropped
+    assert last[1].tolist() == [1.0] * 16
+    assert torch.equal(last[0], plain[0])

@@ -50,7 +50,8 @@ def training_loss(policy: L4VPolicy, forward, scenarios: Scenarios, world: World
     rows = torch.arange(B)  # the scenarios still in the rollout
     alive = torch.ones(B, dtype=torch.bool)
     segments, seg, prev = [], _Segment(), None
-    for t in range(cfg.train_slots or world.horizon):
+    slots = cfg.train_slots or world.horizon
+    for t in range(slots):
         a = policy.act(observe(q, rel, d), forward)
         q, d, _, rel = step(q, d, users, a["speed"], a["heading"], world, a.get("alloc"),
                             None if xi is None else xi[:, t])
@@ -59,7 +60,9 @@ def training_loss(policy: L4VPolicy, forward, scenarios: Scenarios, world: World
         n = int(alive.sum())
         if n == 0:
             break
-        if compact and 2 * n <= len(alive) and len(alive) - n >= MIN_DROP:
+        # (never after the last slot: nothing would run on the kept rows, and the segment
+        # after the drop would be empty)
+        if compact and t + 1 < slots and 2 * n <= len(alive) and len(alive) - n >= MIN_DROP:
             segments.append((rows, seg.terms(prev, cfg, world, energy, smooth)))
             keep = alive.nonzero().squeeze(1)
             rows, prev, seg = rows[keep], seg.heading[-1][keep], _Segment()
