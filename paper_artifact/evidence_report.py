@@ -262,18 +262,20 @@ def _power(ctx) -> str:
     if not len(t):
         return "No finished power shards yet.\n"
     rows = ["| sweep | setting | 10 layouts: vs | reduction [95 % CI] | L4V lowest? | all layouts: n | vs | "
-            "reduction [95 % CI] | better/tie/worse | L4V lowest? |", "|" + "---|" * 10]
+            "reduction [95 % CI] | better/tie/worse | Wilcoxon p | L4V lowest? |", "|" + "---|" * 11]
     for r in t.to_dict("records"):
         ten = {k[:-3]: v for k, v in r.items() if k.endswith("_10")}
         full = {k[:-4]: v for k, v in r.items() if k.endswith("_all")}
         rows.append("| " + " | ".join(_md(x) for x in [
             r["sweep"], f"{_PARAM[r['sweep']]}={r['value']:g}", ten["against"].upper(), _interval(ten), ten["lowest"],
             full["n"], full["against"].upper(), _interval(full), f"{full['better']}/{full['tie']}/{full['worse']}",
-            full["lowest"]]) + " |")
+            f"{full['wilcoxon_p']:.2g}", full["lowest"]]) + " |")
     return ("L4V against the stronger of GA and MPC (the paper comparators the power experiments run) at the "
             "default and both ends of each sweep, on the paper protocol's 10 layouts and on every layout computed "
             "so far (up to 50; only layouts every method has run are paired). The claims keep their 10-layout "
-            "verdicts.\n\n" + "\n".join(rows) + "\n")
+            "verdicts. \"L4V lowest?\" reads the interval of the reduction of the median; the Wilcoxon signed-rank "
+            "p-value tests the layouts' paired differences, so a small p beside an interval that reaches 0 says "
+            "that L4V is shorter (or longer) on most layouts by margins that leave the medians within noise.\n\n" + "\n".join(rows) + "\n")
 
 
 def _own(profile, data_root) -> str:

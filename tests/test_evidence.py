@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from paper_artifact import bands, claims, evidence, evidence_report, forest, measures
+from paper_artifact import bands, claims, evidence, evidence_report, forest, measures, stats
 
 
 def _sweep(settings: dict, param="eta") -> pd.DataFrame:
@@ -157,3 +157,22 @@ def test_the_repaired_l4v_is_compared_on_the_sweeps_layouts_and_the_pairing_is_c
     monkeypatch.setitem(evidence.ATTRIBUTION_IN_SWEEP, "default", ("sweep_density", 6, "x"))  # another world
     with pytest.raises(ValueError, match="attribution setting 'default' is not sweep_density at 6"):
         evidence.repaired_table({"attribution": attr}, readings)
+
+
+def test_the_power_view_pairs_ten_and_all_layouts_and_reports_the_wilcoxon_p():
+    rng = np.random.default_rng(0)
+    base = rng.integers(40, 80, 50).astype(float)
+    # L4V one slot longer than GA on 40 of 50 layouts, much shorter on the other 10; the
+    # 10-layout side reads only layouts 0-9
+    l4v = base + np.where(np.arange(50) % 5 == 0, -15.0, 1.0)
+    t = _sweep({2.5: {"l4v": l4v, "ga": base, "mpc": base + 20}})
+    data = {"power": {"sweep_gain": (t, None)}}
+    row = evidence.power_table(data).iloc[0]
+    assert row.n_10 == 10 and row.n_all == 50 and row.against_all == "ga"
+    full = stats.paired(l4v, base)
+    assert (row.better_all, row.tie_all, row.worse_all) == (full["better"], full["tie"], full["worse"]) == (10, 0, 40)
+    assert row.wilcoxon_p_all == pytest.approx(full["wilcoxon_p"])
+    assert row.wilcoxon_p_10 == pytest.approx(stats.paired(l4v[:10], base[:10])["wilcoxon_p"])
+    text = evidence_report._power({"data": data})
+    line = next(x for x in text.splitlines() if x.startswith("| sweep_gain"))
+    assert f"| 10/0/40 | {full['wilcoxon_p']:.2g} |" in line
