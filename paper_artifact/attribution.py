@@ -30,6 +30,7 @@ import numpy as np
 import pandas as pd
 
 from . import stats
+from .provenance import machines
 from .experiments_attribution import ALL_ARMS as ARMS, READINGS, SETTINGS
 
 __all__ = ["ARMS", "READINGS", "SETTINGS", "REPAIRED", "ROLLOUT_KIND", "artifact_arm", "with_readings", "rollouts",
@@ -105,12 +106,6 @@ def _compare(prefix: str, a: pd.Series, b: pd.Series) -> dict:
         return {}
     c = stats.paired(a.to_numpy(), b.to_numpy())
     return {**{f"{prefix}_{k}": c[k] for k in _STAT}, f"{prefix}_verdict": stats.verdict(c)}
-
-
-def machines(rows: pd.DataFrame) -> str:
-    """The machines the rows were computed on (their provenance column), joined: shards of one
-    table can come from different machines, and seconds compare only within one."""
-    return "; ".join(sorted(set(rows.machine.dropna()))) if "machine" in rows else "not recorded"
 
 
 def arm_table(rows: pd.DataFrame) -> pd.DataFrame:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from .files import ROOT
 
-__all__ = ["ROOT", "SOURCES", "COMMIT", "DIRTY", "git_commit", "source_commit", "sources_dirty", "cpu_model", "machine", "record",
+__all__ = ["ROOT", "SOURCES", "COMMIT", "DIRTY", "git_commit", "source_commit", "sources_dirty", "cpu_model", "machine", "machines", "record",
            "speed_probe"]
 
 SOURCES = ("paper_artifact", ":(glob)notebooks/*.ipynb", "environment.lock", "pyproject.toml")
@@ -70,6 +70,12 @@ def cpu_model() -> str:
 def machine() -> str:
     """The machine as every row names it: CPU model, core count, system."""
     return f"{cpu_model()} x{os.cpu_count()} ({platform.system()} {platform.machine()})"
+
+
+def machines(rows) -> str:
+    """The machines a table's rows were computed on (their ``machine`` column), joined: shards
+    of one table can come from different machines, and seconds compare only within one."""
+    return "; ".join(sorted(set(rows.machine.dropna()))) if "machine" in rows else "not recorded"
 
 
 def record() -> dict:

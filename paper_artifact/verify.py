@@ -35,6 +35,7 @@ import pandas as pd
 import torch
 
 from . import experiments as ex
+from .provenance import COMMIT, DIRTY, machine, machines
 
 __all__ = ["EXCLUDED", "CPU", "BITWISE", "RTOL", "ATOL", "select", "diff_rows", "diff_artifacts", "verify", "main"]
 
@@ -190,8 +191,7 @@ def verify(exp, profile: str = "paper", *, methods=None, values=None, data_root=
                         torch.load(new.with_suffix(".pt"), weights_only=True))
                 d = diff_rows(*rows) + diff_artifacts(*arts)
                 far = diff_rows(*rows, rtol=RTOL) + diff_artifacts(*arts, rtol=RTOL) if d else []
-                where = "; ".join(sorted(set(rows[0].machine.dropna()))) if "machine" in rows[0] else "not recorded"
-                out.append(Result(s, d, far, where))
+                out.append(Result(s, d, far, machines(rows[0])))
             return out
     finally:
         torch.set_num_threads(before)
@@ -214,7 +214,6 @@ def main(argv=None) -> int:
     except ValueError as err:
         print(f"verify: error: {err}", file=sys.stderr)
         return 2
-    from .provenance import COMMIT, DIRTY, machine
     print(f"recomputed with commit {COMMIT[:12]}{' (with uncommitted changes)' if DIRTY else ''} on {machine()}, torch's {CPU} kernels "
           + ("(where re-runs were measured bit for bit)" if BITWISE else
              "(re-runs were measured bit for bit on AVX-512 kernels only: here a difference within "
