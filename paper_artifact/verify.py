@@ -109,7 +109,12 @@ def diff_rows(old: pd.DataFrame, new: pd.DataFrame, rtol: float = 0.0) -> list[s
     return out
 
 
-def _close(x: torch.Tensor, y: torch.Tensor, rtol: float) -> bool:
+def tensors_close(x: torch.Tensor, y: torch.Tensor, rtol: float = 0.0) -> bool:
+    """The same shape and values: integers exactly; floats bit for bit (``rtol`` 0) or within
+    ``rtol`` / ``ATOL``; NaN equals NaN in the same place. The one tensor rule of a spot check
+    and of the tests (``tests/rounding.py``)."""
+    if x.shape != y.shape:
+        return False
     if not x.is_floating_point():
         return torch.equal(x, y)
     if not rtol:
@@ -133,7 +138,7 @@ def diff_artifacts(old: dict, new: dict, rtol: float = 0.0) -> list[str]:
                 out.append(f"{part}.{k}: only in the {'recomputed' if x is None else 'committed'} shard")
             elif x.shape != y.shape:
                 out.append(f"{part}.{k}: shape {tuple(x.shape)} committed, {tuple(y.shape)} recomputed")
-            elif not _close(x, y, rtol):
+            elif not tensors_close(x, y, rtol):
                 gap = (x.double() - y.double()).abs().nan_to_num(float("inf")).max().item()
                 out.append(f"{part}.{k}: not {'within rounding' if rtol else 'bit-equal'} (largest difference {gap:.3g})")
     return out

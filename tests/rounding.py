@@ -17,7 +17,7 @@ are ``paper_artifact.verify``'s, so a reviewer's spot check and the tests accept
 import pandas as pd
 import torch
 
-from paper_artifact.verify import ATOL, BITWISE, RTOL
+from paper_artifact.verify import BITWISE, RTOL, tensors_close
 
 
 def frames_equal(a: pd.DataFrame, b: pd.DataFrame) -> None:
@@ -29,7 +29,5 @@ def frames_equal(a: pd.DataFrame, b: pd.DataFrame) -> None:
 
 
 def tensors_equal(a: torch.Tensor, b: torch.Tensor) -> bool:
-    """Bit for bit on AVX-512; elsewhere to ``RTOL`` / ``ATOL`` (NaN where NaN)."""
-    if BITWISE or not a.is_floating_point():
-        return torch.equal(a, b)
-    return a.shape == b.shape and torch.allclose(a, b, rtol=RTOL, atol=ATOL, equal_nan=True)
+    """Bit for bit on AVX-512; elsewhere to ``RTOL`` / ``ATOL``; NaN where NaN either way."""
+    return tensors_close(a, b, 0.0 if BITWISE else RTOL)

@@ -97,6 +97,16 @@ def test_diff_rows_with_rtol_forgives_only_float_rounding():
     assert verify.diff_rows(a, a.assign(arm=["", "b"]), rtol=verify.RTOL) != []    # so does text
 
 
+def test_tensors_close_is_one_rule_for_nan_shape_integers_and_rounding():
+    x = torch.tensor([1.0, float("nan")], dtype=torch.float64)
+    assert verify.tensors_close(x, x.clone())                                   # NaN where NaN
+    assert not verify.tensors_close(x, torch.tensor([float("nan"), 1.0], dtype=torch.float64))
+    assert not verify.tensors_close(x[:1], x[:1].expand(2))                     # no broadcasting
+    near = x + torch.tensor([1e-12, 0.0], dtype=torch.float64)
+    assert not verify.tensors_close(x, near) and verify.tensors_close(x, near, verify.RTOL)
+    assert not verify.tensors_close(torch.tensor([3]), torch.tensor([4]), verify.RTOL)   # integers exact
+
+
 @pytest.mark.parametrize("bitwise, status", [(True, 1), (False, 0)])
 def test_a_rounding_difference_is_accepted_only_where_bits_were_not_promised(committed, tmp_path, capsys,
                                                                               monkeypatch, bitwise, status):
