@@ -37,7 +37,8 @@ import torch
 from . import experiments as ex
 from .provenance import COMMIT, DIRTY, machine, machines
 
-__all__ = ["EXCLUDED", "CPU", "BITWISE", "RTOL", "ATOL", "select", "diff_rows", "diff_artifacts", "verify", "main"]
+__all__ = ["EXCLUDED", "CPU", "BITWISE", "RTOL", "ATOL", "ROW_ATOL", "tensors_close", "select", "diff_rows",
+           "diff_artifacts", "verify", "main"]
 
 EXCLUDED = ("shard_wall_seconds", "train_seconds", "exec_seconds", "started_utc", "git_commit",
             "python", "torch", "numpy", "pandas", "machine", "torch_threads")
@@ -49,6 +50,7 @@ CPU = torch.backends.cpu.get_cpu_capability()    # the vector kernels torch runs
 BITWISE = CPU == "AVX512"          # where a re-run was measured bit for bit
 RTOL = 1e-5                        # "to rounding": floats (float32 trajectories, float64 metrics)
 ATOL = 1e-3                        # and float32 headings and positions after a few hundred slots
+ROW_ATOL = 1e-9                    # a table value near 0, where a relative tolerance means nothing
 # Columns added since the older committed shards were computed, with the value such a shard
 # implies (its one rollout, no arm; an L4V run that did not diverge): a recomputed shard carrying exactly that is not a difference.
 ADDED = {"rollout": 0, "arm": "", "diverged": False, "diverged_at": -1}
@@ -88,7 +90,7 @@ def _same(a, b, rtol: float = 0.0) -> bool:
     if a == b or (pd.isna(a) and pd.isna(b)):
         return True
     floats = isinstance(a, float) and isinstance(b, float)     # integers and text stay exact
-    return bool(rtol) and floats and math.isclose(a, b, rel_tol=rtol, abs_tol=1e-9)
+    return bool(rtol) and floats and math.isclose(a, b, rel_tol=rtol, abs_tol=ROW_ATOL)
 
 
 def diff_rows(old: pd.DataFrame, new: pd.DataFrame, rtol: float = 0.0) -> list[str]:

@@ -17,15 +17,15 @@ are ``paper_artifact.verify``'s, so a reviewer's spot check and the tests accept
 import pandas as pd
 import torch
 
-from paper_artifact.verify import BITWISE, RTOL, tensors_close
+from paper_artifact.verify import BITWISE, ROW_ATOL, RTOL, tensors_close
 
 
 def frames_equal(a: pd.DataFrame, b: pd.DataFrame) -> None:
-    """Bit for bit on AVX-512; elsewhere integers and text exactly, floats to ``RTOL``."""
+    """Bit for bit on AVX-512; elsewhere integers and text exactly, floats to ``RTOL`` / ``ROW_ATOL``."""
     if BITWISE:
         pd.testing.assert_frame_equal(a, b, check_exact=True)
     else:
-        pd.testing.assert_frame_equal(a, b, check_exact=False, rtol=RTOL, atol=1e-9)
+        pd.testing.assert_frame_equal(a, b, check_exact=False, rtol=RTOL, atol=ROW_ATOL)
 
 
 def tensors_equal(a: torch.Tensor, b: torch.Tensor) -> bool:
