@@ -7,8 +7,26 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["off_band", "Near", "Points", "AllWithin", "Holds", "Ratio", "Ratios", "AtMost", "Protocol", "NearEach",
+__all__ = ["Part", "part", "off_band", "Near", "Points", "AllWithin", "Holds", "Ratio", "Ratios", "AtMost", "Protocol", "NearEach",
            "Percent", "Below", "Unmeasured"]
+
+
+@dataclass(frozen=True)
+class Part:
+    """One judged (or, with ``judged=False``, shown) quantity of a claim: its name, the paper's
+    value, the measured one (None: not measured), the band in words, and whether it holds."""
+    name: str
+    paper: object
+    measured: object
+    band: str
+    holds: bool | None
+    judged: bool = True
+
+
+def part(name, paper, v, key, band: str, ok) -> Part:
+    """The part ``name`` of a value dict ``v`` (``key`` in it), judged by ``ok(paper, measured)``."""
+    x = v.get(key) if isinstance(v, dict) else None
+    return Part(name, paper, x, band, None if x is None else bool(ok(paper, x)))
 
 
 def off_band(v: dict, paper: dict, ok) -> list[str]:
@@ -31,6 +49,9 @@ class Near:
         return ">= 450 slots" if self.paper >= 500 else \
             f"{self.paper * (1 - self.rel):g} to {self.paper * (1 + self.rel):g} slots"
 
+    def parts(self, v) -> list[Part]:
+        return [Part("median", self.paper, v, self.describe(), None if v is None else self.check(v))]
+
 
 @dataclass(frozen=True)
 class Points:
@@ -49,6 +70,10 @@ class Points:
 
     def outside(self, v) -> list[str]:
         return off_band(v, self.paper, lambda p, x: abs(x - p) <= self.pp)
+
+    def parts(self, v) -> list[Part]:
+        return [part(k, p, v, k, f"{p - self.pp:g} to {p + self.pp:g} %", lambda p, x: abs(x - p) <= self.pp)
+                for k, p in self.paper.items()]
 
 
 @dataclass(frozen=True)
@@ -69,6 +94,11 @@ class AllWithin:
     def fails_already(self, v) -> bool:
         return any(x < self.lo - self.pp for x in v.values())
 
+    def parts(self, v) -> list[Part]:
+        band = f"{self.lo - self.pp:g} to {self.hi + self.pp:g} %"
+        return [Part(k, f"{self.lo:g}-{self.hi:g}", x, band, self.lo - self.pp <= x <= self.hi + self.pp)
+                for k, x in (v or {}).items()] or [Part("every setting", f"{self.lo:g}-{self.hi:g}", None, band, None)]
+
 
 @dataclass(frozen=True)
 class Holds:
@@ -83,6 +113,10 @@ class Holds:
 
     def fails_already(self, v) -> bool:  # a counterexample stays one whatever is added
         return v["holds"] < v["of"]
+
+    def parts(self, v) -> list[Part]:
+        got = None if not isinstance(v, dict) else f"{v['holds']} of {v['of']}"
+        return [Part("cases that hold", "all", got, self.what, None if got is None else self.check(v))]
 
 
 @dataclass(frozen=True)
@@ -99,6 +133,11 @@ class Ratio:
     def describe(self) -> str:
         return f"{', '.join(self.items)}: x{self.paper / self.factor:g} to x{self.paper * self.factor:g}"
 
+    def parts(self, v) -> list[Part]:
+        band = f"x{self.paper / self.factor:g} to x{self.paper * self.factor:g}"
+        return [part(k, self.paper, v, k, band, lambda p, x: p / self.factor <= x <= p * self.factor)
+                for k in self.items]
+
 
 @dataclass(frozen=True)
 class Ratios:
@@ -112,6 +151,10 @@ class Ratios:
 
     def describe(self) -> str:
         return "; ".join(f"{k}: x{p / self.factor:.3g} to x{p * self.factor:.3g}" for k, p in self.paper.items())
+
+    def parts(self, v) -> list[Part]:
+        return [part(k, p, v, k, f"x{p / self.factor:.3g} to x{p * self.factor:.3g}",
+                     lambda p, x: p / self.factor <= x <= p * self.factor) for k, p in self.paper.items()]
 
 
 @dataclass(frozen=True)
@@ -131,6 +174,9 @@ class AtMost:
     def outside(self, v) -> list[str]:
         return off_band(v, self.paper, lambda p, x: x <= p)
 
+    def parts(self, v) -> list[Part]:
+        return [part(k, p, v, k, f"<= {_seconds(p)}", lambda p, x: x <= p) for k, p in self.paper.items()]
+
 
 @dataclass(frozen=True)
 class Protocol:
@@ -142,6 +188,10 @@ class Protocol:
 
     def describe(self) -> str:
         return self.what
+
+    def parts(self, v) -> list[Part]:
+        got = None if not isinstance(v, dict) else bool(v.get("followed"))
+        return [Part("protocol followed", True, got, self.what, got)]
 
 
 @dataclass(frozen=True)
@@ -161,6 +211,9 @@ class NearEach:
     def outside(self, v) -> list[str]:
         return off_band(v, self.paper, lambda p, x: Near(p).check(x))
 
+    def parts(self, v) -> list[Part]:
+        return [part(k, p, v, k, Near(p).describe(), lambda p, x: Near(p).check(x)) for k, p in self.paper.items()]
+
 
 @dataclass(frozen=True)
 class Percent:
@@ -174,6 +227,10 @@ class Percent:
 
     def describe(self) -> str:
         return f"{self.paper - self.pp:g} to {self.paper + self.pp:g} %"
+
+    def parts(self, v) -> list[Part]:
+        ok = v is not None and v == v
+        return [Part("reduction %", self.paper, v if ok else None, self.describe(), self.check(v) if ok else None)]
 
 
 @dataclass(frozen=True)
@@ -191,6 +248,9 @@ class Below:
 
     def fails_already(self, v) -> bool:
         return any(v[k] > p for k, p in self.limits.items() if k in v)
+
+    def parts(self, v) -> list[Part]:
+        return [part(k, p, v, k, f"<= {p:g}", lambda p, x: x <= p) for k, p in self.limits.items()]
 
 
 @dataclass(frozen=True)

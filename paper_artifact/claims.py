@@ -56,9 +56,26 @@ class Claim:
     statement: str
     paper: str          # the paper's value, as stated
     band: object
-    notebook: str | None = None
+    notebook: str | None = None   # the page whose claims function (judge.PAGES) measures it
     figure: str | None = None
-    wall_clock: bool = False   # a time measured on the rendering machine (guard.py: judged by band)
+    wall_clock: bool = False   # a time, from a benchmark record that names its machine
+    # Which side of the band favours the paper's conclusion: "higher", "lower", None (a yes/no
+    # statement: no side), or {substring of a part's name: side} for a compound claim (the
+    # longest matching key decides).  ``reading`` derives "stronger" / "weaker than stated" from it.
+    favours: object = None
+
+    def side_of(self, part_name: str):
+        if not isinstance(self.favours, dict):
+            return self.favours
+        keys = sorted((k for k in self.favours if k in part_name), key=len, reverse=True)
+        return self.favours[keys[0]] if keys else self.favours.get("", None)
+
+    def parts(self, value, beside=()) -> list:
+        """The band's parts (``bands.Part``), judged on ``value``, then the other readings a
+        measurement carries (``beside``: shown, not judged)."""
+        from .bands import Part
+        return self.band.parts(value) + [Part(b["name"], None, b["value"], "another reading, not judged", None,
+                                              judged=False) for b in beside]
 
 
 _AREA, _NOISE = "fig_area_noise", "fig_area_noise"
@@ -69,42 +86,42 @@ CLAIMS = [
     Claim("S1", "VI-C", "Area L in {5..25}: L4V has the lowest median completion time at every L",
           "5 of 5", Holds(), _AREA, "fig_area_noise"),
     Claim("S2", "VI-C", "Area: reduction vs the strongest comparator grows from 10 % (L=5) to 65 % (L=25)",
-          "10 % / 65 %", Points({"5": 10.0, "25": 65.0}), _AREA, "fig_area_noise"),
+          "10 % / 65 %", Points({"5": 10.0, "25": 65.0}), _AREA, "fig_area_noise", favours="higher"),
     Claim("S3", "VI-C", "Area: A2C and DDPG completion times grow by roughly an order of magnitude, L=5 to 25",
-          "x10", Ratio(10.0, ("a2c", "ddpg")), _AREA, "fig_area_noise"),
+          "x10", Ratio(10.0, ("a2c", "ddpg")), _AREA, "fig_area_noise", favours="higher"),
     Claim("S4", "VI-C", "Area: the average collection rate preserves the ordering of methods",
           "every L", Holds(), _AREA, "fig_area_noise"),
     Claim("S5", "VI-D", "Noise sigma^2 in {0.05..0.25}: L4V lowest median at every level",
           "5 of 5", Holds(), _NOISE, "fig_area_noise"),
     Claim("S6", "VI-D", "Noise: reduction vs the strongest comparator between 14 % and 41 % at every level",
-          "14-41 %", AllWithin(14.0, 41.0), _NOISE, "fig_area_noise"),
+          "14-41 %", AllWithin(14.0, 41.0), _NOISE, "fig_area_noise", favours="higher"),
     Claim("S7", "VI-D", "Noise: higher noise lengthens every method's mission (monotone)",
           "monotone", Holds(), _NOISE, "fig_area_noise"),
     Claim("S8", "VI-E", "Density K in {2..10}: L4V lowest median at every K",
           "5 of 5", Holds(), _DENS, "fig_density_gain"),
     Claim("S9", "VI-E", "Density: reduction 35 %-46 % vs the strongest comparator",
-          "35-46 %", AllWithin(35.0, 46.0), _DENS, "fig_density_gain"),
+          "35-46 %", AllWithin(35.0, 46.0), _DENS, "fig_density_gain", favours="higher"),
     Claim("S10", "VI-E", "Density: average collection rate rises with K for all methods",
           "monotone", Holds(), _DENS, "fig_density_gain"),
     Claim("S11", "VI-H", "Gain eta in {0.5..2.5}: every method's completion time decreases monotonically",
           "monotone", Holds(), _GAIN, "fig_density_gain"),
     Claim("S12", "VI-H", "Gain: L4V lowest median at every eta", "5 of 5", Holds(), _GAIN, "fig_density_gain"),
     Claim("S13", "VI-H", "Gain: reduction 64 % at eta=0.5 narrowing to 13 % at eta=2.5",
-          "64 % / 13 %", Points({"0.5": 64.0, "2.5": 13.0}), _GAIN, "fig_density_gain"),
+          "64 % / 13 %", Points({"0.5": 64.0, "2.5": 13.0}), _GAIN, "fig_density_gain", favours="higher"),
     Claim("S14", "VI-H", "Gain: average collection rate rises with eta for every method",
           "monotone", Holds(), _GAIN, "fig_density_gain"),
     Claim("S15", "VI-A", "Default configuration (K=4, L=10): L4V median mission about 50 slots",
-          "50 slots", Near(50.0), "l4v_default", "l4v_default_vs_bound"),
+          "50 slots", Near(50.0), "l4v_default", "l4v_default_vs_bound", favours="lower"),
     Claim("T1", "VI-G", "L4V scenario optimisation 293 s; execution 53 ms", "293 s / 53 ms",
-          AtMost({"l4v solve": 293.0, "l4v exec": 0.053}), _C, wall_clock=True),
+          AtMost({"l4v solve": 293.0, "l4v exec": 0.053}), _C, wall_clock=True, favours="lower"),
     Claim("T2", "VI-G", "GA solve 2369 s; DQN 887 s / 118 ms; A2C 2475 s / 131 ms; DDPG 3506 s / 111 ms; "
           "MPC solve 64 s", "see statement",
           AtMost({"ga solve": 2369.0, "dqn solve": 887.0, "dqn exec": 0.118, "a2c solve": 2475.0,
                   "a2c exec": 0.131, "ddpg solve": 3506.0, "ddpg exec": 0.111, "mpc solve": 64.0}),
-          _C, wall_clock=True),
+          _C, wall_clock=True, favours="higher"),
     Claim("T3", "VI-G", "L4V execution is about 1.2e3 x faster than the MPC solve and 4.5e4 x faster than GA",
           "1.2e3 / 4.5e4", Ratios({"mpc solve / l4v exec": 1.2e3, "ga solve / l4v exec": 4.5e4}),
-          _C, wall_clock=True),
+          _C, wall_clock=True, favours="higher"),
     Claim("T4", "VI-G", "Execution is the warmed median of 30 rollouts, scaled to the median mission length",
           "protocol", Protocol("measured with 30 warmed rollouts, scaled to the median mission length"),
           _C),
@@ -160,12 +177,28 @@ from .claims_stress import stress_claims  # noqa: E402
 _WIRED.update(stress_claims(Near))     # Fig. 6 a, b, f
 from .claims_structural import structural_wired  # noqa: E402
 _WIRED.update(structural_wired(Near))   # Fig. 6 (c, d, e): R3, R4, R5, H3
-_WALL_CLOCK = {"H2"}   # re-measured on whoever renders: judged by band only (guard.py)
-CLAIMS += [Claim(i, w, s, p, *_WIRED.get(i, (Unmeasured(k),)), wall_clock=i in _WALL_CLOCK)
-           for i, w, s, p, k in _LATER]
+_WALL_CLOCK = {"H2"}   # a time from the execution record
+# the side of each band that favours the paper's conclusion (Claim.favours)
+_FAVOURS = {
+    "V1": {"": "higher", "l4v": "lower"},                      # L4V short, its comparators long
+    "A1": "higher", "A2": {"improved": "higher", "capped": "lower", "regressed": "lower"},
+    "E1": "higher", "E2": {"gamma=1e-4": "lower", "gamma=0": "higher"},
+    "R1": {"median": "lower", "success": "higher"}, "R2": {"median": "lower", "success": "higher"},
+    "R3": {"median two": "lower", "success two": "higher", "distance two": "lower",
+           "median one": "higher", "success one": "lower", "distance one": "higher"},
+    "R4": {"median aware": "lower", "safe aware": "higher", "collision aware": "lower", "clearance aware": "higher",
+           "median unaware": "higher", "safe unaware": "lower", "collision unaware": "higher",
+           "clearance unaware": "lower"},
+    "R5": {"complete": "higher", "median": "lower", "q25": "lower", "q75": "lower", "seconds": "lower"},
+    "R6": {"median": "lower", "success": "higher", "change %": "lower", "turn variation": "lower",
+           "slots change": "lower"},
+    "P1": "lower", "P2": "lower", "H1": "higher", "H2": "lower", "H3": "higher",
+}
+CLAIMS += [Claim(i, w, s, p, *_WIRED.get(i, (Unmeasured(k),)), wall_clock=i in _WALL_CLOCK,
+                 favours=_FAVOURS.get(i)) for i, w, s, p, k in _LATER]
 from .claims_fig4 import fig4_claims  # noqa: E402
 _at = next(i for i, c in enumerate(CLAIMS) if c.id == "V1")   # the order of paper-claims.md
-CLAIMS[_at:_at] = [Claim(*c) for c in fig4_claims(Points)]
+CLAIMS[_at:_at] = [Claim(*c, favours=_FAVOURS.get(c[0])) for c in fig4_claims(Points)]
 
 # The artifact's own hypotheses (the last section of reference/preregistration.md, bands
 # fixed 2026-12-16, before any of their results): not claims of the paper, so not in
@@ -173,12 +206,12 @@ CLAIMS[_at:_at] = [Claim(*c) for c in fig4_claims(Points)]
 OWN = [
     Claim("X1", "own", "GA with the released fitness channel and elitism, scored by the released GA's own "
           "evaluation formula: default (K=4, L=10) median within +-30 % of the released GA's 76.5 slots",
-          "76.5 slots", Near(76.5), "attribution"),
-    Claim("X2", "own", "Against that released-faithful GA (both scored on the shared channel), L4V's default "
-          "reduction lies in the paper's band for the default", "35 %", Percent(35.0), "attribution"),
+          "76.5 slots", Near(76.5), "attribution"),   # two-sided: no side favours a conclusion
+    Claim("X2", "own", "Against that released-faithful GA, L4V's default reduction lies within 35 % +-15 pp",
+          "35 %", Percent(35.0), "attribution", favours="higher"),
     Claim("X3", "own", "Against the released-faithful GA over the broad sweep, \"L4V lowest\" holds at every "
-          "setting where L4V's paired difference to every paper comparator is beyond noise (each 95 % "
-          "bootstrap interval excludes 0)", "every such setting",
+          "setting where L4V's paired difference to every other paper comparator is not within noise (95 % "
+          "bootstrap interval of the paired median difference excludes 0)", "every such setting",
           Holds("holds at every setting decided beyond noise"), "attribution"),
 ]
 _BY_ID = {c.id: c for c in CLAIMS + OWN}
@@ -229,14 +262,16 @@ def records(profile: str = "paper", *, data_root=None) -> dict:
 
 
 def measurement(claim: Claim | str, profile: str = "paper", *, data_root=None) -> dict | None:
-    """The measurement of ``claim`` recorded by its own notebook (with the recording's
-    provenance under ``"provenance"``), or None."""
+    """The measurement of ``claim``, computed from the committed shards (and the benchmark
+    records, for timings and the theory checks) by its page's function (``judge.PAGES``);
+    None when nothing it reads exists."""
+    from . import judge
     claim = get(claim) if isinstance(claim, str) else claim
-    rec = records(profile, data_root=data_root).get(claim.notebook)
-    m = None if rec is None else rec.get("values", {}).get("claims", {}).get(claim.id)
-    if m is None:
+    m = judge.measure_all(profile, data_root).get(claim.id)
+    if m is None or (not m.get("complete", True) and m.get("value") in ({}, None)) \
+            or (isinstance(m.get("value"), float) and m["value"] != m["value"]):
         return None
-    return {**m, "provenance": {k: v for k, v in rec.items() if k != "values"}}
+    return m
 
 
 def verdict(claim: Claim | str, m: dict | None) -> str:
@@ -250,6 +285,61 @@ def verdict(claim: Claim | str, m: dict | None) -> str:
         fails = getattr(claim.band, "fails_already", None)
         return "not reproduced" if fails is not None and fails(m["value"]) else "incomplete"
     return "reproduced" if claim.band.check(m["value"]) else "not reproduced"
+
+
+READINGS = ("reproduced", "stronger than stated", "weaker than stated", "fails", "within noise",
+            "incomplete", "no data")
+# "L4V lowest at every setting": comparative claims whose failure may rest on ties
+_LOWEST = {"S1": "sweep_area", "S5": "sweep_noise", "S8": "sweep_density", "S12": "sweep_gain"}
+
+
+def _number(x):
+    if isinstance(x, bool) or x is None:
+        return None
+    if isinstance(x, (int, float)):
+        return float(x)
+    if isinstance(x, str) and "-" in x.strip("-"):      # a stated range "14-41": its middle
+        lo, hi = x.split("-", 1)
+        try:
+            return (float(lo) + float(hi)) / 2
+        except ValueError:
+            return None
+    return None
+
+
+def part_side(claim: Claim, p) -> str:
+    """Where an outside part lies relative to the paper's conclusion: "favourable",
+    "unfavourable", or "no side" (a yes/no statement, or a claim without a declared side)."""
+    side, a, b = claim.side_of(p.name), _number(p.measured), _number(p.paper)
+    if side is None or a is None or b is None:
+        return "no side"
+    return "favourable" if (a > b) == (side == "higher") else "unfavourable"
+
+
+def reading(claim: Claim | str, m: dict | None, ctx: dict | None = None) -> tuple[str, str]:
+    """``(reading, direction)`` of a claim, derived by rule from its verdict and parts:
+    *reproduced* (inside its band); *stronger than stated* (outside only on the side that
+    favours the paper's conclusion: it stands, the number differs); *weaker than stated*
+    (outside on the other side); *fails* (a yes/no part does not hold); *within noise* (an
+    "L4V lowest" claim whose every failing setting is a tie within its paired interval, from
+    ``ctx``, the evidence context).  The direction is "inside", "favourable", "unfavourable",
+    "mixed" or "no side".  Pre-registered verdicts are unchanged by this reading."""
+    claim = get(claim) if isinstance(claim, str) else claim
+    v = verdict(claim, m)
+    if v in ("no data", "incomplete"):
+        return v, ""
+    if v == "reproduced":
+        return "reproduced", "inside"
+    sides = {part_side(claim, p) for p in claim.parts(m["value"]) if p.judged and p.holds is False}
+    if claim.id in _LOWEST and ctx is not None:
+        st = ctx["stats"]["here"].get(_LOWEST[claim.id])
+        if st is not None and len(st) and not st.lowest.str.startswith("reversal").any():
+            return "within noise", "no side"
+    if "no side" in sides or not sides:
+        return "fails", "no side"
+    if sides == {"favourable"}:
+        return "stronger than stated", "favourable"
+    return "weaker than stated", "unfavourable" if sides == {"unfavourable"} else "mixed"
 
 
 def _md(text: str) -> str:

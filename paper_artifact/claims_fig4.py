@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .bands import off_band
+from .bands import Part, off_band, part
 
 __all__ = ["Counts", "NearEach", "Within", "Flag", "fig4_claims"]
 
@@ -28,6 +28,10 @@ class Counts:
     def outside(self, v) -> list[str]:
         return off_band(v, self.paper, lambda p, x: x == p)
 
+    def parts(self, v) -> list[Part]:
+        return [part(k, p, v, k, f"= {p} (an exact count: the pre-registration names no band kind for counts)",
+                     lambda p, x: x == p) for k, p in self.paper.items()]
+
 
 @dataclass(frozen=True)
 class NearEach:
@@ -44,6 +48,11 @@ class NearEach:
     def outside(self, v) -> list[str]:
         return off_band(v, self.paper, lambda p, x: abs(x - p) <= self.rel * p)
 
+    def parts(self, v) -> list[Part]:
+        return [part(k, p, v, k, f"{p * (1 - self.rel):.4g} to {p * (1 + self.rel):.4g}"
+                     + (" (energy: no pre-registered band kind; +-30 % applied)" if k.startswith("energy") else ""),
+                     lambda p, x: abs(x - p) <= self.rel * p) for k, p in self.paper.items()]
+
 
 @dataclass(frozen=True)
 class Within:
@@ -57,6 +66,9 @@ class Within:
     def describe(self) -> str:
         return f"{self.paper - self.tol:g} to {self.paper + self.tol:g}"
 
+    def parts(self, v) -> list[Part]:
+        return [Part("R^2", self.paper, v, self.describe(), None if v is None else self.check(v))]
+
 
 @dataclass(frozen=True)
 class Flag:
@@ -69,6 +81,9 @@ class Flag:
 
     def describe(self) -> str:
         return f"{self.key} is {self.expected}"
+
+    def parts(self, v) -> list[Part]:
+        return [part(self.key, self.expected, v, self.key, self.describe(), lambda p, x: bool(x) == p)]
 
 
 _A, _FIG = "fig_alloc_energy", "fig_alloc_energy"

@@ -8,9 +8,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from .bands import Part, part
+
 __all__ = ["Panel", "stress_claims"]
 
-RATE_PP, CHANGE_PP = 20.0, 15.0
+RATE_PP, CHANGE_PP, OPEN_REL = 20.0, 15.0, 0.30
 
 
 @dataclass(frozen=True)
@@ -22,11 +24,30 @@ class Panel:
     success: dict
     change: dict = field(default_factory=dict)
     flags: dict = field(default_factory=dict)
+    # quantities whose kind the pre-registration names no band for (a turn variation, a change
+    # in slots): judged within +-OPEN_REL of the paper's value, the band of a stated median
+    open: dict = field(default_factory=dict)
 
     def _parts(self):
         yield "median", self.median, lambda p, x: self.near(p).check(x)
         yield "success %", self.success, lambda p, x: abs(x - p) <= RATE_PP
         yield "change %", self.change, lambda p, x: abs(x - p) <= CHANGE_PP
+        for key, paper in self.open.items():
+            yield key, paper, lambda p, x: abs(x - p) <= OPEN_REL * abs(p)
+
+    def _band(self, key, p) -> str:
+        if key == "median":
+            return self.near(p).describe()
+        if key in self.open:
+            lo, hi = sorted((p - OPEN_REL * abs(p), p + OPEN_REL * abs(p)))
+            return f"{lo:.3g} to {hi:.3g} (no pre-registered band kind: +-30 % applied)"
+        pp = RATE_PP if key == "success %" else CHANGE_PP
+        return f"{p - pp:g} to {p + pp:g} %"
+
+    def parts(self, v) -> list[Part]:
+        out = [part(f"{key} {k}", p, v.get(key, {}) if isinstance(v, dict) else {}, k, self._band(key, p), ok)
+               for key, paper, ok in self._parts() for k, p in paper.items()]
+        return out + [part(k, e, v, k, f"{k} is {e}", lambda p, x: x is p) for k, e in self.flags.items()]
 
     def check(self, v) -> bool:
         for key, paper, ok in self._parts():
@@ -62,5 +83,9 @@ def stress_claims(Near) -> dict:
                      {"nominal": 80.0, "location bias": 84.0, "masking": 88.0, "both": 92.0}), _NB, _NB),
         "R6": (Panel(Near, {"beta=0": 60.0, "beta=0.0025": 67.0, "beta=0.01": 67.0, "beta=0.04": 57.0},
                      {"beta=0": 84.0, "beta=0.0025": 72.0, "beta=0.01": 80.0, "beta=0.04": 92.0},
-                     change={"TV at beta=0.01 vs 0": -32.0}), _NB, _NB),
+                     change={"TV at beta=0.01 vs 0": -32.0},
+                     open={"turn variation x1e-3": {"beta=0": 1.43, "beta=0.0025": 1.31, "beta=0.01": 0.97,
+                                                    "beta=0.04": 1.18},
+                           "slots change": {"beta=0.01 vs 0": 7.0}},
+                     flags={"medians monotone in beta": False, "turn variation monotone in beta": False}), _NB, _NB),
     }

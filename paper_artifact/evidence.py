@@ -120,6 +120,37 @@ def second_measurements(readings: dict) -> dict:
     return out
 
 
+def x3_difference(readings: dict) -> dict:
+    """X3 in its pre-registered wording: against the released-faithful GA, over the broad sweep,
+    "L4V lowest" at every setting where the 95 % bootstrap interval of the paired median
+    difference (L4V minus each other paper comparator, in slots) excludes 0 for every one of them."""
+    decided, failing, ties, missing, where = 0, [], 0, [], []
+    for name, (table, absent) in readings["released"].items():
+        missing += sorted({f"{s.method} {s.setting}" for s in absent if s.method in sweeps.PAPER_METHODS})
+        if not len(table) or "l4v" not in set(table.method):
+            continue
+        t = common_layouts(table, ("l4v", *sweeps.COMPARATORS))
+        for value, g in t.groupby("value", sort=True):
+            wide = g.pivot_table(index="scenario", columns="method", values="completion_slots", aggfunc="first")
+            if any(m not in wide for m in sweeps.COMPARATORS):
+                continue        # judged only with every comparator, as the ratio reading is
+            d = [stats.paired_difference(wide["l4v"], wide[m]) for m in sweeps.COMPARATORS]
+            if not all(x["ci_high"] < 0 or x["ci_low"] > 0 for x in d):
+                ties += 1
+                continue
+            decided += 1
+            label = f"{sweeps.SWEEP_PARAM[name]}={value:g}"
+            where.append(label)
+            if not all(x["ci_high"] < 0 for x in d):
+                failing.append(label + ": " + ", ".join(m.upper() for m, x in zip(sweeps.COMPARATORS, d)
+                                                        if x["ci_low"] > 0) + " lower")
+    value = {"holds": decided - len(failing), "of": decided, "ties": ties, "failing": failing, "decided": where}
+    text = (f"L4V lowest at {value['holds']} of the {decided} settings decided beyond noise by the paired median "
+            f"difference ({', '.join(where) or 'none'}; {ties} within noise)"
+            + (f"; fails: {'; '.join(failing)}" if failing else ""))
+    return {"value": value, "summary": text, "complete": not missing, "missing": sorted(set(missing))}
+
+
 def x3(readings: dict) -> dict:
     """X3: against the released-faithful GA, over the broad sweep, "L4V lowest" at every
     setting where L4V's paired difference to every paper comparator is beyond noise (each

@@ -15,9 +15,9 @@ after a claim gets its first data).  ``problems`` then lists, per claim:
 shard adopted, replaced or removed since): their verdicts are not today's data's until
 the notebook is rendered again.
 
-Wall-clock claims (``Claim.wall_clock``) are re-measured by whoever renders them: their
-values are never compared, and their verdicts (judged by the pre-registered band) only
-when the rendering machine is the baseline's, which is recorded beside each of them.
+Every claim is computed from the committed shards and benchmark records (``judge.py``), so
+a wall-clock claim is compared like any other: a re-timed record that moves a value or a
+verdict is a change, named here.
 """
 from __future__ import annotations
 
@@ -39,13 +39,12 @@ def baseline_path(profile: str = "paper", data_root=None) -> Path:
 
 
 def current(profile: str = "paper", *, data_root=None) -> dict:
-    """``{claim: {verdict, value, summary, machine}}`` of today's measurements."""
+    """``{claim: {verdict, value, summary}}`` of today's measurements."""
     out = {}
     for c in _claims.CLAIMS + _claims.OWN:
         m = _claims.measurement(c, profile, data_root=data_root)
         out[c.id] = {"verdict": _claims.verdict(c, m), "value": None if m is None else m.get("value"),
-                     "summary": None if m is None else m.get("summary"),
-                     "machine": None if m is None else m["provenance"].get("machine")}
+                     "summary": None if m is None else m.get("summary")}
     return out
 
 
@@ -96,13 +95,10 @@ def problems(profile: str = "paper", *, data_root=None, path=None, ids=None) -> 
         if b is None:
             out.append(f"{cid}: not in the baseline; now {n['verdict']} ({fix})")
             continue
-        wall = _claims.get(cid).wall_clock
-        if wall and "no data" not in (b["verdict"], n["verdict"]) and b.get("machine") != n["machine"]:
-            continue                # another machine's timing: judged by its band, not compared
         if b["verdict"] != n["verdict"]:
             out.append(f"{cid}: verdict changed from {b['verdict']} to {n['verdict']} "
                        f"(value {_short(b['value'])} -> {_short(n['value'])}; {fix})")
-        elif not wall and _moved(b["value"], n["value"], REL_TOL):
+        elif _moved(b["value"], n["value"], REL_TOL):
             out.append(f"{cid}: value moved from {_short(b['value'])} to {_short(n['value'])} "
                        f"(tolerance {REL_TOL:g} relative; {fix})")
     return out

@@ -231,9 +231,17 @@ def l4v_against_released_ga(rows: pd.DataFrame) -> dict:
     b = ga.set_index("scenario").completion_slots.sort_index()
     common = a.index.intersection(b.index)
     c = stats.paired(a[common].to_numpy(), b[common].to_numpy())
-    return claim(c["reduction_pct"], f"{c['reduction_pct']:.0f} % [95 % CI {c['ci_low']:.0f}, {c['ci_high']:.0f}] "
-                 f"(L4V {c['median_a']:g} vs released-faithful GA {c['median_b']:g} slots, {c['n']} paired layouts; "
-                 f"L4V better / tie / worse {c['better']}/{c['tie']}/{c['worse']}, Wilcoxon p {c['wilcoxon_p']:.2g})")
+    out = claim(c["reduction_pct"], f"{c['reduction_pct']:.0f} % [95 % CI {c['ci_low']:.0f}, {c['ci_high']:.0f}] "
+                f"(both scored on the shared channel: L4V {c['median_a']:g} vs released-faithful GA "
+                f"{c['median_b']:g} slots, {c['n']} paired layouts; L4V better / tie / worse "
+                f"{c['better']}/{c['tie']}/{c['worse']}, Wilcoxon p {c['wilcoxon_p']:.2g})")
+    if "released_eval_slots" in ga and ga.released_eval_slots.notna().all():
+        e = ga.set_index("scenario").released_eval_slots.sort_index()
+        r = stats.paired(a[common].to_numpy(), e[common].to_numpy())
+        out["beside"] = [{"name": "GA scored by the released evaluation formula", "value": r["reduction_pct"],
+                          "summary": f"{r['reduction_pct']:.1f} % [95 % CI {r['ci_low']:.0f}, {r['ci_high']:.0f}] "
+                                     f"(GA {r['median_b']:g} slots by its own evaluation, L4V {r['median_a']:g})"}]
+    return out
 
 
 @_measure("X3")
@@ -241,4 +249,8 @@ def lowest_where_decided(readings: dict) -> dict:
     """X3 from ``evidence.reading_tables``: "L4V lowest" at every setting of the broad sweep
     decided beyond noise, with GA as released."""
     from . import evidence
-    return evidence.x3(readings)
+    out = evidence.x3_difference(readings)       # the pre-registered wording
+    ratio = evidence.x3(readings)
+    out["beside"] = [{"name": "decided by the interval of the reduction (ratio of medians)",
+                      "value": ratio["value"], "summary": ratio["summary"]}]
+    return out

@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as _st
 
-__all__ = ["SEED", "RESAMPLES", "paired", "wilcoxon_p", "verdict", "comparisons"]
+__all__ = ["SEED", "RESAMPLES", "paired", "paired_difference", "wilcoxon_p", "verdict", "comparisons"]
 
 SEED = 20261212          # the date the bands were fixed: any fixed number would do
 RESAMPLES = 10_000
@@ -56,6 +56,22 @@ def paired(a, b, *, resamples: int = RESAMPLES, seed: int = SEED) -> dict:
             "reduction_pct": red, "ci_low": lo, "ci_high": hi,
             "better": int((diff < 0).sum()), "tie": int((diff == 0).sum()), "worse": int((diff > 0).sum()),
             "wilcoxon_p": p}
+
+
+def paired_difference(a, b, *, resamples: int = RESAMPLES, seed: int = SEED) -> dict:
+    """The median of the per-layout differences ``a - b`` (slots) with its paired bootstrap
+    95 % interval (percentile method, layouts resampled), the reading of "the paired median
+    difference" in a claim's wording."""
+    d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
+    if d.ndim != 1 or len(d) == 0 or np.isnan(d).any():
+        raise ValueError(f"paired differences must be a non-empty 1-d array without NaN, got shape {d.shape}")
+    if np.all(d == d[0]):
+        lo = hi = float(d[0])
+    else:
+        res = _st.bootstrap((d,), np.median, vectorized=True, n_resamples=resamples, confidence_level=LEVEL,
+                            method="percentile", random_state=np.random.default_rng(seed))
+        lo, hi = float(res.confidence_interval.low), float(res.confidence_interval.high)
+    return {"n": len(d), "median_difference": float(np.median(d)), "ci_low": lo, "ci_high": hi}
 
 
 _EXACT_MAX = 13    # up to 2^13 sign patterns: scipy's own limit for its exact permutation p-value

@@ -220,6 +220,11 @@ def measure_R6(table: pd.DataFrame, missing) -> dict:
     v["turn variation x1e-3"] = {a: float(tv.loc[a, "turn variation x1e-3"]) for a in arms if a in tv.index}
     change = tv["TV change %"].get("beta=0.01") if "TV change %" in tv else None
     v["change %"] = {} if change is None or np.isnan(change) else {"TV at beta=0.01 vs 0": float(change)}
+    v["slots change"] = {} if change is None else {"beta=0.01 vs 0": float(tv.loc["beta=0.01", "slots change"])}
+    if len(tv) == len(arms):      # "the response is not monotone": in beta's order, either way
+        for name, col in (("medians", "median"), ("turn variation", "turn variation x1e-3")):
+            d = np.diff(tv.loc[list(arms), col].to_numpy(float))
+            v[f"{name} monotone in beta"] = bool((d >= 0).all() or (d <= 0).all())
     text = _text(v) + "; turn variation " + " / ".join(f"{x:.3g}" for x in v["turn variation x1e-3"].values()) \
         + " x1e-3" + (f"; beta=0.01 vs 0: TV {change:+.0f} %, {tv.loc['beta=0.01', 'slots change']:+g} slots"
                       if v["change %"] else "")

@@ -92,6 +92,8 @@ def measure_R3(rows: pd.DataFrame, missing) -> dict:
             r = r.iloc[0]
             value.update({f"median {key}": r["median"], f"success {key}": r["success %"],
                           f"fleet distance {key}": r["median fleet distance"]})
+    if "fleet distance one" in value and "fleet distance two" in value:
+        value["two fly less"] = bool(value["fleet distance two"] < value["fleet distance one"])
     n = "/".join(str(int(x)) for x in s.rollouts) if len(s) else "0"
     text = ("; ".join(f"{k} {v:.3g}" for k, v in value.items()) or "no rollouts") + \
         f" (K = 4, L = 10, {n} rollouts per arm; the paper's one-AAV setting is undisclosed)"
@@ -241,17 +243,15 @@ def measure_R5(zeroshot: pd.DataFrame, missing, timing: dict | None = None) -> d
     done = int(z.success.astype(bool).sum())
     recorded = float(z.pretrain_seconds.iloc[0])
     value = {"complete %": 100.0 * done / len(z), "median": st["median"], "q25": st["q25"], "q75": st["q75"],
-             "rollout seconds": float(z.exec_seconds.median()),
-             "pretrain seconds": recorded if timing is None else timing["seconds"]}
+             "rollout seconds": float(z.exec_seconds.median()), "pretrain seconds": recorded}
     machine = z.machine.iloc[0] if "machine" in z else "an unrecorded machine"
-    if timing is None:
-        where = f"pretraining {recorded:.4g} s as the shard recorded it, on {machine} (one thread)"
-    else:
+    # the time judged is the one of the shard that made the policy; a re-timing stands beside it
+    where = f"pretraining {recorded:.4g} s as the shard that made the policy recorded it, on {machine} (one thread)"
+    if timing is not None:
         load = f", load average {timing['load'][0]:.1f}" if timing.get("load") else ""
-        where = (f"pretraining {timing['seconds']:.4g} s timed alone ({BENCH_PRETRAIN}, one thread, the committed "
-                 f"policy bit for bit{load}; the shard recorded {recorded:.4g} s beside other work) on "
-                 f"{timing.get('machine') or machine}")
-        value["pretrain seconds recorded"] = recorded
+        where += (f"; timed alone {timing['seconds']:.4g} s ({BENCH_PRETRAIN}, one thread, the committed policy bit "
+                  f"for bit{load}, on {timing.get('machine') or machine}; shown beside, not judged)")
+        value["pretrain seconds timed alone"] = timing["seconds"]
     text = (f"{done}/{len(z)} complete; median {st['median']:g} (IQR {st['q25']:g}-{st['q75']:g}); median rollout "
             f"{1e3 * value['rollout seconds']:.3g} ms (batch 1, warmed); {where}")
     return _claim(value, text, [s.arm for s in missing if s.arm == "zero-shot"])
