@@ -37,13 +37,27 @@ _RATE_CLAIMS = {"S4", "S10"}
 _PARAM = {"sweep_area": "L", "sweep_noise": "sigma^2", "sweep_density": "K", "sweep_gain": "eta"}
 
 
+_CONTEXT: dict = {}
+
+
 def context(profile: str = "paper", *, data_root=None) -> dict:
-    """Everything the statistics need, computed once per report."""
+    """Everything the statistics need, computed once per profile and state of the data
+    (keyed like ``judge.measure_all``: a changed shard or record is never read stale)."""
+    from . import judge
+    key = (profile, str(judge._root(data_root).resolve()), judge._key(profile, data_root))
+    if key not in _CONTEXT:
+        _CONTEXT.clear()
+        _CONTEXT[key] = _context(profile, data_root=data_root)
+    return _CONTEXT[key]
+
+
+def _context(profile: str, *, data_root=None) -> dict:
     data = evidence.load(profile, data_root=data_root)
     readings = evidence.reading_tables(data)
     st = {r: {n: evidence.setting_stats(t) for n, (t, _) in tabs.items()} for r, tabs in readings.items()}
     attr = data["attribution"]
-    return {"data": data, "readings": readings, "stats": st, "second": evidence.second_measurements(readings),
+    return {"profile": profile, "data_root": data_root,
+            "data": data, "readings": readings, "stats": st, "second": evidence.second_measurements(readings),
             "attribution": attribution.tables(attr) if len(attr) else {},
             "repaired": evidence.repaired_table(data, readings)}
 
@@ -146,8 +160,42 @@ def why(claim, verdict_here: str, ctx, measured: dict | None = None) -> str:
                 f"{_PARAM[sweep]}={r['value']:g}: {_interval(r)} vs {r['against'].upper()}" for r in st.to_dict("records")))
     if claim.id in CLAIM_SWEEP and claim.id not in _NO_GA | _RATE_CLAIMS or claim.id == "H1":
         parts.append(_attribution_clause(sweep or "H1", ctx))
+    cause = _CAUSES.get(claim.id)
+    if cause is not None and measured is not None:
+        parts.append(cause(measured["value"], ctx))
     parts = [p for p in parts if p]
     return "; ".join(parts) if parts else "unknown"
+
+
+def _t3(v, ctx) -> str:
+    from .claims import measurement
+    t2 = measurement("T2", ctx["profile"], data_root=ctx["data_root"])
+    ga = (t2 or {}).get("value", {}).get("ga solve")
+    return "" if ga is None else (f"GA solves one default scenario in {ga:.3g} s here against the paper's 2369 s "
+                                  "(its ratio to L4V's execution shrinks by the same factor)")
+
+
+def _p3(v, ctx) -> str:
+    return ("the decrease fails at the largest judged step sizes in some cases and holds at every smaller step: "
+            "the theorem's \"small enough\" step (set by a smoothness constant the paper does not state) is "
+            "smaller than the judged range there")
+
+
+def _r6(v, ctx) -> str:
+    tv = v.get("turn variation x1e-3", {})
+    return ("" if not tv else f"turn variation measured {min(tv.values()):.3g}-{max(tv.values()):.3g} x1e-3 against "
+            "the paper's 0.97-1.43: the paper does not define circular turn variation, and the reading used here "
+            "(mean of 1 - cos of the heading change per slot) is about 30 times its values, so the gap is "
+            "one of definition before it is one of result")
+
+
+def _r5(v, ctx) -> str:
+    alone = v.get("pretrain seconds timed alone")
+    return ("" if alone is None else f"the shard that made the policy recorded {v['pretrain seconds']:.4g} s of "
+            f"pretraining on a shared core; timed alone the same pretraining takes {alone:.4g} s (the paper: 453 s)")
+
+
+_CAUSES = {"T3": _t3, "P3": _p3, "R6": _r6, "R5": _r5}
 
 
 # ---------------------------------------------------------------------------
