@@ -403,6 +403,10 @@ def as_json(profile: str = "paper", *, data_root=None) -> list[dict]:
                                "holds": p.holds, "judged": p.judged} for p in r["parts"]]}) for r in rows]
 
 
+def _root(data_root) -> Path:
+    return Path(data_root) if data_root is not None else ROOT / "data"
+
+
 def _anchor(cid: str) -> str:
     return cid.lower()
 
@@ -471,6 +475,9 @@ def report(profile: str = "paper", *, data_root=None) -> str:
     own_table += [f"| {r['claim'].id} | {_md(_cut(r['claim'].statement, 100))} | {_md(r['claim'].paper)} | "
                   f"{_md(_cut(_fmt(r['m']['value']) if r['m'] else '-', 100))} | **{r['reading']}** | "
                   f"[{r['claim'].id}](#{_anchor(r['claim'].id)}) |" for r in own]
+    moves = (_root(data_root) / profile / "claims-moves.md")
+    if moves.exists():
+        head += moves.read_text() + "\n"
     return (head + "\n".join(table) + "\n\n## The artifact's own hypotheses (X1-X3)\n\nNot claims of the paper: "
             "pre-registered by this artifact (bands fixed 2026-12-16).\n\n" + "\n".join(own_table) + "\n"
             "\n## Claim by claim\n\n" + "\n".join(_section(r) for r in rows)

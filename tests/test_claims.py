@@ -117,11 +117,27 @@ def test_own_hypotheses_are_registered_apart_with_their_preregistered_bands():
     assert "| X1 |" not in head and "| X1 |" in own and "| S1 |" not in own.split("## Paired")[0]
 
 
+# The committed verdicts: 38 claims of the paper and the artifact's 3, of which these many are
+# not reproduced (xfail below).  Changing either is a changed result: update with the baseline.
+N_CLAIMS, N_OWN, N_NOT_REPRODUCED = 38, 3, 24
+
+
+def test_claim_and_expected_failure_counts():
+    """Every claim is judged from the shards; the counts are the committed ones, so a verdict
+    that moves (a re-timed record leaving its band included) changes a count and fails here."""
+    assert (len(claims.CLAIMS), len(claims.OWN)) == (N_CLAIMS, N_OWN)
+    got = [c.id for c in claims.CLAIMS + claims.OWN if claims.verdict(c, _measured(c.id)) == "not reproduced"]
+    assert len(got) == N_NOT_REPRODUCED, f"{len(got)} not reproduced ({', '.join(got)}), committed {N_NOT_REPRODUCED}"
+    base = json.loads(guard.baseline_path("paper", DATA).read_text())["claims"]
+    assert sorted(got) == sorted(i for i, b in base.items() if b["verdict"] == "not reproduced")
+
+
 @pytest.mark.parametrize("claim_id", [c.id for c in claims.CLAIMS + claims.OWN])
 def test_claim(claim_id):
-    """A claim's verdict and value must be the committed baseline's (guard.py): a claim
-    that leaves its band, or whose value moves, fails here by name.  Then a claim that
-    is not reproduced is reported as such (xfail), never as a pass."""
+    """A claim's verdict and value, computed here from the committed shards and benchmark
+    records, must be the committed baseline's (guard.py): a claim that leaves its band, or
+    whose value moves, fails here by name.  Then a claim that is not reproduced is reported as
+    such (xfail), never as a pass."""
     moved = guard.problems("paper", data_root=DATA, ids=[claim_id])
     assert not moved, "\n".join(moved)
     c = claims.get(claim_id)
@@ -166,7 +182,7 @@ def test_readme_claims_tally_is_current():
     text = (experiments.ROOT / "README.md").read_text()
     assert f"<!-- claims:start -->\n{claims.tally('paper')}<!-- claims:end -->" in text, \
         "README claims tally is stale: run python -m paper_artifact.claims --profile paper"
-    counts = re.findall(r"\*\*(\d+) ", claims.tally("paper"))
+    counts = re.findall(r"^\| \*\*[a-z ]+\*\* \| (\d+) \|", claims.tally("paper"), flags=re.M)
     assert sum(map(int, counts)) == len(claims.CLAIMS)
 
 
