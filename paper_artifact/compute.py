@@ -145,19 +145,26 @@ def execution_table(profile: str = "paper", data_root=None, repeats: int = 30) -
 
 
 def recorded_execution(profile: str = "paper", data_root=None) -> tuple[pd.DataFrame, dict] | None:
-    """The execution times ``tab_compute`` last recorded for ``profile`` (as
-    ``execution_table``'s columns that ``compute_table`` reads) and that record, or None.
+    """The execution times of ``profile``'s committed benchmark record (``judge.read_record``,
+    as ``execution_table``'s columns that ``compute_table`` reads) and that record, or None.
     A ``--no-compute`` render shows these instead of timing again: a timing is a
     computation, and one taken on a busy machine would replace a careful one."""
-    import json
-    path = (Path(data_root) if data_root is not None else ROOT / "data") / profile / "measured" / "tab_compute.json"
-    if not path.exists():
+    from . import judge
+    rec = judge.read_record("execution", profile, data_root)
+    if rec is None:
         return None
-    rec = json.loads(path.read_text())
-    t = pd.DataFrame(rec["values"]["table"])
-    execution = t[t.exec_single_s.notna()].rename(columns={"exec_single_s": "exec_single_seconds",
-                                                           "exec_batch_s": "exec_batch_seconds_per_scenario"})
+    execution = pd.DataFrame(rec["values"]["execution"])
     return execution[["method", "median_slots", "exec_single_seconds", "exec_batch_seconds_per_scenario"]], rec
+
+
+def write_execution_record(execution: pd.DataFrame, profile: str, *, repeats: int, data_root=None):
+    """Store a fresh timing as ``profile``'s execution record, with this machine's speed probe
+    (the same CPU model runs several times slower on some days)."""
+    from . import judge, provenance
+    cols = ["method", "median_slots", "exec_single_seconds", "exec_batch_seconds_per_scenario"]
+    return judge.write_record("execution", profile, {"execution": execution[cols].to_dict("records"),
+                                                     "repeats": repeats, "machine_speed": provenance.speed_probe()},
+                              data_root=data_root)
 
 
 # ---------------------------------------------------------------------------

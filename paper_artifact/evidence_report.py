@@ -326,23 +326,8 @@ def _power(ctx) -> str:
             "that L4V is shorter (or longer) on most layouts by margins that leave the medians within noise.\n\n" + "\n".join(rows) + "\n")
 
 
-def _own(profile, data_root) -> str:
-    from .claims import OWN, measurement, verdict
-    rows = ["| claim | statement | target | measured here | band | verdict |", "|---|---|---|---|---|---|"]
-    for c in OWN:
-        m = measurement(c, profile, data_root=data_root)
-        ours = "" if m is None else m["summary"] + (f" (provisional; missing: {', '.join(m['missing'])})"
-                                                    if m.get("missing") else "")
-        rows.append(f"| {c.id} | {_md(c.statement)} | {_md(c.paper)} | {_md(ours)} | {_md(c.band.describe())} | "
-                    f"**{verdict(c, m)}** |")
-    return "\n".join(rows) + "\n"
-
-
 def sections(ctx, profile: str = "paper", *, data_root=None) -> str:
-    return ("\n## The artifact's own hypotheses (X1-X3)\n\nNot claims of the paper: pre-registered by this "
-            "artifact (bands fixed 2026-12-16, `reference/preregistration.md`), measured by "
-            "`notebooks/attribution.ipynb`.\n\n" + _own(profile, data_root) +
-            "\n## Paired statistics of the comparative claims\n\nEvery setting of the four sweeps, L4V against the "
+    return ("\n## Paired statistics of the comparative claims\n\nEvery setting of the four sweeps, L4V against the "
             "strongest paper comparator there (the lowest median), paired by layout: the reduction "
             "100 (1 - L4V / strongest) % with its 95 % bootstrap interval (10,000 resamples of the layouts), the "
             "layouts where L4V is better / tied / worse, and the Wilcoxon signed-rank p-value. \"L4V lowest?\" "

@@ -92,10 +92,12 @@ def l4v_default(profile: str, data_root=None) -> dict:
     return {**out, **{i: _with_machine(rec["values"]["claims"][i], rec) for i in ("P1", "P2", "P3")}}
 
 
-def theory_claims(grad_checks, growth, steps) -> dict:
-    """P1-P3 from the theory tables (what the ``theory`` record keeps)."""
+def theory_record(grad_checks, growth, steps) -> dict:
+    """What the ``theory`` record keeps: P1-P3 measured on the theory tables of
+    ``theory.gradient_checks``, ``growth_slopes`` and ``descent_checks``."""
     from .measures import MEASURES
-    return {"P1": MEASURES["P1"](grad_checks), "P2": MEASURES["P2"](growth), "P3": MEASURES["P3"](steps)}
+    return {"claims": {"P1": MEASURES["P1"](grad_checks), "P2": MEASURES["P2"](growth),
+                       "P3": MEASURES["P3"](steps)}}
 
 
 def _with_machine(m: dict, rec: dict) -> dict:
@@ -182,12 +184,21 @@ def _key(profile: str, data_root) -> tuple:
 _CACHE: dict = {}
 
 
+def _any_finished(page: str, profile: str, data_root) -> bool:
+    from .pages import experiments_of
+    return any(len(ex.run(e, profile, data_root=data_root, compute=False, progress=False))
+               for e in experiments_of(page, profile))
+
+
 def measure_all(profile: str = "paper", data_root=None) -> dict:
-    """``{claim id: measurement}`` of every page, from the shards and records of ``profile``."""
+    """``{claim id: measurement}`` of every page, from the shards and records of ``profile``;
+    a page none of whose experiments has a finished shard measures nothing (its claims: no data)."""
     key = (profile, str(_root(data_root).resolve()), _key(profile, data_root))
     if key not in _CACHE:
         out = {}
         for page, fn in PAGES.items():
+            if not _any_finished(page, profile, data_root):
+                continue
             for cid, m in fn(profile, data_root).items():
                 out[cid] = {**m, "page": page}
         _CACHE.clear()

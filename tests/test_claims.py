@@ -44,7 +44,8 @@ def test_holds_ratio_and_wall_clock_bands():
 
 def test_a_compound_band_names_the_parts_outside_it():
     r5 = claims.get("R5").band      # median, complete %, two wall-clock times
-    v = {"median": 63.0, "complete %": 100.0, "pretrain seconds": 3322.0, "rollout seconds": 0.044}
+    v = {"median": 63.0, "complete %": 100.0, "pretrain seconds": 3322.0, "rollout seconds": 0.044,
+         "q25": 50.75, "q75": 76.25}
     assert not r5.check(v) and r5.outside(v) == ["pretrain seconds 3322 (paper 453)"]
     assert r5.outside({**v, "pretrain seconds": 400.0}) == [] and r5.check({**v, "pretrain seconds": 400.0})
     r1 = claims.get("R1").band      # per-condition medians and success rates, and the monotone flag
@@ -114,7 +115,7 @@ def test_own_hypotheses_are_registered_apart_with_their_preregistered_bands():
     # the claims report lists them in their own section, not in the paper's table
     text = (experiments.ROOT / "CLAIMS.md").read_text()
     head, own = text.split("## The artifact's own hypotheses (X1-X3)")
-    assert "| X1 |" not in head and "| X1 |" in own and "| S1 |" not in own.split("## Paired")[0]
+    assert "| X1 |" not in head and "| X1 |" in own and "| S1 |" not in own.split("## Claim by claim")[0]
 
 
 # The committed verdicts: 38 claims of the paper and the artifact's 3, of which these many are

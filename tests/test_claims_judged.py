@@ -30,6 +30,7 @@ def _linked_copy(tmp_path) -> Path:
     """``data/`` as a tree of symbolic links (cheap), so a test can replace one file."""
     dst = tmp_path / "data"
     shutil.copytree(ROOT / "data", dst, copy_function=os.symlink, ignore=shutil.ignore_patterns("smoke", "quick"))
+    (tmp_path / "benchmarks").symlink_to(ROOT / "benchmarks")     # the benchmark records beside data/
     return dst
 
 
@@ -81,8 +82,8 @@ def test_a_retimed_record_leaving_its_band_fails(tmp_path):
             row["exec_single_seconds"] = 0.5          # T1's band: execution <= 53 ms
     _replace(rec_path, json.dumps(rec))
     found = guard.problems("paper", data_root=data, ids=["T1", "H2"])
-    assert [f.split(":")[0] for f in found] == ["H2", "T1"]
-    assert "verdict changed from reproduced to not reproduced" in found[1]
+    assert sorted(f.split(":")[0] for f in found) == ["H2", "T1"]
+    assert all("verdict changed from reproduced to not reproduced" in f for f in found)
 
 
 # ---------------------------------------------------------------------------
@@ -101,7 +102,8 @@ _WORDS = {1.0: ("one",), 100.0: ("all", "100"), 10.0: ("order of magnitude",)}
 
 
 def _spellings(p: float) -> set:
-    out = {f"{p:g}", f"{abs(p):g}", f"{p:,.0f}", f"{p:.3f}"}
+    mantissa, exp = f"{p:.2g}e+0".split("e")[:2] if "e" not in f"{p:.2g}" else f"{p:.2g}".split("e")
+    out = {f"{p:g}", f"{abs(p):g}", f"{p:,.0f}", f"{p:.3f}", f"{mantissa}e{int(exp)}"}
     if 0 < abs(p) < 1:
         out |= {f"{p * 1e3:g} ms"}
     return out | set(_WORDS.get(float(p), ()))
@@ -124,9 +126,9 @@ def test_paper_numbers_are_the_preregistered_ones(claim_id):
     text = _record_of(claim_id)
     if claim_id in ("P1", "P2"):
         return
-    for part in c.parts({}):
+    for part in c.parts(None):
         for p in _numbers(part):
-            assert any(sp in text for sp in _spellings(p)), \
+            assert any(sp.lower() in text.lower() for sp in _spellings(p)), \
                 f"{claim_id}: part {part.name!r} compares with {p:g}, which its pre-registered record does not state: {text}"
 
 
