@@ -200,8 +200,8 @@ def test_prose_intervals_are_the_generated_ones():
                                                          .glob("*.ipynb"))
         for c in json.loads(nb.read_text())["cells"])
     quoted = {rel: INTERVAL.findall((experiments.ROOT / rel).read_text())
-              for rel in ("README.md", "docs/results.md", "docs/performance.md", "docs/methods.md")}
-    assert quoted["README.md"], "the README outcome paragraph quotes no interval: the pattern broke"
+              for rel in ("README.md", "docs/findings.md", "docs/results.md", "docs/performance.md", "docs/methods.md")}
+    assert quoted["docs/findings.md"], "the findings page quotes no interval: the pattern broke"
     stale = {rel: [q for q in qs if q not in generated] for rel, qs in quoted.items()}
     assert not any(stale.values()), f"quoted intervals neither the claims report nor a rendered page states: {stale}"
     assert "99 % [98, 99]" not in generated and INTERVAL.findall("x 99 % [98, 99] y")     # can fail

@@ -1,0 +1,48 @@
+"""What a reader sees first, checked by rule: the README's first screen, CLAIMS.md's
+at-a-glance table and a section per claim."""
+import re
+
+from paper_artifact import claims
+from paper_artifact.files import ROOT
+
+README = (ROOT / "README.md").read_text()
+REPORT = (ROOT / "CLAIMS.md").read_text()
+
+
+def test_first_screen_holds_the_verdicts_the_setup_and_the_run_times():
+    first = "\n".join(README.splitlines()[:40])
+    assert "<!-- claims:start -->" in first and "<!-- claims:end -->" in first
+    assert "git clone" in first and "./run_tests.sh" in first
+    for cmd in ("--profile paper --no-compute", "--profile quick --workers 2", "--profile paper --workers 2"):
+        row = next(line for line in first.splitlines() if cmd in line)
+        assert re.search(r"\d+(\.\d+)? (s|min|h|core-hours)", row), f"no measured time beside {cmd}"
+    assert "simulated" in next(line for line in first.splitlines() if "--profile paper --workers 2" in line)
+    assert "notebooks/executed/paper/index.html" in first and "CLAIMS.md" in first and "docs/findings.md" in first
+
+
+def test_first_screen_outcome_is_plain_sentences():
+    intro = README.split("<!-- claims:start -->")[0].split("\n\n", 1)[1]
+    sentences = [s for s in re.split(r"(?<=[.:])\s+(?=[A-Z])", " ".join(intro.split())) if s]
+    assert 2 <= len(sentences) <= 8
+    assert max(len(s.split()) for s in sentences) < 35, max(sentences, key=lambda s: len(s.split()))
+
+
+def _glance_rows():
+    table = REPORT.split("| id | claim |", 1)[1].split("\n\n", 1)[0]
+    return ["| id | claim |" + table.splitlines()[0]] + table.splitlines()[2:]
+
+
+def test_claims_table_at_a_glance():
+    rows = _glance_rows()
+    cells = [[c.strip() for c in r.strip("|").split(" | ")] for r in rows]
+    assert all(len(c) <= 6 for c in cells), "more than six columns"
+    assert max(len(x) for c in cells for x in c) <= 160
+    assert [c[0] for c in cells[1:]] == [c.id for c in claims.CLAIMS]
+    assert all(c[4].strip("*") in claims.READINGS for c in cells[1:])
+
+
+def test_every_claim_has_its_own_section():
+    for c in claims.CLAIMS + claims.OWN:
+        assert f'<a id="{c.id.lower()}"></a>\n### {c.id}:' in REPORT, c.id
+        assert f"](#{c.id.lower()})" in REPORT
+    assert "unknown" not in REPORT.split("## Claim by claim")[1].split("## Paired")[0]
