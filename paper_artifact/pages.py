@@ -11,10 +11,20 @@ notebook of ``notebooks/`` with papermill, ``PARAMETERS[name]`` injected into it
 """
 from __future__ import annotations
 
-__all__ = ["NOTEBOOKS", "EXPERIMENTS_OF", "PAPER_ONLY_OF", "SOURCES", "PARAMETERS", "source", "experiments_of"]
+__all__ = ["PAPER_ITEMS", "NOTEBOOKS", "EXPERIMENTS_OF", "PAPER_ONLY_OF", "SOURCES", "PARAMETERS", "source", "experiments_of"]
 
 NOTEBOOKS = ("l4v_default", "fig_area_noise", "fig_density_gain", "tab_compute", "fig_alloc_energy", "fig_traj",
              "fig_stress", "attribution")
+
+# the paper's figure or table each page regenerates (the summary page's headings)
+PAPER_ITEMS = {"l4v_default": "Sec. VI-A and IV-V: the default configuration and the theory checks",
+               "fig_area_noise": "Fig. 2 (fig-area): service area and noise power",
+               "fig_density_gain": "Fig. 3 (fig-userhunit): user density and unit-distance gain",
+               "tab_compute": "Table I (tab:compute): optimisation and execution cost",
+               "fig_alloc_energy": "Fig. 4 (fig-alloc): learned allocation and the energy weight",
+               "fig_traj": "Fig. 5 (fig-traj): every method's path on one shared instance",
+               "fig_stress": "Fig. 6 (fig-stress): six stress tests",
+               "attribution": "Beyond the paper: why the comparative claims fail (X1-X3)"}
 
 # pages that are not their own source notebook, and their parameters
 SOURCES = {"fig_area_noise": "sweeps.ipynb", "fig_density_gain": "sweeps.ipynb"}

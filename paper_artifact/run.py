@@ -117,35 +117,9 @@ def saved_figures(nb) -> list[tuple[int, list[str]]]:
 
 
 def write_index(profile: str, *, out_root: Path | None = None, root: Path = ROOT) -> Path:
-    """``notebooks/executed/<profile>/index.html``: each rendered notebook (HTML, ipynb),
-    the figures it saved (PNG thumbnail, PDF) and the claims report."""
-    out_dir = Path(out_root or root / "notebooks" / "executed") / profile
-    claims = root / "CLAIMS.md" if profile == "paper" else root / "data" / profile / "CLAIMS.md"
-
-    def rel(p: Path) -> str:
-        return html.escape(os.path.relpath(p, out_dir))
-    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>L4V artifact: {profile} profile</title>"
-             "<style>body{font-family:sans-serif;max-width:60em;margin:2em auto}img{width:22em;"
-             "border:1px solid #ccc;margin:.3em}</style></head><body>",
-             f"<h1>L4V artifact: rendered notebooks, <code>{html.escape(profile)}</code> profile</h1>"]
-    if claims.exists():
-        parts.append(f"<p>Claim by claim: <a href='{rel(claims)}'>{html.escape(claims.name)}</a></p>")
-    for name in NOTEBOOKS:
-        nb, src = out_dir / f"{name}.ipynb", pages.source(name)
-        if not nb.exists():
-            continue
-        parts.append(f"<h2>{name}</h2><p><a href='{name}.html'>{name}.html</a> · "
-                     f"<a href='{name}.ipynb'>{name}.ipynb</a> · source <a href='{rel(root / 'notebooks' / src)}'>"
-                     f"notebooks/{src}</a></p>")
-        for _, paths in saved_figures(nb):
-            for png in [root / p for p in paths if p.endswith(".png")]:
-                pdf = png.with_suffix(".pdf")
-                parts.append(f"<p><a href='{rel(png)}'><img src='{rel(png)}' alt='{png.stem}'></a><br>"
-                             f"<code>{png.stem}</code>: <a href='{rel(png)}'>PNG</a> · <a href='{rel(pdf)}'>PDF</a></p>")
-    parts.append("</body></html>\n")
-    path = out_dir / "index.html"
-    atomic_write(path, lambda t: Path(t).write_text("\n".join(parts)))
-    return path
+    """``notebooks/executed/<profile>/index.html``: the reproduction summary (``summary.py``)."""
+    from . import summary
+    return summary.write_index(profile, out_root=out_root, root=root)
 
 
 def main(argv=None) -> int:
