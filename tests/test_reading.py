@@ -51,12 +51,13 @@ def test_every_claim_has_its_own_section():
 def test_summary_page_lists_every_figure_and_claim():
     """The gallery is the reproduction summary: every paper figure or table with its figures, its
     claims with their readings, links to its page; it names the commit it was generated from."""
+    import html
     from paper_artifact import pages, run
     out = ROOT / "notebooks" / "executed" / "paper"
     page = (out / "index.html").read_text()
     assert re.search(r"commit <code>[0-9a-f]{12}</code>", page)
     for name in pages.NOTEBOOKS:
-        assert pages.PAPER_ITEMS[name] in page and f"href='{name}.html'" in page
+        assert html.escape(pages.PAPER_ITEMS[name]) in page and f"href='{name}.html'" in page
         for _, paths in run.saved_figures(out / f"{name}.ipynb"):
             assert all(p.rsplit("/", 1)[-1] in page for p in paths if p.endswith(".png")), name
     for c in claims.CLAIMS + claims.OWN:
