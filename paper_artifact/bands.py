@@ -8,7 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 __all__ = ["Part", "part", "off_band", "Near", "Points", "AllWithin", "Holds", "Ratio", "Ratios", "AtMost", "Protocol", "NearEach",
-           "Percent", "Below", "Unmeasured"]
+           "Percent", "Below"]
 
 
 @dataclass(frozen=True)
@@ -251,19 +251,6 @@ class Below:
 
     def parts(self, v) -> list[Part]:
         return [part(k, p, v, k, f"<= {p:g}", lambda p, x: x <= p) for k, p in self.limits.items()]
-
-
-@dataclass(frozen=True)
-class Unmeasured:
-    """A claim of a later issue; its band is in reference/preregistration.md and is added here with
-    the notebook that measures it."""
-    kind: str
-
-    def check(self, v) -> bool:  # never called: no notebook records these yet
-        raise NotImplementedError(f"claim band {self.kind!r} has no check yet")
-
-    def describe(self) -> str:
-        return self.kind
 
 
 def _seconds(s: float) -> str:

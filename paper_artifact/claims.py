@@ -37,12 +37,12 @@ from .files import ROOT
 from .files import atomic_write, json_digest
 
 __all__ = ["Claim", "CLAIMS", "OWN", "get", "measurement", "verdict", "report", "tally", "Near", "Points",
-           "AllWithin", "Holds", "Ratio", "Ratios", "AtMost", "Protocol", "Unmeasured", "NearEach",
+           "AllWithin", "Holds", "Ratio", "Ratios", "AtMost", "Protocol", "NearEach",
            "Percent", "Below"]
 
 
 from .bands import (AllWithin, AtMost, Below, Holds, Near, NearEach, Percent, Points, Protocol,  # noqa: F401
-                    Ratio, Ratios, Unmeasured, _seconds)
+                    Ratio, Ratios, _seconds)
 
 
 # ---------------------------------------------------------------------------
@@ -128,8 +128,8 @@ CLAIMS = [
 ]
 
 
-# The claims of later issues, registered with their band kind so the report lists them
-# (``_WIRED`` below gives those measured since their band and notebook).
+# The claims of Fig. 4-6, the theory and the headline: (id, section, statement, paper, band kind in
+# words); ``_WIRED`` below gives each its band, page and figure.
 _LATER = [
     ("V1", "VI-I", "Mission lengths on one shared instance: L4V 51, MPC 56, GA 118, DQN 201, DDPG 229, A2C 274",
      "51/56/118/201/229/274", "median completion +-30 %"),
@@ -194,10 +194,10 @@ _FAVOURS = {
            "slots change": "lower"},
     "P1": "lower", "P2": "lower", "H1": "higher", "H2": "lower", "H3": "higher",
 }
-CLAIMS += [Claim(i, w, s, p, *_WIRED.get(i, (Unmeasured(k),)), wall_clock=i in _WALL_CLOCK,
-                 favours=_FAVOURS.get(i)) for i, w, s, p, k in _LATER]
+CLAIMS += [Claim(i, w, s, p, *_WIRED[i], wall_clock=i in _WALL_CLOCK, favours=_FAVOURS.get(i))
+           for i, w, s, p, _kind in _LATER]
 from .claims_fig4 import fig4_claims  # noqa: E402
-_at = next(i for i, c in enumerate(CLAIMS) if c.id == "V1")   # the order of paper-claims.md
+_at = next(i for i, c in enumerate(CLAIMS) if c.id == "V1")   # the order of reference/preregistration.md
 CLAIMS[_at:_at] = [Claim(*c, favours=_FAVOURS.get(c[0])) for c in fig4_claims(Points)]
 
 # The artifact's own hypotheses (the last section of reference/preregistration.md, bands

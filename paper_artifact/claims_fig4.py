@@ -1,5 +1,5 @@
 """The bands and registry entries of Fig. 4's claims (A1, A2, E1-E4), transcribed from
-``paper-claims.md`` (fixed before any result existed).  ``claims.py`` adds them to the
+``reference/preregistration.md`` (fixed before any result existed).  ``claims.py`` adds them to the
 registry; ``alloc_energy.py`` measures them.  Nothing here imports ``claims`` (which may
 run as ``__main__``): the one shared band kind, ``Points``, is passed in."""
 from __future__ import annotations
@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 from .bands import Part, off_band, part
 
-__all__ = ["Counts", "NearEach", "Within", "Flag", "fig4_claims"]
+__all__ = ["Counts", "WithinShare", "Within", "Flag", "fig4_claims"]
 
 
 @dataclass(frozen=True)
@@ -34,8 +34,9 @@ class Counts:
 
 
 @dataclass(frozen=True)
-class NearEach:
-    """Several medians, each within +-30 % of the paper's value."""
+class WithinShare:
+    """Several medians (slots or energy), each within +-30 % of the paper's value (no cap rule:
+    ``bands.NearEach`` is the one for completion times that may sit at the 500-slot cap)."""
     paper: dict
     rel: float = 0.30
 
@@ -100,7 +101,7 @@ def fig4_claims(Points) -> list[tuple]:
         ("E1", "VI-I", "At gamma=1e-4, 4 of 5 instances improve vs gamma=0", "4 of 5",
          Counts({"improved at 1e-4": 4}), _A, _FIG),
         ("E2", "VI-I", "Medians move from 40 to 36 slots and from 674 to 606 energy units", "40->36, 674->606",
-         NearEach({"slots gamma=0": 40.0, "slots gamma=1e-4": 36.0, "energy gamma=0": 674.0,
+         WithinShare({"slots gamma=0": 40.0, "slots gamma=1e-4": 36.0, "energy gamma=0": 674.0,
                    "energy gamma=1e-4": 606.0}), _A, _FIG),
         ("E3", "VI-I", "Energy vs completion time lies on one line, R^2 = 1.000", "R^2 = 1.000",
          Within(1.0, 0.02), _A, _FIG),

@@ -1,4 +1,4 @@
-"""The bands of Fig. 6's deployment claims (R1, R2, R6), transcribed from ``paper-claims.md``
+"""The bands of Fig. 6's deployment claims (R1, R2, R6), transcribed from ``reference/preregistration.md``
 (fixed before any result existed): each median completion within ``Near``'s band (+-30 %;
 a paper value at the 500 cap needs >= 450), each success rate within +-20 percentage
 points, each stated change within +-15 points, and the stated monotone trend.

@@ -1,5 +1,5 @@
 """The bands of Fig. 6 (c, d, e)'s claims (R3, R4, R5, H3), transcribed from
-``paper-claims.md`` (fixed before any result existed): a median within +-30 % of the paper's
+``reference/preregistration.md`` (fixed before any result existed): a median within +-30 % of the paper's
 (>= 450 slots where the paper's is the 500 cap), a rate within +-20 percentage points, a
 wall-clock time at most the paper's.  ``claims.py`` adds them to the registry;
 ``structural.py`` measures them.  Nothing here imports ``claims`` (which may run as

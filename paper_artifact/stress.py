@@ -26,14 +26,17 @@ __all__ = ["HORIZON", "PAPER", "load", "missing_text", "panel", "monotone_degrad
 HORIZON = WorldConfig().horizon
 AT_USER = 2 * WorldConfig().delta ** 0.5      # within the clamp-disk diameter of an unserved user
 # the paper's numbers (Sec. VI-J), for tables and figures; the bands are in claims_stress.py
-PAPER = {
-    "R1": {"median": {"nominal": 63, "mild": 117, "severe": 500}, "success %": {"nominal": 76, "mild": 68, "severe": 44}},
-    "R2": {"median": {"nominal": 57, "location bias": 56, "masking": 49, "both": 49},
-           "success %": {"nominal": 80, "location bias": 84, "masking": 88, "both": 92}},
-    "R6": {"median": {"beta=0": 60, "beta=0.0025": 67, "beta=0.01": 67, "beta=0.04": 57},
-           "success %": {"beta=0": 84, "beta=0.0025": 72, "beta=0.01": 80, "beta=0.04": 92},
-           "turn variation x1e-3": {"beta=0": 1.43, "beta=0.0025": 1.31, "beta=0.01": 0.97, "beta=0.04": 1.18}},
-}
+def _paper() -> dict:
+    """The paper's panel values, read from the claims' bands (``claims_stress``), never typed twice."""
+    from .bands import Near
+    from .claims_stress import stress_claims
+    out = {}
+    for cid, (band, _, _) in stress_claims(Near).items():
+        out[cid] = {"median": band.median, "success %": band.success, **band.open}
+    return out
+
+
+PAPER = _paper()
 PAPER_CONDITIONS = {"R1": MISMATCH, "R2": OBSERVATION[:4], "R6": tuple(f"beta={b:g}" for b in BETAS)}
 
 

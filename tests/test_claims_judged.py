@@ -177,3 +177,12 @@ def test_readings_follow_the_declared_side():
     assert readings["A1"] == "stronger than stated" and readings["S13"] == "weaker than stated"
     assert readings["R3"] == "fails" and readings["S15"] == "reproduced"
     assert set(readings.values()) <= set(claims.READINGS)
+
+
+def test_every_claim_is_measured_by_its_page_function():
+    """Each claim's declared page has a function in judge.PAGES, and that function returns it."""
+    measured = judge.measure_all("paper")
+    for c in claims.CLAIMS + claims.OWN:
+        assert c.notebook in judge.PAGES, c.id
+        assert measured[c.id]["page"] == c.notebook, c.id
+    assert set(measured) == {c.id for c in claims.CLAIMS + claims.OWN}

@@ -23,7 +23,7 @@ def test_every_measure_is_a_registered_claim_with_a_rendered_notebook():
     for cid in M.MEASURES:
         c = claims.get(cid)
         assert c.notebook in run.NOTEBOOKS, f"{cid}: notebook {c.notebook!r} is not rendered"
-        assert not isinstance(c.band, claims.Unmeasured), f"{cid} is measured but has no band"
+        assert hasattr(c.band, "parts") and c.band.parts(None), f"{cid} is measured but its band has no parts"
 
 
 # ---------------------------------------------------------------------------

@@ -76,11 +76,12 @@ def test_zeroshot_measures_and_verdicts():
     assert summary.loc["zero-shot", "completed"] == 60 and summary.loc["zero-shot", "pretrain s"] == 400
     assert claims.verdict("R5", st.measure_R5(z.iloc[:0], [])) == "incomplete"
 
-    # the dedicated pretraining timing, where given, is the one judged; the shard's is kept beside it
+    # the time judged is the shard's (the run that made the policy); a dedicated re-timing stands beside it
     timed = st.measure_R5(slow, [], {"seconds": 300.0, "load": [2.0, 2.0, 2.0], "machine": "test machine"})
-    assert timed["value"]["pretrain seconds"] == 300.0 and timed["value"]["pretrain seconds recorded"] == 500.0
-    assert claims.verdict("R5", timed) == "reproduced" and "timed alone" in timed["summary"]
-    assert claims.verdict("R5", st.measure_R5(z, [], {"seconds": 900.0})) == "not reproduced"
+    assert timed["value"]["pretrain seconds"] == 500.0 and timed["value"]["pretrain seconds timed alone"] == 300.0
+    assert claims.verdict("R5", timed) == "not reproduced" and "timed alone 300 s" in timed["summary"]
+    assert [p.holds for p in claims.get("R5").parts(timed["value"]) if p.name == "pretrain seconds"] == [False]
+    assert claims.verdict("R5", st.measure_R5(z, [], {"seconds": 900.0})) == claims.verdict("R5", st.measure_R5(z, []))
 
 
 def test_pretrain_timing_is_used_only_for_the_committed_shard_bit_for_bit(tmp_path):

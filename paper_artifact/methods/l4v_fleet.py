@@ -158,7 +158,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     stochastic-channel protocol is ``l4v.solve``'s (``train_noise="resample"``: a fresh
     training draw per update, ``(seed, trial, "channel_train", update)`` per link)."""
     check_solve_args("l4v_fleet", budget, loss, train_noise, eval_rollouts)
-    for name in ("heading", "select"):          # the repair options of issue 15 are single-AAV ones
+    for name in ("heading", "select"):          # the attribution study's repairs are single-AAV options
         if name in budget and budget[name] != getattr(L4VConfig(), name):
             raise ValueError(f"l4v_fleet: {name}={budget[name]!r} is an option of single-AAV L4V only "
                              f"(l4v_fleet uses {getattr(L4VConfig(), name)!r})")
