@@ -551,6 +551,10 @@ def main(argv=None) -> int:
             print(f"{len(CLAIMS) + len(OWN)} claims, {len(found)} moved from the baseline; "
                   f"{len(old)} stale record(s)")
             return 1 if found or old else 0
+        gone = guard.lost(args.profile)
+        if gone:      # an input went missing: a report now would drop what the baseline judged
+            ap.exit(1, f"{ap.prog}: error: {len(gone)} claim(s) can no longer be judged, nothing written: "
+                       + "; ".join(gone) + "\n")
         paths = [guard.update_baseline(args.profile)] if args.update_baseline else write_report(args.profile)
     except ValueError as err:          # a damaged or unknown measured record: one line, nothing written
         ap.exit(1, f"{ap.prog}: error: {' '.join(str(err).split())}\n")

@@ -29,7 +29,7 @@ from . import claims as _claims
 from .files import atomic_write
 from .files import ROOT
 
-__all__ = ["REL_TOL", "baseline_path", "current", "problems", "stale", "update_baseline"]
+__all__ = ["REL_TOL", "baseline_path", "current", "problems", "lost", "stale", "update_baseline"]
 
 REL_TOL = 1e-9
 
@@ -102,6 +102,22 @@ def problems(profile: str = "paper", *, data_root=None, path=None, ids=None) -> 
             out.append(f"{cid}: value moved from {_short(b['value'])} to {_short(n['value'])} "
                        f"(tolerance {REL_TOL:g} relative; {fix})")
     return out
+
+
+def lost(profile: str = "paper", *, data_root=None, path=None) -> list[str]:
+    """The claims the baseline judged that today's data can no longer judge (a shard or record
+    it needs is missing): one line each.  A report written now would silently drop them."""
+    path = Path(path) if path is not None else baseline_path(profile, data_root)
+    if not path.exists():
+        return []
+    base = json.loads(path.read_text())["claims"]
+    now = current(profile, data_root=data_root)
+    gone = ("no data", "incomplete")
+    return [f"{cid}: judged {b['verdict']} in the baseline, now {now[cid]['verdict']}"
+            + (f" (missing: {', '.join(m['missing'])})" if (m := _claims.measurement(cid, profile, data_root=data_root))
+               and m.get("missing") else "")
+            for cid, b in sorted(base.items()) if cid in now and b["verdict"] not in gone
+            and now[cid]["verdict"] in gone]
 
 
 def stale(profile: str = "paper", *, data_root=None) -> list[str]:

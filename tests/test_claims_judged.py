@@ -186,3 +186,14 @@ def test_every_claim_is_measured_by_its_page_function():
         assert c.notebook in judge.PAGES, c.id
         assert measured[c.id]["page"] == c.notebook, c.id
     assert set(measured) == {c.id for c in claims.CLAIMS + claims.OWN}
+
+
+def test_a_missing_input_is_named_before_a_report_drops_it(tmp_path):
+    """A benchmark record (or shard) gone: the claims it fed are named as no longer judged, and
+    ``python -m paper_artifact.claims`` writes nothing (its main checks ``guard.lost`` first)."""
+    data = _linked_copy(tmp_path)
+    (data / "paper" / "records" / "execution.json").unlink()
+    gone = guard.lost("paper", data_root=data)
+    assert [g.split(":")[0] for g in gone] == ["H2", "T1", "T2", "T3", "T4"]
+    assert "now no data" in gone[0]
+    assert guard.lost("paper") == []
