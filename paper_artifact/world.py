@@ -46,6 +46,11 @@ __all__ = [
 
 MAX_USERS = 1000        # see WorldConfig.__post_init__
 MAX_HORIZON = 100_000
+# The range each real field must lie in: the paper's values (normalised units, Sec. VI-A)
+# are well inside it; beyond it a value is a typo, and the arithmetic would leave float
+# range (tau=1e300 makes an energy of 1e302) or stop meaning anything (nu=50).
+WORLD_RANGE = {"area_size": (1e-3, 1e4), "eta": (1e-6, 1e6), "sigma2": (1e-9, 1e6), "tau": (1e-6, 1e3),
+               "v_max": (1e-6, 1e3), "delta": (1e-9, 1e6), "nu": (1.0, 8.0), "kappa": (0.0, 10.0)}
 
 
 @dataclass(frozen=True)
@@ -106,6 +111,11 @@ class WorldConfig:
                 raise ValueError(f"WorldConfig.{name} must be >= 0, got {value}")
         if math.isinf(self.kappa):
             raise ValueError(f"WorldConfig.kappa must be finite, got {self.kappa}")
+        for name, (lo, hi) in WORLD_RANGE.items():
+            value = getattr(self, name)
+            if not lo <= value <= hi:
+                raise ValueError(f"WorldConfig.{name} must be in [{lo:g}, {hi:g}] (physically meaningful "
+                                 f"range; the paper's default is {getattr(WorldConfig, name):g}), got {value:g}")
 
     def replace(self, **changes) -> "WorldConfig":
         """A copy with some fields changed (validated like the original)."""
