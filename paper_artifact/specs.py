@@ -22,11 +22,19 @@ __all__ = ["Profile", "PROFILES", "get_profile", "Experiment", "EXPERIMENTS", "g
            "RELEASED_GA", "RELEASED_GA_SWEEPS", "ALL_METHODS", "POWER_METHODS"]
 
 
+def _check_count(what: str, value) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{what} must be a positive integer, got {value!r}")
+
+
 @dataclass(frozen=True)
 class Profile:
     name: str
     trials: int                                     # trials per setting
     budgets: dict = field(default_factory=dict)     # method -> budget overrides
+
+    def __post_init__(self):
+        _check_count(f"Profile {self.name!r}: trials", self.trials)
 
 
 # Budgets left out mean the method's own defaults, which are the paper's.  The quick
@@ -78,6 +86,16 @@ class Experiment:
     arms_only_named: bool = False                    # True: an arm runs only the methods it names
     budgets: dict = field(default_factory=dict)      # profile -> method -> budget overrides of this
                                                      # experiment only (e.g. a tinier smoke run)
+
+    def __post_init__(self):
+        # 0 or None would fall back to the profile's trials; a count must be given as one
+        trials = self.trials.items() if isinstance(self.trials, dict) else [(None, self.trials)]
+        for prof, n in trials:
+            if n is not None or prof is not None:
+                _check_count(f"Experiment {self.name!r}: trials" + (f"[{prof!r}]" if prof else ""), n)
+        if self.block is not None:
+            _check_count(f"Experiment {self.name!r}: block", self.block)
+        _check_count(f"Experiment {self.name!r}: trials_factor", self.trials_factor)
 
     def settings(self):
         base = WorldConfig().replace(**self.world)
