@@ -153,24 +153,64 @@ def test_seeds_are_whole_numbers_never_truncated(seed):
         ex.shards(ex.Experiment("x", methods=("tsp",), seed=seed), "smoke")
 
 
-def test_a_checkpoint_of_another_run_is_never_unpickled(tmp_path):
-    """The fingerprint is checked before anything is unpickled: a file of another run that
-    would run code when unpickled is left alone."""
+def _plant(path, fingerprint, payload):
+    """A checkpoint file as ``Checkpoint.save`` lays it out (header line, then torch.save)
+    but with ``payload`` pickled as is: what someone who can compute the fingerprint could
+    plant beside a shard."""
+    import io
+    import json
+    buf = io.BytesIO()
+    torch.save(payload, buf)
+    head = json.dumps({"fingerprint": fingerprint, "tag": "planted"}).encode()
+    path.write_bytes(Checkpoint.MAGIC + head + b"\n" + buf.getvalue())
+    return path
+
+
+def test_a_planted_checkpoint_runs_nothing_it_carries(tmp_path):
+    """Checkpoints are read with weights_only=True: a file whose pickle would run code (here:
+    write a marker file) is refused, naming the file, even with the right fingerprint; one of
+    another run, or of the older bare-pickle format, is not read past its header."""
     marker = tmp_path / "ran"
 
     class Evil:
         def __reduce__(self):
             return (Path.write_text, (marker, "code ran"))
-    ck = Checkpoint(tmp_path / "x.ckpt")
-    ck.save({"fingerprint": "other run", "payload": Evil()})
-    with pytest.warns(UserWarning, match="is of another run"):
-        assert Checkpoint(tmp_path / "x.ckpt").load("this run") is None
+    planted = _plant(tmp_path / "x.ckpt", "this run", {"fingerprint": "this run", "elapsed": 0.0, "payload": Evil()})
+    with pytest.raises(ValueError, match=f"^checkpoint {re.escape(str(planted))} holds objects other than tensors"):
+        Checkpoint(planted).load("this run")
     assert not marker.exists()
+    # plain data that names a class outside the package (what pack() would write for one)
+    foreign = _plant(tmp_path / "y.ckpt", "this run", ("object", "os:system", 0, ("dict", False, [])))
+    with pytest.raises(ValueError, match=f"^checkpoint {re.escape(str(foreign))}: names class 'os:system'"):
+        Checkpoint(foreign).load("this run")
+    other = _plant(tmp_path / "z.ckpt", "other run", {"fingerprint": "other run", "payload": Evil()})
+    with pytest.warns(UserWarning, match="is of another run"):
+        assert Checkpoint(other).load("this run") is None
     legacy = tmp_path / "legacy.ckpt"               # a bare pickle (older format): refused unread
     torch.save({"fingerprint": "this run", "payload": Evil()}, legacy)
     with pytest.warns(UserWarning, match="unreadable checkpoint"):
         assert Checkpoint(legacy).load("this run") is None
     assert not marker.exists()
+
+
+def test_a_checkpoint_holds_tensors_and_plain_data_only(tmp_path):
+    """What save() writes loads with weights_only=True, and objects of the package come back
+    with their shared parts shared (an optimiser's network is the network)."""
+    import io
+    from paper_artifact.methods.rl.checkpoint import pack
+    from paper_artifact.nets import BatchedMLP, RowAdam
+    net = BatchedMLP(2, 3, 1, seed=0)
+    opt = RowAdam(net, lr=1e-3)
+    ck = Checkpoint(tmp_path / "s.ckpt")
+    ck.save({"fingerprint": "f", "elapsed": 1.0, "opt": opt, "gen": torch.Generator().manual_seed(3)})
+    body = (tmp_path / "s.ckpt").read_bytes().split(b"\n", 1)[1]
+    torch.load(io.BytesIO(body), weights_only=True)          # plain data: no global needed
+    back = Checkpoint(tmp_path / "s.ckpt").load("f")
+    assert back["opt"].net.weights[0].data_ptr() == back["opt"].buf.data_ptr()   # still views of buf
+    assert torch.equal(back["opt"].net(torch.ones(2, 3)), net(torch.ones(2, 3)))
+    assert torch.equal(torch.rand(3, generator=back["gen"]), torch.rand(3, generator=torch.Generator().manual_seed(3)))
+    with pytest.raises(TypeError, match="not builtins:function"):
+        pack({"f": lambda: 0})
 
 
 def test_the_list_of_bad_inputs_is_documented():
