@@ -28,8 +28,8 @@ from . import experiments_stress as _stress
 from . import manifest as _manifest
 from . import provenance as _prov
 from . import runlog
-from .cli import check_scheduler
-from .files import ROOT, atomic_write, canonical_json, clean_stale, json_digest
+from .cli import check_scheduler, check_workers
+from .files import ROOT, atomic_write, canonical_json, check_writable, clean_stale, json_digest
 # ``run`` looks up ``get_experiment``, ``groups`` and ``run_group`` here: tests replace them here
 from .shard import CHECKPOINT_SECONDS, GROUP, Shard, checkpoint_path, groups, run_group, run_shard, shards
 from .specs import (ALL_METHODS, EXPERIMENTS, POWER, POWER_METHODS, PROFILES, RELEASED_GA, RELEASED_GA_SWEEPS,
@@ -93,7 +93,9 @@ def check_run_args(exp: Experiment, methods=None, workers=1, group=GROUP, schedu
             raise ValueError(f"methods {sorted(unknown)} are not in experiment {exp.name!r}; "
                              f"valid: {', '.join(exp.methods)}")
         exp = dataclasses.replace(exp, methods=tuple(m for m in exp.methods if m in methods))
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+    if scheduler is None:               # local processes: as many as this machine holds
+        check_workers(workers)
+    elif isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be a positive integer, got {workers!r}")
     groups([], group)                       # a bad group size fails before any work
     if scheduler is not None:
@@ -150,6 +152,8 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
         allow_dirty = os.environ.get("L4V_ALLOW_DIRTY") == "1"
     if todo and profile.name == "paper" and _prov.DIRTY and not allow_dirty:
         raise RuntimeError(_DIRTY)
+    if todo:                                      # before any work: a read-only folder fails now
+        check_writable(data_root / profile.name, "the data folder")
     for s in todo:
         if state[s.path(data_root)] == "unfinished":
             warnings.warn(f"recomputing {_manifest._name(s.path(data_root))}: its artifact is missing "
@@ -214,6 +218,8 @@ def run_many(experiments, profile: Profile | str, *, data_root: Path | str | Non
     total = sum(len(t) for _, t in plans)
     if total and profile.name == "paper" and _prov.DIRTY and not allow_dirty:
         raise RuntimeError(_DIRTY)
+    if total:
+        check_writable(data_root / profile.name, "the data folder")
     for s in (s for _, t in plans for s in t):
         if _manifest.check(s, data_root) == "unfinished":
             warnings.warn(f"recomputing {_manifest._name(s.path(data_root))}: its artifact is missing "
@@ -242,8 +248,9 @@ def _compute(units: list, total: int, n_done: int, data_root: Path, log: Path, b
             if scheduler:
                 try:
                     client = stack.enter_context(Client(scheduler, timeout="10s"))
-                except (OSError, TimeoutError) as err:
-                    raise RuntimeError(f"cannot reach the Dask scheduler at {scheduler!r}: {err}") from err
+                except Exception as err:   # whatever the client trips on: one line, the address named
+                    raise RuntimeError(f"cannot use the Dask scheduler at {scheduler!r}: {type(err).__name__}: "
+                                       f"{' '.join(str(err).split())[:200]}") from None
             else:  # this machine's cores, one single-threaded worker process each
                 cluster = stack.enter_context(LocalCluster(
                     n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
@@ -353,13 +360,13 @@ def main(argv=None) -> int:
     run one after the other in this one process, so that what a method caches in a process (a
     pretrained zero-shot policy) is computed once for all of them; with ``--workers N`` or
     ``--scheduler`` they are first computed together (``run_many``)."""
-    from .cli import Parser, positive_int
+    from .cli import Parser, positive_int, workers_int
     ap = Parser(prog="python -m paper_artifact.experiments")
     ap.add_argument("experiment", nargs="+", choices=sorted(EXPERIMENTS))
     ap.add_argument("--profile", default="paper", choices=list(PROFILES))
     ap.add_argument("--scheduler", default=None, help="Dask scheduler address, e.g. tcp://host:8786")
     ap.add_argument("--methods", nargs="+", default=None, help="only these methods")
-    ap.add_argument("--workers", type=positive_int, default=1, help="local worker processes (one per core)")
+    ap.add_argument("--workers", type=workers_int, default=1, help="local worker processes (one per core)")
     ap.add_argument("--group", type=positive_int, default=GROUP,
                     help="DQN/DDPG shards of several settings, or L4V blocks of trials of one setting, "
                          "trained together (1: each alone); same rows either way")
@@ -376,6 +383,7 @@ def main(argv=None) -> int:
     for name in args.experiment:
         exp = get_experiment(name)
         if args.values is not None:
+            args.values = list(dict.fromkeys(args.values))   # a value named twice is computed once
             def match(text):             # "5" picks 5.0: numbers compared as numbers, names as text
                 def same(v):
                     try:
@@ -387,7 +395,7 @@ def main(argv=None) -> int:
             if bad:
                 ap.error(f"--values {bad} are not values of {exp.name} ({exp.param}: "
                          f"{', '.join(map(str, exp.values))})")
-            exp = dataclasses.replace(exp, values=tuple(match(v) for v in args.values))
+            exp = dataclasses.replace(exp, values=tuple(dict.fromkeys(match(v) for v in args.values)))
         try:                            # every argument is checked before any work starts
             exp = check_run_args(exp, args.methods, args.workers, args.group, args.scheduler)
             if args.profile == "paper" and _prov.DIRTY and not args.allow_dirty and missing_shards(exp, args.profile):
@@ -400,14 +408,18 @@ def main(argv=None) -> int:
                 ap.error(f"--arms {bad} are not arms of {exp.name} ({', '.join(exp.arms) or 'it has none'})")
             exp = dataclasses.replace(exp, arms={a: exp.arms[a] for a in args.arms})
         exps.append(exp)
-    if len(exps) > 1 and (args.scheduler or args.workers > 1):    # the workers take every experiment's units at once
-        run_many(exps, args.profile, scheduler=args.scheduler, workers=args.workers, group=args.group,
-                 allow_dirty=args.allow_dirty)
-    for exp in exps:
-        table = run(exp, args.profile, scheduler=args.scheduler, workers=args.workers, group=args.group,
-                    allow_dirty=args.allow_dirty)
-        by = ["method", "arm", "value"] if exp.arms else ["method", "value"]
-        print(exp.name, table.groupby(by, dropna=False).completion_slots.median().to_string(), sep="\n")
+    try:
+        if len(exps) > 1 and (args.scheduler or args.workers > 1):    # the workers take every experiment's units at once
+            run_many(exps, args.profile, scheduler=args.scheduler, workers=args.workers, group=args.group,
+                     allow_dirty=args.allow_dirty)
+        for exp in exps:
+            table = run(exp, args.profile, scheduler=args.scheduler, workers=args.workers, group=args.group,
+                        allow_dirty=args.allow_dirty)
+            by = ["method", "arm", "value"] if exp.arms else ["method", "value"]
+            print(exp.name, table.groupby(by, dropna=False).completion_slots.median().to_string(), sep="\n")
+    except (ValueError, RuntimeError) as err:    # a damaged shard, a full disk, a failed scheduler
+        print(f"{ap.prog}: error: {' '.join(str(err).split())}", file=sys.stderr)
+        return 1
     return 0
 
 

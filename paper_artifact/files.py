@@ -2,34 +2,87 @@
 ever left behind."""
 from __future__ import annotations
 
+import errno
 import os
 import re
 import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["ROOT", "atomic_write", "write_json", "clean_stale", "sha256_file", "canonical_json", "json_digest"]
+__all__ = ["ROOT", "WriteError", "atomic_write", "check_writable", "write_json", "clean_stale", "sha256_file", "canonical_json", "json_digest"]
 
 # the repository (this checkout): data/, figures/, notebooks/, reference/ live under it
 ROOT = Path(__file__).resolve().parent.parent
 
 
+class WriteError(RuntimeError):
+    """A result that could not be written: the disk is full, or the folder is read-only or
+    not ours.  One line naming the file (commands print it as their error)."""
+
+
+def _why(err: BaseException) -> str | None:
+    """What an error of writing a file means, in words, or None if it is not about the disk."""
+    if isinstance(err, OSError) and err.errno in (errno.ENOSPC, errno.EDQUOT):
+        return "the disk is full (no space left on the device)"
+    if isinstance(err, OSError) and err.errno == errno.EROFS:
+        return "its folder is on a read-only file system"
+    if isinstance(err, OSError) and err.errno in (errno.EACCES, errno.EPERM):
+        return "its folder is read-only (permission denied)"
+    if isinstance(err, RuntimeError) and "file write failed" in str(err):   # torch.save's own error
+        return "the file write failed (is the disk full?)"
+    return None
+
+
 def atomic_write(path: Path, write) -> None:
     """``write(tmp)`` a temporary file in the same folder, then rename it to ``path``: a
     reader never sees a half-written result and an interrupted run leaves no partial file
-    (a kill -9 leaves the temporary file, named with the writer's pid: ``clean_stale``)."""
+    (a kill -9 leaves the temporary file, named with the writer's pid: ``clean_stale``).
+    A full disk or a read-only folder raises ``WriteError`` naming ``path``, and nothing
+    is left behind."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f"{path.name}.{os.getpid()}.", suffix=".tmp")
-    os.close(fd)
+    tmp = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f"{path.name}.{os.getpid()}.", suffix=".tmp")
+        os.close(fd)
         write(tmp)
         os.chmod(tmp, 0o644)  # mkstemp makes it private; results are for everyone to read
         os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
+    except BaseException as err:
+        if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
-        raise
+        why = _why(err)
+        if why is None:
+            raise
+        raise WriteError(f"cannot write {_shown(path)}: {why}") from None
+
+
+def _shown(path: Path) -> str:
+    """``path`` relative to the checkout when it is inside it (messages name no machine's layout)."""
+    try:
+        return str(Path(path).resolve().relative_to(ROOT))
+    except ValueError:
+        return str(path)
+
+
+def check_writable(folder, what: str) -> Path:
+    """``folder`` (made if missing) if a file can be written in it, before any work that
+    would write there; else ``WriteError`` naming ``what`` and the folder."""
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        _probe(folder)
+    except OSError as err:
+        why = _why(err) or " ".join(str(err).split())
+        raise WriteError(f"{what} {_shown(folder)} is not writable: {why.replace('its folder is', 'it is')}") from None
+    return folder
+
+
+def _probe(folder: Path) -> None:
+    # a real write: root ignores permission bits, and a read-only mount shows only on writing
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".probe.{os.getpid()}.", suffix=".tmp")
+    os.close(fd)
+    os.unlink(tmp)
 
 
 # <name>.<pid>.<random>.tmp (atomic_write) and .<notebook>.<pid>.partial.ipynb (run.render)

@@ -30,7 +30,7 @@ from .files import ROOT, atomic_write
 from .world import WorldConfig
 
 __all__ = ["BLOCKS", "markdown", "default_table", "sweep_tables", "compute_table", "budget_table", "overhead_table",
-           "schedule_summary", "pages_table", "blocks", "update", "files", "write_all"]
+           "schedule_summary", "pages_table", "input_problems", "blocks", "update", "files", "write_all"]
 
 LABELS = _methods.Attribute("label")     # every method's display label, from the registry
 METHODS = _methods.METHODS               # every registered method, in display order
@@ -330,6 +330,56 @@ def pages_table(profile: str = "paper", data_root=None, executed=None) -> str:
             "counts for the first.")
 
 
+# what the tables read besides the shards: the benchmarks' result files and tab_compute's record
+BENCHMARKS = ("sweep_budget.json", "bench_overhead.json", "bench_schedule.json")
+TABLE_EXPERIMENTS = ("baselines_default", *SWEEP_TITLES, "compute_single")
+
+
+def input_problems(profile: str = "paper", data_root=None, root=None) -> list[str]:
+    """One line per input of the tables that is missing, damaged or stale (empty: every
+    table can be written from complete, current inputs).  A damaged shard raises
+    ``manifest.ShardError`` (reading verifies it); a missing shard, an absent or unreadable
+    benchmark file or record, a record rendered from other shards, or a page never rendered
+    is a line here."""
+    from . import manifest
+    from .claims import records
+    root = Path(root) if root is not None else ROOT
+    data_root = Path(data_root) if data_root is not None else root / "data"
+    out = []
+    if not (data_root / profile / "manifest.csv").exists():
+        return [f"no data for the {profile} profile: {data_root / profile / 'manifest.csv'} does not exist "
+                f"(compute it: ./run_all.sh --profile {profile})"]
+    for name in TABLE_EXPERIMENTS:
+        missing = ex.missing_shards(name, profile, data_root=data_root)
+        if missing:
+            out.append(f"{name}: {len(missing)} shard(s) not computed, e.g. "
+                       f"{missing[0].path(data_root).relative_to(data_root)} (./run_all.sh --profile {profile})")
+    for name in BENCHMARKS:
+        path = root / "benchmarks" / "results" / name
+        try:
+            json.loads(path.read_text())
+        except FileNotFoundError:
+            out.append(f"benchmarks/results/{name}: missing (run benchmarks/{name[:-5]}.py)")
+        except (ValueError, UnicodeDecodeError) as err:
+            out.append(f"benchmarks/results/{name}: not valid JSON ({' '.join(str(err).split())[:80]})")
+    rec = records(profile, data_root=data_root).get("tab_compute")    # a damaged record raises
+    if rec is None:
+        out.append(f"data/{profile}/measured/tab_compute.json: missing (./run_all.sh --profile {profile} "
+                   f"--only tab_compute)")
+    else:
+        changed = manifest.changed_inputs(rec.get("inputs", {}), profile, data_root)
+        if changed or "inputs" not in rec:
+            out.append(f"data/{profile}/measured/tab_compute.json: stale, rendered from other shards than these "
+                       f"({'; '.join(changed[:2]) or 'it lists none'}; ./run_all.sh --profile {profile} "
+                       f"--only tab_compute --no-compute)")
+    executed = root / "notebooks" / "executed" / profile
+    unrendered = [n for n in _page_shards(profile) if not (executed / f"{n}.ipynb").exists()]
+    if unrendered:
+        out.append(f"notebooks/executed/{profile}: {len(unrendered)} page(s) never rendered, e.g. "
+                   f"{unrendered[0]} (./run_all.sh --profile {profile} --only {unrendered[0]})")
+    return out
+
+
 def blocks(profile: str = "paper", data_root=None) -> dict:
     return {"default": default_table(profile, data_root), "sweeps": sweep_tables(profile, data_root),
             "compute": compute_table(profile, data_root), "budget": budget_table(),
@@ -388,9 +438,15 @@ def main(argv=None) -> int:
                     help="the README reports the paper profile only")
     args = ap.parse_args(argv)
     try:
+        problems = input_problems(args.profile)
+        if problems:                 # a table from missing or stale inputs would mislead: none is written
+            more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+            raise ValueError(f"nothing written: {problems[0]}{more}")
         paths = write_all(args.profile)
-    except ValueError as err:        # a damaged shard (manifest.ShardError) or record: nothing written
-        ap.exit(1, f"{ap.prog}: error: {' '.join(str(err).split())}\n")
+    except (ValueError, KeyError, OSError, RuntimeError) as err:
+        # a damaged shard (manifest.ShardError), record or benchmark file: nothing written
+        what = str(err) if isinstance(err, ValueError) else f"{type(err).__name__}: {err}"
+        ap.exit(1, f"{ap.prog}: error: {' '.join(what.split())}\n")
     for path in paths:
         print(path.relative_to(ROOT))
     return 0

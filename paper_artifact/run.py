@@ -35,9 +35,9 @@ from pathlib import Path
 
 from . import experiments as ex
 from . import pages
-from .cli import Parser, check_scheduler, positive_int
+from .cli import Parser, check_scheduler, workers_int
 from .experiments import PROFILES
-from .files import ROOT, atomic_write, clean_stale
+from .files import ROOT, WriteError, atomic_write, check_writable, clean_stale
 from .pages import EXPERIMENTS_OF, NOTEBOOKS  # noqa: F401 (the runner's lists, also read as run.NOTEBOOKS)
 
 KERNEL = "l4v-artifact"
@@ -156,13 +156,19 @@ def main(argv=None) -> int:
     ap.add_argument("--only", nargs="+", choices=NOTEBOOKS, default=list(NOTEBOOKS),
                     help="render only these notebooks")
     ap.add_argument("--scheduler", default=None, help="Dask scheduler address for the experiments")
-    ap.add_argument("--workers", type=positive_int, default=1,
+    ap.add_argument("--workers", type=workers_int, default=1,
                     help="local worker processes for the experiments (e.g. one per core)")
     ap.add_argument("--no-compute", dest="compute", action="store_false",
                     help="compute nothing: render from the finished shards (a partial run says what is missing)")
     ap.add_argument("--allow-dirty", action="store_true",
                     help="write paper-profile shards from a tree with uncommitted changes (recorded as -dirty)")
     args = ap.parse_args(argv)
+    try:                                        # every page writes its record, figures and HTML there
+        for folder, what in ((ROOT / "data" / args.profile, "the data folder"),
+                             (ROOT / "notebooks" / "executed" / args.profile, "the rendered-notebook folder")):
+            check_writable(folder, what)
+    except WriteError as err:
+        ap.error(str(err))
     if args.scheduler is not None and args.compute:
         try:                                    # before any kernel starts
             check_scheduler(args.scheduler)
@@ -175,8 +181,8 @@ def main(argv=None) -> int:
         try:
             ex.run_many(names, args.profile, scheduler=args.scheduler, workers=args.workers,
                         allow_dirty=args.allow_dirty)
-        except RuntimeError as err:
-            print(f"run_all.sh: error: {err}", file=sys.stderr)
+        except (RuntimeError, ValueError) as err:
+            print(f"run_all.sh: error: {' '.join(str(err).split())}", file=sys.stderr)
             return 1
     for name in args.only:
         t0 = time.perf_counter()
@@ -187,13 +193,24 @@ def main(argv=None) -> int:
                            allow_dirty=args.allow_dirty)
             out = render(name, args.profile, scheduler=args.scheduler, workers=args.workers,
                          compute=args.compute, allow_dirty=args.allow_dirty)
-        except RuntimeError as err:
-            print(f"run_all.sh: error: {err}", file=sys.stderr)
+        except (RuntimeError, ValueError) as err:    # a damaged shard, a full disk: one line
+            print(f"run_all.sh: error: {' '.join(str(err).split())}", file=sys.stderr)
             return 1
         print(f"{name}: {out.relative_to(ROOT)} ({time.perf_counter() - t0:.0f} s)")
+    if set(args.only) != set(NOTEBOOKS):
+        # the claims report and the README's tables read every page's results: a run of some
+        # pages leaves them as they are (python -m paper_artifact.claims / report rewrites them)
+        print(f"index: {write_index(args.profile).relative_to(ROOT)}")
+        print(f"claims report and result tables: not rewritten ({len(args.only)} of {len(NOTEBOOKS)} pages "
+              f"rendered; python -m paper_artifact.claims --profile {args.profile} rewrites the report)")
+        return 0
     from . import claims, report  # regenerated from whatever the notebooks recorded
     try:
         # the README's tables first: they verify every shard they read, before anything is written
+        problems = report.input_problems(args.profile) if args.profile == "paper" else []
+        if problems:
+            raise ValueError(f"the result tables would be written from missing or stale inputs, nothing "
+                             f"written: {problems[0]}" + (f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""))
         tables = report.blocks(args.profile) if args.profile == "paper" else None
         for path in claims.write_report(args.profile):
             print(f"claims report: {path.relative_to(ROOT)}")
