@@ -234,9 +234,17 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=None, help="also write the report here")
     args = ap.parse_args(argv)
     root = Path(args.data_root) if args.data_root else ROOT / "data"
-    table = units(root, args.profile) if args.source == "manifest" else units_from_runlog(
-        root / args.profile / "run.log")
-    rep = report(table, args.workers)
+    if not root.is_dir():
+        ap.error(f"--data-root: {root} is not a folder")
+    source = root / args.profile / ("manifest.csv" if args.source == "manifest" else "run.log")
+    if not source.is_file():       # a profile with no data says so
+        ap.error(f"no data for the {args.profile} profile: {source} does not exist (--source {args.source}; "
+                 f"compute some: ./run_all.sh --profile {args.profile})")
+    try:
+        table = units(root, args.profile) if args.source == "manifest" else units_from_runlog(source)
+        rep = report(table, args.workers)
+    except (ValueError, KeyError, OSError) as err:     # a damaged manifest or run log
+        ap.exit(1, f"{ap.prog}: error: {source}: {' '.join(str(err).split())}\n")
     rep["unmeasured_shards"] = unmeasured(root, args.profile)
     print(f"{rep['shards']} measured shards in {rep['units']} units: {rep['core_hours']:.1f} core-hours; "
           f"critical path {rep['critical_path_seconds'] / 3600:.2f} h ({rep['critical_path']}); longest "

@@ -23,7 +23,6 @@ or, where the kernels are not AVX-512, equal to rounding; 1 otherwise.
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
 import sys
@@ -205,21 +204,29 @@ def verify(exp, profile: str = "paper", *, methods=None, values=None, data_root=
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m paper_artifact.verify",
-                                 description="Recompute committed shards and diff them row by row.")
+    from .cli import Parser, workers_int
+    from .files import WriteError, check_writable
+    ap = Parser(prog="python -m paper_artifact.verify", description="Recompute committed shards and diff them row by row.")
     ap.add_argument("experiment", choices=sorted(ex.EXPERIMENTS))
     ap.add_argument("--method", nargs="+", default=None, help="only these methods (default: all of the experiment)")
     ap.add_argument("--values", nargs="+", default=None, help="only these values of the varied parameter")
     ap.add_argument("--profile", default="paper", choices=list(ex.PROFILES))
     ap.add_argument("--data", default=None, help="the committed data folder (default: the repository's data/)")
     ap.add_argument("--scratch", default=None, help="keep the recomputed shards here (default: a temporary folder)")
-    ap.add_argument("--workers", type=int, default=1, help="local worker processes (one per core)")
+    ap.add_argument("--workers", type=workers_int, default=1, help="local worker processes (one per core)")
     args = ap.parse_args(argv)
+    if args.data is not None and not Path(args.data).is_dir():
+        ap.error(f"--data: {args.data} is not a folder")
+    if args.scratch is not None:
+        try:                               # before anything is recomputed into it
+            check_writable(args.scratch, "--scratch")
+        except WriteError as err:
+            ap.error(str(err))
     try:
         results = verify(args.experiment, args.profile, methods=args.method, values=args.values,
                          data_root=args.data, scratch=args.scratch, workers=args.workers)
-    except ValueError as err:
-        print(f"verify: error: {err}", file=sys.stderr)
+    except (ValueError, RuntimeError) as err:      # a damaged shard, a full disk: one line
+        print(f"{ap.prog}: error: {' '.join(str(err).split())}", file=sys.stderr)
         return 2
     print(f"recomputed with commit {COMMIT[:12]}{' (with uncommitted changes)' if DIRTY else ''} on {machine()}, torch's {CPU} kernels "
           + ("(where re-runs were measured bit for bit)" if BITWISE else
