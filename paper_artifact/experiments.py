@@ -18,6 +18,7 @@ import datetime as _dt
 import json
 import os
 import sys
+import time
 import warnings
 from pathlib import Path
 
@@ -29,7 +30,7 @@ from . import manifest as _manifest
 from . import provenance as _prov
 from . import runlog
 from .cli import check_scheduler, check_workers
-from .files import ROOT, atomic_write, canonical_json, check_writable, clean_stale, json_digest
+from .files import ROOT, atomic_write, canonical_json, check_writable, clean_stale, json_digest, lock_holder, try_lock
 # ``run`` looks up ``get_experiment``, ``groups`` and ``run_group`` here: tests replace them here
 from .shard import CHECKPOINT_SECONDS, GROUP, Shard, checkpoint_path, groups, run_group, run_shard, shards
 from .specs import (ALL_METHODS, EXPERIMENTS, POWER, POWER_METHODS, PROFILES, RELEASED_GA, RELEASED_GA_SWEEPS,
@@ -236,8 +237,55 @@ def run_many(experiments, profile: Profile | str, *, data_root: Path | str | Non
     return total
 
 
-def _compute(units: list, total: int, n_done: int, data_root: Path, log: Path, bar, *, scheduler=None,
-             workers: int = 1, progress: bool = True, allow_dirty: bool = False) -> None:
+LOCK_POLL = 5.0     # seconds between two looks at shards another run is computing
+
+
+def lock_path(shard: Shard, data_root: Path) -> Path:
+    """The lock file of a shard: held (``files.try_lock``) by the run computing it."""
+    return Path(data_root) / shard.profile / "locks" / shard.method / f"{shard.path(data_root).stem}.lock"
+
+
+def _compute(units: list, total: int, n_done: int, data_root: Path, log: Path, bar, **kw) -> None:
+    """Compute and save ``units`` (groups of shards), each under the locks of its shards, so
+    that two runs on one data folder never compute the same shard: a unit another run holds
+    is left for later; once this run has nothing else, it waits for it, and computes only
+    what that run did not finish (a killed run's locks are free at once)."""
+    pending, said = list(units), set()
+    while pending:
+        mine, others = [], []
+        with contextlib.ExitStack() as held:
+            for g in pending:
+                locks = [try_lock(lock_path(s, data_root)) for s in g]
+                if all(locks):
+                    for f in locks:
+                        held.callback(f.close)
+                    mine.append(g)
+                else:
+                    for f in filter(None, locks):
+                        f.close()
+                    others.append(g)
+            # under the locks: what another run finished since this one looked is read, not redone
+            todo = [[s for s in g if _manifest.check(s, data_root) != "finished"] for g in mine]
+            skipped = sum(len(g) - len(t) for g, t in zip(mine, todo))
+            bar.update(skipped)
+            n_done += skipped
+            todo = [t for t in todo if t]
+            if todo:
+                _compute_units(todo, total, n_done, data_root, log, bar, **kw)
+                n_done += sum(map(len, todo))
+        pending = others
+        if pending and not mine:
+            s = pending[0][0]
+            if s.key not in said:
+                said.add(s.key)
+                print(f"waiting for another run (pid {lock_holder(lock_path(s, data_root))}) computing "
+                      f"{_manifest._name(s.path(data_root))} and {sum(map(len, pending)) - 1} more shard(s)",
+                      file=sys.stderr)
+            time.sleep(LOCK_POLL)
+
+
+def _compute_units(units: list, total: int, n_done: int, data_root: Path, log: Path, bar, *, scheduler=None,
+                   workers: int = 1, progress: bool = True, allow_dirty: bool = False) -> None:
     """Compute and save ``units`` (groups of shards): in this process, or on a Dask cluster
     (``scheduler``, or ``workers`` local processes) with every unit submitted at once.
     ``total``/``n_done``: the run log's count of the shards the caller is computing."""

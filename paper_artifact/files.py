@@ -3,13 +3,14 @@ ever left behind."""
 from __future__ import annotations
 
 import errno
+import fcntl
 import os
 import re
 import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["ROOT", "WriteError", "atomic_write", "check_writable", "write_json", "clean_stale", "sha256_file", "canonical_json", "json_digest"]
+__all__ = ["ROOT", "WriteError", "atomic_write", "check_writable", "try_lock", "lock_holder", "write_json", "clean_stale", "sha256_file", "canonical_json", "json_digest"]
 
 # the repository (this checkout): data/, figures/, notebooks/, reference/ live under it
 ROOT = Path(__file__).resolve().parent.parent
@@ -151,3 +152,31 @@ def json_digest(values) -> str:
     import hashlib
     import json
     return hashlib.sha256(json.dumps(values, sort_keys=True).encode()).hexdigest()
+
+
+def try_lock(path: Path):
+    """An exclusive lock on ``path`` (made if missing, naming this process's pid), held until
+    the returned file is closed; None if another process holds it.  ``fcntl.flock``: the
+    kernel releases it when its holder exits, however it exits, so a lock file left by a
+    dead process is free and simply taken over."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    f = open(path, "a+")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.close()
+        return None
+    f.seek(0)
+    f.truncate()
+    f.write(f"{os.getpid()}\n")
+    f.flush()
+    return f
+
+
+def lock_holder(path: Path) -> str:
+    """The pid a lock file names (its last holder), or '?'."""
+    try:
+        return Path(path).read_text().strip() or "?"
+    except OSError:
+        return "?"
