@@ -148,6 +148,11 @@ def write_index(profile: str, *, out_root: Path | None = None, root: Path = ROOT
     return path
 
 
+def _has_data(profile: str) -> bool:
+    """Whether any shard of ``profile`` was ever finished here (its manifest exists)."""
+    return (ROOT / "data" / profile / "manifest.csv").exists()
+
+
 def main(argv=None) -> int:
     ap = Parser(prog="run_all.sh", description="Regenerate every figure and table of the paper.",
                 hint=f" (profiles: {', '.join(PROFILES)}; notebooks: {', '.join(NOTEBOOKS)})")
@@ -169,6 +174,9 @@ def main(argv=None) -> int:
             check_writable(folder, what)
     except WriteError as err:
         ap.error(str(err))
+    if not args.compute and not _has_data(args.profile):
+        ap.error(f"--no-compute: no data for the {args.profile} profile (data/{args.profile}/manifest.csv does "
+                 f"not exist): compute it first, without --no-compute")
     if args.scheduler is not None and args.compute:
         try:                                    # before any kernel starts
             check_scheduler(args.scheduler)

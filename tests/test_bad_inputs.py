@@ -79,6 +79,8 @@ CLI = [
     ("run-scheduler-dask-shaped", run.main, ["--scheduler", "{shaped}"],
      "is not a Dask scheduler (its first message is not a Dask handshake)"),
     ("run-workers-huge", run.main, ["--workers", "100000"], "--workers: must be at most"),
+    ("run-no-data", run.main, ["--profile", "quick", "--no-compute", "--only", "l4v_default"],
+     "--no-compute: no data for the quick profile"),
     ("exp-unknown", ex.main, ["nope"], "invalid choice: 'nope'"),
     ("exp-methods-unknown", ex.main, ["l4v_default", "--profile", "smoke", "--methods", "ppo"],
      "methods ['ppo'] are not in experiment 'l4v_default'"),
@@ -119,6 +121,7 @@ CLI = [
 @pytest.mark.parametrize("case, main, args, says", CLI, ids=[c[0] for c in CLI])
 def test_cli_misuse_is_one_line_before_any_work(case, main, args, says, servers, capsys, monkeypatch):
     monkeypatch.setattr(cli, "SCHEDULER_DEADLINE", 1.0)
+    monkeypatch.setattr(run, "_has_data", lambda profile: profile != "quick")   # quick never computed here
     monkeypatch.setattr(run, "render", lambda *a, **k: pytest.fail("a notebook was started"))
     monkeypatch.setattr(ex, "run", lambda *a, **k: pytest.fail("work was started"))
     t0 = time.monotonic()

@@ -87,6 +87,7 @@ def test_runner_computes_before_rendering_and_not_with_no_compute(monkeypatch, t
                      ("run", "baselines_default", "smoke"), ("run", "compute_single", "smoke"),
                      ("render", "tab_compute")]
     calls.clear()
+    monkeypatch.setattr(run, "_has_data", lambda profile: True)    # a render of what is there
     assert run.main(["--profile", "smoke", "--only", "l4v_default", "--no-compute"]) == 0
     assert calls == [("render", "l4v_default")]
     # with workers, every page's experiments first as one pool (then each page finds them cached);
