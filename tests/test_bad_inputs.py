@@ -50,7 +50,7 @@ def servers(tmp_path_factory):
     http, http_addr = _server(b"HTTP/1.1 400 Bad Request\r\nContent-Length: 0\r\n\r\n")
     silent, silent_addr = _server(None)
     # framed as Dask frames its messages (a length, a frame count, frame lengths), but the
-    # frame is not a handshake: Client used to fail on it with an IndexError
+    # frame is not a handshake (Client would fail on it deep inside with an IndexError)
     junk = struct.pack("<QQ", 1, 4) + b"\x00\x01\x02\x03"
     shaped, shaped_addr = _server(struct.pack("<Q", len(junk)) + junk)
     with socket.socket() as s:
@@ -263,7 +263,7 @@ EXPERIMENT = [
 
 @pytest.mark.parametrize("kw, says", EXPERIMENT, ids=[str(k) for k, _ in EXPERIMENT])
 def test_trial_counts_are_refused_not_defaulted(kw, says):
-    """0 used to mean the profile's count and -2 made a shard of -2 trials."""
+    """A count is given or left out (None), never 0 meaning "the profile's" or below 1."""
     with pytest.raises(ValueError, match=says):
         ex.Experiment("x", methods=("tsp",), **kw)
     with pytest.raises(ValueError, match=r"^Profile 'p': trials must be a positive integer, got 0$"):
