@@ -166,8 +166,36 @@ def verified_table(shard, data_root: Path) -> pd.DataFrame:
         problems.append(f"content checksum {sha[:12]}, the manifest lists {e['csv_sha256'][:12]}")
     if problems:
         raise ShardError(f"shard {name} is damaged: " + "; ".join(problems))
+    pt = path.with_suffix(".pt")
+    if _pt_sha(pt) == e["pt_sha256"]:      # an unfinished shard's rows are recomputed or refused
+        _consistent(shard, table, name, pt, (sha, e["pt_sha256"]))
     INPUTS[f"{shard.profile}/{_rel(shard, data_root)}"] = sha
     return table
+
+
+_CONSISTENT: set = set()   # (CSV checksum, artifact checksum) pairs whose rows agree with their trajectories
+
+
+def _consistent(shard, table: pd.DataFrame, name: str, pt: Path, shas: tuple) -> None:
+    """Raise ``ShardError`` unless every row of ``table`` agrees with the trajectories of
+    its artifact ``pt`` (``consistency.problems``), naming the trial and the column."""
+    if shas in _CONSISTENT:
+        return
+    from . import consistency
+    problems = consistency.problems(shard, table, _load_pt(pt))
+    if problems:
+        more = f" (and {len(problems) - 3} more)" if len(problems) > 3 else ""
+        raise ShardError(f"shard {name}: its rows disagree with the trajectories of {pt.name}: "
+                         + "; ".join(problems[:3]) + more)
+    _CONSISTENT.add(shas)
+
+
+def _load_pt(pt: Path):
+    import torch
+    try:
+        return torch.load(pt, weights_only=True)
+    except Exception as err:  # cut, not a torch file, or not plain tensors and data
+        raise ShardError(f"artifact {_name(pt)} is unreadable ({type(err).__name__})") from None
 
 
 def check(shard, data_root: Path) -> str:

@@ -44,13 +44,14 @@ class Solution:
 
 def mission_metrics(scenarios: Scenarios, world: WorldConfig, roll: Rollout, *,
                     train_seconds, exec_seconds, updates, noise=None,
-                    first: int = 0, rollout: int = 0, allocation: str = "equal") -> pd.DataFrame:
+                    first: int = 0, rollout: int = 0, allocation: str = "equal", bound: bool = True) -> pd.DataFrame:
     """Per-scenario metrics of executed rollouts (``roll`` covers at least the mission).
 
     ``noise`` is the channel draw the rollouts were executed on (``rollout`` numbers it
     among a trial's evaluation draws).  ``allocation="free"`` for a method that allocates
     the radio itself: a user can then receive up to N times the equal-split rate, and only
-    the free-allocation lower bound is a bound."""
+    the free-allocation lower bound is a bound.  ``bound=False``: ``lower_bound`` is NaN (the
+    trajectory's metrics alone, as ``consistency`` re-derives them from a saved rollout)."""
     T = completion_slots(roll.backlog, world)                     # [B]
     B, Tp1 = roll.positions.shape[:2]
     steps = torch.linalg.vector_norm(roll.positions[:, 1:] - roll.positions[:, :-1], dim=-1)
@@ -69,7 +70,8 @@ def mission_metrics(scenarios: Scenarios, world: WorldConfig, roll: Rollout, *,
         "rollout": rollout,
         "completion_slots": T.numpy(),
         "success": (roll.backlog[:, 1:world.horizon + 1].sum(-1) < world.done_threshold).any(1).numpy(),
-        "lower_bound": completion_lower_bound(scenarios, world, noise=noise, allocation=allocation).numpy(),
+        "lower_bound": completion_lower_bound(scenarios, world, noise=noise, allocation=allocation).numpy()
+        if bound else np.full(B, np.nan),
         "delivered": delivered.numpy(),
         "avg_rate": (delivered / T.double()).numpy(),
         "energy": energy.numpy(),
@@ -84,7 +86,7 @@ def mission_metrics(scenarios: Scenarios, world: WorldConfig, roll: Rollout, *,
 
 def fleet_mission_metrics(scenarios: Scenarios, world: WorldConfig, roll, q0: torch.Tensor, *,
                           train_seconds, exec_seconds, updates, noise=None, first: int = 0, rollout: int = 0,
-                          allocation: str = "equal", formation: int = 0) -> pd.DataFrame:
+                          allocation: str = "equal", formation: int = 0, bound: bool = True) -> pd.DataFrame:
     """``mission_metrics`` of M AAVs (``fleet.FleetRollout``, from ``q0 [B,M,2]``, on ``noise
     [B,T,M,N,3]``), plus ``fleet_distance`` (every AAV's path up to completion or the cap,
     summed; also ``path_length``), ``min_separation`` (the smallest inter-AAV distance over
@@ -100,7 +102,7 @@ def fleet_mission_metrics(scenarios: Scenarios, world: WorldConfig, roll, q0: to
     M = roll.positions.shape[2]
     m = mission_metrics(scenarios, world, roll.aav(0), train_seconds=train_seconds, exec_seconds=exec_seconds,
                         updates=updates, noise=None if noise is None else noise[:, :, 0], first=first,
-                        rollout=rollout, allocation=allocation)
+                        rollout=rollout, allocation=allocation, bound=bound)
     T = torch.as_tensor(m.completion_slots.to_numpy().copy())
     if M > 1:
         steps = torch.linalg.vector_norm(roll.positions[:, 1:] - roll.positions[:, :-1], dim=-1).double()
@@ -108,7 +110,8 @@ def fleet_mission_metrics(scenarios: Scenarios, world: WorldConfig, roll, q0: to
         m["energy"] = (energy_per_slot(steps, world) * live).sum((1, 2)).numpy()
         m["path_length"] = (steps * live).sum((1, 2)).numpy()
         m["max_step"] = (steps * live).amax((1, 2)).numpy()
-        m["lower_bound"] = fleet.lower_bound(scenarios, world, q0, noise=noise, allocation=allocation).numpy()
+        if bound:
+            m["lower_bound"] = fleet.lower_bound(scenarios, world, q0, noise=noise, allocation=allocation).numpy()
     m["fleet_distance"] = m.path_length
     sep = fleet.separation(roll.positions.double())
     t = torch.arange(sep.shape[1])[None, :]

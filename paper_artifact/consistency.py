@@ -1,0 +1,117 @@
+"""Rows that agree with their trajectories: a shard's table re-derived from its ``.pt``.
+
+Every metric of a row that follows from the executed mission (completion slot, success,
+delivered data, average rate, energy, path length, largest step; for a fleet or a no-fly
+mission also the fleet distance, clearance and collision) is computed by the one scorer
+(``solution.mission_metrics``, ``solution.fleet_mission_metrics``) from the positions and
+backlog saved beside the row.  The trajectories themselves are checked against the world
+model: they start where the shard's seeded scenario starts, with its demand, and no step
+is longer than ``v_max``.  An edited row then fails by name (shard, trial, column); a
+forgery has to rewrite the trajectories as well, consistently with the world model, which
+is a re-computation (``verify`` re-runs it from the seed).
+
+Not re-derived: the lower bound (a function of the scenario and the channel draw, not of
+the trajectory), ``min_separation`` (it depends on the fleet's formation slots), timings,
+training counters and the planners' own diagnostics (tour length, turn variation).
+"""
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+import pandas as pd
+import torch
+
+__all__ = ["DERIVED", "problems"]
+
+# The columns re-derived, where a row carries them.
+DERIVED = ("completion_slots", "success", "delivered", "avg_rate", "energy", "path_length", "max_step",
+           "fleet_distance", "min_clearance", "collided", "completion_raw")
+
+RTOL = 1e-9        # the same float64 arithmetic on the same saved floats: agreement to rounding
+ATOL = 1e-9        # a value near 0, where a relative tolerance means nothing
+STEP_RTOL = 1e-6   # v_max itself rounded to float32; the positions' own rounding is added (_step_tol)
+
+
+def _scenarios(shard):
+    """The shard's seeded scenarios, drawn as its method draws them (``shard.run_group``)."""
+    from . import methods
+    from .world import sample_scenarios
+    solve = methods.get(shard.method).solve
+    sample = getattr(sys.modules[solve.__module__], "sample_scenarios", sample_scenarios)
+    return sample(shard.world, shard.n, shard.seed, first=shard.first)
+
+
+def _rows(traj: torch.Tensor, n: int, per_trial: int) -> torch.Tensor:
+    """``traj`` with one leading row per table row: a rollout axis after the scenario axis
+    (``[n, R, ...]``) is flattened, trial-major like the table."""
+    if traj.dim() >= 4 and tuple(traj.shape[:2]) == (n, per_trial):
+        return traj.flatten(0, 1)
+    return traj
+
+
+def derived(shard, table: pd.DataFrame, artifacts: dict) -> pd.DataFrame:
+    """The scorer's metrics of the trajectories in ``artifacts`` (one row per table row)."""
+    from .fleet import FleetRollout, starts
+    from .solution import fleet_mission_metrics, mission_metrics
+    from .world import Rollout
+    traj = artifacts["trajectories"]
+    per_trial = len(table) // shard.n
+    positions = _rows(traj["positions"], shard.n, per_trial)
+    backlog = _rows(traj["backlog"], shard.n, per_trial)
+    scen = _scenarios(shard)
+    if per_trial > 1:
+        scen = scen[torch.arange(shard.n).repeat_interleave(per_trial)]
+    kw = dict(train_seconds=0.0, exec_seconds=0.0, updates=0, first=shard.first, bound=False)
+    if "collided" in table:          # a fleet (or one AAV among obstacles): [B, T+1, M, 2]
+        if positions.dim() == 3:
+            positions = positions.unsqueeze(2)
+        roll = FleetRollout(positions, backlog, None)
+        m = fleet_mission_metrics(scen, shard.world, roll, starts(scen, positions.shape[2]), **kw)
+    else:
+        m = mission_metrics(scen, shard.world, Rollout(positions, backlog, None), **kw)
+    m["_start"] = (positions[:, 0].reshape(len(positions), -1, 2) == scen.start.unsqueeze(1)).all((1, 2)).numpy()
+    m["_demand"] = (backlog[:, 0] == scen.demand).all(1).numpy()
+    q = positions.double()           # the steps of the saved float32 positions, without new rounding
+    step = torch.linalg.vector_norm(q[:, 1:] - q[:, :-1], dim=-1)
+    m["_step"] = step.reshape(len(step), -1).amax(1).numpy()
+    m["_step_tol"] = (4 * torch.finfo(positions.dtype).eps * q.abs().reshape(len(q), -1).amax(1)).numpy()
+    return m
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, (bool, np.bool_)) or isinstance(b, (bool, np.bool_)):
+        return bool(a) == bool(b)
+    a, b = float(a), float(b)
+    if math.isnan(a) or math.isnan(b):
+        return math.isnan(a) and math.isnan(b)
+    return math.isclose(a, b, rel_tol=RTOL, abs_tol=ATOL)
+
+
+def problems(shard, table: pd.DataFrame, artifacts: dict) -> list[str]:
+    """How the rows of ``table`` disagree with the trajectories of ``artifacts``: one line
+    per (trial, column), e.g. ``trial 3 (rollout 0): completion_slots 40, its trajectory
+    gives 87``."""
+    traj = artifacts.get("trajectories") if isinstance(artifacts, dict) else None
+    if not isinstance(traj, dict) or not {"positions", "backlog"} <= set(traj):
+        return ["the artifact holds no trajectories (positions, backlog) to check the rows against"]
+    try:
+        m = derived(shard, table, artifacts)
+    except (RuntimeError, IndexError, ValueError) as err:   # shapes that fit no table of this shard
+        return [f"its trajectories do not fit its rows ({type(err).__name__}: {str(err).splitlines()[0]})"]
+    out = []
+    rollout = table["rollout"] if "rollout" in table else None
+    for i in range(len(table)):
+        where = f"trial {table['scenario'].iloc[i]}" + (
+            f" (rollout {rollout.iloc[i]})" if rollout is not None and len(table) > shard.n else "")
+        if not m["_start"].iloc[i]:
+            out.append(f"{where}: trajectory does not start at its scenario's start")
+        if not m["_demand"].iloc[i]:
+            out.append(f"{where}: backlog does not start at its scenario's demand")
+        if m["_step"].iloc[i] > shard.world.v_max * (1 + STEP_RTOL) + m["_step_tol"].iloc[i]:
+            out.append(f"{where}: trajectory has a step of {m['_step'].iloc[i]:.6g} > v_max {shard.world.v_max}")
+        for col in DERIVED:
+            if col in table and col in m and not _same(table[col].iloc[i], m[col].iloc[i]):
+                out.append(f"{where}: {col} {table[col].iloc[i]}, its trajectory gives {m[col].iloc[i]}")
+    return out
