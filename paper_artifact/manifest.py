@@ -20,7 +20,7 @@ two): killed anywhere, the shard is missing or unfinished, never unlisted.  The 
 rewritten whole (atomically) under an exclusive lock, so concurrent runs on one file system
 never lose each other's entries; Dask workers never write it, the submitting process does.
 
-    python -m paper_artifact.manifest --profile paper --check        # verify every shard
+    python -m paper_artifact.manifest --profile paper                # verify every shard
     python -m paper_artifact.manifest --profile paper --add-missing  # adopt unlisted finished shards
 """
 from __future__ import annotations
@@ -30,6 +30,8 @@ import csv
 import fcntl
 import hashlib
 import io
+import re
+import subprocess
 import sys
 from pathlib import Path
 
@@ -73,21 +75,99 @@ def _rel(shard, data_root: Path) -> str:
 
 _CACHE: dict = {}
 
+# What a manifest row holds: ``<method>/<key>__trials<first>-<last>.csv``, 64-hex checksums.
+_FILE = re.compile(r"([A-Za-z0-9_.-]+)/([0-9a-f]{12})__trials([0-9]+)-([0-9]+)\.csv")
+_SHA = re.compile(r"[0-9a-f]{64}")
+
+
+def _damaged(path: Path, why: str) -> ShardError:
+    return ShardError(f"manifest {_name(path)} is damaged: {why} (restore it with: git checkout HEAD -- "
+                      f"{_name(path)}, or from a copy of the repository)")
+
+
+def _junk(row: dict) -> str | None:
+    """Why a manifest row is not one the code writes (``_entry``), or None."""
+    if None in row:
+        return f"{len(row[None])} field(s) more than the {len(COLUMNS)} columns"
+    if any(v is None for v in row.values()):
+        return f"{sum(v is not None for v in row.values())} of the {len(COLUMNS)} fields"
+    name = _FILE.fullmatch(row["file"])
+    if name is None:
+        return f"file {row['file']!r} is not <method>/<key>__trials<first>-<last>.csv"
+    for col in ("first", "rows"):
+        if not row[col].isdigit():
+            return f"{col} {row[col]!r} is not a whole number"
+    if row["key"] != name.group(2) or row["first"] != name.group(3):
+        return f"key {row['key']!r} and first {row['first']!r} are not those of its file {row['file']}"
+    for col in ("csv_sha256", "pt_sha256"):
+        if not _SHA.fullmatch(row[col]):
+            return f"{col} {row[col]!r} is not a SHA-256"
+    try:
+        float(row["wall_seconds"] or 0)
+    except ValueError:
+        return f"wall_seconds {row['wall_seconds']!r} is not a number"
+    return None
+
+
+def _read(path: Path) -> dict:
+    """``{file: entry}`` of the manifest at ``path``; a file that is not one the code writes
+    (not UTF-8, not CSV, other columns, a junk or repeated row) raises ``ShardError``."""
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise _damaged(path, f"not UTF-8 text (byte {err.start})") from None
+    reader = csv.DictReader(io.StringIO(text, newline=""))
+    out = {}
+    try:
+        if reader.fieldnames != COLUMNS:
+            raise _damaged(path, "empty, no header" if reader.fieldnames is None else
+                           f"columns {reader.fieldnames}, expected {COLUMNS}")
+        for row in reader:
+            why = _junk(row) or (f"{row['file']} listed twice" if row["file"] in out else None)
+            if why:
+                raise _damaged(path, f"line {reader.line_num}: {why}")
+            out[row["file"]] = row
+    except csv.Error as err:
+        raise _damaged(path, f"line {reader.line_num}: not CSV ({err})") from None
+    return out
+
+
+def _at_head(path: Path) -> set | None:
+    """The files the manifest at ``path`` lists as committed at git HEAD; None where git,
+    a repository or a committed manifest is not there to compare with."""
+    slot = ("head", str(path))
+    if slot not in _CACHE:
+        try:
+            out = subprocess.run(["git", "-C", str(path.parent), "show", f"HEAD:./{path.name}"],
+                                 capture_output=True, timeout=60)
+            ok = out.returncode == 0
+        except (OSError, subprocess.SubprocessError):
+            ok = False
+        _CACHE[slot] = ({r.get("file") for r in csv.DictReader(io.StringIO(out.stdout.decode("utf-8", "replace")))}
+                        if ok else None)
+    return _CACHE[slot]
+
 
 def entries(data_root: Path, profile: str) -> dict:
-    """``{file: entry}`` of the manifest (empty if there is none yet)."""
+    """``{file: entry}`` of the manifest (empty if there is none yet).  A damaged manifest
+    raises ``ShardError``: unreadable or junk rows (``_read``), or fewer entries than the
+    manifest committed at git HEAD (a cut or truncated file; where git is available)."""
     path = manifest_path(data_root, profile)
     try:
         st = path.stat()
     except FileNotFoundError:
-        return {}
-    stamp, slot = (st.st_mtime_ns, st.st_size), ("manifest", str(path))
-    if _CACHE.get(slot, (None,))[0] != stamp:
-        with open(path, newline="") as f:
-            rows = list(csv.DictReader(f))
-        if rows and set(rows[0]) != set(COLUMNS):
-            raise ShardError(f"{_name(path)}: columns {sorted(rows[0])}, expected {COLUMNS}")
-        _CACHE[slot] = (stamp, {r["file"]: r for r in rows})
+        st = None
+    stamp, slot = (None if st is None else (st.st_mtime_ns, st.st_size)), ("manifest", str(path))
+    if _CACHE.get(slot, (None,))[0] != stamp or stamp is None:
+        rows = {} if st is None else _read(path)
+        head = _at_head(path) if path.parent.is_dir() else None
+        lost = sorted((head or set()) - set(rows))
+        if lost:
+            raise _damaged(path, ("missing" if st is None else f"{len(rows)} entries") + f", the manifest "
+                           f"at git HEAD lists {len(head)}: {len(lost)} of them absent (first {lost[0]})")
+        if st is None:
+            return {}
+        _CACHE[slot] = (stamp, rows)
     return _CACHE[slot][1]
 
 
@@ -258,12 +338,33 @@ def _known(profile: str, data_root: Path) -> dict:
     return out
 
 
+def _commit_problem(table: pd.DataFrame) -> str | None:
+    """Why the commit a shard's rows record is not one of this repository's, or None (also
+    where git is not there to ask)."""
+    commits = sorted(set(table["git_commit"].astype(str))) if "git_commit" in table else []
+    if len(commits) != 1:
+        return f"its rows record {len(commits)} commits {commits[:3]}, expected one"
+    sha = commits[0].removesuffix("-dirty")
+    try:
+        known = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--git-dir"], capture_output=True,
+                               timeout=60).returncode == 0
+        if known and (not re.fullmatch(r"[0-9a-f]{40}", sha) or subprocess.run(
+                ["git", "-C", str(ROOT), "cat-file", "-e", f"{sha}^{{commit}}"], capture_output=True,
+                timeout=60).returncode != 0):
+            return f"its rows record commit {commits[0]!r}, not a commit of this repository"
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return None
+
+
 def add_missing(profile: str, data_root: Path | None = None) -> tuple[list[str], list[str]]:
     """Adopt finished shards that have no manifest entry (e.g. written by code before the
     manifest): each must be a shard of this code's experiments, with the rows, scenario
-    indices and shard key its spec says, and an artifact that loads.  Returns
-    ``(added, refused)``; ``refused`` says why for each."""
-    import torch
+    indices and shard key its spec says, rows recorded at one commit of this repository,
+    and an artifact that loads and whose trajectories give its rows (``consistency``).
+    Returns ``(added, refused)``; ``refused`` says why for each.  A damaged manifest
+    (``entries``) raises ``ShardError`` before anything is adopted."""
+    from . import consistency
     data_root = Path(data_root) if data_root is not None else ROOT / "data"
     listed, known = entries(data_root, profile), _known(profile, data_root)
     added, refused, new = [], [], []
@@ -281,11 +382,17 @@ def add_missing(profile: str, data_root: Path | None = None) -> tuple[list[str],
         except ShardError as err:
             refused.append(str(err))
             continue
-        problems = _problems(shard, table)
+        problems = _problems(shard, table) + [p for p in [_commit_problem(table)] if p]
         try:
-            torch.load(path.with_suffix(".pt"), weights_only=True)
-        except Exception as err:  # missing, cut, not a torch file
-            problems.append(f"artifact unreadable ({type(err).__name__})")
+            art = _load_pt(path.with_suffix(".pt"))
+        except ShardError:                    # missing, cut, not a torch file
+            problems.append("artifact unreadable")
+        else:
+            if not problems:
+                bad = consistency.problems(shard, table, art)
+                if bad:
+                    problems.append(f"its rows disagree with the trajectories of {path.with_suffix('.pt').name}: "
+                                    + "; ".join(bad[:3]) + (f" (and {len(bad) - 3} more)" if len(bad) > 3 else ""))
         if problems:
             refused.append(f"{_name(path)}: " + "; ".join(problems))
             continue
@@ -357,23 +464,36 @@ def main(argv=None) -> int:
     from .cli import Parser
     from .experiments import PROFILES
     ap = Parser(prog="python -m paper_artifact.manifest",
-                                 description="Verify the shards of a profile against its manifest.")
+                description="Verify the shards of a profile against its manifest and their trajectories.")
     ap.add_argument("--profile", default="paper", choices=list(PROFILES))
+    ap.add_argument("--data", default=None, help="the data folder (default: the repository's data/)")
     ap.add_argument("--add-missing", action="store_true",
                     help="adopt finished shards that have no manifest entry (after verifying them)")
     args = ap.parse_args(argv)
-    if args.add_missing:
-        added, refused = add_missing(args.profile)
-        for a in added:
-            print(f"added: {a}")
-        for r in refused:
-            print(f"refused: {r}", file=sys.stderr)
-        print(f"{len(added)} added, {len(refused)} refused")
-        return 1 if refused else 0
-    problems = verify_all(args.profile)
+    data_root = Path(args.data) if args.data is not None else ROOT / "data"
+    try:
+        if not manifest_path(data_root, args.profile).exists() and not any(
+                (data_root / args.profile / "shards").glob("*/*.csv")):
+            entries(data_root, args.profile)      # a committed manifest that is gone is damage, not "no data"
+            print(f"profile {args.profile} has no data: no {_name(manifest_path(data_root, args.profile))} and "
+                  f"no shards (compute them with: ./run_all.sh --profile {args.profile})", file=sys.stderr)
+            return 1
+        if args.add_missing:
+            added, refused = add_missing(args.profile, data_root)
+            for a in added:
+                print(f"added: {a}")
+            for r in refused:
+                print(f"refused: {r}", file=sys.stderr)
+            print(f"{len(added)} added, {len(refused)} refused")
+            return 1 if refused else 0
+        problems = verify_all(args.profile, data_root)
+        listed = len(entries(data_root, args.profile))
+    except ShardError as err:                    # a damaged manifest: nothing verified, nothing adopted
+        print(err, file=sys.stderr)
+        return 1
     for p in problems:
         print(p, file=sys.stderr)
-    print(f"{len(entries(ROOT / 'data', args.profile))} shards listed; {len(problems)} problem(s)")
+    print(f"{listed} shards listed; {len(problems)} problem(s)")
     return 1 if problems else 0
 
 

@@ -142,8 +142,10 @@ def test_the_committed_paper_shards_match_their_manifest():
 def test_concurrent_manifest_writers_lose_no_entry(tmp_path):
     """Processes adding entries at once: every one is listed (the lock and atomic rewrite)."""
     code = ("import sys; from paper_artifact import manifest as m; from pathlib import Path\n"
-            "for i in range(20): m._add(Path(sys.argv[1]), 'test', [dict(file=f'x/{sys.argv[2]}-{i}.csv', "
-            "**{c: '' for c in m.COLUMNS if c != 'file'})])")
+            "key = f'{int(sys.argv[2]):012x}'\n"
+            "for i in range(20): m._add(Path(sys.argv[1]), 'test', [dict(file=f'x/{key}__trials{i}-{i}.csv', "
+            "key=key, first=i, rows=1, csv_sha256='0' * 64, pt_sha256='0' * 64, "
+            "**{c: '' for c in ('experiment', 'method', 'setting', 'commit', 'wall_seconds')})])")
     procs = [subprocess.Popen([sys.executable, "-c", code, str(tmp_path), str(k)], cwd=ROOT) for k in range(3)]
     assert all(p.wait(timeout=120) == 0 for p in procs)
     assert len(manifest.entries(tmp_path, "test")) == 60
