@@ -17,7 +17,7 @@ from pathlib import Path
 from .files import ROOT
 
 __all__ = ["ROOT", "SOURCES", "COMMIT", "DIRTY", "git_commit", "source_commit", "sources_dirty", "cpu_model", "machine", "machines", "record",
-           "speed_probe"]
+           "kernels", "kernels_available", "blas", "speed_probe"]
 
 SOURCES = ("paper_artifact", ":(glob)notebooks/*.ipynb", "environment.lock", "pyproject.toml")
 
@@ -78,6 +78,45 @@ def machines(rows) -> str:
     return "; ".join(sorted(set(rows.machine.dropna()))) if "machine" in rows else "not recorded"
 
 
+def kernels() -> str:
+    """The instruction set of the vector kernels torch runs in this process (``AVX2``,
+    ``AVX512``, ``DEFAULT``): chosen once per process, by the CPU or by
+    ``ATEN_CPU_CAPABILITY`` (which the package sets to ``avx2`` unless it is set)."""
+    import torch
+    return torch.backends.cpu.get_cpu_capability()
+
+
+# what torch's ATen needs of the CPU for each kernel set (its cpuinfo checks)
+_NEEDS = {"AVX512": ("avx512vl", "avx512bw", "avx512dq", "fma"), "AVX2": ("avx2", "fma")}
+
+
+def kernels_available(flags: str | None = None) -> tuple[str, ...]:
+    """The kernel sets torch can run on this CPU, best first (``DEFAULT`` always), read
+    from the CPU's flags (``/proc/cpuinfo``, or ``flags``), not from torch: torch in this
+    process runs the set it was pinned to."""
+    if flags is None:
+        try:
+            flags = next((line.split(":", 1)[1] for line in Path("/proc/cpuinfo").read_text().splitlines()
+                          if line.startswith("flags")), "")
+        except OSError:
+            flags = ""
+    have = set(flags.split())
+    return tuple(k for k, need in _NEEDS.items() if have.issuperset(need)) + ("DEFAULT",)
+
+
+def blas() -> str:
+    """torch's BLAS (its name and version, from ``torch.__config__``) and MKL's code-path
+    switch (``MKL_CBWR``), which decide a matrix product's last bits beside the kernels."""
+    import re
+
+    import torch
+    config = torch.__config__.show()
+    name = (re.search(r"BLAS_INFO=(\w+)", config) or [None, "unknown"])[1]
+    version = re.search(r"Math Kernel Library Version ([\d.]+)", config)
+    out = f"{name} {version[1]}" if name == "mkl" and version else name
+    return out + f", MKL_CBWR={os.environ.get('MKL_CBWR', 'unset')}"
+
+
 def record() -> dict:
     """What every result row and measurement carries."""
     import numpy
@@ -91,6 +130,8 @@ def record() -> dict:
         "pandas": pd.__version__,
         "machine": machine(),
         "torch_threads": torch.get_num_threads(),
+        "torch_kernels": kernels(),
+        "blas": blas(),
     }
 
 

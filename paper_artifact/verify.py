@@ -16,16 +16,19 @@ float within ``RTOL`` relative, a float tensor within ``RTOL`` / ``ATOL``; integ
 equal) or ``DIFFERS`` with each difference beyond rounding (column, trial, committed and
 recomputed value).  The recomputation runs on as many torch threads as the committed rows
 record (1 for every committed shard), because a float sum's order, and so its last bits, can
-depend on it.  So can the instruction set: torch picks its vectorised CPU kernels by it
-(``CPU``), and the bit-for-bit promise was measured on AVX-512 kernels only (``BITWISE``; see
-tests/rounding.py for what was measured elsewhere).  Exit status 0 when every shard is equal,
-or, where the kernels are not AVX-512, equal to rounding; 1 otherwise.
+depend on it.  So does the instruction set of torch's vector kernels: it re-runs under the
+kernels the shard was made with (its ``torch_kernels`` column; for an older shard, which lacks
+it, the set its machine's name suggests), restarting itself with ``ATEN_CPU_CAPABILITY`` set
+when this process runs others (``kernels_for`` says when bits are promised).  Exit status 0
+when every shard is equal, or equal to rounding where bits are not promised; 1 otherwise.
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
 import math
+import os
+import subprocess
 import sys
 import tempfile
 from dataclasses import dataclass, field
@@ -35,19 +38,21 @@ import pandas as pd
 import torch
 
 from . import experiments as ex
-from .provenance import COMMIT, DIRTY, machine, machines
+from .provenance import COMMIT, DIRTY, blas, kernels, kernels_available, machine, machines
 
-__all__ = ["EXCLUDED", "CPU", "BITWISE", "RTOL", "ATOL", "ROW_ATOL", "tensors_close", "select", "diff_rows",
-           "diff_artifacts", "verify", "main"]
+__all__ = ["EXCLUDED", "RECORDED", "CPU", "BITWISE", "RTOL", "ATOL", "ROW_ATOL", "tensors_close", "select",
+           "diff_rows", "diff_artifacts", "Kernels", "kernels_for", "compare", "verify", "main"]
 
+# the provenance columns that newer shards carry and older ones lack
+RECORDED = ("torch_kernels", "blas")
 EXCLUDED = ("shard_wall_seconds", "train_seconds", "exec_seconds", "started_utc", "git_commit",
-            "python", "torch", "numpy", "pandas", "machine", "torch_threads")
+            "python", "torch", "numpy", "pandas", "machine", "torch_threads") + RECORDED
 # in the .pt: which group a DQN/DDPG shard trained in, and how often it resumed (each
 # agent trains exactly as alone, tested), so a shard recomputed alone may differ there
 ARTIFACTS_EXCLUDED = ("group", "resumed")
 SHOW = 10  # differences printed per shard
-CPU = torch.backends.cpu.get_cpu_capability()    # the vector kernels torch runs here
-BITWISE = CPU == "AVX512"          # where a re-run was measured bit for bit
+CPU = kernels()                    # the vector kernels torch runs in this process
+BITWISE = CPU == "AVX512"          # the kernels of the committed Xeon shards, measured bit for bit there
 RTOL = 1e-5                        # "to rounding": floats (float32 trajectories, float64 metrics)
 ATOL = 1e-3                        # and float32 headings and positions after a few hundred slots
 ROW_ATOL = 1e-9                    # a table value near 0, where a relative tolerance means nothing
@@ -146,12 +151,67 @@ def diff_artifacts(old: dict, new: dict, rtol: float = 0.0) -> list[str]:
     return out
 
 
+# Older shards do not record their kernels: the kernels their machine's kind ran. The
+# committing Xeons have AVX-512 (and their re-runs there were measured bit for bit); the
+# committing EPYCs have AVX2 only, as an EPYC of another generation may not.
+INFERRED = (("Xeon", "AVX512"), ("EPYC", "AVX2"))
+
+
+@dataclass(frozen=True)
+class Kernels:
+    """Which kernels a committed shard was made with, which a re-run here uses, and whether
+    that re-run promises the shard's bits."""
+    made: str          # AVX512, AVX2, DEFAULT; "" when neither recorded nor suggested
+    recorded: bool     # read off the shard's rows (else inferred from its machine's name)
+    run: str           # the kernels to re-run it with here
+    promised: bool
+    note: str          # one sentence saying which, and why
+
+
+def kernels_for(rows: pd.DataFrame, available=None, current: str | None = None) -> Kernels:
+    """The kernels of a committed shard (its rows) and of its re-run on this CPU
+    (``available``: ``provenance.kernels_available()``), in a process that runs ``current``
+    (default: this one's).  Bits are promised where the re-run uses the kernels the shard
+    recorded, with the BLAS it recorded; for an older shard, only where its machine's name
+    says AVX-512 and the re-run uses AVX-512 (measured bit for bit on those Xeons)."""
+    available = kernels_available() if available is None else tuple(available)
+    current = kernels() if current is None else current
+    made = sorted(set(rows.torch_kernels.dropna())) if "torch_kernels" in rows else []
+    recorded = bool(made)
+    if recorded:
+        made = "+".join(made)
+        how = f"made with {made} kernels (recorded)"
+    else:
+        names = " ".join(sorted(set(rows.machine.dropna()))) if "machine" in rows else ""
+        made = next((k for kind, k in INFERRED if kind in names), "")
+        how = ("kernels not recorded" + (f"; its machine's name suggests {made}" if made else
+                                          " nor suggested by its machine's name"))
+    run = made if made in available else next(k for k in ("AVX2", "DEFAULT") if k in available)
+    if made and made not in available:
+        return Kernels(made, recorded, run, False, f"{how}, which this CPU lacks: bits cannot be promised here; "
+                                                   f"re-run with {run} kernels and compared as another sample")
+    if current != run:
+        return Kernels(made, recorded, run, False, f"{how}; this process runs {current} kernels, not {run}: "
+                                                   "bits not promised")
+    shard_blas = sorted(set(rows.blas.dropna())) if "blas" in rows else []
+    if shard_blas and shard_blas != [blas()]:
+        return Kernels(made, recorded, run, False, f"{how}; made with BLAS {shard_blas[0]}, here {blas()}: "
+                                                   "bits not promised")
+    if recorded or made == "AVX512":
+        return Kernels(made, recorded, run, True, f"{how}; re-run with {run} kernels: bits promised")
+    return Kernels(made, recorded, run, False, f"{how}; re-run with {run} kernels: bits not promised, "
+                                               "the kernels not being recorded")
+
+
 @dataclass
 class Result:
     shard: ex.Shard
     differences: list = field(default_factory=list)     # every difference, bit for bit
     beyond_rounding: list = field(default_factory=list)  # those not within RTOL / ATOL
     machines: str = ""                                   # where the committed shard was computed
+    kernels: Kernels | None = None                       # with which kernels, and the promise
+    committed: pd.DataFrame | None = None                # the two tables, for their summaries
+    recomputed: pd.DataFrame | None = None
 
     @property
     def equal(self) -> bool:
@@ -162,16 +222,28 @@ class Result:
         return not self.beyond_rounding
 
     @property
+    def promised(self) -> bool:
+        return self.kernels is not None and self.kernels.promised
+
+    @property
     def accepted(self) -> bool:
-        """Bit-equal, or equal to rounding where bit-equality was never promised."""
-        return self.equal or (self.equal_to_rounding and not BITWISE)
+        """Bit-equal, or equal to rounding where bit-equality was not promised."""
+        return self.equal or (self.equal_to_rounding and not self.promised)
 
 
-def verify(exp, profile: str = "paper", *, methods=None, values=None, data_root=None, scratch=None,
-           workers: int = 1, progress: bool = True) -> list[Result]:
-    """Recompute the chosen committed shards of ``exp`` into ``scratch`` (default: a
-    temporary directory) and compare them with those under ``data_root`` (default: the
-    repository's ``data/``)."""
+def compare(shard: ex.Shard, data_root: Path, scratch: Path, current: str | None = None) -> Result:
+    """The committed shard under ``data_root`` against its recomputation under ``scratch``,
+    recomputed in a process running ``current`` kernels (default: this one's)."""
+    old, new = shard.path(data_root), shard.path(scratch)
+    rows = _read(old), _read(new)
+    arts = (torch.load(old.with_suffix(".pt"), weights_only=True),
+            torch.load(new.with_suffix(".pt"), weights_only=True))
+    d = diff_rows(*rows) + diff_artifacts(*arts)
+    far = diff_rows(*rows, rtol=RTOL) + diff_artifacts(*arts, rtol=RTOL) if d else []
+    return Result(shard, d, far, machines(rows[0]), kernels_for(rows[0], current=current), *rows)
+
+
+def _chosen(exp, profile, methods, values, data_root):
     exp = select(ex.get_experiment(exp) if isinstance(exp, str) else exp, methods, values)
     data_root = Path(data_root) if data_root is not None else ex.ROOT / "data"
     chosen = ex.shards(exp, profile)
@@ -179,6 +251,24 @@ def verify(exp, profile: str = "paper", *, methods=None, values=None, data_root=
     if absent:
         raise ValueError(f"no committed shard to verify against for {', '.join(f'{s.method} {s.setting}' for s in absent)}"
                          f" under {data_root / profile}")
+    return exp, chosen, data_root
+
+
+def rerun_kernels(exp, profile: str = "paper", *, methods=None, values=None, data_root=None) -> str:
+    """The kernels the chosen committed shards re-run with here (``kernels_for``); one set."""
+    _, chosen, data_root = _chosen(exp, profile, methods, values, data_root)
+    runs = {kernels_for(_read(s.path(data_root))).run for s in chosen}
+    if len(runs) != 1:
+        raise ValueError(f"the chosen shards re-run with different kernels {sorted(runs)}; verify them one by one")
+    return runs.pop()
+
+
+def verify(exp, profile: str = "paper", *, methods=None, values=None, data_root=None, scratch=None,
+           workers: int = 1, progress: bool = True) -> list[Result]:
+    """Recompute the chosen committed shards of ``exp`` into ``scratch`` (default: a
+    temporary directory) and compare them with those under ``data_root`` (default: the
+    repository's ``data/``)."""
+    exp, chosen, data_root = _chosen(exp, profile, methods, values, data_root)
     threads = {int(t) for s in chosen for t in _read(s.path(data_root)).torch_threads}
     if len(threads) != 1:
         raise ValueError(f"the chosen shards ran on different thread counts {sorted(threads)}; verify them one by one")
@@ -190,16 +280,7 @@ def verify(exp, profile: str = "paper", *, methods=None, values=None, data_root=
             # a scratch result, never a committed one: checking uncommitted code against the
             # committed shards is what verify is for, so a dirty tree is allowed (its rows say so)
             ex.run(exp, profile, data_root=root, workers=workers, progress=progress, allow_dirty=True)
-            out = []
-            for s in chosen:
-                old, new = s.path(data_root), s.path(root)
-                rows = _read(old), _read(new)
-                arts = (torch.load(old.with_suffix(".pt"), weights_only=True),
-                        torch.load(new.with_suffix(".pt"), weights_only=True))
-                d = diff_rows(*rows) + diff_artifacts(*arts)
-                far = diff_rows(*rows, rtol=RTOL) + diff_artifacts(*arts, rtol=RTOL) if d else []
-                out.append(Result(s, d, far, machines(rows[0])))
-            return out
+            return [compare(s, data_root, root) for s in chosen]
     finally:
         torch.set_num_threads(before)
 
@@ -216,15 +297,23 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=1, help="local worker processes (one per core)")
     args = ap.parse_args(argv)
     try:
+        run = rerun_kernels(args.experiment, args.profile, methods=args.method, values=args.values,
+                            data_root=args.data)
+        if run != kernels() and os.environ.get("L4V_VERIFY_RESTARTED") != "1":
+            # torch chooses its kernels once per process, before this could: a process of its own
+            print(f"verify: restarting with ATEN_CPU_CAPABILITY={run.lower()} (this process runs {kernels()} kernels)",
+                  file=sys.stderr, flush=True)
+            env = {**os.environ, "ATEN_CPU_CAPABILITY": run.lower(), "L4V_VERIFY_RESTARTED": "1"}
+            argv = sys.argv[1:] if argv is None else list(argv)
+            return subprocess.run([sys.executable, "-m", "paper_artifact.verify", *argv], env=env).returncode
         results = verify(args.experiment, args.profile, methods=args.method, values=args.values,
                          data_root=args.data, scratch=args.scratch, workers=args.workers)
     except ValueError as err:
         print(f"verify: error: {err}", file=sys.stderr)
         return 2
-    print(f"recomputed with commit {COMMIT[:12]}{' (with uncommitted changes)' if DIRTY else ''} on {machine()}, torch's {CPU} kernels "
-          + ("(where re-runs were measured bit for bit)" if BITWISE else
-             "(re-runs were measured bit for bit on AVX-512 kernels only: here a difference within "
-             f"rounding, floats to {RTOL:g} relative, is accepted)"))
+    print(f"recomputed with commit {COMMIT[:12]}{' (with uncommitted changes)' if DIRTY else ''} on {machine()}, "
+          f"torch's {kernels()} kernels, BLAS {blas()} (bits are promised where the kernels are the shard's; "
+          f"elsewhere a difference within rounding, floats to {RTOL:g} relative, is accepted)")
     for r in results:
         s = r.shard
         n_rows = sum(d.startswith("column ") for d in r.differences)
@@ -233,7 +322,7 @@ def main(argv=None) -> int:
                    "tensor(s) not bit-equal)" if r.equal_to_rounding else
                    f"DIFFERS in {len(r.beyond_rounding)} place(s) beyond rounding")
         print(f"{s.method} {s.setting} trials {s.first}-{s.first + s.n - 1} ({s.path(Path('data')).name}, "
-              f"committed on {r.machines}): {verdict}")
+              f"committed on {r.machines}): {verdict}; {r.kernels.note}")
         for line in r.beyond_rounding[:SHOW]:
             print(f"    {line}")
         if len(r.beyond_rounding) > SHOW:

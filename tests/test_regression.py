@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from paper_artifact import experiments as ex
-from paper_artifact.verify import ADDED, EXCLUDED
+from paper_artifact.verify import ADDED, EXCLUDED, RECORDED
 
 from .rounding import BITWISE, frames_equal, tensors_equal
 
@@ -54,7 +54,8 @@ def test_committed_default_shard_is_reproduced(method, one_thread):
     # Columns added since the committed shards were computed, with the value that an old
     # shard implies: its one rollout, and no arm.
     added = ADDED
-    assert [c for c in fresh.columns if c not in added] == list(committed.columns)
+    assert [c for c in fresh.columns if c not in added and c not in RECORDED] \
+        == [c for c in committed.columns if c not in RECORDED]
     for c, v in added.items():
         if c in fresh and c not in committed:
             assert (fresh[c].isna() if v == "" else fresh[c] == v).all(), c

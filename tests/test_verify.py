@@ -107,19 +107,65 @@ def test_tensors_close_is_one_rule_for_nan_shape_integers_and_rounding():
     assert not verify.tensors_close(torch.tensor([3]), torch.tensor([4]), verify.RTOL)   # integers exact
 
 
-@pytest.mark.parametrize("bitwise, status", [(True, 1), (False, 0)])
+@pytest.mark.parametrize("lacking, status", [(False, 1), (True, 0)])
 def test_a_rounding_difference_is_accepted_only_where_bits_were_not_promised(committed, tmp_path, capsys,
-                                                                              monkeypatch, bitwise, status):
+                                                                              monkeypatch, lacking, status):
     import shutil
     shutil.copytree(committed, tmp_path / "data")
     pt = _shard(tmp_path / "data", "tsp").with_suffix(".pt")
     art = torch.load(pt, weights_only=True)
     art["trajectories"]["positions"][0, 3, 0] += 1e-6        # a last-bits change, not a new path
     torch.save(art, pt)
-    monkeypatch.setattr(verify, "BITWISE", bitwise)
+    if lacking:     # the shards made with kernels this CPU lacks: bits cannot be promised here
+        monkeypatch.setattr(verify, "kernels_available", lambda: ("AVX2", "DEFAULT"))
+        monkeypatch.setattr(verify, "kernels", lambda: "AVX2")
+        for m in ("tsp", "mpc"):
+            path = _shard(tmp_path / "data", m)
+            pd.read_csv(path).assign(torch_kernels="AVX512").to_csv(path, index=False)
     assert verify.main(ARGS + ["--data", str(tmp_path / "data")]) == status
     out = capsys.readouterr().out
     assert "tsp base trials 0-2" in out and "equal to rounding (0 table value(s) and 1 saved tensor(s) not bit-equal)" in out
     assert "1 of 2 shards equal, 1 equal to rounding" in out
     machine = pd.read_csv(_shard(tmp_path / "data", "tsp")).machine.iloc[0]
     assert f"committed on {machine}): equal to rounding" in out           # names where it was computed
+    assert ("bits cannot be promised here" in out) == lacking
+    assert (f"made with {verify.CPU} kernels (recorded); re-run with {verify.CPU} kernels: bits promised" in out) \
+        == (not lacking)
+
+
+def _rows(**cols):
+    return pd.DataFrame({"scenario": [0], "machine": ["Intel(R) Xeon(R) Processor x2 (Linux x86_64)"], **cols})
+
+
+@pytest.mark.parametrize("rows, available, current, run, promised, says", [
+    (_rows(torch_kernels=["AVX2"]), ("AVX512", "AVX2", "DEFAULT"), "AVX2", "AVX2", True, "(recorded)"),
+    (_rows(torch_kernels=["AVX512"]), ("AVX2", "DEFAULT"), "AVX2", "AVX2", False, "bits cannot be promised here"),
+    (_rows(torch_kernels=["AVX2"]), ("AVX2", "DEFAULT"), "DEFAULT", "AVX2", False, "this process runs DEFAULT"),
+    (_rows(), ("AVX512", "AVX2", "DEFAULT"), "AVX512", "AVX512", True, "its machine's name suggests AVX512"),
+    (_rows(), ("AVX2", "DEFAULT"), "AVX2", "AVX2", False, "suggests AVX512, which this CPU lacks"),
+    (_rows(machine=["AMD EPYC x2 (Linux x86_64)"]), ("AVX2", "DEFAULT"), "AVX2", "AVX2", False,
+     "kernels not being recorded"),
+    (_rows(machine=["some cpu"]), ("AVX2", "DEFAULT"), "AVX2", "AVX2", False, "nor suggested"),
+    (_rows(torch_kernels=["AVX2"], blas=["openblas"]), ("AVX2", "DEFAULT"), "AVX2", "AVX2", False, "BLAS openblas"),
+])
+def test_kernels_for_promises_bits_only_on_the_recorded_kernels(rows, available, current, run, promised, says):
+    k = verify.kernels_for(rows, available, current)
+    assert (k.run, k.promised) == (run, promised) and says in k.note, k
+
+
+def test_a_shard_re_runs_with_the_kernels_it_recorded(committed, tmp_path, capsys):
+    """A shard recorded with other kernels than this process runs: verify restarts itself
+    with ATEN_CPU_CAPABILITY set to them, and says so."""
+    import shutil
+    shutil.copytree(committed, tmp_path / "data")
+    other = "DEFAULT" if verify.CPU != "DEFAULT" else "AVX2"
+    path = _shard(tmp_path / "data", "tsp")
+    pd.read_csv(path).assign(torch_kernels=other).to_csv(path, index=False)
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, "-m", "paper_artifact.verify", "baselines_default", "--method", "tsp",
+                          "--profile", "smoke", "--data", str(tmp_path / "data")], capture_output=True, text=True,
+                         cwd=ex.ROOT)
+    assert f"restarting with ATEN_CPU_CAPABILITY={other.lower()}" in out.stderr
+    assert f"torch's {other} kernels" in out.stdout, out.stdout + out.stderr
+    assert f"made with {other} kernels (recorded); re-run with {other} kernels: bits promised" in out.stdout
