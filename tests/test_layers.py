@@ -16,7 +16,7 @@ LAYERS = [
     ("nets", ["nets"]),
     ("solution", ["solution"]),
     ("methods", ["methods", "methods.*", "methods.rl.*", "adjoint", "theory", "faults", "deploy"]),  # and the theory of L4V
-    ("experiments", ["experiments", "specs", "shard", "experiments_alloc_energy", "experiments_stress", "experiments_structural", "experiments_attribution", "manifest", "verify", "compute", "pages", "schedule"]),
+    ("experiments", ["experiments", "specs", "shard", "experiments_alloc_energy", "experiments_stress", "experiments_structural", "experiments_attribution", "manifest", "verify", "audit", "compute", "pages", "schedule"]),
     ("measures", ["measures", "homes", "sweeps", "stats", "alloc_energy", "attribution", "stress", "structural", "evidence"]),
     ("claims", ["bands", "claims", "claims_fig4", "claims_stress", "claims_structural", "guard", "report", "evidence_report"]),
     ("plots", ["plots", "notebook", "sweep_page", "trajfig", "stress_figures", "forest"]),               # figures and notebook helpers
