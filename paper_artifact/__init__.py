@@ -20,11 +20,13 @@ if _expected and _Path(_expected).resolve() != _Path(__file__).resolve().parent.
     raise ImportError(f"paper_artifact was imported from {_Path(__file__).resolve().parent}, "
                       f"but this run is for the checkout {_expected} (L4V_ROOT)")
 
-# torch's CPU kernels pinned to AVX2 before torch is imported (here, the package's first
-# import of it, and in every worker process, which imports the package to run a shard):
-# every x86-64 reviewer machine has AVX2, not every one AVX-512, and the two sum floats in
-# different orders.  A value already set (ATEN_CPU_CAPABILITY=default, avx512) is kept.
+# torch's CPU kernels, and MKL's code path for its matrix products, pinned to AVX2 before
+# torch is imported (here, the package's first import of it, and in every worker process,
+# which imports the package to run a shard): every x86-64 reviewer machine has AVX2, not
+# every one AVX-512, and the two sum floats in different orders.  A value already set
+# (ATEN_CPU_CAPABILITY=default, MKL_CBWR=COMPATIBLE, ...) is kept.
 _os.environ.setdefault("ATEN_CPU_CAPABILITY", "avx2")
+_os.environ.setdefault("MKL_CBWR", "AVX2")
 
 from .world import WorldConfig, Scenarios, sample_scenarios  # noqa: E402,F401
 

@@ -45,6 +45,7 @@ if [ ! -x "$PY" ] || ! cmp -s "$ROOT/environment.lock" "$VENV/.installed-lock"; 
     cp "$ROOT/environment.lock" "$VENV/.installed-lock"
 fi
 export PYTHONHASHSEED=0
-# torch's CPU kernels pinned to AVX2, which every x86-64 reviewer machine has, so that a
-# result's bits do not depend on whether its machine has AVX-512 (override by setting it)
-export ATEN_CPU_CAPABILITY="${ATEN_CPU_CAPABILITY:-avx2}"
+# torch's CPU kernels and MKL's code path pinned to AVX2, which every x86-64 reviewer
+# machine has, so that a result's bits do not depend on whether its machine has AVX-512
+# (override by setting them)
+export ATEN_CPU_CAPABILITY="${ATEN_CPU_CAPABILITY:-avx2}" MKL_CBWR="${MKL_CBWR:-AVX2}"
