@@ -25,9 +25,10 @@ the budget.  The calibration comes on top of the budget.  So the order depends o
 and the sample on the seed, the budget, the workers and the scale factors, all printed: with the
 same ``--scale`` a second reviewer re-computes the same sample on any machine.
 
-Re-computation.  Each unit runs in a worker process started with ``ATEN_CPU_CAPABILITY`` set to
-the kernels ``verify.kernels_for`` picks for it (those it recorded, or those its machine's name
-suggests, where this CPU has them) and with the committed thread count, into a scratch folder;
+Re-computation.  Each unit runs in a worker process started with ``ATEN_CPU_CAPABILITY`` and
+``MKL_CBWR`` set to what ``verify.kernels_for`` picks for it (the kernels it recorded, or those
+its machine's name suggests, where this CPU has them; the MKL path it recorded, else unset) and
+with the committed thread count, into a scratch folder;
 each shard is compared with ``verify.compare``: ``equal``, ``equal to rounding``, or, beyond
 rounding, ``another sample`` (committed and recomputed median missions and successes side by
 side), ``DIFFERS`` where bits were promised.  The report, ``audit-<seed>.md``, is written to
@@ -193,9 +194,9 @@ def calibration_units(all_units: list[Unit]) -> list[Unit]:
 # re-computation: worker processes per kernel set
 # ---------------------------------------------------------------------------
 
-def _worker_kernels(threads: int) -> str:
+def _worker_paths(threads: int) -> tuple:
     torch.set_num_threads(threads)
-    return kernels()
+    return kernels(), os.environ.get("MKL_CBWR", "")
 
 
 def _recompute(group, pretrained, threads: int):
@@ -203,36 +204,38 @@ def _recompute(group, pretrained, threads: int):
     torch.set_num_threads(threads)
     t0 = time.perf_counter()
     out = run_group(list(group), pretrained=pretrained)
-    return time.perf_counter() - t0, kernels(), out
+    return time.perf_counter() - t0, _worker_paths(threads), out
 
 
 _SPAWN = threading.Lock()     # os.environ is the spawned process's: one spawn at a time
 
 
 class _Slot:
-    """One worker: a process per (kernels, threads), started on first use with
-    ``ATEN_CPU_CAPABILITY`` set, since torch picks its kernels once, when it loads."""
+    """One worker: a process per (kernels, MKL_CBWR, threads), started on first use with
+    ``ATEN_CPU_CAPABILITY`` and ``MKL_CBWR`` set, since torch and MKL pick their code paths
+    once, when they load."""
 
     def __init__(self):
         self.pools = {}
 
-    def submit(self, run_kernels: str, threads: int, *args):
-        key = (run_kernels, threads)
+    def submit(self, run_kernels: str, cbwr: str, threads: int, *args):
+        key = (run_kernels, cbwr, threads)
         if key not in self.pools:
             with _SPAWN:
-                before = os.environ.get("ATEN_CPU_CAPABILITY")
+                before = {k: os.environ.get(k) for k in ("ATEN_CPU_CAPABILITY", "MKL_CBWR")}
                 os.environ["ATEN_CPU_CAPABILITY"] = run_kernels.lower()
+                os.environ.pop("MKL_CBWR", None)
+                if cbwr:
+                    os.environ["MKL_CBWR"] = cbwr
                 try:
                     pool = cf.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
-                    got = pool.submit(_worker_kernels, threads).result()     # started now, with it
+                    got = pool.submit(_worker_paths, threads).result()     # started now, with them
                 finally:
-                    if before is None:
-                        os.environ.pop("ATEN_CPU_CAPABILITY", None)
-                    else:
-                        os.environ["ATEN_CPU_CAPABILITY"] = before
-            if got != run_kernels:
+                    for k, v in before.items():
+                        os.environ.pop(k, None) if v is None else os.environ.__setitem__(k, v)
+            if got != (run_kernels, cbwr):
                 pool.shutdown()
-                raise RuntimeError(f"a worker asked for {run_kernels} kernels runs {got}")
+                raise RuntimeError(f"a worker asked for {run_kernels} kernels, MKL_CBWR={cbwr!r} runs {got}")
             self.pools[key] = pool
         return self.pools[key].submit(_recompute, *args).result()
 
@@ -297,15 +300,16 @@ def run_units(todo: list[tuple[Unit, str, float]], workers: int, data_root: Path
                         return
                     unit, role, estimate = queue.pop(0)
                 rows = pd.concat([verify._read(s.path(data_root)) for s in unit.shards], ignore_index=True)
-                run = verify.kernels_for(rows, available, current="").run
+                k = verify.kernels_for(rows, available, current="")
                 o = Outcome(unit, role, estimate=estimate)
                 try:
                     trained = _stress.pretrained(list(unit.shards), data_root)
-                    o.seconds, ran, results = slot.submit(run, unit.threads, unit.shards, trained, unit.threads)
+                    o.seconds, ran, results = slot.submit(k.run, k.cbwr, unit.threads, unit.shards, trained,
+                                                          unit.threads)
                     with lock:
                         for s, (table, artifacts) in zip(unit.shards, results):
                             ex._save(s, scratch, table, artifacts, allow_dirty=True)
-                        o.results = [verify.compare(s, data_root, scratch, current=ran) for s in unit.shards]
+                        o.results = [verify.compare(s, data_root, scratch, *ran) for s in unit.shards]
                 except Exception as err:           # a unit that fails is reported, the others go on
                     o.error = f"{type(err).__name__}: {' '.join(str(err).split())}"[:300]
                 with lock:

@@ -18,8 +18,9 @@ recomputed value).  The recomputation runs on as many torch threads as the commi
 record (1 for every committed shard), because a float sum's order, and so its last bits, can
 depend on it.  So does the instruction set of torch's vector kernels: it re-runs under the
 kernels the shard was made with (its ``torch_kernels`` column; for an older shard, which lacks
-it, the set its machine's name suggests), restarting itself with ``ATEN_CPU_CAPABILITY`` set
-when this process runs others (``kernels_for`` says when bits are promised).  Exit status 0
+it, the set its machine's name suggests) and MKL's code path it recorded (``MKL_CBWR``; unset
+for an older shard), restarting itself with them set when this process runs others
+(``kernels_for`` says when bits are promised).  Exit status 0
 when every shard is equal, or equal to rounding where bits are not promised; 1 otherwise.
 """
 from __future__ import annotations
@@ -164,20 +165,31 @@ class Kernels:
     made: str          # AVX512, AVX2, DEFAULT; "" when neither recorded nor suggested
     recorded: bool     # read off the shard's rows (else inferred from its machine's name)
     run: str           # the kernels to re-run it with here
+    cbwr: str          # the MKL_CBWR to re-run it with ("": unset, as older shards were made)
     promised: bool
     note: str          # one sentence saying which, and why
 
 
-def kernels_for(rows: pd.DataFrame, available=None, current: str | None = None) -> Kernels:
+def _cbwr(blas_text: str) -> str:
+    value = blas_text.rpartition("MKL_CBWR=")[2] if "MKL_CBWR=" in blas_text else "unset"
+    return "" if value == "unset" else value
+
+
+def kernels_for(rows: pd.DataFrame, available=None, current: str | None = None,
+                current_cbwr: str | None = None) -> Kernels:
     """The kernels of a committed shard (its rows) and of its re-run on this CPU
     (``available``: ``provenance.kernels_available()``), in a process that runs ``current``
-    (default: this one's).  Bits are promised where the re-run uses the kernels the shard
-    recorded, with the BLAS it recorded; for an older shard, only where its machine's name
-    says AVX-512 and the re-run uses AVX-512 (measured bit for bit on those Xeons)."""
+    kernels with ``MKL_CBWR`` = ``current_cbwr`` (default: this one's).  Bits are promised
+    where the re-run uses the kernels, BLAS and MKL code path the shard recorded; for an older
+    shard, only where its machine's name says AVX-512 and the re-run uses AVX-512 kernels with
+    MKL's path unpinned, as then (measured bit for bit on those Xeons)."""
     available = kernels_available() if available is None else tuple(available)
     current = kernels() if current is None else current
+    current_cbwr = os.environ.get("MKL_CBWR", "") if current_cbwr is None else current_cbwr
     made = sorted(set(rows.torch_kernels.dropna())) if "torch_kernels" in rows else []
+    shard_blas = sorted(set(rows.blas.dropna())) if "blas" in rows else []
     recorded = bool(made)
+    cbwr = _cbwr(shard_blas[0]) if shard_blas else ""
     if recorded:
         made = "+".join(made)
         how = f"made with {made} kernels (recorded)"
@@ -187,20 +199,21 @@ def kernels_for(rows: pd.DataFrame, available=None, current: str | None = None) 
         how = ("kernels not recorded" + (f"; its machine's name suggests {made}" if made else
                                           " nor suggested by its machine's name"))
     run = made if made in available else next(k for k in ("AVX2", "DEFAULT") if k in available)
+
+    def out(promised, why):
+        return Kernels(made, recorded, run, cbwr, promised, f"{how}{why}")
     if made and made not in available:
-        return Kernels(made, recorded, run, False, f"{how}, which this CPU lacks: bits cannot be promised here; "
-                                                   f"re-run with {run} kernels and compared as another sample")
-    if current != run:
-        return Kernels(made, recorded, run, False, f"{how}; this process runs {current} kernels, not {run}: "
-                                                   "bits not promised")
-    shard_blas = sorted(set(rows.blas.dropna())) if "blas" in rows else []
-    if shard_blas and shard_blas != [blas()]:
-        return Kernels(made, recorded, run, False, f"{how}; made with BLAS {shard_blas[0]}, here {blas()}: "
-                                                   "bits not promised")
+        return out(False, f", which this CPU lacks: bits cannot be promised here; re-run with {run} kernels "
+                          "and compared as another sample")
+    if current != run or current_cbwr != cbwr:
+        return out(False, f"; this process runs {current} kernels with MKL_CBWR={current_cbwr or 'unset'}, not "
+                          f"{run} with MKL_CBWR={cbwr or 'unset'}: bits not promised")
+    here = blas().partition(",")[0]
+    if shard_blas and shard_blas[0].partition(",")[0] != here:
+        return out(False, f"; made with BLAS {shard_blas[0].partition(',')[0]}, here {here}: bits not promised")
     if recorded or made == "AVX512":
-        return Kernels(made, recorded, run, True, f"{how}; re-run with {run} kernels: bits promised")
-    return Kernels(made, recorded, run, False, f"{how}; re-run with {run} kernels: bits not promised, "
-                                               "the kernels not being recorded")
+        return out(True, f"; re-run with {run} kernels: bits promised")
+    return out(False, f"; re-run with {run} kernels: bits not promised, the kernels not being recorded")
 
 
 @dataclass
@@ -231,16 +244,18 @@ class Result:
         return self.equal or (self.equal_to_rounding and not self.promised)
 
 
-def compare(shard: ex.Shard, data_root: Path, scratch: Path, current: str | None = None) -> Result:
+def compare(shard: ex.Shard, data_root: Path, scratch: Path, current: str | None = None,
+            current_cbwr: str | None = None) -> Result:
     """The committed shard under ``data_root`` against its recomputation under ``scratch``,
-    recomputed in a process running ``current`` kernels (default: this one's)."""
+    recomputed in a process running ``current`` kernels with ``current_cbwr`` (default: this one's)."""
     old, new = shard.path(data_root), shard.path(scratch)
     rows = _read(old), _read(new)
     arts = (torch.load(old.with_suffix(".pt"), weights_only=True),
             torch.load(new.with_suffix(".pt"), weights_only=True))
     d = diff_rows(*rows) + diff_artifacts(*arts)
     far = diff_rows(*rows, rtol=RTOL) + diff_artifacts(*arts, rtol=RTOL) if d else []
-    return Result(shard, d, far, machines(rows[0]), kernels_for(rows[0], current=current), *rows)
+    return Result(shard, d, far, machines(rows[0]), kernels_for(rows[0], current=current, current_cbwr=current_cbwr),
+                  *rows)
 
 
 def _chosen(exp, profile, methods, values, data_root):
@@ -254,12 +269,13 @@ def _chosen(exp, profile, methods, values, data_root):
     return exp, chosen, data_root
 
 
-def rerun_kernels(exp, profile: str = "paper", *, methods=None, values=None, data_root=None) -> str:
-    """The kernels the chosen committed shards re-run with here (``kernels_for``); one set."""
+def rerun_kernels(exp, profile: str = "paper", *, methods=None, values=None, data_root=None) -> tuple:
+    """``(kernels, MKL_CBWR)`` the chosen committed shards re-run with here (``kernels_for``); one pair."""
     _, chosen, data_root = _chosen(exp, profile, methods, values, data_root)
-    runs = {kernels_for(_read(s.path(data_root))).run for s in chosen}
+    runs = {(k.run, k.cbwr) for k in (kernels_for(_read(s.path(data_root))) for s in chosen)}
     if len(runs) != 1:
-        raise ValueError(f"the chosen shards re-run with different kernels {sorted(runs)}; verify them one by one")
+        raise ValueError(f"the chosen shards re-run with different kernels or MKL paths {sorted(runs)}; "
+                         "verify them one by one")
     return runs.pop()
 
 
@@ -297,13 +313,17 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=1, help="local worker processes (one per core)")
     args = ap.parse_args(argv)
     try:
-        run = rerun_kernels(args.experiment, args.profile, methods=args.method, values=args.values,
-                            data_root=args.data)
-        if run != kernels() and os.environ.get("L4V_VERIFY_RESTARTED") != "1":
-            # torch chooses its kernels once per process, before this could: a process of its own
-            print(f"verify: restarting with ATEN_CPU_CAPABILITY={run.lower()} (this process runs {kernels()} kernels)",
-                  file=sys.stderr, flush=True)
+        run, cbwr = rerun_kernels(args.experiment, args.profile, methods=args.method, values=args.values,
+                                  data_root=args.data)
+        here = (kernels(), os.environ.get("MKL_CBWR", ""))
+        if (run, cbwr) != here and os.environ.get("L4V_VERIFY_RESTARTED") != "1":
+            # torch and MKL choose their code paths once per process, before this could: a process of its own
+            print(f"verify: restarting with ATEN_CPU_CAPABILITY={run.lower()} MKL_CBWR={cbwr or '(unset)'} "
+                  f"(this process runs {here[0]} kernels, MKL_CBWR={here[1] or '(unset)'})", file=sys.stderr, flush=True)
             env = {**os.environ, "ATEN_CPU_CAPABILITY": run.lower(), "L4V_VERIFY_RESTARTED": "1"}
+            env.pop("MKL_CBWR", None)
+            if cbwr:
+                env["MKL_CBWR"] = cbwr
             argv = sys.argv[1:] if argv is None else list(argv)
             return subprocess.run([sys.executable, "-m", "paper_artifact.verify", *argv], env=env).returncode
         results = verify(args.experiment, args.profile, methods=args.method, values=args.values,

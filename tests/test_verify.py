@@ -146,10 +146,13 @@ def _rows(**cols):
     (_rows(machine=["AMD EPYC x2 (Linux x86_64)"]), ("AVX2", "DEFAULT"), "AVX2", "AVX2", False,
      "kernels not being recorded"),
     (_rows(machine=["some cpu"]), ("AVX2", "DEFAULT"), "AVX2", "AVX2", False, "nor suggested"),
-    (_rows(torch_kernels=["AVX2"], blas=["openblas"]), ("AVX2", "DEFAULT"), "AVX2", "AVX2", False, "BLAS openblas"),
+    (_rows(torch_kernels=["AVX2"], blas=["openblas, MKL_CBWR=unset"]), ("AVX2", "DEFAULT"), "AVX2", "AVX2", False,
+     "BLAS openblas"),
+    (_rows(torch_kernels=["AVX2"], blas=["mkl 2024.2, MKL_CBWR=AVX2"]), ("AVX2", "DEFAULT"), "AVX2", "AVX2", False,
+     "not AVX2 with MKL_CBWR=AVX2"),
 ])
 def test_kernels_for_promises_bits_only_on_the_recorded_kernels(rows, available, current, run, promised, says):
-    k = verify.kernels_for(rows, available, current)
+    k = verify.kernels_for(rows, available, current, current_cbwr="")
     assert (k.run, k.promised) == (run, promised) and says in k.note, k
 
 
