@@ -27,20 +27,24 @@ OUT = ROOT / "benchmarks" / "results" / "bench_memory.json"
 TRACES = 8     # float64 episode traces per agent (loss, return, length, ...): an upper bound
 
 
-def largest_group(method: str):
-    import torch
+def largest_group(method: str) -> list:
+    """The shard files of the committed ``method`` group with the most agents."""
     from paper_artifact import audit
     best = max((u for u in audit.units() if u.shards[0].method == method),
                key=lambda u: (sum(s.n for s in u.shards), u.name))
-    return best
+    return [str(s.path(Path("."))) for s in best.shards]
 
 
-def train(method: str, episodes: int) -> dict:
+def train(files: list, episodes: int) -> dict:
+    """Train the group of shard ``files`` for ``episodes`` (in this process, which reads
+    nothing else, so that its peak is the group's)."""
     import torch
+    from paper_artifact import experiments as ex
     from paper_artifact.methods.rl import replay
     from paper_artifact.shard import run_group
     torch.set_num_threads(1)
-    unit = largest_group(method)
+    by_path = {str(s.path(Path("."))): s for e in ex.EXPERIMENTS for s in ex.shards(ex.get_experiment(e), "paper")}
+    shards = [by_path[f] for f in files]
     init = replay.ReplayBuffer.__init__
     sizes = []
 
@@ -49,11 +53,11 @@ def train(method: str, episodes: int) -> dict:
         self.data.fill_(1.0).zero_()
         sizes.append(self.data.numel() * self.data.element_size())
     replay.ReplayBuffer.__init__ = touched
-    group = [dataclasses.replace(s, budget={**s.budget, "max_episodes": episodes}) for s in unit.shards]
+    group = [dataclasses.replace(s, budget={**s.budget, "max_episodes": episodes}) for s in shards]
     t0 = time.perf_counter()
     run_group(group)
-    agents = sum(s.n for s in unit.shards)
-    return {"method": method, "shards": [s.path(Path(".")).name for s in unit.shards], "agents": agents,
+    agents = sum(s.n for s in shards)
+    return {"method": shards[0].method, "shards": [Path(f).name for f in files], "agents": agents,
             "episodes": episodes, "seconds": time.perf_counter() - t0,
             "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
             "replay_memory_mb": sum(sizes) / 2 ** 20,
@@ -64,7 +68,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=2)
     ap.add_argument("--methods", nargs="+", default=["dqn", "ddpg"])
-    ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--child", nargs="+", default=None, help=argparse.SUPPRESS)   # the shard files to train
     args = ap.parse_args()
     if args.child:
         print(json.dumps(train(args.child, args.episodes)))
@@ -72,7 +76,7 @@ def main() -> int:
     from paper_artifact.provenance import record
     rows = []
     for m in args.methods:
-        out = subprocess.run([sys.executable, __file__, "--child", m, "--episodes", str(args.episodes)],
+        out = subprocess.run([sys.executable, __file__, "--episodes", str(args.episodes), "--child", *largest_group(m)],
                              capture_output=True, text=True, check=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
         rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
         r = rows[-1]
