@@ -24,9 +24,11 @@ if _expected and _Path(_expected).resolve() != _Path(__file__).resolve().parent.
 # torch is imported (here, the package's first import of it, and in every worker process,
 # which imports the package to run a shard): every x86-64 reviewer machine has AVX2, not
 # every one AVX-512, and the two sum floats in different orders.  A value already set
-# (ATEN_CPU_CAPABILITY=default, MKL_CBWR=COMPATIBLE, ...) is kept.
+# (ATEN_CPU_CAPABILITY=default, MKL_CBWR=COMPATIBLE, ...) is kept; L4V_MKL_UNPINNED=1 leaves
+# MKL's path to MKL, as it was for the shards that recorded none.
 _os.environ.setdefault("ATEN_CPU_CAPABILITY", "avx2")
-_os.environ.setdefault("MKL_CBWR", "AVX2")
+if _os.environ.get("L4V_MKL_UNPINNED") != "1":
+    _os.environ.setdefault("MKL_CBWR", "AVX2")
 
 from .world import WorldConfig, Scenarios, sample_scenarios  # noqa: E402,F401
 

@@ -222,11 +222,10 @@ class _Slot:
         key = (run_kernels, cbwr, threads)
         if key not in self.pools:
             with _SPAWN:
-                before = {k: os.environ.get(k) for k in ("ATEN_CPU_CAPABILITY", "MKL_CBWR")}
-                os.environ["ATEN_CPU_CAPABILITY"] = run_kernels.lower()
-                os.environ.pop("MKL_CBWR", None)
-                if cbwr:
-                    os.environ["MKL_CBWR"] = cbwr
+                env = {**verify.mkl_env(cbwr), "ATEN_CPU_CAPABILITY": run_kernels.lower()}
+                before = {k: os.environ.get(k) for k in env}
+                for k, v in env.items():
+                    os.environ.pop(k, None) if v is None else os.environ.__setitem__(k, v)
                 try:
                     pool = cf.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
                     got = pool.submit(_worker_paths, threads).result()     # started now, with them

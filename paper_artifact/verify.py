@@ -42,7 +42,7 @@ from . import experiments as ex
 from .provenance import COMMIT, DIRTY, blas, kernels, kernels_available, machine, machines
 
 __all__ = ["EXCLUDED", "RECORDED", "CPU", "BITWISE", "RTOL", "ATOL", "ROW_ATOL", "tensors_close", "select",
-           "diff_rows", "diff_artifacts", "Kernels", "kernels_for", "compare", "verify", "main"]
+           "diff_rows", "diff_artifacts", "Kernels", "kernels_for", "mkl_env", "compare", "verify", "main"]
 
 # the provenance columns that newer shards carry and older ones lack
 RECORDED = ("torch_kernels", "blas")
@@ -173,6 +173,12 @@ class Kernels:
 def _cbwr(blas_text: str) -> str:
     value = blas_text.rpartition("MKL_CBWR=")[2] if "MKL_CBWR=" in blas_text else "unset"
     return "" if value == "unset" else value
+
+
+def mkl_env(cbwr: str) -> dict:
+    """The environment that starts a process with MKL's path ``cbwr`` ("": left to MKL, which
+    the package's default would otherwise pin); a value None removes the variable."""
+    return {"MKL_CBWR": cbwr, "L4V_MKL_UNPINNED": None} if cbwr else {"MKL_CBWR": None, "L4V_MKL_UNPINNED": "1"}
 
 
 def kernels_for(rows: pd.DataFrame, available=None, current: str | None = None,
@@ -320,10 +326,8 @@ def main(argv=None) -> int:
             # torch and MKL choose their code paths once per process, before this could: a process of its own
             print(f"verify: restarting with ATEN_CPU_CAPABILITY={run.lower()} MKL_CBWR={cbwr or '(unset)'} "
                   f"(this process runs {here[0]} kernels, MKL_CBWR={here[1] or '(unset)'})", file=sys.stderr, flush=True)
-            env = {**os.environ, "ATEN_CPU_CAPABILITY": run.lower(), "L4V_VERIFY_RESTARTED": "1"}
-            env.pop("MKL_CBWR", None)
-            if cbwr:
-                env["MKL_CBWR"] = cbwr
+            env = {**os.environ, **mkl_env(cbwr), "ATEN_CPU_CAPABILITY": run.lower(), "L4V_VERIFY_RESTARTED": "1"}
+            env = {k: v for k, v in env.items() if v is not None}
             argv = sys.argv[1:] if argv is None else list(argv)
             return subprocess.run([sys.executable, "-m", "paper_artifact.verify", *argv], env=env).returncode
         results = verify(args.experiment, args.profile, methods=args.method, values=args.values,

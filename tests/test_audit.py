@@ -154,6 +154,17 @@ def test_kernels_this_cpu_lacks_make_another_sample_not_a_failure(committed, tmp
     assert [p.name for p in path.parent.iterdir()] == ["audit-7.md"]          # nothing half-written beside it
 
 
+def test_a_shard_that_recorded_no_kernels_re_runs_with_mkl_unpinned(committed, tmp_path):
+    data = _plant(committed, tmp_path, machine="some cpu")
+    path = _smoke_unit(data).shards[0].path(data)
+    pd.read_csv(path).drop(columns=["torch_kernels", "blas"]).to_csv(path, index=False)
+    (o,) = audit.run_units([(_smoke_unit(data), "sample", 1.0)], 1, data, tmp_path / "scratch", print)
+    r = o.results[0]
+    assert not o.error and not o.failed and not r.promised and "nor suggested" in r.kernels.note
+    assert audit._verdict(r) in ("equal", "equal to rounding")
+    assert set(r.recomputed.blas) == {f"{r.recomputed.blas.iloc[0].partition(',')[0]}, MKL_CBWR=unset"}
+
+
 def test_the_summary_names_the_pages_not_covered():
     o = audit.Outcome(_unit("a", 1, "fig_traj"), "sample")
     text = audit.summary([o], with_shards=["l4v_default", "fig_traj"])
