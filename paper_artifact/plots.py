@@ -1,13 +1,20 @@
 """Shared figure style: one look for every notebook, figures saved as PDF and PNG.
 
 Figures are drawn at print size for an IEEE two-column paper (``COLUMN`` 3.5 in, ``TEXT``
-7.16 in wide, 7-8 pt text), with TrueType (Type 42) fonts in the PDF so that a journal's
-checker and a reader's PDF viewer get real, searchable glyphs.  Each method has a colour
-*and* a marker (``method_style``), so curves stay apart in greyscale print.
+7.16 in wide, 7-8 pt text, never under ``MIN_FONT`` 6 pt), with TrueType (Type 42) fonts in
+the PDF so that a journal's checker and a reader's PDF viewer get real, searchable glyphs.
+``pdf_layout`` reads a saved PDF's page size and smallest text back, so the tests check the
+committed files themselves.
+
+Each method has a colour *and* a marker (``method_style``), so curves stay apart in
+greyscale print; the released results use the same marker hollow (``released_style``), and
+a value the paper states is a black "x" with its own legend entry (``PAPER_STYLE``).
 """
 from __future__ import annotations
 
+import re
 import sys
+import zlib
 from pathlib import Path
 
 import matplotlib
@@ -24,9 +31,20 @@ from . import methods as _methods  # noqa: E402
 from .files import ROOT  # noqa: E402
 
 __all__ = ["style", "save", "figure_metadata", "method_style", "METHOD_COLORS", "METHOD_LABELS",
-           "METHOD_MARKERS", "COLUMN", "TEXT", "plain_log_axis", "draw_mission", "median_iqr"]
+           "METHOD_MARKERS", "COLUMN", "TEXT", "MAX_WIDTH", "MIN_FONT", "PAPER_STYLE", "PAPER_LABEL",
+           "released_style", "paper_mark", "figure_legend", "pdf_layout", "plain_log_axis", "draw_mission",
+           "median_iqr", "DISTANCE", "ENERGY"]
 
 COLUMN, TEXT = 3.5, 7.16  # IEEE column and text widths (inches)
+MAX_WIDTH, MIN_FONT = 7.2, 6.0  # what a saved figure may measure: page width (in), smallest text (pt)
+
+# Axis units: time is counted in slots; positions are in the world's own (normalised)
+# distance unit; energy is sum P(v) tau, with P in W as in energy.py and tau in s.
+DISTANCE, ENERGY = "distance units", "J"
+
+# The paper's stated value: one look in every figure, never a method's marker.
+PAPER_LABEL = "paper's stated value"
+PAPER_STYLE = {"marker": "x", "color": "black", "ms": 5.0, "mew": 1.4, "ls": "none", "zorder": 8}
 
 # Each method's label, colour and marker come from its description (``methods``): the
 # released plotting colours for the paper's five methods, then distinct extra hues; one
@@ -40,6 +58,49 @@ METHOD_MARKERS = _methods.Attribute("marker", {"lower_bound": _LOWER_BOUND["mark
 def method_style(method: str) -> dict:
     """``color``, ``marker`` and ``label`` of a method, for ``ax.plot(..., **method_style(m))``."""
     return {"color": METHOD_COLORS[method], "marker": METHOD_MARKERS[method], "label": METHOD_LABELS[method]}
+
+
+def released_style(method: str) -> dict:
+    """The released results of ``method``: its own marker, hollow, in its colour."""
+    return {"marker": METHOD_MARKERS[method], "mfc": "none", "mec": METHOD_COLORS[method], "mew": 0.9,
+            "ms": 4.5, "ls": "none", "clip_on": False, "zorder": 6}
+
+
+def paper_mark(ax, x, y, label: str | None = PAPER_LABEL, **kw):
+    """The paper's stated value(s) at ``x, y`` (never clipped at the frame)."""
+    return ax.plot(x, y, label=label, clip_on=False, **{**PAPER_STYLE, **kw})
+
+
+def figure_legend(fig, axes, *, ncol: int = 4, y: float = 0.0, **kw):
+    """One legend under the figure, each label once, gathered from ``axes`` (twin axes
+    included); returns it, so ``savefig(bbox_inches="tight")`` keeps it inside the page."""
+    handles = {}
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if not lab.startswith("_"):
+                handles.setdefault(lab, h)
+    return fig.legend(list(handles.values()), list(handles), loc="upper center", ncol=ncol,
+                      bbox_to_anchor=(0.5, y), handlelength=1.8, columnspacing=1.0, **kw)
+
+
+def pdf_layout(path: Path | str) -> dict:
+    """A saved PDF's first page size (``width_in``, ``height_in``) and its text sizes
+    (``font_sizes``, pt, every ``Tf`` of its content streams, as matplotlib writes them at
+    scale 1), read from the file itself."""
+    data = Path(path).read_bytes()
+    box = re.search(rb"/MediaBox\s*\[\s*([-\d.]+)\s+([-\d.]+)\s+([-\d.]+)\s+([-\d.]+)\s*\]", data)
+    if box is None:
+        raise ValueError(f"pdf_layout: {path} has no /MediaBox; is it a PDF?")
+    x0, y0, x1, y1 = (float(v) for v in box.groups())
+    sizes = []
+    for m in re.finditer(rb"stream\r?\n(.*?)\r?\nendstream", data, re.S):
+        body = m.group(1)
+        try:
+            body = zlib.decompress(body)
+        except zlib.error:
+            pass                      # an uncompressed stream
+        sizes += [float(v) for v in re.findall(rb"/[^\s/]+\s+([\d.]+)\s+Tf", body)]
+    return {"width_in": (x1 - x0) / 72.0, "height_in": (y1 - y0) / 72.0, "font_sizes": sorted(set(sizes))}
 
 
 def style():

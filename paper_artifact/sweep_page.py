@@ -2,10 +2,11 @@
 the pages ``fig_area_noise`` and ``fig_density_gain``): the figure and its tables, kept here
 so the notebook stays thin.
 
-The figure has one row per sweep: collection rate, completion time, and how L4V's
-reduction against the strongest paper comparator compares with the paper's claim, with
-the claimed value and the pre-registered band taken from the claims registry (never
-retyped), so agreement or disagreement is visible at a glance.
+The figure is the paper's: one row per sweep, collection rate and completion time, panels
+(a)-(d) in the paper's order, the released results overlaid.  Its companion
+(``figure_claims``) sets L4V's reduction against the strongest paper comparator beside the
+paper's claim, with the claimed value and the pre-registered band taken from the claims
+registry (never retyped), so agreement or disagreement is visible at a glance.
 """
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ from . import experiments as ex
 from . import methods as _methods
 from . import notebook, plots, sweeps
 
-__all__ = ["REDUCTION_CLAIM", "plot_sweep", "plot_agreement", "figure", "show_medians", "show_reductions", "show_extra",
+__all__ = ["REDUCTION_CLAIM", "AXIS_LABELS", "plot_sweep", "plot_agreement", "figure", "figure_claims", "show_medians", "show_reductions", "show_extra",
            "show_title", "with_headline"]
 
 # The claim about L4V's reduction against the strongest comparator, per sweep (its band is
@@ -25,12 +26,18 @@ __all__ = ["REDUCTION_CLAIM", "plot_sweep", "plot_agreement", "figure", "show_me
 REDUCTION_CLAIM = {"sweep_area": "S2", "sweep_noise": "S6", "sweep_density": "S9", "sweep_gain": "S13"}
 
 
+# Axis labels in plain text (a TeX superscript prints under 6 pt), with the world's units.
+AXIS_LABELS = {"area_size": f"service-area side L ({plots.DISTANCE})", "sigma2": "noise power σ²",
+               "num_users": "users K", "eta": "unit-distance gain η"}
+
+
 def plot_sweep(ax_rate, ax_time, summary: pd.DataFrame, param: str, released: pd.DataFrame | None = None,
                methods=None, cap: int | None = None):
     """Two panels of one sweep: average collection rate and completion time (log axis),
     medians with inter-quartile bands (each method its colour and marker), the certified
     lower bound as its own band, the ``cap`` (the horizon: a failed mission counts as
-    ``cap`` slots) as a line, and the released medians as "x" markers in the method's colour."""
+    ``cap`` slots) as a line, and the released medians as the method's marker, hollow."""
+    top = cap or 0
     for m in [m for m in (methods or _methods.names()) if m in set(summary.method)]:
         d = summary[summary.method == m].sort_values("value")
         st = plots.method_style(m)
@@ -41,8 +48,9 @@ def plot_sweep(ax_rate, ax_time, summary: pd.DataFrame, param: str, released: pd
         if released is not None:
             p = released[(released.method == m) & (released.param == param)].sort_values("value")
             if len(p):
-                ax_rate.plot(p.value, p.rate_median, "x", color=st["color"], ms=4.5, mew=1.0)
-                ax_time.plot(p.value, p.completion_median, "x", color=st["color"], ms=4.5, mew=1.0)
+                ax_rate.plot(p.value, p.rate_median, **plots.released_style(m))
+                ax_time.plot(p.value, p.completion_median, **plots.released_style(m))
+                top = max(top, float(p.completion_median.max()))
     lb = summary.drop_duplicates("value").sort_values("value")
     ax_time.fill_between(lb.value, lb.lower_bound_q25, lb.lower_bound_q75, color="0.2", alpha=0.18, lw=0,
                          label="certified lower bound (IQR)")
@@ -50,13 +58,14 @@ def plot_sweep(ax_rate, ax_time, summary: pd.DataFrame, param: str, released: pd
     if cap is not None:
         ax_time.axhline(cap, color="0.35", ls=(0, (5, 2)), lw=0.8, label=f"{cap}-slot cap")
     if released is not None:
-        ax_time.plot([], [], "x", color="0.3", ms=4.5, mew=1.0, label="released results (median)")
+        ax_time.plot([], [], marker="o", mfc="none", mec="0.3", ls="none", ms=4.5, mew=0.9,
+                     label="released results (median; hollow: the method's marker)")
     ax_time.set_yscale("log")
-    if cap is not None:
-        ax_time.set_ylim(top=cap * 1.3)   # the cap line clear of the frame
+    if top:
+        ax_time.set_ylim(top=top * 1.3)   # the cap line and every released marker inside the frame
     plots.plain_log_axis(ax_time.yaxis)
     for ax in (ax_rate, ax_time):
-        ax.set_xlabel(sweeps.PARAM_LABELS.get(param, param))
+        ax.set_xlabel(AXIS_LABELS.get(param, param))
         ax.set_xticks(sorted(summary.value.unique()))
     ax_rate.set_ylabel("average collection rate")
     ax_time.set_ylabel("completion time (slots)")
@@ -92,42 +101,54 @@ def plot_agreement(ax, name: str, table: pd.DataFrame) -> str:
     ax.plot(red.value, red.reduction_pct, **st)
     for v, r, who in zip(red.value, red.reduction_pct, red.strongest):
         ax.annotate(plots.METHOD_LABELS[who], (v, r), textcoords="offset points", xytext=(0, 4),
-                    ha="center", fontsize=5.5, color="0.25")
+                    ha="center", fontsize=6, color="0.25")
     measured = sweeps.measure_claims(name, table, ex.get_experiment(name).values)[claim.id]
     verdict = registry.verdict(claim, measured)
     ax.set_xticks(values)
-    ax.set_xlabel(sweeps.PARAM_LABELS[sweeps.SWEEP_PARAM[name]])
+    ax.set_xlabel(AXIS_LABELS[sweeps.SWEEP_PARAM[name]])
     ax.set_ylabel("L4V reduction (%)")
     return verdict
 
 
+def _cap(name: str, profile: str) -> int:
+    return ex.shards(ex.get_experiment(name), profile)[0].world.horizon
+
+
 def figure(results: dict, released: pd.DataFrame | None, profile: str):
-    """One row per sweep: (rate, completion time, agreement with the reduction claim).
-    Drawn at the IEEE text width.  Returns the matplotlib figure."""
+    """The paper's figure: per sweep, collection rate and completion time, panels (a, b)
+    for the first sweep and (c, d) for the second, as in the paper.  Drawn at the IEEE
+    text width; one legend under the panels.  Returns the matplotlib figure."""
     import matplotlib.pyplot as plt
     rows = len(results)
-    fig, axes = plt.subplots(rows, 3, figsize=(plots.TEXT, 2.05 * rows + 0.2), squeeze=False)
+    fig, axes = plt.subplots(rows, 2, figsize=(plots.TEXT, 2.15 * rows + 0.2), squeeze=False)
     letters = iter("abcdefghijkl")
-    for (name, (table, _)), (ax_r, ax_t, ax_a) in zip(results.items(), axes):
-        param = sweeps.SWEEP_PARAM[name]
-        what = sweeps.PARAM_LABELS[param].split(" $")[0]
+    for (name, (table, _)), (ax_r, ax_t) in zip(results.items(), axes):
+        what = AXIS_LABELS[sweeps.SWEEP_PARAM[name]].split(" (")[0].rsplit(" ", 1)[0]
         ax_r.set_title(f"({next(letters)}) {what}: collection rate")
         ax_t.set_title(f"({next(letters)}) {what}: completion time")
-        letter = next(letters)
+        if len(table):
+            plot_sweep(ax_r, ax_t, sweeps.summarize(table), sweeps.SWEEP_PARAM[name], released, cap=_cap(name, profile))
+    fig.tight_layout(h_pad=0.8, w_pad=1.0)
+    plots.figure_legend(fig, axes.flat, ncol=4)
+    return fig
+
+
+def figure_claims(results: dict, profile: str):
+    """Companion (not a panel of the paper): per sweep, L4V's reduction against the
+    strongest paper comparator beside the paper's claimed value and the pre-registered
+    band, the claim's verdict in the title."""
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, len(results), figsize=(plots.TEXT, 2.5), squeeze=False)
+    for (name, (table, _)), ax in zip(results.items(), axes[0]):
+        cid = REDUCTION_CLAIM[name]
         if not len(table):
-            ax_a.set_title(f"({letter}) {REDUCTION_CLAIM[name]}: no data")
+            ax.set_title(f"claim {cid}: no data")
             continue
-        cap = ex.shards(ex.get_experiment(name), profile)[0].world.horizon
-        plot_sweep(ax_r, ax_t, sweeps.summarize(table), param, released, cap=cap)
-        verdict = plot_agreement(ax_a, name, table)
-        ax_a.set_title(f"({letter}) claim {REDUCTION_CLAIM[name]}: {verdict}")
-    handles = {}
-    for ax in axes.flat:           # one legend for the figure, each entry once
-        for h, lab in zip(*ax.get_legend_handles_labels()):
-            handles.setdefault(lab, h)
-    fig.tight_layout(h_pad=0.8, w_pad=0.6)
-    fig.legend(list(handles.values()), list(handles), loc="upper center", ncol=5,
-               bbox_to_anchor=(0.5, 0.0), fontsize=6.5, handlelength=2.2, columnspacing=1.0)
+        verdict = plot_agreement(ax, name, table)
+        ax.set_title(f"claim {cid}: {verdict}")
+    fig.suptitle("Companion: the sweeps' reduction claims against their bands", fontsize=8)
+    fig.tight_layout(w_pad=1.0)
+    plots.figure_legend(fig, axes.flat, ncol=3)
     return fig
 
 
