@@ -4,7 +4,9 @@ that read well.
 * ``provenance(notebook, profile, compute)``: the opening block of a notebook (commit,
   date, profile, machine, and whether it computed or only rendered committed results).
 * ``table(df, formats=..., labels=...)``: a table with a format per column, display labels
-  (L4V, sigma^2 as σ²) instead of code names, no index column and no truncated text.
+  (L4V, sigma^2 as σ²) instead of code names, no index column and no truncated text;
+  floats to 3 significant digits (``sig``) unless a column says otherwise.
+* ``facts(values, caption)``: a dict of named quantities as a two-column table.
 * ``claims_table(claims)``: the claims a notebook measured, with band and verdict.
 
 Math is written as plain text or Unicode (σ², η): the rendered HTML loads nothing from the
@@ -21,7 +23,8 @@ import pandas as pd
 from .plots import METHOD_LABELS
 from .provenance import source_commit
 
-__all__ = ["source_commit", "made_by", "provenance", "provenance_text", "LABELS", "formatted", "table", "claims_table"]
+__all__ = ["source_commit", "made_by", "provenance", "provenance_text", "LABELS", "sig", "formatted", "table", "facts",
+           "claims_table"]
 
 # Display labels for code names: swept parameters, sweeps, and methods (their labels read
 # from the method registry on use).
@@ -60,13 +63,21 @@ def provenance(notebook: str, profile: str, compute: bool) -> None:
     display(Markdown(provenance_text(notebook, profile, compute)))
 
 
+def sig(x: float, digits: int = 3) -> str:
+    """``x`` to ``digits`` significant digits, whole numbers of 100 and more in full (500,
+    1234) and no trailing zeros: 0.257188 -> 0.257, 88.3333 -> 88.3, 24.5 -> 24.5."""
+    if abs(x) >= 100:
+        return f"{x:.0f}"
+    return f"{x:.{digits}g}"
+
+
 def _default_format(series: pd.Series):
     if pd.api.types.is_bool_dtype(series):
         return lambda x: "yes" if x else "no"
     if pd.api.types.is_integer_dtype(series):
         return "{:d}"
     if pd.api.types.is_float_dtype(series):
-        return "{:g}"      # 0.05 stays 0.05, 24.5 stays 24.5, 500 stays 500
+        return sig
     return str
 
 
@@ -81,7 +92,7 @@ def _cell(fmt, x) -> str:
 def formatted(df: pd.DataFrame, formats: dict | None = None, labels: dict | None = None,
               index: bool = False) -> pd.DataFrame:
     """``df`` as strings: each column by ``formats[column]`` (a ``str.format`` pattern or a
-    function; by default ``{:g}`` for floats, ``{:d}`` for integers), code names replaced by
+    function; by default ``sig`` for floats, ``{:d}`` for integers), code names replaced by
     ``LABELS`` updated with ``labels`` (in the header and in text cells), NaN as "–".
     ``index=True`` keeps the index as the first column."""
     formats, names = formats or {}, {**LABELS, **(labels or {})}
@@ -110,6 +121,18 @@ def table(df: pd.DataFrame, formats: dict | None = None, labels: dict | None = N
     if caption:
         html, text = f"<p><b>{caption}</b></p>\n{html}", f"{caption}\n{text}"
     display({"text/html": html, "text/plain": text}, raw=True)
+
+
+def facts(values: dict, caption: str | None = None, digits: int = 3) -> None:
+    """Display named quantities (``{name: value}``) as a table of two columns, numbers to
+    ``digits`` significant digits; a dict value is shown as ``key value`` pairs."""
+    def show(v):
+        if isinstance(v, bool) or not isinstance(v, (int, float, dict)):
+            return _cell(_default_format(pd.Series([v])), v)
+        if isinstance(v, dict):
+            return ", ".join(f"{k} {show(x)}" for k, x in v.items())
+        return sig(v, digits) if isinstance(v, float) else str(v)
+    table(pd.DataFrame({"quantity": list(values), "value": [show(v) for v in values.values()]}), caption=caption)
 
 
 def claims_table(claims: dict) -> None:

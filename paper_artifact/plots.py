@@ -106,7 +106,7 @@ def pdf_layout(path: Path | str) -> dict:
 def style():
     sns.set_theme(context="paper", style="whitegrid")
     plt.rcParams.update({
-        "figure.dpi": 130, "savefig.dpi": 300, "savefig.bbox": "tight",
+        "figure.dpi": 130, "savefig.dpi": 300, "savefig.bbox": "tight", "savefig.pad_inches": 0.02,
         "font.size": 8, "axes.titlesize": 8, "axes.labelsize": 8, "legend.fontsize": 7,
         "xtick.labelsize": 7, "ytick.labelsize": 7, "lines.linewidth": 1.0, "lines.markersize": 3.5,
         "legend.frameon": False, "pdf.fonttype": 42, "ps.fonttype": 42})
