@@ -153,18 +153,20 @@ def median_iqr(x) -> tuple[float, float, float]:
 
 
 def draw_mission(ax, users, demand, positions, completion: int, area_size: float, *,
-                 color="tab:blue", label=None, scale=40.0, users_too=True, ls="-", lw=1.2, zorder=2):
-    """One mission: the area box, users sized by demand, the executed path up to completion.
-    ``users_too=False`` draws the path only (to overlay several methods on one layout)."""
+                 color="tab:blue", label=None, scale=40.0, users_too=True, ls="-", lw=1.2, zorder=2,
+                 end_marker="*", end_ms=8.0):
+    """One mission: the area box, users sized by demand, the executed path up to completion
+    ending in ``end_marker`` (a method's own marker, in the legend too).  ``users_too=False``
+    draws the path only (to overlay several methods on one layout)."""
     users, demand, positions = (np.asarray(a, dtype=float) for a in (users, demand, positions))
     h = area_size / 2
     if users_too:
         ax.plot([-h, h, h, -h, -h], [-h, -h, h, h, -h], color="0.7", lw=0.8)
         ax.scatter(users[:, 0], users[:, 1], s=scale * demand, color="0.25", zorder=5, alpha=0.8)
     path = positions[:completion + 1]
-    ax.plot(path[:, 0], path[:, 1], color=color, lw=lw, ls=ls, label=label, zorder=zorder)
+    ax.plot(path[:, 0], path[:, 1], color=color, lw=lw, ls=ls, label=label, zorder=zorder,
+            marker=end_marker, markevery=[len(path) - 1], ms=end_ms, mec="white", mew=0.5)
     ax.plot(*path[0], marker="o", color=color, ms=4, zorder=zorder)
-    ax.plot(*path[-1], marker="*", color=color, ms=8, zorder=6)      # above users and other paths
     ax.set_aspect("equal")
     ax.set_xlim(-h * 1.1, h * 1.1)
     ax.set_ylim(-h * 1.1, h * 1.1)

@@ -21,11 +21,15 @@ __all__ = ["METHODS", "path_label", "draw_instance", "figure", "small_multiples"
 METHODS = FIG5_ORDER + EXTRA_METHODS
 
 
-def path_label(method: str, slots: float, horizon: int, distance: float | None = None) -> str:
-    """Legend text: the method, its mission length (the cap said as such) and, if given,
-    the distance flown (a method that hovers at the start has no visible path)."""
+def path_label(method: str, slots: float, horizon: int, distance: float | None = None,
+               paper: float | None = None) -> str:
+    """Legend text: the method, its mission length (the cap said as such), the paper's
+    stated length if given and, if given, the distance flown (a method that hovers at the
+    start has no visible path)."""
     lab = plots.METHOD_LABELS[method]
     lab += f": {slots:.0f} slots (cap)" if slots >= horizon else f": {slots:.0f} slots"
+    if paper is not None:
+        lab += f" (paper {paper:.0f})"
     if distance is not None:
         lab += f", flies {distance:.1f}"
     return lab + (" [not in the paper]" if method in EXTRA_METHODS else "")
@@ -45,9 +49,11 @@ def _arrows(ax, path: np.ndarray, color, at=(0.2, 0.5, 0.8)):
 
 
 def draw_instance(ax, trial: int, table: pd.DataFrame, artifacts: dict, scenarios, world, *,
-                  methods=METHODS, arrows: bool = True, demand_text: bool = True, scale: float = 40.0):
+                  methods=METHODS, arrows: bool = True, demand_text: bool = True, scale: float = 40.0,
+                  paper: dict | None = None):
     """Every ``methods`` path on layout ``trial``: users sized by demand, start and end
     marked, direction arrows; returns ``{method: completion slots}`` of what was drawn.
+    ``paper``: the paper's stated length per method, named in each path's label.
 
     ``table``: the ``baselines_default`` rows; ``artifacts``: ``experiments.load_artifacts``
     of the same experiment; ``scenarios``: its layouts (row ``trial`` is the layout)."""
@@ -61,55 +67,73 @@ def draw_instance(ax, trial: int, table: pd.DataFrame, artifacts: dict, scenario
         extra = m in EXTRA_METHODS
         flown = float(np.linalg.norm(np.diff(pos[:T + 1], axis=0), axis=1).sum())
         plots.draw_mission(ax, users, demand, pos, T, world.area_size, color=plots.METHOD_COLORS[m],
-                           label=path_label(m, T, world.horizon, flown), scale=scale, users_too=k == 0,
-                           ls="--" if extra else "-", lw=1.0 if extra else 1.5, zorder=4 if m == "l4v" else 2)
+                           label=path_label(m, T, world.horizon, flown, (paper or {}).get(m)), scale=scale,
+                           users_too=k == 0,
+                           ls="--" if extra else "-", lw=1.0 if extra else 1.5, zorder=4 if m == "l4v" else 2,
+                           end_marker=plots.METHOD_MARKERS[m], end_ms=6.0 if scale >= 20 else 4.0)
         if arrows:
             _arrows(ax, pos[:T + 1], plots.METHOD_COLORS[m])
         lengths[m] = T
     start = scenarios.start[trial].numpy()
-    ax.plot(*start, marker="s", ms=10, mfc="none", mec="black", mew=1.2, zorder=7, ls="none",
-            label="start (each path ends at its star)")
+    ax.plot(*start, marker="s", ms=10 if scale >= 20 else 6, mfc="none", mec="black", mew=1.2, zorder=7, ls="none",
+            label="start (each path ends at its method's marker)")
     if demand_text:
         for (x, y), d in zip(users.numpy(), demand.numpy()):
-            ax.annotate(f"D={d:.1f}", (x, y), xytext=(6, 6), textcoords="offset points", fontsize=7, zorder=6)
+            ax.annotate(f"D={d:.1f}", (x, y), xytext=(5, 5), textcoords="offset points", fontsize=6, zorder=6)
     return lengths
 
 
-def figure(trial: int, table: pd.DataFrame, artifacts: dict, scenarios, world, *, title: str | None = None):
-    """One instance, full size, the legend beside it (Fig. 5)."""
+def _units(ax, x: bool = True, y: bool = True):
+    if x:
+        ax.set_xlabel(f"x ({plots.DISTANCE})")
+    if y:
+        ax.set_ylabel(f"y ({plots.DISTANCE})")
+
+
+def figure(trial: int, table: pd.DataFrame, artifacts: dict, scenarios, world, *, title: str | None = None,
+           paper: dict | None = None):
+    """One instance at the width of one column (Fig. 5), the legend under it: each path
+    with its mission length and ``paper``'s, the paper's stated length per method."""
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(7.8, 5.2))
-    draw_instance(ax, trial, table, artifacts, scenarios, world)
-    ax.set(xlabel="x", ylabel="y", title=title or f"default layout {trial} (K = {world.num_users}, "
-                                                   f"L = {world.area_size:g})")
-    ax.legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=8)
+    fig, ax = plt.subplots(figsize=(plots.COLUMN, 5.0), layout="constrained")
+    draw_instance(ax, trial, table, artifacts, scenarios, world, paper=paper)
+    _units(ax)
+    ax.set_title(title or f"default layout {trial} (K = {world.num_users}, L = {world.area_size:g})", fontsize=7)
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", fontsize=6, ncol=1, handlelength=2.0,
+              title="mission length here (paper's stated length)" if paper else None, title_fontsize=6)
     return fig
 
 
 def small_multiples(table: pd.DataFrame, artifacts: dict, scenarios, world, *, highlight=(), ncol: int = 5):
-    """Every layout of the table, one panel each (2 x 5 for the paper's 10), titled with
-    L4V's slots and the best paper comparator's; ``highlight``: trials to mark."""
+    """Companion: every layout of the table, one panel each (2 x 5 for the paper's 10) at
+    the text width, titled with L4V's slots and the best paper comparator's;
+    ``highlight``: trials to mark."""
     import matplotlib.pyplot as plt
     piv = per_layout(table)
     trials = list(piv.index)
     ncol = min(ncol, len(trials))
     nrow = -(-len(trials) // ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(3.0 * ncol, 3.2 * nrow), squeeze=False)
+    side = plots.TEXT / ncol
+    fig, axes = plt.subplots(nrow, ncol, figsize=(plots.TEXT, side * nrow + 0.8), squeeze=False,
+                             layout="constrained", sharex=True, sharey=True)
     others = [m for m in COMPARATORS if m in piv.columns]
-    for ax, trial in zip(axes.flat, trials):
-        draw_instance(ax, trial, table, artifacts, scenarios, world, arrows=False, demand_text=False, scale=15.0)
+    for k, (ax, trial) in enumerate(zip(axes.flat, trials)):
+        draw_instance(ax, trial, table, artifacts, scenarios, world, arrows=False, demand_text=False, scale=8.0)
         best = piv.loc[trial, others].idxmin()
-        ax.set_title(f"#{trial}{' *' if trial in highlight else ''}: L4V {piv.at[trial, 'l4v']:.0f}, "
-                     f"best {plots.METHOD_LABELS[best]} {piv.at[trial, best]:.0f}", fontsize=9,
+        ax.set_title(f"#{trial}{' *' if trial in highlight else ''}: L4V {piv.at[trial, 'l4v']:.0f},\n"
+                     f"best {plots.METHOD_LABELS[best]} {piv.at[trial, best]:.0f}", fontsize=6.5,
                      fontweight="bold" if trial in highlight else "normal")
         ax.tick_params(labelsize=6)
+        _units(ax, x=k // ncol == nrow - 1, y=k % ncol == 0)
+        ax.xaxis.label.set_size(6.5)
+        ax.yaxis.label.set_size(6.5)
     for ax in list(axes.flat)[len(trials):]:
         ax.axis("off")
     handles = [plt.Line2D([], [], color=plots.METHOD_COLORS[m], ls="--" if m in EXTRA_METHODS else "-",
+                          marker=plots.METHOD_MARKERS[m], ms=4,
                           label=plots.METHOD_LABELS[m] + (" (not in the paper)" if m in EXTRA_METHODS else ""))
                for m in METHODS if m in piv.columns]
-    rows = 1 if ncol >= 4 else 2                    # a narrow figure (few layouts) takes two legend rows
-    fig.legend(handles=handles, loc="lower center", ncol=-(-len(handles) // rows), fontsize=9,
-               bbox_to_anchor=(0.5, -0.03 if rows == 1 else -0.1))
-    fig.tight_layout(rect=(0, 0.03 * rows, 1, 1))
+    handles.append(plt.Line2D([], [], marker="s", mfc="none", mec="black", ls="none", label="start (a path ends at its marker)"))
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(5, len(handles)), fontsize=6.5)
+    fig.suptitle("Companion to Fig. 5: every default layout (slots)", fontsize=7.5)
     return fig
