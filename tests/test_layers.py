@@ -19,7 +19,7 @@ LAYERS = [
     ("experiments", ["experiments", "specs", "shard", "experiments_alloc_energy", "experiments_stress", "experiments_structural", "experiments_attribution", "manifest", "verify", "compute", "pages", "schedule"]),
     ("measures", ["measures", "homes", "sweeps", "stats", "alloc_energy", "attribution", "stress", "structural", "evidence"]),
     ("claims", ["bands", "claims", "claims_fig4", "claims_stress", "claims_structural", "guard", "report", "evidence_report"]),
-    ("plots", ["plots", "notebook", "sweep_page", "trajfig", "stress_figures", "forest"]),               # figures and notebook helpers
+    ("plots", ["plots", "notebook", "sweep_page", "trajfig", "stress_figures", "alloc_figures", "forest"]),               # figures and notebook helpers
     ("run", ["run"]),                                                        # renders the notebooks
 ]
 
