@@ -140,10 +140,12 @@ def save(fig, name: str, profile: str, figures_root: Path | str | None = None, *
 
 def plain_log_axis(axis) -> None:
     """A log axis labelled 10, 20, 50, 100, ... (an ``ax.yaxis`` or ``ax.xaxis``): plain
-    numbers at 1-2-5 steps read better than 2x10^1, and no minor labels crowd the label."""
-    from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter
+    numbers at 1-2-5 steps read better than 2x10^1 (whose exponent prints under 6 pt), and
+    no minor labels crowd the label."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter, NullLocator
     axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
-    axis.set_major_formatter(ScalarFormatter())
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_locator(NullLocator())
     axis.set_minor_formatter(NullFormatter())
 
 

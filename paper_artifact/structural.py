@@ -1,7 +1,7 @@
 """Fig. 6 (c, d, e): two AAVs under one radio budget (R3), a no-fly region (R4) and the
-zero-shot policy (R5, H3).  Measures (one function per claim id), tables and figures of
+zero-shot policy (R5, H3).  Measures (one function per claim id) and tables of
 ``fig_stress.ipynb`` (panels c, d, e), from the rows of the experiments in
-``experiments_structural``.  Statistics are over every (trial, evaluation draw) rollout;
+``experiments_structural``; the figures are ``stress_figures``.  Statistics are over every (trial, evaluation draw) rollout;
 capped and collided runs count as 500 slots.
 """
 from __future__ import annotations
@@ -15,7 +15,7 @@ from .world import WorldConfig
 __all__ = ["load", "missing_text", "fleet_rows", "fleet_summary", "fleet_pairs", "nofly_summary",
            "zeroshot_rows", "zeroshot_summary", "amortisation", "ood_table", "pretrain_trace", "pretrain_timing",
            "measure_R3",
-           "measure_R4", "measure_R5", "measure_H3", "notebook_claims", "figure", "figure_paths"]
+           "measure_R4", "measure_R5", "measure_H3", "notebook_claims"]
 
 HORIZON = WorldConfig().horizon
 NOMINAL_AREA = 10.0     # the fleet panel's nominal world (compared with the paper); 20.0 is the harder one
@@ -272,102 +272,3 @@ def notebook_claims(fleet: pd.DataFrame, fleet_missing, nofly: pd.DataFrame, nof
     """``pretrain``: the dedicated pretraining timing (``pretrain_timing``), or None."""
     return {"R3": measure_R3(fleet, fleet_missing), "R4": measure_R4(nofly, nofly_missing),
             "R5": measure_R5(zeroshot, zeroshot_missing, pretrain), "H3": measure_H3(zeroshot, zeroshot_missing)}
-
-
-# ---------------------------------------------------------------------------
-# figures
-# ---------------------------------------------------------------------------
-
-def _strip(ax, groups, cap=HORIZON, marks=None):
-    """Thin marks: every rollout; thick: the median and the IQR (the paper's style).
-    ``groups``: ``[(label, completion series, mask of marked rollouts or None)]``."""
-    rng = np.random.default_rng(0)
-    for x, (label, y, mark) in enumerate(groups):
-        y = np.asarray(y, float)
-        jit = x + rng.uniform(-0.18, 0.18, len(y))
-        ax.scatter(jit, y, s=9, alpha=0.55, color="tab:blue")
-        if mark is not None and np.any(mark):
-            ax.scatter(jit[mark], y[mark], s=22, marker="x", color="tab:red", label=marks)
-            marks = None                                   # one legend entry
-        if len(y):
-            q25, med, q75 = np.percentile(y, [25, 50, 75])
-            ax.errorbar(x + 0.3, med, yerr=[[med - q25], [q75 - med]], fmt="D", color="k", capsize=3, lw=1.5)
-    ax.set_xticks(range(len(groups)), [g[0] for g in groups], rotation=20, ha="right", fontsize=8)
-    ax.axhline(cap, color="0.5", ls=":", lw=1)
-    ax.set_yscale("log")
-    ax.set_ylabel("completion time (slots)")
-
-
-def figure(fleet: pd.DataFrame, nofly: pd.DataFrame, zs_rows: pd.DataFrame):
-    """Panels (c) one vs two AAVs, (d) unaware vs aware of the no-fly region (x: collided,
-    recorded at 500), (e) the zero-shot policy against the per-layout methods and the bound."""
-    import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(1, 3, figsize=(16, 4.2))
-    ax = axes[0]
-    if len(fleet):
-        groups = [(f"{lab}, L={L:g}", g.completion_slots, None) for (L, lab), g in fleet.groupby(["L", "label"])]
-        _strip(ax, groups)
-        s = fleet_summary(fleet)
-        for x, (_, r) in enumerate(s.iterrows()):
-            ax.text(x, 1.02, f"{r['success %']:.0f} %", transform=ax.get_xaxis_transform(), ha="center", fontsize=7)
-    ax.set_title("(c) one vs two AAVs, one radio budget (success %)", pad=14)
-    ax = axes[1]
-    if len(nofly):
-        groups = [(arm, g.completion_slots, g.collided.astype(bool).to_numpy()) for arm, g in nofly.groupby("arm", sort=False)]
-        _strip(ax, groups, marks="collided")
-        s = nofly_summary(nofly)
-        for x, (_, r) in enumerate(s.iterrows()):
-            ax.text(x, 1.02, f"safe {r['safe completion %']:.0f} %", transform=ax.get_xaxis_transform(),
-                    ha="center", fontsize=7)
-        if any(g[2].any() for g in groups):
-            ax.legend(fontsize=7, loc="lower right")
-    ax.set_title("(d) no-fly region (safe completion %)", pad=14)
-    ax = axes[2]
-    if len(zs_rows):
-        groups = [(lab, g.completion_slots, None) for lab, g in zs_rows.groupby("label", sort=False)]
-        _strip(ax, groups)
-    ax.set_title("(e) zero-shot on held-out layouts")
-    fig.tight_layout()
-    return fig
-
-
-def figure_paths(profile: str, trial: int = 0, rollout: int = 0):
-    """One layout's executed paths: (c) one AAV and two, (d) unaware and aware around the disc."""
-    import matplotlib.pyplot as plt
-    from .obstacle import sample_scenarios as nofly_layouts
-    from .world import sample_scenarios
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.6))
-    world = WorldConfig()
-
-    def pos(exp, key):
-        art = ex.load_artifacts(exp, profile).get(key)
-        if art is None:
-            return None
-        p = art["trajectories"]["positions"][trial, rollout]   # every panel has several draws: [B, R, T+1, (M,) 2]
-        return p if p.dim() == 3 else p.unsqueeze(1)           # [T+1, M, 2]
-
-    ax = axes[0]
-    s = sample_scenarios(world, trial + 1, 0)
-    ax.scatter(*s.users[trial].T, marker="s", color="k", label="users")
-    for arm, style in (("M=1", "-"), ("M=2", "--")):
-        p = pos("fleet", ("l4v_fleet", NOMINAL_AREA, arm))
-        if p is not None:
-            for j in range(p.shape[1]):
-                ax.plot(p[:, j, 0], p[:, j, 1], style, lw=1.2, label=f"{arm}: AAV {j + 1}")
-    ax.set_aspect("equal")
-    ax.legend(fontsize=7)
-    ax.set_title(f"(c) layout {trial}, draw {rollout}")
-    ax = axes[1]
-    o = nofly_layouts(world, trial + 1, 0)
-    ax.add_patch(plt.Circle(o.centre[trial].tolist(), float(o.radius[trial]), color="tab:red", alpha=0.25))
-    ax.scatter(*o.users[trial].T, marker="s", color="k", label="users")
-    for arm in ("unaware", "aware"):
-        p = pos("nofly", ("l4v_nofly", None, arm))
-        if p is not None:
-            ax.plot(p[:, 0, 0], p[:, 0, 1], lw=1.2, label=arm)
-    ax.scatter([0], [0], marker="*", s=80, color="k", label="start")
-    ax.set_aspect("equal")
-    ax.legend(fontsize=7)
-    ax.set_title(f"(d) no-fly layout {trial}, draw {rollout}")
-    fig.tight_layout()
-    return fig
