@@ -22,7 +22,7 @@ __all__ = ["figure", "figure_structural", "figure_paths", "figure_extra", "TV_NO
 
 # Why panel (f)'s two turn-variation scales differ: the paper does not define its measure.
 TV_NOTE = ("turn variation, ours: mean of 1 - cos Δθ per slot;\n"
-           "the paper's is about 40x smaller and undefined: compare trends")
+           "the paper's is {ratio:.0f}x smaller and its definition unstated: compare trends")
 _ROLLOUT = {"s": 5, "alpha": 0.5, "color": "tab:blue", "lw": 0}
 _COLLIDED = {"marker": "s", "s": 14, "facecolors": "none", "edgecolors": "tab:red", "lw": 0.8}
 
@@ -129,7 +129,9 @@ def _beta(ax, beta: pd.DataFrame):
         plain_log_axis(tw.yaxis)
         tw.set_ylabel("turn variation (x1e-3)", color="tab:orange")
         tw.grid(False)
-        tw.text(0.02, 0.87, TV_NOTE, transform=tw.transAxes, fontsize=6, color="tab:orange", va="top")
+        paper_tv = np.array([PAPER["R6"]["turn variation x1e-3"][c] for c in s.condition])
+        ratio = float(np.median(s["turn variation x1e-3"].to_numpy() / paper_tv))
+        tw.text(0.02, 0.87, TV_NOTE.format(ratio=ratio), transform=tw.transAxes, fontsize=6, color="tab:orange", va="top")
     ax.set_xlabel("heading-smoothness weight β")
     ax.set_title("(f) heading-smoothness sensitivity: success", pad=18)
     return tw if len(s) else None
