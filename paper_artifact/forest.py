@@ -21,10 +21,12 @@ import pandas as pd
 
 from . import bands, evidence_report
 
-__all__ = ["VERDICT_COLORS", "items", "figure"]
+__all__ = ["VERDICT_COLORS", "VERDICT_MARKERS", "items", "left_out", "figure"]
 
+# A verdict is told by its marker's shape as well as its colour (greyscale print).
 VERDICT_COLORS = {"reproduced": "tab:green", "not reproduced": "tab:red", "incomplete": "tab:orange",
                   "no data": "0.6"}
+VERDICT_MARKERS = {"reproduced": "o", "not reproduced": "s", "incomplete": "^", "no data": "D"}
 _SWEEP_KEY = {"S2": "sweep_area", "S6": "sweep_noise", "S9": "sweep_density", "S13": "sweep_gain"}
 
 
@@ -146,15 +148,24 @@ def _median_rows_interval(claim_id: str, ctx) -> tuple:
     return _median_interval(x) if len(x) else (math.nan, math.nan)
 
 
+def left_out(it: pd.DataFrame) -> list[str]:
+    """The ids of the registry's claims that have no row in ``it``."""
+    from .claims import CLAIMS, OWN
+    drawn = set(it.claim) if len(it) else set()
+    return [c.id for c in CLAIMS + OWN if c.id not in drawn]
+
+
 def figure(it: pd.DataFrame, clip: float = 4.0):
     """The forest plot of ``items``: one row per quantity, the band shaded, the measured
-    value (marker) with its 10-layout interval (line) and the power one (lighter), clipped
-    at +-``clip`` band units (a value beyond is drawn at the edge as a triangle)."""
+    value (marker: its verdict's shape and colour) with its 10-layout interval (line) and
+    the power one (lighter), clipped at +-``clip`` band units (a value beyond is drawn at
+    the edge as a triangle pointing out).  The title says which claims are drawn."""
+    import textwrap
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
     from . import plots
     n = max(len(it), 1)
-    fig, ax = plt.subplots(figsize=(plots.COLUMN * 1.6, 0.16 * n + 0.9))
+    fig, ax = plt.subplots(figsize=(plots.COLUMN * 1.6, 0.16 * n + 1.5), layout="constrained")
     for i, r in enumerate(it.itertuples()):
         y = n - 1 - i
         lo, hi = max(r.band_lo, -clip), min(r.band_hi, clip)
@@ -165,12 +176,23 @@ def figure(it: pd.DataFrame, clip: float = 4.0):
         if not math.isnan(r.lo):
             ax.plot(np.clip([r.lo, r.hi], -clip, clip), [y] * 2, color=col, lw=1.2)
         x = float(np.clip(r.x, -clip, clip))
-        ax.plot(x, y, "o" if abs(r.x) <= clip else (">" if r.x > 0 else "<"), color=col, ms=4)
+        inside = abs(r.x) <= clip
+        ax.plot(x, y, VERDICT_MARKERS.get(r.verdict, "o") if inside else (">" if r.x > 0 else "<"), color=col, ms=4,
+                mec="k" if not inside else col, mew=0.5)
     ax.set_yticks(range(n))
     ax.set_yticklabels(list(it.label[::-1]) if len(it) else [])
     ax.axvline(0, color="0.4", lw=0.6)
     ax.set_xlim(-clip - 0.3, clip + 0.3)
     ax.set_xlabel("measured against the band (band = grey; edges at -1 and 1; wall-clock: log2 measured / paper)")
-    ax.legend(handles=[Line2D([], [], color=c, marker="o", ls="-", label=k) for k, c in VERDICT_COLORS.items()],
-              loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=4)
+    handles = [Line2D([], [], color=c, marker=VERDICT_MARKERS[k], ls="-", label=k) for k, c in VERDICT_COLORS.items()]
+    handles.append(Line2D([], [], color="0.4", marker=">", mec="k", mew=0.5, ls="none", label=f"beyond ±{clip:g}"))
+    ax.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=5, fontsize=6.5,
+              handlelength=1.5, columnspacing=0.8)
+    gone = left_out(it)
+    drawn = it.claim.nunique() if len(it) else 0
+    title = (f"{drawn} of {drawn + len(gone)} claims drawn; the other {len(gone)} have no single value on a band "
+             f"axis here (counts of settings or cases, flags, protocol statements, tolerance checks, or parts "
+             f"not yet mapped to one): " + ", ".join(gone))
+    ax.set_title("\n".join(textwrap.wrap(title, 95)), fontsize=6.5, loc="left", pad=18)
+    ax.set_ylim(-0.7, n - 0.3)
     return fig
