@@ -138,12 +138,13 @@ def save(fig, name: str, profile: str, figures_root: Path | str | None = None, *
     return paths
 
 
-def plain_log_axis(axis) -> None:
+def plain_log_axis(axis, subs=(1.0, 2.0, 5.0)) -> None:
     """A log axis labelled 10, 20, 50, 100, ... (an ``ax.yaxis`` or ``ax.xaxis``): plain
-    numbers at 1-2-5 steps read better than 2x10^1 (whose exponent prints under 6 pt), and
-    no minor labels crowd the label."""
+    numbers (1e-05 for the very small) at 1-2-5 steps (``subs=(1.0,)``: decades only, for a
+    wide range) read better than 2x10^1, whose exponent prints under 6 pt; no minor labels
+    crowd the label."""
     from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter, NullLocator
-    axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+    axis.set_major_locator(LogLocator(subs=subs))
     axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
     axis.set_minor_locator(NullLocator())
     axis.set_minor_formatter(NullFormatter())
