@@ -7,6 +7,8 @@ that read well.
   (L4V, sigma^2 as σ²) instead of code names, no index column and no truncated text;
   floats to 3 significant digits (``sig``) unless a column says otherwise.
 * ``facts(values, caption)``: a dict of named quantities as a two-column table.
+* ``abbreviate(values)``: short names (M1, M2, ...) for long repeated cells such as a
+  machine's CPU string, shown once as a key.
 * ``claims_table(claims)``: the claims a notebook measured, with band and verdict.
 
 Math is written as plain text or Unicode (σ², η): the rendered HTML loads nothing from the
@@ -24,7 +26,7 @@ from .plots import METHOD_LABELS
 from .provenance import source_commit
 
 __all__ = ["source_commit", "made_by", "provenance", "provenance_text", "LABELS", "sig", "formatted", "table", "facts",
-           "claims_table"]
+           "abbreviate", "claims_table"]
 
 # Display labels for code names: swept parameters, sweeps, and methods (their labels read
 # from the method registry on use).
@@ -133,6 +135,15 @@ def facts(values: dict, caption: str | None = None, digits: int = 3) -> None:
             return ", ".join(f"{k} {show(x)}" for k, x in v.items())
         return sig(v, digits) if isinstance(v, float) else str(v)
     table(pd.DataFrame({"quantity": list(values), "value": [show(v) for v in values.values()]}), caption=caption)
+
+
+def abbreviate(values, key: dict | None = None, prefix: str = "M") -> dict:
+    """``key`` (``{long value: short name}``) extended by every new value of ``values``, in
+    order of first appearance: ``prefix`` and a number."""
+    key = dict(key or {})
+    for v in values:
+        key.setdefault(v, f"{prefix}{len(key) + 1}")
+    return key
 
 
 def claims_table(claims: dict) -> None:

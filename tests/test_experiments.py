@@ -180,6 +180,7 @@ def test_smoke_profile_renders_end_to_end(smoke_render):
     assert r.returncode == 0, r.stderr[-2000:]
     for name in ("l4v_default_training", "l4v_default_trajectories", "l4v_default_vs_bound",
                  "l4v_default_prop2_growth", "l4v_default_descent", "fig_area_noise", "fig_density_gain",
+                 "fig_area_noise_claims", "fig_density_gain_claims",
                  "fig_traj", "fig_traj_largest_gap", "fig_traj_all"):
         for ext in ("pdf", "png"):
             assert (ROOT / "figures" / "smoke" / f"{name}.{ext}").stat().st_size > 1000

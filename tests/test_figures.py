@@ -201,3 +201,176 @@ def test_agreement_panel_draws_the_registry_band_and_the_verdict(name):
     else:
         assert (band.lo - band.pp, band.hi + band.pp) in spans
     plt.close(fig)
+
+
+# ---------------------------------------------------------------------------
+# print size: every committed figure, read back from its PDF
+# ---------------------------------------------------------------------------
+
+COMMITTED_PDFS = sorted((ex.ROOT / "figures" / "paper").glob("*.pdf"))
+
+
+@pytest.mark.skipif(not COMMITTED_PDFS, reason="no committed paper-profile figures")
+@pytest.mark.parametrize("path", COMMITTED_PDFS, ids=lambda p: p.stem)
+def test_committed_figure_fits_the_page_and_prints_no_text_under_6pt(path):
+    layout = plots.pdf_layout(path)
+    assert layout["width_in"] <= plots.MAX_WIDTH, f"{path.name} is {layout['width_in']:.2f} in wide"
+    assert layout["font_sizes"] and min(layout["font_sizes"]) >= plots.MIN_FONT, \
+        f"{path.name} has text at {min(layout['font_sizes'])} pt"
+
+
+def test_pdf_layout_reads_the_page_width_and_the_smallest_text(tmp_path):
+    import matplotlib.pyplot as plt
+    plots.style()
+    fig, ax = plt.subplots(figsize=(10, 2))
+    ax.text(0.5, 0.5, "small", fontsize=4.5)
+    ax.set_xlabel("normal", fontsize=8)
+    pdf, _ = plots.save(fig, "wide", "smoke", figures_root=tmp_path)
+    plt.close(fig)
+    layout = plots.pdf_layout(pdf)
+    assert layout["width_in"] > plots.MAX_WIDTH and min(layout["font_sizes"]) == 4.5 and 8.0 in layout["font_sizes"]
+    (tmp_path / "not.pdf").write_text("hello")
+    with pytest.raises(ValueError, match=r"pdf_layout: .*not.pdf has no /MediaBox"):
+        plots.pdf_layout(tmp_path / "not.pdf")
+
+
+# ---------------------------------------------------------------------------
+# the paper's layout: panels, letters, the paper's values, markers
+# ---------------------------------------------------------------------------
+
+def _titles(fig):
+    return [ax.get_title() for ax in fig.axes if ax.get_title()]
+
+
+def _paper_marks(ax):
+    return [line for line in ax.get_lines() if line.get_marker() == plots.PAPER_STYLE["marker"]
+            and line.get_color() == plots.PAPER_STYLE["color"] and len(line.get_xdata())]
+
+
+def test_fig2_has_the_papers_four_panels_and_each_method_keeps_its_marker_in_the_overlay():
+    import matplotlib.pyplot as plt
+    names = ["sweep_area", "sweep_noise"]
+    results = {n: (_sweep_table(n, 0.8), []) for n in names}
+    released = pd.DataFrame([{"method": m, "param": sweeps.SWEEP_PARAM[n], "value": v, "rate_median": 0.1,
+                              "completion_median": 700.0}
+                             for n in names for m in ("l4v", "ga", "a2c") for v in ex.get_experiment(n).values])
+    fig = sweep_page.figure(results, released, "paper")
+    assert _titles(fig) == ["(a) service-area side: collection rate", "(b) service-area side: completion time",
+                            "(c) noise power: collection rate", "(d) noise power: completion time"]
+    ax_time = fig.axes[1]
+    hollow = [line for line in ax_time.get_lines() if line.get_markerfacecolor() == "none" and len(line.get_xdata())]
+    assert sorted(line.get_marker() for line in hollow) == sorted(plots.METHOD_MARKERS[m] for m in ("l4v", "ga", "a2c"))
+    assert ax_time.get_ylim()[1] > 700                      # released medians above the cap stay in the frame
+    assert all(not t.get_text().startswith("claim") for t in fig.texts)
+    plt.close(fig)
+    fig = sweep_page.figure_claims(results, "paper")
+    assert [t.split(":")[0] for t in _titles(fig)] == [f"claim {sweep_page.REDUCTION_CLAIM[n]}" for n in names]
+    plt.close(fig)
+
+
+def _committed(loader, names):
+    res = loader(names, "paper", compute=False)
+    if any(not len(t) for t, _ in res.values()):
+        pytest.skip("committed paper shards are missing")
+    return res
+
+
+def test_fig4_is_the_papers_2x2_with_its_stated_values_marked():
+    import matplotlib.pyplot as plt
+    from paper_artifact import alloc_energy as ae, alloc_figures
+    res = _committed(ae.load, ["alloc_paired", "energy_gamma"])
+    fig = alloc_figures.figure(ae.pairs(res["alloc_paired"][0]), ae.energy_points(res["energy_gamma"][0]))
+    titled = [ax for ax in fig.axes if ax.get_title()]
+    assert [ax.get_title()[:3] for ax in titled] == ["(a)", "(b)", "(c)", "(d)"]
+    a, _, c, d = titled
+    broken = fig.axes[1]                                        # (a)'s data range below its cap sliver
+    assert a.get_ylim()[0] < ae.HORIZON < a.get_ylim()[1] and broken.get_ylim()[1] < ae.HORIZON
+    assert len(_paper_marks(broken)) == 2                       # A1 at K = 4 and 8
+    e2 = registry.get("E2").band.paper
+    assert sorted(_paper_marks(c)[0].get_xdata()) == sorted([e2["slots gamma=0"], e2["slots gamma=1e-4"]])
+    assert _paper_marks(d)
+    medians = [line for line in broken.get_lines() if line.get_linewidth() > 2]
+    assert len(medians) == 4                                    # a thick bar per arm and K
+    plt.close(fig)
+
+
+def test_fig6_has_the_papers_six_panels_in_one_figure_with_its_medians():
+    import matplotlib.pyplot as plt
+    from paper_artifact import stress, stress_figures, structural as st
+    res = _committed(stress.load, ["stress_deploy", "stress_beta"])
+    sres = _committed(st.load, ["fleet", "fleet_wsep", "nofly", "zeroshot", "zeroshot_reference"])
+    fig = stress_figures.figure(res["stress_deploy"][0], res["stress_beta"][0],
+                                st.fleet_rows(sres["fleet"][0], sres["fleet_wsep"][0]), sres["nofly"][0],
+                                st.zeroshot_rows(sres["zeroshot"][0], sres["zeroshot_reference"][0]))
+    titled = [ax for ax in fig.axes if ax.get_title()]
+    assert [ax.get_title()[:3] for ax in titled] == [f"({k})" for k in "abcdef"]
+    assert all(_paper_marks(ax) for ax in titled), [ax.get_title() for ax in titled if not _paper_marks(ax)]
+    assert [len(ax.get_xticks()) for ax in titled] == [3, 4, 2, 2, 1, 4]     # the paper's arms only
+    notes = [t.get_text() for ax in fig.axes for t in ax.texts if "turn variation" in t.get_text()]
+    assert notes and "smaller" in notes[0]                    # (f) says that the two definitions differ
+    plt.close(fig)
+
+
+def test_fig5_labels_each_path_with_the_papers_length():
+    import matplotlib.pyplot as plt
+    from paper_artifact import measures, trajfig
+    from paper_artifact.world import sample_scenarios
+    exp = ex.get_experiment("baselines_default")
+    table = ex.run(exp, "paper", compute=False, progress=False)
+    if not len(table):
+        pytest.skip("committed paper shards are missing")
+    world = ex.shards(exp, "paper")[0].world
+    paper = registry.get("V1").band.paper
+    fig = trajfig.figure(measures.v1_instance(table), table, ex.load_artifacts(exp, "paper"),
+                         sample_scenarios(world, table.scenario.nunique(), exp.seed), world, paper=paper)
+    labels = fig.axes[0].get_legend_handles_labels()[1]
+    for m, p in paper.items():
+        assert any(lab.startswith(plots.METHOD_LABELS[m] + ":") and f"(paper {p:.0f})" in lab for lab in labels), m
+    assert fig.get_size_inches()[0] == plots.COLUMN
+    plt.close(fig)
+
+
+def test_forest_tells_verdicts_by_shape_and_names_the_claims_it_leaves_out():
+    import math
+    import matplotlib.pyplot as plt
+    from paper_artifact import forest
+    assert len(set(forest.VERDICT_MARKERS.values())) == len(forest.VERDICT_COLORS)
+    it = pd.DataFrame([{"claim": c, "label": c, "verdict": v, "x": 0.2, "lo": math.nan, "hi": math.nan,
+                        "plo": math.nan, "phi": math.nan, "band_lo": -1.0, "band_hi": 1.0}
+                       for c, v in (("S2", "not reproduced"), ("S3", "reproduced"))])
+    fig = forest.figure(it)
+    ax = fig.axes[0]
+    assert {line.get_marker() for line in ax.get_lines() if len(line.get_xdata()) == 1} == {"s", "o"}
+    title = ax.get_title(loc="left").replace("\n", " ")
+    assert "2 of " in title and "S1," in title and "S2," not in title
+    plt.close(fig)
+
+
+# ---------------------------------------------------------------------------
+# notebook text: rounded numbers, no raw dicts
+# ---------------------------------------------------------------------------
+
+def test_tables_round_floats_to_three_significant_digits_by_default():
+    t = notebook.formatted(pd.DataFrame({"x": [0.257188, 88.3333, 1234.5, 2.3e-15, 500.0]}))
+    assert t.x.tolist() == ["0.257", "88.3", "1234", "2.3e-15", "500"]
+
+
+def test_facts_show_named_quantities_as_a_table(monkeypatch):
+    shown = []
+    monkeypatch.setattr("IPython.display.display", lambda obj, raw=False: shown.append(obj))
+    notebook.facts({"range %": 0.0319503, "speeds": {"hover W": 168.48, "max-range m/s": 18.27}, "ok": True})
+    text = shown[0]["text/plain"]
+    assert "0.032" in text and "hover W 168, max-range m/s 18.3" in text and "yes" in text and "{" not in text
+
+
+@pytest.mark.skipif(not EXECUTED, reason="no committed paper-profile notebooks")
+@pytest.mark.parametrize("path", EXECUTED, ids=lambda p: p.stem)
+def test_executed_figure_and_table_cells_print_no_raw_dict(path):
+    nb = nbformat.read(path, as_version=4)
+    raw = re.compile(r"\{'[^']+': ")
+    for c in nb.cells:
+        if c.cell_type != "code" or "record_measurements" in c.source:
+            continue                          # the claims cells record their values as they are
+        for o in c.outputs:
+            text = o.get("text", "") + o.get("data", {}).get("text/plain", "")
+            assert not raw.search(text), (path.stem, c.source[:60], text[:200])
