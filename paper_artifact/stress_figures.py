@@ -22,7 +22,7 @@ __all__ = ["figure", "figure_structural", "figure_paths", "figure_extra", "TV_NO
 
 # Why panel (f)'s two turn-variation scales differ: the paper does not define its measure.
 TV_NOTE = ("turn variation, ours: mean of 1 - cos Δθ per slot;\n"
-           "the paper's is {ratio:.0f}x smaller and its definition unstated: compare trends")
+           "the paper's is {ratio:.0f}x smaller, its definition unstated: compare trends")
 _ROLLOUT = {"s": 5, "alpha": 0.5, "color": "tab:blue", "lw": 0}
 _COLLIDED = {"marker": "s", "s": 14, "facecolors": "none", "edgecolors": "tab:red", "lw": 0.8}
 
