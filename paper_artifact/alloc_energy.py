@@ -1,7 +1,7 @@
 """Fig. 4: learned allocation under fading (A1, A2) and the energy weight gamma (E1-E4).
 
-Measures (one function per claim id) and the figures of ``fig_alloc_energy.ipynb``, from
-the rows of the experiments in ``experiments_alloc_energy``.  Pairs are (trial, evaluation
+Measures (one function per claim id) and tables of ``fig_alloc_energy.ipynb``, from the
+rows of the experiments in ``experiments_alloc_energy``; its figures are ``alloc_figures``.  Pairs are (trial, evaluation
 draw): both arms of a pair share the layout, the initial trunk, the training draws and the
 evaluation draw.  The paper's protocol is one point per trial, evaluation draw r = 0; the
 25-rollout (r = 0-4) and 25-layout versions are supplementary.
@@ -22,7 +22,7 @@ from .world import WorldConfig
 __all__ = ["load", "missing_text", "pairs", "pair_summary", "bootstrap_reduction", "measure_A1",
            "measure_A2", "energy_points", "measure_E1", "measure_E2", "measure_E3", "measure_E4",
            "control_arm", "power_facts", "characteristic_speeds", "calibrated_points",
-           "notebook_claims", "figure", "figure_extra"]
+           "notebook_claims"]
 
 HORIZON = WorldConfig().horizon
 
@@ -259,106 +259,3 @@ def notebook_claims(alloc_table, alloc_missing, points, energy_missing) -> dict:
     return {"A1": measure_A1(alloc_table, alloc_missing), "A2": measure_A2(alloc_table, alloc_missing),
             "E1": measure_E1(points, energy_missing), "E2": measure_E2(points, energy_missing),
             "E3": measure_E3(points, energy_missing), "E4": measure_E4(points, energy_missing)}
-
-
-# ---------------------------------------------------------------------------
-# figures
-# ---------------------------------------------------------------------------
-
-def _paired(ax, p, col, ylabel, cap=None):
-    """Every pair as a line from equal split to learned, per K side by side."""
-    for j, (K, g) in enumerate(p.groupby("K")):
-        x0, x1 = 2.5 * j, 2.5 * j + 1
-        for _, r in g.iterrows():
-            up = r[f"{col}_a"] > r[f"{col}_b"]
-            ax.plot([x0, x1], [r[f"{col}_b"], r[f"{col}_a"]], color="tab:red" if up else "tab:blue",
-                    marker="o", lw=1, alpha=0.8)
-        ax.text((x0 + x1) / 2, 1.02, f"K = {K}", transform=ax.get_xaxis_transform(), ha="center")
-    ticks = [x for j in range(p.K.nunique()) for x in (2.5 * j, 2.5 * j + 1)]
-    ax.set_xticks(ticks, ["equal", "learned"] * p.K.nunique())
-    if cap is not None:
-        ax.axhline(cap, color="0.5", ls=":", lw=1)
-        ax.text(ticks[-1] + 0.3, cap, "cap", va="center", color="0.4", fontsize=8)
-    ax.set_ylabel(ylabel)
-
-
-def figure(alloc_pairs: pd.DataFrame, points: pd.DataFrame):
-    """The paper's four panels: (a) completion and (b) energy per pair, learned vs equal
-    (red: the learned run is worse); (c) energy vs completion over every (instance, gamma)
-    with the line fit; (d) the paired % change against gamma = 0 (median and IQR)."""
-    import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(1, 4, figsize=(17, 3.8))
-    if len(alloc_pairs):
-        _paired(axes[0], alloc_pairs, "completion_slots", "completion time (slots)", cap=HORIZON)
-        axes[0].set_yscale("log")
-        _paired(axes[1], alloc_pairs, "energy", "flight energy")
-        axes[1].set_yscale("log")
-    axes[0].set_title("(a) allocation: completion time", pad=16)
-    axes[1].set_title("(b) allocation: energy", pad=16)
-    p = _sweep(points)
-    ax = axes[2]
-    if len(p):
-        for g, q in p.groupby("gamma"):
-            ax.scatter(q.completion_slots, q.energy, label=f"$\\gamma$={g:g}", s=22)
-        if len(p) >= 3 and p.completion_slots.nunique() >= 2:
-            fit = stats.linregress(p.completion_slots.astype(float), p.energy)
-            x = np.linspace(p.completion_slots.min(), p.completion_slots.max(), 10)
-            ax.plot(x, fit.intercept + fit.slope * x, color="k", lw=1,
-                    label=f"fit: {fit.slope:.3f} x slots, $R^2$={fit.rvalue ** 2:.5f}")
-        ax.legend(fontsize=7)
-    ax.set_xlabel("completion time (slots)")
-    ax.set_ylabel("energy (sum of P tau)")
-    ax.set_title("(c) energy vs completion time")
-    ax = axes[3]
-    if len(p):
-        s = p[p.gamma > 0].groupby("gamma")[["slots change %", "energy change %"]]
-        med, lo, hi = s.median(), s.quantile(0.25), s.quantile(0.75)
-        x = np.arange(len(med))
-        for k, (col, off) in enumerate((("slots change %", -0.1), ("energy change %", 0.1))):
-            ax.errorbar(x + off, med[col], yerr=[med[col] - lo[col], hi[col] - med[col]], fmt="o",
-                        capsize=3, label=col.replace(" change %", ""))
-        ax.set_xticks(x, [f"{g:g}" for g in med.index])
-        ax.axhline(0, color="0.5", lw=0.8)
-        ax.legend(fontsize=8)
-    ax.set_xlabel("$\\gamma$")
-    ax.set_ylabel("paired change vs $\\gamma$=0 (%)")
-    ax.set_title("(d) change against $\\gamma$ = 0 (median, IQR)")
-    fig.tight_layout()
-    return fig
-
-
-def figure_extra(power_pairs: pd.DataFrame, heuristic_pairs: pd.DataFrame, calibrated: pd.DataFrame):
-    """Beyond the paper: (a) the 25-layout contrast's paired changes per K with the
-    bootstrap interval of the median reduction; (b) learned vs the one-line heuristic;
-    (c) the calibrated-speed sweep: energy at c_v vs completion per gamma."""
-    import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
-    ax = axes[0]
-    if len(power_pairs):
-        for j, (K, g) in enumerate(power_pairs.groupby("K")):
-            ax.scatter(np.full(len(g), j) + np.linspace(-0.2, 0.2, len(g)), g.change_pct, s=12, alpha=0.7)
-        b = bootstrap_reduction(power_pairs)
-        for j, r in b.reset_index(drop=True).iterrows():
-            ax.errorbar(j + 0.35, -r["reduction %"], yerr=[[r["95 % high"] - r["reduction %"]],
-                                                           [r["reduction %"] - r["95 % low"]]],
-                        fmt="D", color="k", capsize=3)
-        ax.set_xticks(range(len(b)), [f"K = {k} ({n} pairs)" for k, n in zip(b.K, b.pairs)])
-        ax.axhline(0, color="0.5", lw=0.8)
-    ax.set_ylabel("learned vs equal, paired change (%)")
-    ax.set_title("(a) 25 layouts: paired changes; -reduction, 95 % CI")
-    ax = axes[1]
-    if len(heuristic_pairs):
-        _paired(ax, heuristic_pairs, "completion_slots", "completion time (slots)", cap=HORIZON)
-        ax.set_xticks(ax.get_xticks(), ["heuristic", "learned"] * heuristic_pairs.K.nunique())
-        ax.set_yscale("log")
-    ax.set_title("(b) learned vs the rule a ∝ R·1[d > 0]", pad=16)
-    ax = axes[2]
-    if len(calibrated):
-        for g, q in calibrated.groupby("gamma"):
-            ax.scatter(q.completion_slots, q.energy_calibrated, label=f"$\\gamma$={g:g}", s=22)
-        ax.legend(fontsize=7)
-    ax.set_xlabel("completion time (slots)")
-    ax.set_ylabel(f"energy at c_v = {C_V_CALIBRATED:g}")
-    ax.set_title(f"(c) calibrated speed: v_max = {0.2 * C_V_CALIBRATED:g} m/s")
-    fig.tight_layout()
-    return fig
