@@ -6,7 +6,7 @@ Layers, bottom to top, each importing only its own and those below (the list tha
 ``energy``, ``fleet``, ``obstacle``); files and provenance; ``nets``; ``solution``;
 ``methods`` (one file per method, a registry) with the executable theory (``adjoint``);
 ``experiments`` (specs, profiles, shards, pages, schedule); the measures of the claims
-(``measures``, ``homes`` and the per-figure modules); ``claims`` and the reports; the figures
+(``measures`` and the per-figure modules); ``claims``, ``judge`` (every claim from the shards) and the reports; the figures
 and notebook helpers; ``run`` (renders the notebooks).
 """
 import os as _os

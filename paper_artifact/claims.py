@@ -1,12 +1,11 @@
-"""The claims registry: every checkable claim of the paper, its pre-registered band, and
-the notebook that measures it.
+"""The claims registry: every checkable claim of the paper, its pre-registered band (with
+its parts), the side of the band that favours the paper's conclusion, and the page whose
+function in ``judge.PAGES`` computes it from the committed shards.
 
 Bands are transcribed from ``reference/preregistration.md``, where they were fixed
-before any result existed; nothing here is adjusted to a measurement.  A notebook records
-its measurements with ``experiments.record_measurements(name, profile, {claim_id: m})``,
-where ``m = {"value", "summary", "complete", "missing"}`` is what the claim's one home
-(``homes.home(claim_id)``) returned.
-``verdict`` then gives one of
+before any result existed; nothing here is adjusted to a measurement.  A measurement
+``m = {"value", "summary", "complete", "missing"}`` (``measurement``) is judged by
+``verdict``, one of
 
 * ``reproduced`` / ``not reproduced``: measured on complete data, inside / outside the band;
 * ``incomplete``: measured, but some method or setting the claim needs has no result yet
@@ -15,14 +14,17 @@ where ``m = {"value", "summary", "complete", "missing"}`` is what the claim's on
   below its band, which more comparators can only lower): then ``not reproduced``;
 * ``no data``: nothing measured yet.
 
-A claim's measurement is read only from its own notebook's record,
-``data/<profile>/measured/<notebook>.json``; a file there that is no notebook's, a record
-that is not valid JSON, or one whose values no longer match the digest they were recorded
-with is an error naming the file.
+``reading`` adds, by rule, whether a claim outside its band misses on the favourable side
+(stronger than stated) or the other (weaker than stated, fails), or only within noise.
+
+The notebooks' records, ``data/<profile>/measured/<notebook>.json``, say what a page showed
+and which shards it read (``guard.stale``); no claim is read from them.  A file there that is
+no notebook's, a record that is not valid JSON, or one whose values no longer match the
+digest they were recorded with is an error naming the file (``records``).
 
 ``python -m paper_artifact.claims --profile paper`` writes the report (``CLAIMS.md`` and
-the README's one-paragraph tally of it for the paper profile; ``data/<profile>/CLAIMS.md``
-otherwise).  ``--check`` compares every claim's verdict and value with the committed
+the README's table of readings for the paper profile; ``data/<profile>/CLAIMS.md``
+otherwise); ``--json`` prints every claim with its parts.  ``--check`` compares every claim's verdict and value with the committed
 baseline and ``--update-baseline`` records today's as the new baseline (``guard.py``).
 """
 from __future__ import annotations

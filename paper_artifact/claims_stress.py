@@ -75,17 +75,14 @@ _NB = "fig_stress"
 
 
 def stress_claims(Near) -> dict:
-    """``{id: (band, notebook, figure)}``, the form of ``claims._WIRED``."""
+    """``{id: (band, notebook, figure)}``, the form of ``claims._WIRED``; the paper's values are
+    ``stress.PAPER``'s."""
+    from .stress import PAPER as P
+    r6 = P["R6"]
     return {
-        "R1": (Panel(Near, {"nominal": 63.0, "mild": 117.0, "severe": 500.0},
-                     {"nominal": 76.0, "mild": 68.0, "severe": 44.0}, flags={"monotone": True}), _NB, _NB),
-        "R2": (Panel(Near, {"nominal": 57.0, "location bias": 56.0, "masking": 49.0, "both": 49.0},
-                     {"nominal": 80.0, "location bias": 84.0, "masking": 88.0, "both": 92.0}), _NB, _NB),
-        "R6": (Panel(Near, {"beta=0": 60.0, "beta=0.0025": 67.0, "beta=0.01": 67.0, "beta=0.04": 57.0},
-                     {"beta=0": 84.0, "beta=0.0025": 72.0, "beta=0.01": 80.0, "beta=0.04": 92.0},
-                     change={"TV at beta=0.01 vs 0": -32.0},
-                     open={"turn variation x1e-3": {"beta=0": 1.43, "beta=0.0025": 1.31, "beta=0.01": 0.97,
-                                                    "beta=0.04": 1.18},
-                           "slots change": {"beta=0.01 vs 0": 7.0}},
+        "R1": (Panel(Near, P["R1"]["median"], P["R1"]["success %"], flags={"monotone": True}), _NB, _NB),
+        "R2": (Panel(Near, P["R2"]["median"], P["R2"]["success %"]), _NB, _NB),
+        "R6": (Panel(Near, r6["median"], r6["success %"], change=r6["change %"],
+                     open={"turn variation x1e-3": r6["turn variation x1e-3"], "slots change": r6["slots change"]},
                      flags={"medians monotone in beta": False, "turn variation monotone in beta": False}), _NB, _NB),
     }

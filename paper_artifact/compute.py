@@ -149,8 +149,8 @@ def recorded_execution(profile: str = "paper", data_root=None) -> tuple[pd.DataF
     as ``execution_table``'s columns that ``compute_table`` reads) and that record, or None.
     A ``--no-compute`` render shows these instead of timing again: a timing is a
     computation, and one taken on a busy machine would replace a careful one."""
-    from . import judge
-    rec = judge.read_record("execution", profile, data_root)
+    from .records import read_record
+    rec = read_record("execution", profile, data_root)
     if rec is None:
         return None
     execution = pd.DataFrame(rec["values"]["execution"])
@@ -160,9 +160,10 @@ def recorded_execution(profile: str = "paper", data_root=None) -> tuple[pd.DataF
 def write_execution_record(execution: pd.DataFrame, profile: str, *, repeats: int, data_root=None):
     """Store a fresh timing as ``profile``'s execution record, with this machine's speed probe
     (the same CPU model runs several times slower on some days)."""
-    from . import judge, provenance
+    from . import provenance
+    from .records import write_record
     cols = ["method", "median_slots", "exec_single_seconds", "exec_batch_seconds_per_scenario"]
-    return judge.write_record("execution", profile, {"execution": execution[cols].to_dict("records"),
+    return write_record("execution", profile, {"execution": execution[cols].to_dict("records"),
                                                      "repeats": repeats, "machine_speed": provenance.speed_probe()},
                               data_root=data_root)
 

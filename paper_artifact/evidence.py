@@ -97,6 +97,8 @@ def setting_stats(table: pd.DataFrame, against=sweeps.COMPARATORS) -> pd.DataFra
     if not len(table) or "l4v" not in set(table.method):
         return pd.DataFrame()
     c = stats.comparisons(common_layouts(table, ("l4v", *against)), against=against)
+    if not len(c):        # L4V's rows without a comparator's yet: nothing to compare
+        return pd.DataFrame()
     rows = []
     for value, g in c.groupby("value", sort=True):
         s = g[g.vs == "strongest"].iloc[0]

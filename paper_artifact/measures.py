@@ -1,11 +1,10 @@
 """One function per claim id: the claim's measured value, computed from result rows.
 
-``MEASURES[claim_id](rows) -> {"value", "summary", "complete", "missing"}``, the record
-that ``experiments.record_measurements`` stores under ``"claims"`` and that
-``claims.verdict`` judges.  The notebook that draws a claim calls its measure on the rows
-it shows, so a figure, a table and a verdict cannot disagree.  The claims of a figure area
-(the sweeps' S1-S14, the compute table's T1-T4, Fig. 4's and Fig. 6's) are measured together
-by that area's function; ``homes.HOMES`` gives every claim id its one home, here or there.
+``MEASURES[claim_id](rows) -> {"value", "summary", "complete", "missing"}``, the measurement
+that ``claims.verdict`` judges.  Each page's claims are computed from the shards by one
+function of ``judge.PAGES``, which calls these and the figure areas' own (the sweeps' S1-S14,
+the compute table's T1-T4, Fig. 4's and Fig. 6's); the page's notebook shows what that
+function returns, so a figure, a table and a verdict cannot disagree.
 What is here are the claims that sit across those (H1, H2), the theory checks (P1-P3), the
 default configuration (S15), Fig. 5 (V1) and the attribution study's own claims (X1-X3).
 

@@ -26,17 +26,18 @@ __all__ = ["HORIZON", "PAPER", "load", "missing_text", "panel", "monotone_degrad
 HORIZON = WorldConfig().horizon
 AT_USER = 2 * WorldConfig().delta ** 0.5      # within the clamp-disk diameter of an unserved user
 # the paper's numbers (Sec. VI-J), for tables and figures; the bands are in claims_stress.py
-def _paper() -> dict:
-    """The paper's panel values, read from the claims' bands (``claims_stress``), never typed twice."""
-    from .bands import Near
-    from .claims_stress import stress_claims
-    out = {}
-    for cid, (band, _, _) in stress_claims(Near).items():
-        out[cid] = {"median": band.median, "success %": band.success, **band.open}
-    return out
-
-
-PAPER = _paper()
+# The paper's values of Fig. 6 (a, b, f), Sec. VI-J, declared here beside the measures that
+# compare with them; the claims' bands (``claims_stress``) are built from these.
+PAPER = {
+    "R1": {"median": {"nominal": 63.0, "mild": 117.0, "severe": 500.0},
+           "success %": {"nominal": 76.0, "mild": 68.0, "severe": 44.0}},
+    "R2": {"median": {"nominal": 57.0, "location bias": 56.0, "masking": 49.0, "both": 49.0},
+           "success %": {"nominal": 80.0, "location bias": 84.0, "masking": 88.0, "both": 92.0}},
+    "R6": {"median": {"beta=0": 60.0, "beta=0.0025": 67.0, "beta=0.01": 67.0, "beta=0.04": 57.0},
+           "success %": {"beta=0": 84.0, "beta=0.0025": 72.0, "beta=0.01": 80.0, "beta=0.04": 92.0},
+           "turn variation x1e-3": {"beta=0": 1.43, "beta=0.0025": 1.31, "beta=0.01": 0.97, "beta=0.04": 1.18},
+           "change %": {"TV at beta=0.01 vs 0": -32.0}, "slots change": {"beta=0.01 vs 0": 7.0}},
+}
 PAPER_CONDITIONS = {"R1": MISMATCH, "R2": OBSERVATION[:4], "R6": tuple(f"beta={b:g}" for b in BETAS)}
 
 

@@ -19,7 +19,7 @@ from . import methods as _methods
 from . import notebook, plots, sweeps
 
 __all__ = ["REDUCTION_CLAIM", "AXIS_LABELS", "plot_sweep", "plot_agreement", "figure", "figure_claims", "show_medians", "show_reductions", "show_extra",
-           "show_title", "with_headline"]
+           "show_title"]
 
 # The claim about L4V's reduction against the strongest comparator, per sweep (its band is
 # a Points or an AllWithin of the registry; tests check that measure_claims makes it).
@@ -205,11 +205,3 @@ def show_title(title: str, names) -> None:
                        for name in names)
     display(Markdown(f"## Broad sweeps: {title}\n\n{values}"))
 
-
-def with_headline(claims: dict, results: dict, profile: str) -> dict:
-    """``claims`` and the headline claim H1, the largest reduction over all four broad sweeps:
-    the sweeps not in ``results`` are read from their finished shards (a missing shard
-    leaves H1 incomplete)."""
-    from . import measures
-    others = [name for name in ex.SWEEPS if name not in results]
-    return {**claims, "H1": measures.MEASURES["H1"]({**sweeps.load(others, profile, compute=False), **results})}

@@ -25,7 +25,7 @@ from .files import ROOT
 __all__ = ["PAPER_METHODS", "COMPARATORS", "EXTRA_METHODS", "SWEEP_PARAM", "PARAM_LABELS",
            "summarize", "pivot", "reduction", "lowest_everywhere", "monotone", "same_ordering",
            "measure_claims", "extra_evidence", "released_summary", "reference_dir",
-           "load", "median_table", "notebook_claims"]
+           "load", "median_table", "notebook_claims", "extra_table"]
 
 # from the method registry, read when used (a registered method is in them)
 PAPER_METHODS = _methods.selection("paper")
@@ -278,6 +278,11 @@ def median_table(table: pd.DataFrame, metric: str = "completion") -> pd.DataFram
     s["cell"] = [fmt.format(a, b, c) for a, b, c in zip(s[f"{metric}_median"], s[f"{metric}_q25"], s[f"{metric}_q75"])]
     order = [m for m in _methods.names() if m in set(s.method)]
     return s.pivot(index="method", columns="value", values="cell").loc[order]
+
+
+def extra_table(results: dict) -> pd.DataFrame:
+    """The TSP/SCA evidence of each sweep in ``results`` (``extra_evidence``), one table."""
+    return notebook_claims(results)[1]
 
 
 def notebook_claims(results: dict) -> tuple[dict, pd.DataFrame]:

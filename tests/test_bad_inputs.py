@@ -343,7 +343,7 @@ def test_a_damaged_shard_in_compute_mode_is_one_line(tmp_path, monkeypatch, caps
     assert ex.main([EXP.name, "--profile", TINY.name]) == 1
     err = capsys.readouterr().err
     _one_line(err, "python -m paper_artifact.experiments: error: shard ")
-    assert f"{csv.parent.name}/{csv.name} is damaged" in err
+    assert f"{csv.parent.name}/{csv.name} is " in err       # damaged or unreadable: named, one line
 
 
 def test_report_writes_nothing_from_missing_or_stale_inputs(tmp_path, monkeypatch, capsys):

@@ -5,7 +5,6 @@ shard, a missing artifact.  Measurements (``claims.records``): a stray file, bad
 edited value.  The claims guard (``guard.py``): a planted change fails the suite.  The
 kernel (``run.render``): a foreign checkout first on the path.  Provenance: a dirty tree.
 """
-import dataclasses
 import json
 import os
 import shutil
@@ -17,7 +16,7 @@ import pandas as pd
 import pytest
 import torch
 
-from paper_artifact import claims, files, guard, manifest, provenance, report, run
+from paper_artifact import claims, files, guard, judge, manifest, measures, provenance, report, run
 from paper_artifact import experiments as ex
 
 torch.set_num_threads(1)
@@ -167,85 +166,73 @@ def test_a_stray_measured_file_is_an_error(measured):
     rec["values"]["claims"]["S15"]["value"] = 99.0
     stray.write_text(json.dumps(rec))
     with pytest.raises(ValueError, match="aaa.json: not a notebook's record"):
-        claims.measurement("S15", "paper", data_root=measured)
+        claims.records("paper", data_root=measured)
 
 
 def test_bad_json_names_its_file(measured):
     (measured / "paper" / "measured" / "tab_compute.json").write_text('{"notebook": ')
     with pytest.raises(ValueError, match="tab_compute.json: not valid JSON"):
-        claims.report("paper", data_root=measured)
+        guard.stale("paper", data_root=measured)
 
 
 def test_a_hand_edited_value_is_an_error(measured):
     path = measured / "paper" / "measured" / "l4v_default.json"
     path.write_text(path.read_text().replace('"value": 48.0', '"value": 70.0'))
     with pytest.raises(ValueError, match="l4v_default.json: its values do not match the digest"):
-        claims.measurement("S15", "paper", data_root=measured)
+        claims.records("paper", data_root=measured)
 
 
-def _plant(root, notebook, claim_id, value, summary="planted"):
-    """Re-record ``notebook`` with one claim's value changed (a valid record: digest and all)."""
-    rec = json.loads((root / "paper" / "measured" / f"{notebook}.json").read_text())
-    vals = rec["values"]
-    vals["claims"][claim_id] = {**vals["claims"].get(claim_id, {"complete": True, "missing": []}),
-                                "value": value, "summary": summary}
-    ex.record_measurements(notebook, "paper", vals, data_root=root)
+def test_the_guard_names_a_moved_value_and_a_changed_verdict(tmp_path, monkeypatch):
+    base = tmp_path / "baseline.json"
+    shutil.copy(guard.baseline_path(), base)
+    real = measures.MEASURES["S15"]
 
-
-def test_the_guard_names_a_moved_value_and_a_changed_verdict(measured):
-    assert guard.problems("paper", data_root=measured) == []
-    _plant(measured, "l4v_default", "S15", 48.5)               # still reproduced, value moved
-    assert guard.problems("paper", data_root=measured) == [
+    def plant(value):
+        monkeypatch.setitem(measures.MEASURES, "S15", lambda t: {**real(t), "value": value})
+        judge._CACHE.clear()
+    assert guard.problems("paper", path=base) == []
+    plant(48.5)                                                  # still reproduced, value moved
+    assert guard.problems("paper", path=base) == [
         "S15: value moved from 48.0 to 48.5 (tolerance 1e-09 relative; if intended: "
         "python -m paper_artifact.claims --profile paper --update-baseline)"]
-    _plant(measured, "l4v_default", "S15", 70.0)               # out of its band
-    (p,) = guard.problems("paper", data_root=measured)
+    plant(70.0)                                                  # out of its band
+    (p,) = guard.problems("paper", path=base)
     assert p.startswith("S15: verdict changed from reproduced to not reproduced (value 48.0 -> 70.0")
-    guard.update_baseline("paper", data_root=measured)          # accepted: the guard passes again
-    assert guard.problems("paper", data_root=measured) == []
+    guard.update_baseline("paper", path=base)                    # accepted: the guard passes again
+    assert guard.problems("paper", path=base) == []
+    judge._CACHE.clear()
 
 
-def test_a_claim_that_gets_data_fails_until_the_baseline_is_updated(measured, monkeypatch):
-    # H3, as it stood before its figure existed ("no data" in the baseline), gets a notebook
-    # and a band, as the issue that builds its figure gives it
-    path = measured / "paper" / "claims-baseline.json"
-    base = json.loads(path.read_text())
-    base["claims"]["H3"] = {"machine": None, "summary": None, "value": None, "verdict": "no data"}
+def test_a_claim_that_gets_data_fails_until_the_baseline_is_updated(tmp_path):
+    # H3 as it would stand before its shards existed ("no data" in the baseline)
+    path = tmp_path / "baseline.json"
+    base = json.loads(guard.baseline_path().read_text())
+    base["claims"]["H3"] = {"summary": None, "value": None, "verdict": "no data"}
     path.write_text(json.dumps(base))
-    h3 = dataclasses.replace(claims.get("H3"), notebook="l4v_default", band=claims.Near(50.0))
-    monkeypatch.setattr(claims, "CLAIMS", [h3 if c.id == "H3" else c for c in claims.CLAIMS])
-    monkeypatch.setitem(claims._BY_ID, "H3", h3)
-    _plant(measured, "l4v_default", "H3", 48.0)
-    assert guard.problems("paper", data_root=measured) == [
-        "H3: verdict changed from no data to reproduced (value null -> 48.0; if intended: "
-        "python -m paper_artifact.claims --profile paper --update-baseline)"]
-    guard.update_baseline("paper", data_root=measured)
-    assert guard.problems("paper", data_root=measured) == []
+    (p,) = guard.problems("paper", path=path)
+    assert p.startswith('H3: verdict changed from no data to reproduced (value null -> {"complete %": 100.0}')
+    guard.update_baseline("paper", path=path)
+    assert guard.problems("paper", path=path) == []
 
 
-def test_wall_clock_claims_on_another_machine_are_judged_by_band_only(measured):
-    path = measured / "paper" / "measured" / "tab_compute.json"
-    rec = json.loads(path.read_text())
-    rec["machine"] = "a faster machine"
-    rec["values"]["claims"]["T1"]["value"]["l4v exec"] = 0.001
-    rec["values_sha256"] = files.json_digest(rec["values"])
-    path.write_text(json.dumps(rec))
-    assert guard.problems("paper", data_root=measured) == []
-    assert "timed on a faster machine" in claims.report("paper", data_root=measured)
-    rec["values"]["claims"]["T4"]["value"]["followed"] = False    # T4 is no timing: compared
-    rec["values_sha256"] = files.json_digest(rec["values"])
-    path.write_text(json.dumps(rec))
-    assert [p[:2] for p in guard.problems("paper", data_root=measured)] == ["T4"]
-
-
-def test_a_planted_change_fails_the_suite(measured):
-    _plant(measured, "fig_area_noise", "S3", {"a2c": 10.9, "ddpg": 30.0})
+def test_a_planted_change_fails_the_suite(tmp_path):
+    """A re-timed execution record (T1 out of its band), in a copy of the data the claims tests
+    read: the suite fails naming the claims."""
+    data = tmp_path / "data"
+    shutil.copytree(ROOT / "data", data, copy_function=os.symlink, ignore=shutil.ignore_patterns("smoke", "quick"))
+    (tmp_path / "benchmarks").symlink_to(ROOT / "benchmarks")
+    rec_path = data / "paper" / "records" / "execution.json"
+    rec = json.loads(rec_path.read_text())
+    for row in rec["values"]["execution"]:
+        row["exec_single_seconds"] *= 100 if row["method"] == "l4v" else 1
+    rec_path.unlink()
+    rec_path.write_text(json.dumps(rec))
     r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                         "tests/test_claims.py::test_claim"], cwd=ROOT, capture_output=True, text=True,
-                       env={**os.environ, "L4V_TEST_DATA_ROOT": str(measured)}, timeout=600)
+                       env={**os.environ, "L4V_TEST_DATA_ROOT": str(data)}, timeout=900)
     assert r.returncode == 1, r.stdout[-2000:]
-    assert "1 failed" in r.stdout and "S3: verdict changed from reproduced to not reproduced" in r.stdout
-    assert '"ddpg": 10.8' in r.stdout or "ddpg" in r.stdout
+    assert "T1: verdict changed from reproduced to not reproduced" in r.stdout
+    assert "H2: verdict changed from reproduced to not reproduced" in r.stdout
 
 
 def test_a_carried_over_measurement_keeps_its_provenance(tmp_path):

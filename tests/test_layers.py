@@ -12,15 +12,15 @@ PACKAGE = Path(__file__).resolve().parent.parent / "paper_artifact"
 # with every other module placed where it belongs (a new module must be placed here).
 LAYERS = [
     ("world", ["world", "scenarios", "bounds", "energy", "fleet", "obstacle"]),
-    ("files", ["files", "provenance", "cli", "runlog"]),                     # paths, atomic writes, provenance
+    ("files", ["files", "provenance", "cli", "runlog", "records"]),                     # paths, atomic writes, provenance
     ("nets", ["nets"]),
     ("solution", ["solution"]),
     ("methods", ["methods", "methods.*", "methods.rl.*", "adjoint", "theory", "faults", "deploy"]),  # and the theory of L4V
-    ("experiments", ["experiments", "specs", "shard", "experiments_alloc_energy", "experiments_stress", "experiments_structural", "experiments_attribution", "manifest", "verify", "audit", "compute", "pages", "schedule"]),
-    ("measures", ["measures", "homes", "sweeps", "stats", "alloc_energy", "attribution", "stress", "structural", "evidence"]),
-    ("claims", ["bands", "claims", "claims_fig4", "claims_stress", "claims_structural", "guard", "report", "evidence_report"]),
+    ("experiments", ["experiments", "specs", "shard", "experiments_alloc_energy", "experiments_stress", "experiments_structural", "experiments_attribution", "manifest", "consistency", "verify", "audit", "compute", "pages", "schedule"]),
+    ("measures", ["measures", "sweeps", "stats", "alloc_energy", "attribution", "stress", "structural", "evidence"]),
+    ("claims", ["bands", "claims", "claims_fig4", "claims_stress", "claims_structural", "guard", "report", "evidence_report", "judge"]),
     ("plots", ["plots", "notebook", "sweep_page", "trajfig", "stress_figures", "alloc_figures", "forest"]),               # figures and notebook helpers
-    ("run", ["run"]),                                                        # renders the notebooks
+    ("run", ["run", "summary"]),                                                        # renders the notebooks
 ]
 
 
