@@ -163,9 +163,11 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
     from tqdm.auto import tqdm
     bar = tqdm(total=len(todo_all), initial=len(todo_all) - len(todo), desc=f"{exp.name} [{profile.name}]",
                unit="shard", disable=not progress)
-    _compute(groups(todo, group), len(todo_all), len(todo_all) - len(todo), data_root, log, bar,
-             scheduler=scheduler, workers=workers, progress=progress, allow_dirty=allow_dirty)
-    bar.close()
+    try:                                 # closed on an error too: its message then starts a line
+        _compute(groups(todo, group), len(todo_all), len(todo_all) - len(todo), data_root, log, bar,
+                 scheduler=scheduler, workers=workers, progress=progress, allow_dirty=allow_dirty)
+    finally:
+        bar.close()
     table = pd.concat([_read(s, data_root) for s in todo_all], ignore_index=True)
     table.insert(0, "experiment", exp.name)
     return table
@@ -229,11 +231,13 @@ def run_many(experiments, profile: Profile | str, *, data_root: Path | str | Non
     from tqdm.auto import tqdm
     bar = tqdm(total=total, desc=f"{len(exps)} experiments [{profile.name}]", unit="shard", disable=not progress)
     log, n_done = data_root / profile.name / "run.log", 0
-    for units, todo in plans:
-        _compute(units, total, n_done, data_root, log, bar, scheduler=scheduler, workers=workers,
-                 progress=progress, allow_dirty=allow_dirty)
-        n_done += len(todo)
-    bar.close()
+    try:
+        for units, todo in plans:
+            _compute(units, total, n_done, data_root, log, bar, scheduler=scheduler, workers=workers,
+                     progress=progress, allow_dirty=allow_dirty)
+            n_done += len(todo)
+    finally:
+        bar.close()
     return total
 
 

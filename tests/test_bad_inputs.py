@@ -231,6 +231,32 @@ def test_a_planted_checkpoint_runs_nothing_it_carries(tmp_path):
     assert not marker.exists()
 
 
+def test_a_planted_checkpoint_beside_a_shard_stops_the_run_and_runs_nothing(tmp_path, monkeypatch, capsys):
+    """The issue's attack: a crafted ``.ckpt`` where a DQN group resumes, its header carrying
+    the run's fingerprint (made constant here; anyone with the code can compute it)."""
+    from paper_artifact.methods.rl import loop
+    marker = tmp_path / "ran"
+
+    class Evil:
+        def __reduce__(self):
+            return (Path.write_text, (marker, "code ran"))
+    exp = ex.Experiment("tinydqn", methods=("dqn",), world={"num_users": 2, "area_size": 3.0})
+    prof = ex.Profile("test", trials=1, budgets={"dqn": {"max_episodes": 2}})
+    data = tmp_path / "data"
+    ckpt = ex.checkpoint_path(ex.shards(exp, prof), data)
+    ckpt.parent.mkdir(parents=True)
+    _plant(ckpt, "fp", {"fingerprint": "fp", "elapsed": 0.0, "learner": Evil()})
+    monkeypatch.setattr(loop, "fingerprint", lambda *a, **k: "fp")
+    monkeypatch.setitem(ex.EXPERIMENTS, exp.name, exp)
+    monkeypatch.setitem(ex.PROFILES, prof.name, prof)
+    monkeypatch.setattr(ex, "ROOT", tmp_path)
+    assert ex.main([exp.name, "--profile", prof.name]) == 1
+    err = [line for line in capsys.readouterr().err.splitlines() if "error" in line]   # below the progress bar
+    assert err == [f"python -m paper_artifact.experiments: error: checkpoint {ckpt} holds objects other than tensors "
+                   "and plain data (it names getattr): not loaded; remove it to train from the start"]
+    assert not marker.exists() and not ex.shards(exp, prof)[0].path(data).exists()
+
+
 def test_a_checkpoint_holds_tensors_and_plain_data_only(tmp_path):
     """What save() writes loads with weights_only=True, and objects of the package come back
     with their shared parts shared (an optimiser's network is the network)."""

@@ -8,6 +8,7 @@ import inspect
 import io
 import json
 import pickle
+import re
 import sys
 import time
 import warnings
@@ -88,9 +89,10 @@ class Checkpoint:
                 body = f.read()
             state = unpack(torch.load(io.BytesIO(body), weights_only=True))
         except pickle.UnpicklingError as err:              # a global: not written by save()
+            found = re.search(r"Unsupported global: GLOBAL (\S+)", str(err))
             raise ValueError(f"checkpoint {self.path} holds objects other than tensors and plain data "
-                             f"({' '.join(str(err).split())[:160]}): not loaded; remove it to train from "
-                             f"the start") from None
+                             f"({f'it names {found.group(1)}' if found else 'not a pickle of them'}): not loaded; "
+                             f"remove it to train from the start") from None
         except _Foreign as err:
             raise ValueError(f"checkpoint {self.path}: {err}: not loaded; remove it to train from the start") from None
         except Exception as err:                                 # e.g. truncated by a full disk
