@@ -109,21 +109,22 @@ def sweep_tables(profile: str = "paper", data_root=None) -> str:
 
 
 def compute_table(profile: str = "paper", data_root=None) -> str:
-    """The compute table as ``tab_compute`` measured and recorded it."""
-    from .claims import records         # the verified record (its digest, its own file)
-    rec = records(profile, data_root=data_root).get("tab_compute")
+    """The compute table from the shards (solve times) and the execution record (timings),
+    as the claims T1-T4 read it."""
+    from .records import read_record
+    rec = read_record("execution", profile, data_root)
     if rec is None:
-        return "_`tab_compute` has not been rendered for this profile yet._"
-    t = cp.formatted(pd.DataFrame(rec["values"]["table"]))
+        return "_`tab_compute` has not timed this profile's execution yet._"
+    rows = [ex.run(n, profile, data_root=data_root, compute=False, progress=False)
+            for n in ("baselines_default", "compute_single")]
+    t = cp.formatted(cp.compute_table(*rows, pd.DataFrame(rec["values"]["execution"])))
     t["method"] = t.method.map(LABELS)
     body = markdown(t.values.tolist(), list(t.columns))
     # Two machines can be behind one table: solve times are the shards' (computed once,
-    # committed), execution times are re-measured by whoever renders tab_compute.
-    rows = [ex.run(n, profile, data_root=data_root, compute=False, progress=False)
-            for n in ("baselines_default", "compute_single")]
+    # committed), execution times the record's (re-measured by whoever renders tab_compute).
     solved_on = sorted({m for r in rows if len(r) for m in r.machine})
     return (f"{body}\n\nsolve columns: from the shards' rows, computed on {', '.join(solved_on) or '-'}; "
-            f"execution columns: timed when `tab_compute` was rendered, on {rec['machine']}, torch {rec['torch']}, "
+            f"execution columns: `data/{profile}/records/execution.json`, timed on {rec['machine']}, torch {rec['torch']}, "
             f"{rec['torch_threads']} thread(s); recorded {rec['recorded_utc']} at commit {rec['git_commit'][:12]}")
 
 
@@ -330,7 +331,7 @@ def pages_table(profile: str = "paper", data_root=None, executed=None) -> str:
             "counts for the first.")
 
 
-# what the tables read besides the shards: the benchmarks' result files and tab_compute's record
+# what the tables read besides the shards: the benchmarks' result files and the execution record
 BENCHMARKS = ("sweep_budget.json", "bench_overhead.json", "bench_schedule.json")
 TABLE_EXPERIMENTS = ("baselines_default", *SWEEP_TITLES, "compute_single")
 
@@ -362,16 +363,10 @@ def input_problems(profile: str = "paper", data_root=None, root=None) -> list[st
             out.append(f"benchmarks/results/{name}: missing (run benchmarks/{name[:-5]}.py)")
         except (ValueError, UnicodeDecodeError) as err:
             out.append(f"benchmarks/results/{name}: not valid JSON ({' '.join(str(err).split())[:80]})")
-    rec = records(profile, data_root=data_root).get("tab_compute")    # a damaged record raises
-    if rec is None:
-        out.append(f"data/{profile}/measured/tab_compute.json: missing (./run_all.sh --profile {profile} "
+    from .records import read_record
+    if read_record("execution", profile, data_root) is None:      # a damaged record raises
+        out.append(f"data/{profile}/records/execution.json: missing (./run_all.sh --profile {profile} "
                    f"--only tab_compute)")
-    else:
-        changed = manifest.changed_inputs(rec.get("inputs", {}), profile, data_root)
-        if changed or "inputs" not in rec:
-            out.append(f"data/{profile}/measured/tab_compute.json: stale, rendered from other shards than these "
-                       f"({'; '.join(changed[:2]) or 'it lists none'}; ./run_all.sh --profile {profile} "
-                       f"--only tab_compute --no-compute)")
     executed = root / "notebooks" / "executed" / profile
     unrendered = [n for n in _page_shards(profile) if not (executed / f"{n}.ipynb").exists()]
     if unrendered:

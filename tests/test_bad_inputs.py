@@ -380,13 +380,14 @@ def test_report_writes_nothing_from_missing_or_stale_inputs(tmp_path, monkeypatc
     assert exit_.value.code == 1
     _one_line(capsys.readouterr().err, "nothing written: no data for the paper profile")
     monkeypatch.undo()
-    # the committed data with one table's shard missing, and tab_compute's record stale
+    # the committed data with one table's shard missing, and the execution record gone
     first = ex.shards(ex.get_experiment("baselines_default"), "paper")[0]
     monkeypatch.setattr(ex, "missing_shards", lambda name, *a, **k: [first] if name == "baselines_default" else [])
-    monkeypatch.setattr(manifest, "changed_inputs", lambda *a, **k: ["tsp/x.csv: read as 1, now 2"])
+    from paper_artifact import records
+    monkeypatch.setattr(records, "read_record", lambda *a, **k: None)
     problems = report.input_problems("paper")
     assert problems[0].startswith("baselines_default: 1 shard(s) not computed, e.g. paper/shards/")
-    assert problems[1].startswith("data/paper/measured/tab_compute.json: stale, rendered from other shards")
+    assert problems[1].startswith("data/paper/records/execution.json: missing")
     monkeypatch.setattr(report, "write_all", lambda *a, **k: pytest.fail("a table was written"))
     with pytest.raises(SystemExit):
         report.main([])
@@ -409,7 +410,7 @@ def test_a_first_run_of_one_page_renders_it_without_the_other_pages_reports(monk
 
 # every case of these tests, named in docs/bad-inputs.md
 OTHER = ["exp-trials", "exp-block", "values-twice", "read-only-data", "read-only-scratch", "disk-full",
-         "damaged-shard-compute", "report-missing", "report-stale", "first-page-run", "concurrent-runs",
+         "damaged-shard-compute", "report-missing", "report-record-missing", "first-page-run", "concurrent-runs",
          "stale-lock", "checkpoint-planted", "checkpoint-foreign-class"]
 
 
