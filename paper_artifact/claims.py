@@ -270,8 +270,8 @@ def measurement(claim: Claim | str, profile: str = "paper", *, data_root=None) -
     from . import judge
     claim = get(claim) if isinstance(claim, str) else claim
     m = judge.measure_all(profile, data_root).get(claim.id)
-    if m is None or (not m.get("complete", True) and m.get("value") in ({}, None)) \
-            or (isinstance(m.get("value"), float) and m["value"] != m["value"]):
+    nothing = m is not None and (m.get("value") in ({}, None) or (isinstance(m["value"], float) and m["value"] != m["value"]))
+    if m is None or (nothing and not m.get("complete", True)):      # nothing it needs exists yet
         return None
     return m
 
