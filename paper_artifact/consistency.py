@@ -71,6 +71,7 @@ def derived(shard, table: pd.DataFrame, artifacts: dict) -> pd.DataFrame:
         m = fleet_mission_metrics(scen, shard.world, roll, starts(scen, positions.shape[2]), **kw)
     else:
         m = mission_metrics(scen, shard.world, Rollout(positions, backlog, None), **kw)
+    m["_served_slot"], m["_served"] = _served(shard, scen, positions, backlog, traj, per_trial)
     m["_start"] = (positions[:, 0].reshape(len(positions), -1, 2) == scen.start.unsqueeze(1)).all((1, 2)).numpy()
     m["_demand"] = (backlog[:, 0] == scen.demand).all(1).numpy()
     q = positions.double()           # the steps of the saved float32 positions, without new rounding
@@ -78,6 +79,61 @@ def derived(shard, table: pd.DataFrame, artifacts: dict) -> pd.DataFrame:
     m["_step"] = step.reshape(len(step), -1).amax(1).numpy()
     m["_step_tol"] = (4 * torch.finfo(positions.dtype).eps * q.abs().reshape(len(q), -1).amax(1)).numpy()
     return m
+
+
+def _channel(shard, n: int, per_trial: int, fleet: int, dtype):
+    """The fading ``xi [B, T, M, N]`` the shard's rows were executed on (None: xi = 1) and the
+    world they were executed in: the held-out evaluation draws ``(seed, trial, "channel", r)``
+    that every method is scored on, in the deployment's channel for a deployment shard."""
+    from .deploy import condition_world
+    from .fleet import fleet_evaluation_draws
+    from .world import evaluation_draws, fading, trial_indices
+    world = shard.world if "deploy" not in shard.options else condition_world(shard.world, shard.options["deploy"])
+    if world.deterministic_channel:
+        return None, world
+    trials = trial_indices(shard.first, n)
+    if fleet > 1:
+        noise = fleet_evaluation_draws(world, n, fleet, per_trial, shard.seed, first=trials, dtype=dtype)
+    else:
+        noise = evaluation_draws(world, n, per_trial, shard.seed, first=trials, dtype=dtype).unsqueeze(-3)
+    return fading(noise.flatten(0, 1), world), world
+
+
+def _served(shard, scen, positions, backlog, traj, per_trial):
+    """Per row, the first slot before the mission ended (it is frozen after) whose saved
+    backlog is not the world model's ``d[t+1] = max(0, d[t] - tau R(q[t+1]))`` from the saved
+    position (0: none), and what differs there.  With the allocation saved (or the equal
+    split) ``R`` is the world's rate and must agree to float32 rounding; a policy that
+    allocated the radio itself without its allocation saved (a deployment) is held to the
+    channel's capacity instead: no user served more than its link carries at full
+    allocation, and shares ``served_i / (N tau R_i)`` that sum to at most 1."""
+    from .fleet import link_rates
+    from .world import completion_slots
+    q = positions if positions.dim() == 4 else positions.unsqueeze(2)        # [B, T+1, M, 2]
+    M, T = q.shape[2], q.shape[1] - 1
+    xi, world = _channel(shard, shard.n, per_trial, M, positions.dtype)
+    alloc = traj.get("alloc")
+    if alloc is not None:
+        alloc = _rows(alloc, shard.n, per_trial)
+        alloc = alloc if alloc.dim() == 4 else alloc.unsqueeze(2)           # [B, T, M, N]
+    rel = scen.users[:, None, None] - q[:, 1:, :, None]                      # [B, T, M, N, 2]
+    rate = link_rates(rel, alloc, None if xi is None else xi[:, :T], world).sum(2)   # [B, T, N]
+    live = torch.arange(T)[None, :] < completion_slots(backlog, world)[:, None]
+    tol = 4 * torch.finfo(backlog.dtype).eps * backlog[:, :1].amax((1, 2), keepdim=True)  # [B, 1, 1]
+    before, after = backlog[:, :-1], backlog[:, 1:]
+    if alloc is None and (shard.options.get("learn_allocation") or shard.options.get("heuristic_allocation")):
+        served = before - after
+        share = ((served - tol).clamp(min=0) / (world.num_users * world.tau * rate)).sum(-1)
+        bad = ((share > 1 + STEP_RTOL) | (served < -tol).any(-1)) & live
+        what = lambda i, t: (f"backlog serves shares summing to {float(share[i, t - 1]):.6g} of the channel "
+                             f"at slot {t} (at most 1)")
+    else:
+        expected = torch.clamp(before - world.tau * rate, min=0.0)
+        bad = ((expected - after).abs() > tol).any(-1) & live
+        what = lambda i, t: (f"backlog at slot {t} is {after[i, t - 1].tolist()}, the world model gives "
+                             f"{expected[i, t - 1].tolist()} from its position")
+    first = torch.where(bad.any(1), bad.to(torch.int8).argmax(1) + 1, torch.zeros(len(bad), dtype=torch.long))
+    return first.numpy(), [what(i, int(t)) if t else "" for i, t in enumerate(first.tolist())]
 
 
 def _same(a, b) -> bool:
@@ -111,6 +167,8 @@ def problems(shard, table: pd.DataFrame, artifacts: dict) -> list[str]:
             out.append(f"{where}: backlog does not start at its scenario's demand")
         if m["_step"].iloc[i] > shard.world.v_max * (1 + STEP_RTOL) + m["_step_tol"].iloc[i]:
             out.append(f"{where}: trajectory has a step of {m['_step'].iloc[i]:.6g} > v_max {shard.world.v_max}")
+        if m["_served_slot"].iloc[i]:
+            out.append(f"{where}: {m['_served'].iloc[i]}")
         for col in DERIVED:
             if col in table and col in m and not _same(table[col].iloc[i], m[col].iloc[i]):
                 out.append(f"{where}: {col} {table[col].iloc[i]}, its trajectory gives {m[col].iloc[i]}")

@@ -126,6 +126,41 @@ def test_a_backlog_that_is_not_the_scenarios_demand_is_refused(data):
         manifest.verified_table(_shard(TSP), data)
 
 
+def _copy_shard(root, rel):
+    lines = (PAPER / "manifest.csv").read_text().splitlines(keepends=True)
+    with open(root / "paper" / "manifest.csv", "a") as f:
+        f.write(next(ln for ln in lines if ln.startswith(rel + ",")))
+    dst = root / "paper" / "shards" / rel
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    for suffix in (".csv", ".pt"):
+        shutil.copy(PAPER / "shards" / Path(rel).with_suffix(suffix), dst.with_suffix(suffix))
+
+
+@pytest.mark.parametrize("rel, says", [
+    (TSP, r"trial 0: backlog at slot 40 is \[0\.0, 0\.0, 0\.0, 0\.0\], the world model gives \[.*\] from its position"),
+    # a deployed policy that allocated the radio itself, its allocation not saved: held to the channel's capacity
+    ("l4v/e438c0b855b7__trials0-4.csv", r"trial 0 \(rollout 0\): backlog serves shares summing to .* at slot 40 \(at most 1\)"),
+])
+def test_a_consistent_forgery_must_still_follow_the_world_model(data, rel, says):
+    """A careful forger: the backlog cleared at slot 40 and the row re-scored from it, both
+    checksums relisted.  The rows agree with the trajectory, the trajectory not with the world."""
+    if rel != TSP:
+        _copy_shard(data, rel)
+    shard = _shard(rel)
+    _edit_pt(data, rel, lambda traj: traj["backlog"].view(-1, *traj["backlog"].shape[-2:])[0, 40:].zero_())
+    pt = (data / "paper" / "shards" / rel).with_suffix(".pt")
+    table = pd.read_csv(pt.with_suffix(".csv"), keep_default_na=False, na_values=[""], dtype=manifest.TEXT_COLUMNS)
+    redone = consistency.derived(shard, table, torch.load(pt, weights_only=True))
+    assert redone.completion_slots[0] == 40
+    for col in consistency.DERIVED:
+        if col in table:
+            _edit_row(data, rel, col, redone[col][0])
+    _relist(data, rel, "csv_sha256", pt.with_suffix(".csv"))
+    with pytest.raises(manifest.ShardError, match=says) as err:
+        manifest.verified_table(shard, data)
+    assert "its trajectory gives" not in str(err.value)               # every row agrees with it
+
+
 def test_rows_of_another_shard_do_not_fit(data):
     table = manifest.verified_table(_shard(TSP), data)
     other = torch.load((data / "paper" / "shards" / SHARDS[1]).with_suffix(".pt"), weights_only=True)
