@@ -1,18 +1,22 @@
-"""Rows that agree with their trajectories: a shard's table re-derived from its ``.pt``.
+"""Rows that agree with their trajectories, and trajectories that agree with the world model.
 
 Every metric of a row that follows from the executed mission (completion slot, success,
 delivered data, average rate, energy, path length, largest step; for a fleet or a no-fly
 mission also the fleet distance, clearance and collision) is computed by the one scorer
 (``solution.mission_metrics``, ``solution.fleet_mission_metrics``) from the positions and
-backlog saved beside the row.  The trajectories themselves are checked against the world
-model: they start where the shard's seeded scenario starts, with its demand, and no step
-is longer than ``v_max``.  An edited row then fails by name (shard, trial, column); a
-forgery has to rewrite the trajectories as well, consistently with the world model, which
-is a re-computation (``verify`` re-runs it from the seed).
+backlog saved in the shard's ``.pt``, and must agree to rounding.  The trajectories are
+checked against the world model: they start at the shard's seeded scenario's start, with
+its demand; no step is longer than ``v_max``; and until the mission ends every slot's
+backlog is ``d[t+1] = max(0, d[t] - tau R(q[t+1]))`` from the saved position (the saved
+allocation or the equal split, the shard's evaluation channel draws).  An edited row fails
+by name (shard, trial, column); a forgery has to rewrite the trajectories consistently with
+the world model, which is a re-computation, and ``verify`` re-runs that from the seed.
 
 Not re-derived: the lower bound (a function of the scenario and the channel draw, not of
 the trajectory), ``min_separation`` (it depends on the fleet's formation slots), timings,
-training counters and the planners' own diagnostics (tour length, turn variation).
+training counters and the planners' own diagnostics (tour length, turn variation).  A
+deployed policy that allocated the radio itself has no saved allocation: its backlog is
+held to the channel's capacity (``_served``) rather than replayed exactly.
 """
 from __future__ import annotations
 
@@ -32,6 +36,7 @@ DERIVED = ("completion_slots", "success", "delivered", "avg_rate", "energy", "pa
 RTOL = 1e-9        # the same float64 arithmetic on the same saved floats: agreement to rounding
 ATOL = 1e-9        # a value near 0, where a relative tolerance means nothing
 STEP_RTOL = 1e-6   # v_max itself rounded to float32; the positions' own rounding is added (_step_tol)
+SHARE_RTOL = 1e-6  # a softmax allocation sums to 1 within float32 rounding
 
 
 def _scenarios(shard):
@@ -105,8 +110,8 @@ def _served(shard, scen, positions, backlog, traj, per_trial):
     position (0: none), and what differs there.  With the allocation saved (or the equal
     split) ``R`` is the world's rate and must agree to float32 rounding; a policy that
     allocated the radio itself without its allocation saved (a deployment) is held to the
-    channel's capacity instead: no user served more than its link carries at full
-    allocation, and shares ``served_i / (N tau R_i)`` that sum to at most 1."""
+    channel's capacity instead: no backlog grows, and the shares ``served_i / (N tau R_i)``
+    of the equal-split rate ``R_i`` sum to at most 1 (the allocation is a softmax)."""
     from .fleet import link_rates
     from .world import completion_slots
     q = positions if positions.dim() == 4 else positions.unsqueeze(2)        # [B, T+1, M, 2]
@@ -124,7 +129,7 @@ def _served(shard, scen, positions, backlog, traj, per_trial):
     if alloc is None and (shard.options.get("learn_allocation") or shard.options.get("heuristic_allocation")):
         served = before - after
         share = ((served - tol).clamp(min=0) / (world.num_users * world.tau * rate)).sum(-1)
-        bad = ((share > 1 + STEP_RTOL) | (served < -tol).any(-1)) & live
+        bad = ((share > 1 + SHARE_RTOL) | (served < -tol).any(-1)) & live
         what = lambda i, t: (f"backlog serves shares summing to {float(share[i, t - 1]):.6g} of the channel "
                              f"at slot {t} (at most 1)")
     else:

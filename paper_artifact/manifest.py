@@ -11,9 +11,13 @@ experiment, method, setting, first trial, row count, the SHA-256 of its CSV and 
 
 and reading it is an error (``ShardError``, naming the file and what differs) when its CSV
 does not match: other row count, scenario indices or shard key, other content (a cut or
-edited row), or no manifest entry at all (a shard from older code or copied in; adopt it
-with ``python -m paper_artifact.manifest --profile P --add-missing``, which verifies what it
-can first).
+edited row), rows that disagree with the trajectories in its artifact (``consistency``:
+re-derived through the world model and the scorer, named by trial and column), or no
+manifest entry at all (a shard from older code or copied in; adopt it with
+``python -m paper_artifact.manifest --profile P --add-missing``, which verifies all of
+that first).  A damaged manifest (not UTF-8 or not CSV, other columns, a junk row, fewer
+entries than the manifest committed at git HEAD) is itself an error, and nothing is adopted
+into it.
 
 A shard is written as artifact, then manifest entry, then CSV (``record`` sits between the
 two): killed anywhere, the shard is missing or unfinished, never unlisted.  The manifest is
