@@ -79,9 +79,9 @@ def _rel(shard, data_root: Path) -> str:
 
 _CACHE: dict = {}
 
-# What a manifest row holds: ``<method>/<key>__trials<first>-<last>.csv``, 64-hex checksums.
-_FILE = re.compile(r"([A-Za-z0-9_.-]+)/([0-9a-f]{12})__trials([0-9]+)-([0-9]+)\.csv")
-_SHA = re.compile(r"[0-9a-f]{64}")
+# What a manifest row holds: a file ``<method>/<name>.csv`` and (once written) 64-hex checksums.
+_FILE = re.compile(r"[^/]+/[^/]+\.csv")
+_SHA = re.compile(r"([0-9a-f]{64})?")
 
 
 def _damaged(path: Path, why: str) -> ShardError:
@@ -95,21 +95,18 @@ def _junk(row: dict) -> str | None:
         return f"{len(row[None])} field(s) more than the {len(COLUMNS)} columns"
     if any(v is None for v in row.values()):
         return f"{sum(v is not None for v in row.values())} of the {len(COLUMNS)} fields"
-    name = _FILE.fullmatch(row["file"])
-    if name is None:
-        return f"file {row['file']!r} is not <method>/<key>__trials<first>-<last>.csv"
+    if not _FILE.fullmatch(row["file"]):
+        return f"file {row['file']!r} is not <method>/<name>.csv"
     for col in ("first", "rows"):
         if not row[col].isdigit():
-            return f"{col} {row[col]!r} is not a whole number"
-    if row["key"] != name.group(2) or row["first"] != name.group(3):
-        return f"key {row['key']!r} and first {row['first']!r} are not those of its file {row['file']}"
+            return f"{row['file']}: {col} must be a whole number, got {row[col]!r}"
     for col in ("csv_sha256", "pt_sha256"):
         if not _SHA.fullmatch(row[col]):
-            return f"{col} {row[col]!r} is not a SHA-256"
+            return f"{row['file']}: {col} must be a SHA-256, got {row[col]!r}"
     try:
         float(row["wall_seconds"] or 0)
     except ValueError:
-        return f"wall_seconds {row['wall_seconds']!r} is not a number"
+        return f"{row['file']}: wall_seconds must be a number, got {row['wall_seconds']!r}"
     return None
 
 

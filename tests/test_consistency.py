@@ -189,7 +189,7 @@ def test_the_laundering_sequence_adopts_only_the_unedited_shards(data, capsys):
     (lambda b: b.replace(b"wall_seconds\n", b"wall_seconds,extra\n", 1), r"columns \[.*'extra'\], expected"),
     (lambda b: b.replace(b"\n", b",x\n", 2).replace(b"wall_seconds,x\n", b"wall_seconds\n"),
      r"line 2: 1 field\(s\) more than the 11 columns"),
-    (lambda b: b.replace(b",10,", b",ten,", 1), r"rows 'ten' is not a whole number"),
+    (lambda b: b.replace(b",10,", b",ten,", 1), r"line 2: l4v/00d9f22e024f__trials0-9.csv: rows must be a whole number, got 'ten'"),
     (lambda b: b + b"junk\n", r"line 5: 1 of the 11 fields"),
     (lambda b: b + b.splitlines(keepends=True)[1], r"line 5: .* listed twice"),
     (lambda b: b"", r"empty, no header"),
