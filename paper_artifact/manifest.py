@@ -32,6 +32,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import fcntl
+import functools
 import hashlib
 import io
 import re
@@ -98,7 +99,7 @@ def _junk(row: dict) -> str | None:
     if not _FILE.fullmatch(row["file"]):
         return f"file {row['file']!r} is not <method>/<name>.csv"
     for col in ("first", "rows"):
-        if not row[col].isdigit():
+        if not re.fullmatch(r"[0-9]+", row[col]):
             return f"{row['file']}: {col} must be a whole number, got {row[col]!r}"
     for col in ("csv_sha256", "pt_sha256"):
         if not _SHA.fullmatch(row[col]):
@@ -262,13 +263,20 @@ def _consistent(shard, table: pd.DataFrame, name: str, pt: Path, shas: tuple) ->
     its artifact ``pt`` (``consistency.problems``), naming the trial and the column."""
     if shas in _CONSISTENT:
         return
-    from . import consistency
-    problems = consistency.problems(shard, table, _load_pt(pt))
-    if problems:
-        more = f" (and {len(problems) - 3} more)" if len(problems) > 3 else ""
-        raise ShardError(f"shard {name}: its rows disagree with the trajectories of {pt.name}: "
-                         + "; ".join(problems[:3]) + more)
+    why = _disagreement(shard, table, _load_pt(pt), pt)
+    if why:
+        raise ShardError(f"shard {name}: {why}")
     _CONSISTENT.add(shas)
+
+
+def _disagreement(shard, table: pd.DataFrame, artifacts, pt: Path) -> str | None:
+    """How the rows disagree with the trajectories of ``pt`` (the first three), or None."""
+    from . import consistency
+    problems = consistency.problems(shard, table, artifacts)
+    if not problems:
+        return None
+    more = f" (and {len(problems) - 3} more)" if len(problems) > 3 else ""
+    return f"its rows disagree with the trajectories of {pt.name}: " + "; ".join(problems[:3]) + more
 
 
 def _load_pt(pt: Path):
@@ -339,22 +347,28 @@ def _known(profile: str, data_root: Path) -> dict:
     return out
 
 
+@functools.lru_cache(maxsize=None)
+def _in_repository(commit: str) -> bool | None:
+    """Whether ``commit`` names a commit of this repository; None where git cannot say."""
+    try:
+        if subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--git-dir"], capture_output=True,
+                          timeout=60).returncode != 0:
+            return None
+        return bool(re.fullmatch(r"[0-9a-f]{40}", commit)) and subprocess.run(
+            ["git", "-C", str(ROOT), "cat-file", "-e", f"{commit}^{{commit}}"], capture_output=True,
+            timeout=60).returncode == 0
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
 def _commit_problem(table: pd.DataFrame) -> str | None:
     """Why the commit a shard's rows record is not one of this repository's, or None (also
     where git is not there to ask)."""
     commits = sorted(set(table["git_commit"].astype(str))) if "git_commit" in table else []
     if len(commits) != 1:
         return f"its rows record {len(commits)} commits {commits[:3]}, expected one"
-    sha = commits[0].removesuffix("-dirty")
-    try:
-        known = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--git-dir"], capture_output=True,
-                               timeout=60).returncode == 0
-        if known and (not re.fullmatch(r"[0-9a-f]{40}", sha) or subprocess.run(
-                ["git", "-C", str(ROOT), "cat-file", "-e", f"{sha}^{{commit}}"], capture_output=True,
-                timeout=60).returncode != 0):
-            return f"its rows record commit {commits[0]!r}, not a commit of this repository"
-    except (OSError, subprocess.SubprocessError):
-        pass
+    if _in_repository(commits[0].removesuffix("-dirty")) is False:
+        return f"its rows record commit {commits[0]!r}, not a commit of this repository"
     return None
 
 
@@ -365,7 +379,6 @@ def add_missing(profile: str, data_root: Path | None = None) -> tuple[list[str],
     and an artifact that loads and whose trajectories give its rows (``consistency``).
     Returns ``(added, refused)``; ``refused`` says why for each.  A damaged manifest
     (``entries``) raises ``ShardError`` before anything is adopted."""
-    from . import consistency
     data_root = Path(data_root) if data_root is not None else ROOT / "data"
     listed, known = entries(data_root, profile), _known(profile, data_root)
     added, refused, new = [], [], []
@@ -389,11 +402,8 @@ def add_missing(profile: str, data_root: Path | None = None) -> tuple[list[str],
         except ShardError:                    # missing, cut, not a torch file
             problems.append("artifact unreadable")
         else:
-            if not problems:
-                bad = consistency.problems(shard, table, art)
-                if bad:
-                    problems.append(f"its rows disagree with the trajectories of {path.with_suffix('.pt').name}: "
-                                    + "; ".join(bad[:3]) + (f" (and {len(bad) - 3} more)" if len(bad) > 3 else ""))
+            why = None if problems else _disagreement(shard, table, art, path.with_suffix(".pt"))
+            problems += [why] if why else []
         if problems:
             refused.append(f"{_name(path)}: " + "; ".join(problems))
             continue
