@@ -77,6 +77,8 @@ def derived(shard, table: pd.DataFrame, artifacts: dict) -> pd.DataFrame:
     else:
         m = mission_metrics(scen, shard.world, Rollout(positions, backlog, None), **kw)
     m["_served_slot"], m["_served"] = _served(shard, scen, positions, backlog, traj, per_trial)
+    m["_finite"] = (torch.isfinite(positions).reshape(len(positions), -1).all(1)
+                    & torch.isfinite(backlog).reshape(len(backlog), -1).all(1)).numpy()
     m["_start"] = (positions[:, 0].reshape(len(positions), -1, 2) == scen.start.unsqueeze(1)).all((1, 2)).numpy()
     m["_demand"] = (backlog[:, 0] == scen.demand).all(1).numpy()
     q = positions.double()           # the steps of the saved float32 positions, without new rounding
@@ -159,13 +161,15 @@ def problems(shard, table: pd.DataFrame, artifacts: dict) -> list[str]:
         return ["the artifact holds no trajectories (positions, backlog) to check the rows against"]
     try:
         m = derived(shard, table, artifacts)
-    except (RuntimeError, IndexError, ValueError) as err:   # shapes that fit no table of this shard
+    except (RuntimeError, IndexError, KeyError, TypeError, ValueError) as err:   # shapes that fit no table of this shard
         return [f"its trajectories do not fit its rows ({type(err).__name__}: {str(err).splitlines()[0]})"]
     out = []
     rollout = table["rollout"] if "rollout" in table else None
     for i in range(len(table)):
         where = f"trial {table['scenario'].iloc[i]}" + (
             f" (rollout {rollout.iloc[i]})" if rollout is not None and len(table) > shard.n else "")
+        if not m["_finite"].iloc[i]:
+            out.append(f"{where}: trajectory or backlog is not finite (NaN or inf)")
         if not m["_start"].iloc[i]:
             out.append(f"{where}: trajectory does not start at its scenario's start")
         if not m["_demand"].iloc[i]:

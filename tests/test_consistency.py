@@ -118,6 +118,14 @@ def test_trajectories_must_start_at_the_seeded_scenario_and_move_within_v_max(da
         manifest.verified_table(_shard(TSP), data)
 
 
+def test_a_trajectory_that_is_not_finite_is_refused(data):
+    def nan(traj):
+        traj["positions"][2, 7:] = float("nan")
+    _edit_pt(data, TSP, nan)
+    with pytest.raises(manifest.ShardError, match=r"trial 2: trajectory or backlog is not finite"):
+        manifest.verified_table(_shard(TSP), data)
+
+
 def test_a_backlog_that_is_not_the_scenarios_demand_is_refused(data):
     def more_demand(traj):
         traj["backlog"][4, 0, 0] += 1.0
