@@ -256,6 +256,18 @@ def test_add_missing_refuses_rows_of_a_commit_this_repository_lacks(data, capsys
     assert f"its rows record commit '{'0' * 40}', not a commit of this repository" in err
 
 
+def test_add_missing_refuses_a_shard_whose_key_is_not_its_specs(data, capsys):
+    m = data / "paper" / "manifest.csv"
+    m.write_text(m.read_text().splitlines(keepends=True)[0])
+    path = data / "paper" / "shards" / TSP
+    t = pd.read_csv(path, keep_default_na=False, na_values=[""], dtype=manifest.TEXT_COLUMNS)
+    t["shard_key"] = "0123456789ab"              # rows of another spec under this shard's name
+    t.to_csv(path, index=False, lineterminator="\n")
+    code, out, err = _cli(data, capsys, "--add-missing")
+    assert code == 1 and "2 added, 1 refused" in out
+    assert "shard_key ['0123456789ab'], expected 31d0e7d6e863" in err
+
+
 def test_a_profile_with_no_data_says_so(tmp_path, capsys):
     code = manifest.main(["--profile", "quick", "--data", str(tmp_path)])
     err = capsys.readouterr().err
