@@ -20,7 +20,6 @@ held to the channel's capacity (``_served``) rather than replayed exactly.
 """
 from __future__ import annotations
 
-import math
 import sys
 
 import numpy as np
@@ -143,13 +142,14 @@ def _served(shard, scen, positions, backlog, traj, per_trial):
     return first.numpy(), [what(i, int(t)) if t else "" for i, t in enumerate(first.tolist())]
 
 
-def _same(a, b) -> bool:
-    if isinstance(a, (bool, np.bool_)) or isinstance(b, (bool, np.bool_)):
-        return bool(a) == bool(b)
-    a, b = float(a), float(b)
-    if math.isnan(a) or math.isnan(b):
-        return math.isnan(a) and math.isnan(b)
-    return math.isclose(a, b, rel_tol=RTOL, abs_tol=ATOL)
+def _agree(saved: pd.Series, derived: pd.Series) -> np.ndarray:
+    """Per row: the saved value is the re-derived one (booleans and integers exactly, floats
+    to rounding, NaN where NaN)."""
+    if saved.dtype == bool or derived.dtype == bool:
+        return saved.to_numpy() == derived.to_numpy()    # a bool saved as text ("yes") disagrees
+    a = pd.to_numeric(saved, errors="coerce").to_numpy(float)      # text where a number belongs: NaN
+    return np.isclose(a, derived.to_numpy(float), rtol=RTOL, atol=ATOL, equal_nan=True) & (
+        saved.isna().to_numpy() | ~np.isnan(a))
 
 
 def problems(shard, table: pd.DataFrame, artifacts: dict) -> list[str]:
@@ -163,22 +163,32 @@ def problems(shard, table: pd.DataFrame, artifacts: dict) -> list[str]:
         m = derived(shard, table, artifacts)
     except (RuntimeError, IndexError, KeyError, TypeError, ValueError) as err:   # shapes that fit no table of this shard
         return [f"its trajectories do not fit its rows ({type(err).__name__}: {str(err).splitlines()[0]})"]
+    checks = {   # per row: True where it holds
+        "_finite": m["_finite"].to_numpy(), "_start": m["_start"].to_numpy(), "_demand": m["_demand"].to_numpy(),
+        "_step": m["_step"].to_numpy() <= shard.world.v_max * (1 + STEP_RTOL) + m["_step_tol"].to_numpy(),
+        "_served": m["_served_slot"].to_numpy() == 0,
+        **{col: _agree(table[col], m[col]) for col in DERIVED if col in table and col in m}}
     out = []
     rollout = table["rollout"] if "rollout" in table else None
-    for i in range(len(table)):
+    for i in np.flatnonzero(~np.logical_and.reduce(list(checks.values()))):
         where = f"trial {table['scenario'].iloc[i]}" + (
             f" (rollout {rollout.iloc[i]})" if rollout is not None and len(table) > shard.n else "")
-        if not m["_finite"].iloc[i]:
-            out.append(f"{where}: trajectory or backlog is not finite (NaN or inf)")
-        if not m["_start"].iloc[i]:
-            out.append(f"{where}: trajectory does not start at its scenario's start")
-        if not m["_demand"].iloc[i]:
-            out.append(f"{where}: backlog does not start at its scenario's demand")
-        if m["_step"].iloc[i] > shard.world.v_max * (1 + STEP_RTOL) + m["_step_tol"].iloc[i]:
-            out.append(f"{where}: trajectory has a step of {m['_step'].iloc[i]:.6g} > v_max {shard.world.v_max}")
-        if m["_served_slot"].iloc[i]:
-            out.append(f"{where}: {m['_served'].iloc[i]}")
-        for col in DERIVED:
-            if col in table and col in m and not _same(table[col].iloc[i], m[col].iloc[i]):
-                out.append(f"{where}: {col} {table[col].iloc[i]}, its trajectory gives {m[col].iloc[i]}")
+        for name, holds in checks.items():
+            if not holds[i]:
+                out.append(f"{where}: {_say(name, i, table, m, shard.world.v_max)}")
     return out
+
+
+def _say(name: str, i: int, table: pd.DataFrame, m: pd.DataFrame, v_max: float) -> str:
+    """What check ``name`` of ``problems`` found in row ``i``."""
+    if name == "_finite":
+        return "trajectory or backlog is not finite (NaN or inf)"
+    if name == "_start":
+        return "trajectory does not start at its scenario's start"
+    if name == "_demand":
+        return "backlog does not start at its scenario's demand"
+    if name == "_step":
+        return f"trajectory has a step of {m['_step'].iloc[i]:.6g} > v_max {v_max}"
+    if name == "_served":
+        return m["_served"].iloc[i]
+    return f"{name} {table[name].iloc[i]}, its trajectory gives {m[name].iloc[i]}"

@@ -52,6 +52,8 @@ def _shard(rel):
 def _edit_row(root, rel, column, value, row=0):
     path = root / "paper" / "shards" / rel
     t = pd.read_csv(path, keep_default_na=False, na_values=[""], dtype=manifest.TEXT_COLUMNS)
+    if isinstance(value, str):
+        t[column] = t[column].astype(object)
     t.loc[row, column] = value
     t.to_csv(path, index=False, lineterminator="\n")
     return path
@@ -90,6 +92,13 @@ def test_every_re_derived_column_is_checked(data, column, value):
     rel = SHARDS[1]
     _relist(data, rel, "csv_sha256", _edit_row(data, rel, column, value, row=2))
     with pytest.raises(manifest.ShardError, match=rf"trial 2: {column} {value}, its trajectory gives"):
+        manifest.verified_table(_shard(rel), data)
+
+
+def test_text_where_a_number_belongs_disagrees(data):
+    rel = SHARDS[1]
+    _relist(data, rel, "csv_sha256", _edit_row(data, rel, "delivered", "lots", row=1))
+    with pytest.raises(manifest.ShardError, match=r"trial 1: delivered lots, its trajectory gives 1\d\."):
         manifest.verified_table(_shard(rel), data)
 
 
