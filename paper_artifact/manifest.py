@@ -146,7 +146,7 @@ def _at_head(path: Path) -> set | None:
         except (OSError, subprocess.SubprocessError):
             ok = False
         _CACHE[slot] = ({r.get("file") for r in csv.DictReader(io.StringIO(out.stdout.decode("utf-8", "replace")))}
-                        if ok else None)
+                        - {None, ""} if ok else None)
     return _CACHE[slot]
 
 
