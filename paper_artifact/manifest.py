@@ -349,10 +349,12 @@ def _known(profile: str, data_root: Path) -> dict:
 
 @functools.lru_cache(maxsize=None)
 def _in_repository(commit: str) -> bool | None:
-    """Whether ``commit`` names a commit of this repository; None where git cannot say."""
+    """Whether ``commit`` names a commit of this repository; None where git cannot say (no
+    repository, or a shallow clone, which lacks the older commits)."""
     try:
-        if subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--git-dir"], capture_output=True,
-                          timeout=60).returncode != 0:
+        shallow = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--is-shallow-repository"],
+                                 capture_output=True, text=True, timeout=60)
+        if shallow.returncode != 0 or shallow.stdout.strip() != "false":
             return None
         return bool(re.fullmatch(r"[0-9a-f]{40}", commit)) and subprocess.run(
             ["git", "-C", str(ROOT), "cat-file", "-e", f"{commit}^{{commit}}"], capture_output=True,

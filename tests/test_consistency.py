@@ -7,6 +7,7 @@ columns, fewer entries than at git HEAD) is reported as such, and ``--add-missin
 nothing from it, nor any shard whose rows disagree with their trajectories or whose commit
 is not one of this repository's.
 """
+import functools
 import hashlib
 import re
 import shutil
@@ -22,7 +23,7 @@ from paper_artifact import consistency, manifest
 torch.set_num_threads(1)
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "data" / "paper"
-TSP = "tsp/31d0e7d6e863__trials0-9.csv"     # the forgery of the issue: trial 0, 87 slots
+TSP = "tsp/31d0e7d6e863__trials0-9.csv"     # its trial 0 took 87 slots: the row a forger edits to 40
 SHARDS = (TSP, "l4v/00d9f22e024f__trials0-9.csv", "l4v_fleet/79c03afce155__trials0-4.csv")
 
 
@@ -45,8 +46,13 @@ def data(tmp_path):
     return root
 
 
+@functools.cache
+def _known():
+    return manifest._known("paper", ROOT / "data")
+
+
 def _shard(rel):
-    return manifest._known("paper", ROOT / "data")[rel]
+    return _known()[rel]
 
 
 def _edit_row(root, rel, column, value, row=0):
@@ -251,8 +257,9 @@ def test_fewer_entries_than_the_committed_manifest_is_damage(data, capsys):
     assert code == 1 and "content checksum" in err and TSP.split("/")[1] in err   # the edited shard, as listed
 
 
-@pytest.mark.skipif(subprocess.run(["git", "-C", str(ROOT), "rev-parse"], capture_output=True).returncode != 0,
-                    reason="needs the repository's history")
+@pytest.mark.skipif(manifest._in_repository(subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"],
+                                                            capture_output=True, text=True).stdout.strip()) is None,
+                    reason="needs the repository's history (git, not a shallow clone)")
 def test_add_missing_refuses_rows_of_a_commit_this_repository_lacks(data, capsys):
     m = data / "paper" / "manifest.csv"
     m.write_text(m.read_text().splitlines(keepends=True)[0])
