@@ -134,7 +134,8 @@ def test_report_writes_nothing_from_a_damaged_shard(data, tmp_path, monkeypatch)
 
 
 def test_the_committed_paper_shards_match_their_manifest():
-    """Every committed shard, as committed (checksums of CSV and artifact)."""
+    """Every committed shard, as committed (checksums of CSV and artifact), its rows agreeing
+    with its saved trajectories and those with the world model (``consistency``)."""
     assert manifest.verify_all("paper") == []
     assert len(manifest.entries(ROOT / "data", "paper")) >= 144
 
