@@ -20,8 +20,8 @@ depend on it.  So does the instruction set of torch's vector kernels: it re-runs
 kernels the shard was made with (its ``torch_kernels`` column; for an older shard, which lacks
 it, the set its machine's name suggests) and MKL's code path it recorded (``MKL_CBWR``; unset
 for an older shard), restarting itself with them set when this process runs others
-(``kernels_for`` says when bits are promised).  Exit status 0
-when every shard is equal, or equal to rounding where bits are not promised; 1 otherwise.
+(``kernels_for`` says when bits are promised).  Exit status 0 when every shard is equal, or
+equal to rounding where bits are not promised; 1 otherwise.
 """
 from __future__ import annotations
 
@@ -154,7 +154,7 @@ def diff_artifacts(old: dict, new: dict, rtol: float = 0.0) -> list[str]:
 
 # Older shards do not record their kernels: the kernels their machine's kind ran. The
 # committing Xeons have AVX-512 (and their re-runs there were measured bit for bit); the
-# committing EPYCs have AVX2 only, as an EPYC of another generation may not.
+# committing EPYCs have AVX2 only, but a later EPYC, named alike, has AVX-512: no promise there.
 INFERRED = (("Xeon", "AVX512"), ("EPYC", "AVX2"))
 
 
