@@ -2,34 +2,11 @@
 # exists and matches environment.lock; (re)create it from the lock when it does not.
 # Sets $PY to the environment's python.  The lock's torch (the +cpu build) is not on PyPI:
 # it comes from a local wheel folder pip already knows (PIP_FIND_LINKS or pip's config)
-# when one holds it, else from PyTorch's CPU index, added as an extra index.
+# when one holds it, else from PyTorch's CPU index, added as an extra index (torch_source.sh).
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="${L4V_VENV:-$ROOT/.venv}"
 PY="$VENV/bin/python"
-TORCH_INDEX="https://download.pytorch.org/whl/cpu"
-
-# Where pip will find the locked torch; sets TORCH_ARGS (extra pip arguments) and prints
-# which source it picked.  As in pip, PIP_FIND_LINKS and PIP_EXTRA_INDEX_URL replace pip's
-# configured values, and a command-line --extra-index-url replaces both: the extra indexes
-# pip would use are passed on beside PyTorch's.
-torch_source() {
-    local pin version dir url
-    pin="$(grep -m1 '^torch==' "$ROOT/environment.lock")"
-    version="${pin#torch==}"
-    TORCH_ARGS=()
-    for dir in ${PIP_FIND_LINKS:-$("$PY" -m pip config get global.find-links 2>/dev/null)}; do
-        dir="${dir#file://}"
-        if compgen -G "$dir/torch-${version}-*.whl" >/dev/null; then
-            echo "torch $version: from the local wheel folder $dir" >&2
-            return
-        fi
-    done
-    for url in ${PIP_EXTRA_INDEX_URL:-$("$PY" -m pip config get global.extra-index-url 2>/dev/null)}; do
-        TORCH_ARGS+=(--extra-index-url "$url")
-    done
-    TORCH_ARGS+=(--extra-index-url "$TORCH_INDEX")
-    echo "torch $version: from PyTorch's CPU index $TORCH_INDEX (no local wheel folder holds it)" >&2
-}
+source "$ROOT/tools/torch_source.sh"
 
 if [ ! -x "$PY" ] || ! cmp -s "$ROOT/environment.lock" "$VENV/.installed-lock"; then
     echo "setting up the virtual environment in $VENV from environment.lock ..." >&2
