@@ -394,15 +394,19 @@ def write_report(path: Path, outcomes: list[Outcome], header: dict, page_names=p
 # the command line
 # ---------------------------------------------------------------------------
 
-def _minutes(text: str) -> float:
+def _positive(what: str):
+    """An argparse type: a finite number > 0, refused naming ``what`` it should be."""
     import argparse
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number of minutes > 0, got {text!r}") from None
-    if not (value > 0 and value < float("inf")):
-        raise argparse.ArgumentTypeError(f"must be a number of minutes > 0, got {text!r}")
-    return value
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = float("nan")
+        if not 0 < value < float("inf"):
+            raise argparse.ArgumentTypeError(f"must be {what} > 0, got {text!r}")
+        return value
+    return parse
 
 
 def _seed(text: str) -> int:
@@ -419,10 +423,10 @@ def _seed(text: str) -> int:
 def main(argv=None) -> int:
     ap = Parser(prog="run_all.sh --audit", description="Re-compute a seeded random sample of the committed "
                 "paper-profile shards that fits a time budget, and compare each with its committed result.")
-    ap.add_argument("--minutes", type=_minutes, default=MINUTES, help="the budget of the sample (default 10)")
+    ap.add_argument("--minutes", type=_positive("a number of minutes"), default=MINUTES, help="the budget of the sample (default 10)")
     ap.add_argument("--seed", type=_seed, default=None, help="the sample's seed (default: drawn and printed)")
     ap.add_argument("--workers", type=positive_int, default=2, help="worker processes (one per core; default 2)")
-    ap.add_argument("--scale", type=_minutes, default=None,
+    ap.add_argument("--scale", type=_positive("a factor"), default=None,
                     help="this machine's seconds per committed second, replacing the calibration's factors")
     ap.add_argument("--out", default=str(ROOT / "audits"), help="folder of the report (default: audits/)")
     ap.add_argument("--scratch", default=None, help="keep the recomputed shards here (default: a temporary folder)")

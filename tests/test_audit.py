@@ -185,6 +185,8 @@ def test_main_prints_the_seed_writes_the_report_and_exits_zero(committed, tmp_pa
 @pytest.mark.parametrize("args, message", [
     (["--minutes", "0"], "argument --minutes: must be a number of minutes > 0, got '0'"),
     (["--minutes", "nan"], "argument --minutes: must be a number of minutes > 0, got 'nan'"),
+    (["--minutes", "ten"], "argument --minutes: must be a number of minutes > 0, got 'ten'"),
+    (["--scale", "-2"], "argument --scale: must be a factor > 0, got '-2'"),
     (["--seed", "-1"], "argument --seed: must be a whole number >= 0, got '-1'"),
     (["--workers", "0"], "argument --workers: must be a positive integer, got '0'"),
 ])
