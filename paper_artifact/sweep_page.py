@@ -29,6 +29,8 @@ REDUCTION_CLAIM = {"sweep_area": "S2", "sweep_noise": "S6", "sweep_density": "S9
 # Axis labels in plain text (a TeX superscript prints under 6 pt), with the world's units.
 AXIS_LABELS = {"area_size": f"service-area side L ({plots.DISTANCE})", "sigma2": "noise power σ²",
                "num_users": "users K", "eta": "unit-distance gain η"}
+# Panel titles in the paper's words (Figs. 2 and 3: "Area: collection rate." ...).
+PANEL_WORDS = {"area_size": "area", "sigma2": "noise", "num_users": "density", "eta": "gain"}
 
 
 def plot_sweep(ax_rate, ax_time, summary: pd.DataFrame, param: str, released: pd.DataFrame | None = None,
@@ -123,7 +125,7 @@ def figure(results: dict, released: pd.DataFrame | None, profile: str):
     fig, axes = plt.subplots(rows, 2, figsize=(plots.TEXT, 2.15 * rows + 0.2), squeeze=False)
     letters = iter("abcdefghijkl")
     for (name, (table, _)), (ax_r, ax_t) in zip(results.items(), axes):
-        what = AXIS_LABELS[sweeps.SWEEP_PARAM[name]].split(" (")[0].rsplit(" ", 1)[0]
+        what = PANEL_WORDS[sweeps.SWEEP_PARAM[name]]
         ax_r.set_title(f"({next(letters)}) {what}: collection rate")
         ax_t.set_title(f"({next(letters)}) {what}: completion time")
         if len(table):

@@ -255,8 +255,8 @@ def test_fig2_has_the_papers_four_panels_and_each_method_keeps_its_marker_in_the
                               "completion_median": 700.0}
                              for n in names for m in ("l4v", "ga", "a2c") for v in ex.get_experiment(n).values])
     fig = sweep_page.figure(results, released, "paper")
-    assert _titles(fig) == ["(a) service-area side: collection rate", "(b) service-area side: completion time",
-                            "(c) noise power: collection rate", "(d) noise power: completion time"]
+    assert _titles(fig) == ["(a) area: collection rate", "(b) area: completion time",
+                            "(c) noise: collection rate", "(d) noise: completion time"]
     ax_time = fig.axes[1]
     hollow = [line for line in ax_time.get_lines() if line.get_markerfacecolor() == "none" and len(line.get_xdata())]
     assert sorted(line.get_marker() for line in hollow) == sorted(plots.METHOD_MARKERS[m] for m in ("l4v", "ga", "a2c"))
