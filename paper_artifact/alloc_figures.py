@@ -58,14 +58,17 @@ def _broken_completion(fig, cell, p, cap=HORIZON):
     sub = cell.subgridspec(2, 1, height_ratios=(1, 4.5), hspace=0.06)
     top, ax = fig.add_subplot(sub[0]), fig.add_subplot(sub[1])
     _paired(ax, p, "completion_slots", top=top)
+    paper = _paper_of("A1")
+    implied = [g.completion_slots_b.median() * (1 - paper[f"K={K}"] / 100) for K, g in p.groupby("K")]
     y = p[["completion_slots_a", "completion_slots_b"]].to_numpy(float)
-    below = y[y < 0.9 * cap]
+    below = np.concatenate([y[y < 0.9 * cap], [v for v in implied if v < 0.9 * cap]])
     ax.set_ylim(0.85 * below.min(), 1.12 * below.max()) if len(below) else ax.set_ylim(0, cap * 0.8)
     top.set_ylim(cap - 60, cap + 25)
     top.axhline(cap, color="0.4", ls=":", lw=0.9)
-    capped = int((y >= cap).sum())
+    learned, equal = int((p.completion_slots_a >= cap).sum()), int((p.completion_slots_b >= cap).sum())
     paper_capped = sum(v for k, v in _paper_of("A2").items() if k.startswith("learned capped"))
-    top.text(0.5, 0.3, f"{cap}-slot cap: {capped} run(s) here; paper: {paper_capped} learned run", ha="center",
+    top.text(0.5, 0.3, f"{cap}-slot cap: {learned} learned, {equal} equal run(s) here; paper: {paper_capped} learned",
+             ha="center",
              va="center", transform=top.transAxes, fontsize=6, color="0.3")
     top.set_yticks([cap])
     top.tick_params(axis="x", bottom=False, labelbottom=False)
@@ -74,13 +77,13 @@ def _broken_completion(fig, cell, p, cap=HORIZON):
     for a, yy in ((top, 0), (ax, 1)):   # the break marks
         a.plot([0, 0.02, None, 0.98, 1], [yy - 0.03, yy + 0.03, None, yy - 0.03, yy + 0.03], transform=a.transAxes,
                color="k", lw=0.8, clip_on=False)
-    paper, ticks = _paper_of("A1"), []
+    ticks = []
     for j, (K, g) in enumerate(p.groupby("K")):
         eq = g.completion_slots_b.median()
         plots.paper_mark(ax, 2.5 * j + 1.45, eq * (1 - paper[f"K={K}"] / 100),
                          label="paper's stated reduction (A1) from the equal median" if j == 0 else None)
         here = _reduction(g.completion_slots_a, g.completion_slots_b)
-        ticks += [f"equal\nK = {K}", f"learned\nK = {K}\n{-here:+.0f} % (paper {-paper[f'K={K}']:+.0f} %)"]
+        ticks += [f"equal\nK = {K}", f"learned\nK = {K}\n{0.0 - here:+.0f} % (paper {-paper[f'K={K}']:+.0f} %)"]
     ax.set_xticks(ax.get_xticks(), ticks)
     ax.set_ylabel("completion time (slots)")
     top.set_title("(a) completion time, learned vs equal")

@@ -67,8 +67,8 @@ def released_style(method: str) -> dict:
 
 
 def paper_mark(ax, x, y, label: str | None = PAPER_LABEL, **kw):
-    """The paper's stated value(s) at ``x, y`` (never clipped at the frame)."""
-    return ax.plot(x, y, label=label, clip_on=False, **{**PAPER_STYLE, **kw})
+    """The paper's stated value(s) at ``x, y``; the axis limits should hold them."""
+    return ax.plot(x, y, label=label, **{**PAPER_STYLE, **kw})
 
 
 def figure_legend(fig, axes, *, ncol: int = 4, y: float = 0.0, **kw):

@@ -374,3 +374,31 @@ def test_executed_figure_and_table_cells_print_no_raw_dict(path):
         for o in c.outputs:
             text = o.get("text", "") + o.get("data", {}).get("text/plain", "")
             assert not raw.search(text), (path.stem, c.source[:60], text[:200])
+
+
+def test_the_paper_figures_draw_their_panels_without_data():
+    import matplotlib.pyplot as plt
+    from paper_artifact import alloc_figures, stress_figures
+    empty = pd.DataFrame()
+    figs = [alloc_figures.figure(empty, empty), alloc_figures.figure_extra(empty, empty, empty),
+            stress_figures.figure(empty, empty, empty, empty, empty), stress_figures.figure_structural(empty, empty, empty),
+            sweep_page.figure({"sweep_area": (empty, []), "sweep_noise": (empty, [])}, None, "paper")]
+    assert [len([ax for ax in f.axes if ax.get_title()]) for f in figs] == [4, 3, 6, 3, 4]
+    for f in figs:
+        plt.close(f)
+
+
+def test_fig4_keeps_capped_runs_on_the_sliver_and_the_papers_marks_inside_the_frame():
+    import matplotlib.pyplot as plt
+    from paper_artifact import alloc_figures
+    p = pd.DataFrame({"K": [4, 4, 8], "scenario": [0, 1, 0], "rollout": 0, "completion_slots_a": [500, 500, 500],
+                      "completion_slots_b": [500, 40, 500], "energy_a": [8000.0] * 3, "energy_b": [8000.0, 600, 8000],
+                      "success_a": False, "success_b": [False, True, False], "lower_bound_a": 10, "lower_bound_b": 10,
+                      "change_pct": 0.0})
+    fig = alloc_figures.figure(p, pd.DataFrame())
+    top, main = fig.axes[0], fig.axes[1]
+    assert top.get_ylim()[0] < 500 < top.get_ylim()[1]
+    for line in _paper_marks(main):
+        assert main.get_ylim()[0] <= min(line.get_ydata()) and max(line.get_ydata()) <= main.get_ylim()[1]
+    assert "3 learned, 2 equal run(s) here" in " ".join(t.get_text() for t in top.texts)
+    plt.close(fig)
