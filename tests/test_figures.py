@@ -402,3 +402,32 @@ def test_fig4_keeps_capped_runs_on_the_sliver_and_the_papers_marks_inside_the_fr
         assert main.get_ylim()[0] <= min(line.get_ydata()) and max(line.get_ydata()) <= main.get_ylim()[1]
     assert "3 learned, 2 equal run(s) here" in " ".join(t.get_text() for t in top.texts)
     plt.close(fig)
+
+
+def _narrowest_width_px(table_html: str, char_px: float = 7.5, padding_px: float = 15.0) -> float:
+    """The narrowest a table can be drawn in the rendered page, whose cells wrap at spaces
+    (``white-space: normal``): per column its longest word, plus the cell padding."""
+    widths = {}
+    for row in re.findall(r"<tr.*?</tr>", table_html, re.S):
+        for j, cell in enumerate(re.findall(r"<t[hd][^>]*>(.*?)</t[hd]>", row, re.S)):
+            word = max((len(w) for w in re.sub(r"<[^>]+>", " ", cell).split()), default=0)
+            widths[j] = max(widths.get(j, 0), word)
+    return sum(char_px * w + padding_px for w in widths.values())
+
+
+def test_the_table_width_estimate_counts_words_not_cells():
+    html = "<table><tr><th>a long header</th><th>x</th></tr><tr><td>12345678</td><td>one two</td></tr></table>"
+    assert _narrowest_width_px(html, 1.0, 0.0) == 8 + 3
+
+
+@pytest.mark.skipif(not EXECUTED, reason="no committed paper-profile notebooks")
+@pytest.mark.parametrize("path", EXECUTED, ids=lambda p: p.stem)
+def test_executed_tables_fit_a_1280_px_page_without_sideways_scrolling(path):
+    nb = nbformat.read(path, as_version=4)
+    for c in nb.cells:
+        if c.cell_type != "code" or "record_measurements" in c.source:
+            continue                          # the claims cells are the claims report's
+        for o in c.outputs:
+            html = o.get("data", {}).get("text/html", "")
+            for table in re.findall(r"<table.*?</table>", html, re.S):
+                assert _narrowest_width_px(table) <= 1280 - 120, (path.stem, c.source[:60])   # less the prompt column
