@@ -72,7 +72,7 @@ def test_executed_notebook_opens_with_its_provenance_and_reads_offline(path):
 @pytest.mark.skipif(not EXECUTED, reason="no committed paper-profile notebooks")
 def test_index_links_every_notebook_figure_and_the_claims_report():
     page = (ex.ROOT / "notebooks" / "executed" / "paper" / "index.html").read_text()
-    links = set(re.findall(r"(?:href|src)='([^']+)'", page))
+    links = {link.split("#")[0] for link in re.findall(r"(?:href|src)='([^']+)'", page)}   # a claim's section: its file
     base = ex.ROOT / "notebooks" / "executed" / "paper"
     assert all((base / link).resolve().exists() for link in links), [l for l in links if not (base / l).exists()]
     targets = {(base / link).resolve() for link in links}
