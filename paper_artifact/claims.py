@@ -478,9 +478,8 @@ def report(profile: str = "paper", *, data_root=None) -> str:
                   f"{_md(_cut(_fmt(r['m']['value']) if r['m'] else '-', 100))} | **{r['reading']}** | "
                   f"[{r['claim'].id}](#{_anchor(r['claim'].id)}) |" for r in own]
     moves = (_root(data_root) / profile / "claims-moves.md")
-    if moves.exists():
-        head += moves.read_text() + "\n"
-    return (head + "\n".join(table) + "\n\n## The artifact's own hypotheses (X1-X3)\n\nNot claims of the paper: "
+    moved = f"\n## Moves from the previous baseline\n\n{moves.read_text()}" if moves.exists() else ""
+    return (head + "\n".join(table) + "\n" + moved + "\n## The artifact's own hypotheses (X1-X3)\n\nNot claims of the paper: "
             "pre-registered by this artifact (bands fixed 2026-12-16).\n\n" + "\n".join(own_table) + "\n"
             "\n## Claim by claim\n\n" + "\n".join(_section(r) for r in rows)
             + evidence_report.sections(ctx, profile, data_root=data_root))

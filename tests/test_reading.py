@@ -33,6 +33,8 @@ def _glance_rows():
 
 
 def test_claims_table_at_a_glance():
+    first = next(line for line in REPORT.splitlines() if line.startswith("|"))
+    assert first == "| id | claim | paper | measured | reading | details |", "the glance table is not the first"
     rows = _glance_rows()
     cells = [[c.strip() for c in r.strip("|").split(" | ")] for r in rows]
     assert all(len(c) <= 6 for c in cells), "more than six columns"
