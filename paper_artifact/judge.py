@@ -150,8 +150,9 @@ _CACHE: dict = {}
 
 
 def _any_finished(page: str, profile: str, data_root) -> bool:
+    """Whether any shard the page reads is finished (by the manifest, without reading its rows)."""
     from .pages import experiments_of
-    return any(len(ex.run(e, profile, data_root=data_root, compute=False, progress=False))
+    return any(len(ex.missing_shards(e, profile, data_root=data_root)) < len(ex.shards(ex.get_experiment(e), profile))
                for e in experiments_of(page, profile))
 
 

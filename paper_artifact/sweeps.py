@@ -282,19 +282,21 @@ def median_table(table: pd.DataFrame, metric: str = "completion") -> pd.DataFram
 
 def extra_table(results: dict) -> pd.DataFrame:
     """The TSP/SCA evidence of each sweep in ``results`` (``extra_evidence``), one table."""
-    return notebook_claims(results)[1]
-
-
-def notebook_claims(results: dict) -> tuple[dict, pd.DataFrame]:
-    """Measure every claim of the given sweeps, plus the TSP/SCA evidence per sweep.
-    Returns ``(claims, extra)``; ``claims`` is what ``record_measurements`` stores."""
-    from . import experiments as ex
-    claims, extra = {}, []
+    extra = []
     for name, (table, _) in results.items():
-        values = ex.get_experiment(name).values
         if len(table):
-            claims.update(measure_claims(name, table, values))
             e = extra_evidence(table)
             e.insert(0, "sweep", name)
             extra.append(e)
-    return claims, (pd.concat(extra, ignore_index=True) if extra else pd.DataFrame())
+    return pd.concat(extra, ignore_index=True) if extra else pd.DataFrame()
+
+
+def notebook_claims(results: dict) -> tuple[dict, pd.DataFrame]:
+    """Measure every claim of the given sweeps, plus the TSP/SCA evidence per sweep
+    (``extra_table``).  Returns ``(claims, extra)``."""
+    from . import experiments as ex
+    claims = {}
+    for name, (table, _) in results.items():
+        if len(table):
+            claims.update(measure_claims(name, table, ex.get_experiment(name).values))
+    return claims, extra_table(results)
