@@ -1,6 +1,6 @@
 """Fig. 4: learned allocation under fading (A1, A2) and the energy weight gamma (E1-E4).
 
-Measures (one function per claim id) and tables of ``fig_alloc_energy.ipynb``, from the
+Measures (one function per claim, ``area_fig_alloc_energy`` declares them) and tables of ``fig_alloc_energy.ipynb``, from the
 rows of the experiments in ``experiments_alloc_energy``; its figures are ``alloc_figures``.  Pairs are (trial, evaluation
 draw): both arms of a pair share the layout, the initial trunk, the training draws and the
 evaluation draw.  The paper's protocol is one point per trial, evaluation draw r = 0; the
@@ -14,15 +14,14 @@ import torch
 from scipy import stats
 
 from . import experiments as ex
-from .measures import claim
+from .judge import measured as claim
 from .experiments_alloc_energy import C_V_CALIBRATED
 from .energy import ROTARY_WING, propulsion_power
 from .world import WorldConfig
 
 __all__ = ["load", "missing_text", "pairs", "pair_summary", "bootstrap_reduction", "measure_A1",
            "measure_A2", "energy_points", "measure_E1", "measure_E2", "measure_E3", "measure_E4",
-           "control_arm", "power_facts", "characteristic_speeds", "calibrated_points",
-           "notebook_claims"]
+           "control_arm", "power_facts", "characteristic_speeds", "calibrated_points"]
 
 HORIZON = WorldConfig().horizon
 
@@ -253,9 +252,3 @@ def calibrated_points(profile: str, c_v: float = C_V_CALIBRATED) -> pd.DataFrame
                          "energy_calibrated": float(energy[i]),
                          "mean speed m/s": float(c_v * steps[i][live[i]].mean() / 1.0)})
     return pd.DataFrame(rows)
-
-
-def notebook_claims(alloc_table, alloc_missing, points, energy_missing) -> dict:
-    return {"A1": measure_A1(alloc_table, alloc_missing), "A2": measure_A2(alloc_table, alloc_missing),
-            "E1": measure_E1(points, energy_missing), "E2": measure_E2(points, energy_missing),
-            "E3": measure_E3(points, energy_missing), "E4": measure_E4(points, energy_missing)}

@@ -8,7 +8,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from . import claims as registry, plots
+from . import plots
+from .area_fig_alloc_energy import COUNTS, LINE, MEDIANS, REDUCTION
 from .alloc_energy import HORIZON, bootstrap_reduction
 from .experiments_alloc_energy import C_V_CALIBRATED
 
@@ -18,8 +19,8 @@ _IMPROVED, _REGRESSED = dict(color="tab:blue", ls="-"), dict(color="tab:red", ls
 _GAMMA_MARKERS = ("o", "s", "^", "D", "v", "P")
 
 
-def _paper_of(claim_id: str):
-    return registry.get(claim_id).band.paper
+def _paper_of(claim):
+    return claim.band.paper
 
 
 def _reduction(a, b) -> float:
@@ -58,7 +59,7 @@ def _broken_completion(fig, cell, p, cap=HORIZON):
     sub = cell.subgridspec(2, 1, height_ratios=(1, 4.5), hspace=0.06)
     top, ax = fig.add_subplot(sub[0]), fig.add_subplot(sub[1])
     _paired(ax, p, "completion_slots", top=top)
-    paper = _paper_of("A1")
+    paper = _paper_of(REDUCTION)
     implied = [g.completion_slots_b.median() * (1 - paper[f"K={K}"] / 100) for K, g in p.groupby("K")]
     y = p[["completion_slots_a", "completion_slots_b"]].to_numpy(float)
     below = np.concatenate([y[y < 0.9 * cap], [v for v in implied if v < 0.9 * cap]])
@@ -66,7 +67,7 @@ def _broken_completion(fig, cell, p, cap=HORIZON):
     top.set_ylim(cap - 60, cap + 25)
     top.axhline(cap, color="0.4", ls=":", lw=0.9)
     learned, equal = int((p.completion_slots_a >= cap).sum()), int((p.completion_slots_b >= cap).sum())
-    paper_capped = sum(v for k, v in _paper_of("A2").items() if k.startswith("learned capped"))
+    paper_capped = sum(v for k, v in _paper_of(COUNTS).items() if k.startswith("learned capped"))
     top.text(0.5, 0.3, f"{cap}-slot cap: {learned} learned, {equal} equal run(s) here; paper: {paper_capped} learned",
              ha="center",
              va="center", transform=top.transAxes, fontsize=6, color="0.3")
@@ -112,7 +113,7 @@ def figure(alloc_pairs: pd.DataFrame, points: pd.DataFrame):
     ax.set_ylabel(f"total flight energy ({plots.ENERGY})")
     ax.set_title("(b) flight energy, the same pairs")
     p = _sweep(points)
-    e2 = _paper_of("E2")
+    e2 = _paper_of(MEDIANS)
     ax = fig.add_subplot(gs[1, 0])
     axes.append(ax)
     if len(p):
@@ -129,7 +130,7 @@ def figure(alloc_pairs: pd.DataFrame, points: pd.DataFrame):
             fit = stats.linregress(p.completion_slots.astype(float), p.energy)
             x = np.linspace(p.completion_slots.min(), p.completion_slots.max(), 10)
             ax.plot(x, fit.intercept + fit.slope * x, color="k", lw=0.8,
-                    label=f"fit {fit.slope:.2f} J/slot, R² = {fit.rvalue ** 2:.4f} (paper {_paper_of('E3'):.3f})")
+                    label=f"fit {fit.slope:.2f} J/slot, R² = {fit.rvalue ** 2:.4f} (paper {_paper_of(LINE):.3f})")
         plots.paper_mark(ax, [e2["slots gamma=0"], e2["slots gamma=1e-4"]], [e2["energy gamma=0"], e2["energy gamma=1e-4"]],
                          label="paper's stated medians, γ = 0 and 1e-4 (E2)")
         h, lab = ax.get_legend_handles_labels()

@@ -1,7 +1,7 @@
 """The kinds of pre-registered band (``reference/preregistration.md``): each decides
 "reproduced" for one kind of claim (``check``), says what it accepts (``describe``) and,
-where partial data can already refute a claim, says so (``fails_already``).  The claims
-registry (``claims.py``) gives each claim one of them.
+where partial data can already refute a claim, says so (``fails_already``).  Each claim's
+declaration (in its area's ``claims`` module) gives it one of them.
 """
 from __future__ import annotations
 

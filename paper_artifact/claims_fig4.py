@@ -1,14 +1,13 @@
-"""The bands and registry entries of Fig. 4's claims (A1, A2, E1-E4), transcribed from
-``reference/preregistration.md`` (fixed before any result existed).  ``claims.py`` adds them to the
-registry; ``alloc_energy.py`` measures them.  Nothing here imports ``claims`` (which may
-run as ``__main__``): the one shared band kind, ``Points``, is passed in."""
+"""The band kinds Fig. 4's claims add (``area_fig_alloc_energy`` declares the claims, with
+their values from ``reference/preregistration.md``): counts as stated, values within a share
+of the paper's, one value within a margin, a yes/no flag."""
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 from .bands import Part, off_band, part
 
-__all__ = ["Counts", "WithinShare", "Within", "Flag", "fig4_claims"]
+__all__ = ["Counts", "WithinShare", "Within", "Flag"]
 
 
 @dataclass(frozen=True)
@@ -85,26 +84,3 @@ class Flag:
 
     def parts(self, v) -> list[Part]:
         return [part(self.key, self.expected, v, self.key, self.describe(), lambda p, x: bool(x) == p)]
-
-
-_A, _FIG = "fig_alloc_energy", "fig_alloc_energy"
-
-
-def fig4_claims(Points) -> list[tuple]:
-    """``(id, where, statement, paper, band, notebook, figure)`` of each claim."""
-    return [
-        ("A1", "VI-F", "Learned allocation cuts median completion time by 22 % (K=4) and 29 % (K=8) vs equal split",
-         "22 % / 29 %", Points({"K=4": 22.0, "K=8": 29.0}), _A, _FIG),
-        ("A2", "VI-F", "Improvement in 4 of 5 pairs at each K; one K=4 learned run reaches the cap; one K=8 pair regresses",
-         "4/5, 4/5", Counts({"improved K=4": 4, "improved K=8": 4, "learned capped K=4": 1,
-                             "regressed K=8": 1}), _A, _FIG),
-        ("E1", "VI-I", "At gamma=1e-4, 4 of 5 instances improve vs gamma=0", "4 of 5",
-         Counts({"improved at 1e-4": 4}), _A, _FIG),
-        ("E2", "VI-I", "Medians move from 40 to 36 slots and from 674 to 606 energy units", "40->36, 674->606",
-         WithinShare({"slots gamma=0": 40.0, "slots gamma=1e-4": 36.0, "energy gamma=0": 674.0,
-                   "energy gamma=1e-4": 606.0}), _A, _FIG),
-        ("E3", "VI-I", "Energy vs completion time lies on one line, R^2 = 1.000", "R^2 = 1.000",
-         Within(1.0, 0.02), _A, _FIG),
-        ("E4", "VI-I", "The energy trend is not monotone in gamma", "not monotone",
-         Flag("monotone", False), _A, _FIG),
-    ]

@@ -1,16 +1,14 @@
-"""The bands of Fig. 6's deployment claims (R1, R2, R6), transcribed from ``reference/preregistration.md``
-(fixed before any result existed): each median completion within ``Near``'s band (+-30 %;
+"""The band kind of Fig. 6's deployment panels (``area_fig_stress`` declares the claims, with
+their values from ``reference/preregistration.md``): each median completion within ``Near``'s band (+-30 %;
 a paper value at the 500 cap needs >= 450), each success rate within +-20 percentage
-points, each stated change within +-15 points, and the stated monotone trend.
-``claims.py`` adds them to the registry; ``stress.py`` measures them.  Nothing here imports
-``claims`` (which may run as ``__main__``): its ``Near`` is passed in."""
+points, each stated change within +-15 points, and the stated monotone trend."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 from .bands import Part, part
 
-__all__ = ["Panel", "stress_claims"]
+__all__ = ["Panel"]
 
 RATE_PP, CHANGE_PP, OPEN_REL = 20.0, 15.0, 0.30
 
@@ -18,7 +16,7 @@ RATE_PP, CHANGE_PP, OPEN_REL = 20.0, 15.0, 0.30
 @dataclass(frozen=True)
 class Panel:
     """A stress panel: ``median`` (slots), ``success %`` and ``change %`` per condition, and
-    flags; reproduced when every part is inside its band.  ``near``: claims.Near."""
+    flags; reproduced when every part is inside its band.  ``near``: ``bands.Near``."""
     near: type
     median: dict
     success: dict
@@ -69,20 +67,3 @@ class Panel:
             parts.append("; ".join(f"{k}: {p - CHANGE_PP:g} to {p + CHANGE_PP:g} %" for k, p in self.change.items()))
         parts += [f"{k} is {e}" for k, e in self.flags.items()]
         return " | ".join(parts)
-
-
-_NB = "fig_stress"
-
-
-def stress_claims(Near) -> dict:
-    """``{id: (band, notebook, figure)}``, the form of ``claims._WIRED``; the paper's values are
-    ``stress.PAPER``'s."""
-    from .stress import PAPER as P
-    r6 = P["R6"]
-    return {
-        "R1": (Panel(Near, P["R1"]["median"], P["R1"]["success %"], flags={"monotone": True}), _NB, _NB),
-        "R2": (Panel(Near, P["R2"]["median"], P["R2"]["success %"]), _NB, _NB),
-        "R6": (Panel(Near, r6["median"], r6["success %"], change=r6["change %"],
-                     open={"turn variation x1e-3": r6["turn variation x1e-3"], "slots change": r6["slots change"]},
-                     flags={"medians monotone in beta": False, "turn variation monotone in beta": False}), _NB, _NB),
-    }

@@ -1,18 +1,14 @@
-"""The bands of Fig. 6 (c, d, e)'s claims (R3, R4, R5, H3), transcribed from
-``reference/preregistration.md`` (fixed before any result existed): a median within +-30 % of the paper's
+"""The band kind of Fig. 6 (c, d, e)'s claims (``area_fig_stress`` declares them, with their
+values from ``reference/preregistration.md``): a median within +-30 % of the paper's
 (>= 450 slots where the paper's is the 500 cap), a rate within +-20 percentage points, a
-wall-clock time at most the paper's.  ``claims.py`` adds them to the registry;
-``structural.py`` measures them.  Nothing here imports ``claims`` (which may run as
-``__main__``): its median band, ``Near``, is passed in."""
+wall-clock time at most the paper's."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 from .bands import Part, part
 
-__all__ = ["Stress", "structural_wired"]
-
-_NB = _FIG = "fig_stress"
+__all__ = ["Stress"]
 
 
 @dataclass(frozen=True)
@@ -66,21 +62,3 @@ class Stress:
         out = [part(k, p, v, k, band, ok) for k, p, band, ok in self._bands()]
         return out + [Part(k, None, v.get(k), "shown beside, not judged", None, judged=False)
                       for k in self.beside if isinstance(v, dict) and k in v]
-
-
-def structural_wired(Near) -> dict:
-    """``{claim id: (band, notebook, figure)}`` for ``claims._WIRED``."""
-    return {
-        "R3": (Stress(Near, medians={"median one": 500.0, "median two": 50.0},
-                      rates={"success one": 40.0, "success two": 84.0},
-                      open={"fleet distance one": 14.6, "fleet distance two": 10.7},
-                      flags={"two fly less": True}), _NB, _FIG),
-        "R4": (Stress(Near, medians={"median unaware": 500.0, "median aware": 46.0},
-                      rates={"safe unaware": 20.0, "safe aware": 100.0, "collision unaware": 80.0,
-                             "collision aware": 0.0},
-                      open={"clearance unaware": -0.95, "clearance aware": 0.48}), _NB, _FIG),
-        "R5": (Stress(Near, medians={"median": 65.0}, rates={"complete %": 100.0},
-                      times={"pretrain seconds": 453.0, "rollout seconds": 0.085},
-                      open={"q25": 57.0, "q75": 97.0}, beside=("pretrain seconds timed alone",)), _NB, _FIG),
-        "H3": (Stress(Near, rates={"complete %": 100.0}), _NB, _FIG),
-    }

@@ -145,7 +145,7 @@ def execution_table(profile: str = "paper", data_root=None, repeats: int = 30) -
 
 
 def recorded_execution(profile: str = "paper", data_root=None) -> tuple[pd.DataFrame, dict] | None:
-    """The execution times of ``profile``'s committed benchmark record (``judge.read_record``,
+    """The execution times of ``profile``'s committed benchmark record (``records.read_record``,
     as ``execution_table``'s columns that ``compute_table`` reads) and that record, or None.
     A ``--no-compute`` render shows these instead of timing again: a timing is a
     computation, and one taken on a busy machine would replace a careful one."""
@@ -225,7 +225,9 @@ def formatted(table: pd.DataFrame) -> pd.DataFrame:
 
 
 def measure_claims(table: pd.DataFrame, *, repeats: int) -> dict:
-    """T1-T4 from the compute table.  The paper solved and executed one scenario at a
+    """The compute table's claims, by what they time: ``l4v`` (its solve and execution),
+    ``baselines`` (the others'), ``ratios`` (L4V's execution against MPC's and GA's solves)
+    and ``protocol`` (how execution was timed); ``area_tab_compute`` names them.  The paper solved and executed one scenario at a
     time, so its times are compared with ours for a single scenario alone; the amortised
     numbers are in the table beside them.  Ratios to the paper's values are hardware
     dependent (its GPU, our 2-core CPU) and are stated, never judged on their own."""
@@ -246,12 +248,12 @@ def measure_claims(table: pd.DataFrame, *, repeats: int) -> dict:
         return "; ".join(f"{k} {_fmt(v)} ({v / paper[k]:.2g}x paper)" for k, v in value.items())
 
     out = {}
-    for cid, keys in (("T1", ("l4v solve", "l4v exec")),
-                      ("T2", ("ga solve", "dqn solve", "dqn exec", "a2c solve", "a2c exec", "ddpg solve",
-                              "ddpg exec", "mpc solve"))):
+    for what, keys in (("l4v", ("l4v solve", "l4v exec")),
+                       ("baselines", ("ga solve", "dqn solve", "dqn exec", "a2c solve", "a2c exec", "ddpg solve",
+                                     "ddpg exec", "mpc solve"))):
         paper = {f"{m} {w}": PAPER_TIMES[m][0 if w == "solve" else 1] for m, w in (k.split(" ") for k in keys)}
         value, missing = measured(keys)
-        out[cid] = {"value": value, "summary": text(value, paper), "complete": not missing, "missing": missing}
+        out[what] = {"value": value, "summary": text(value, paper), "complete": not missing, "missing": missing}
     l4v_exec, ratios, missing = val("l4v", "exec_single_s"), {}, []
     for m, paper in (("mpc", 1.2e3), ("ga", 4.5e4)):
         s = val(m, "solve_single_s")
@@ -259,11 +261,11 @@ def measure_claims(table: pd.DataFrame, *, repeats: int) -> dict:
             missing.append(f"{m} solve / l4v exec")
         else:
             ratios[f"{m} solve / l4v exec"] = s / l4v_exec
-    out["T3"] = {"value": ratios, "summary": "; ".join(f"{k} = {v:.3g}" for k, v in ratios.items()),
+    out["ratios"] = {"value": ratios, "summary": "; ".join(f"{k} = {v:.3g}" for k, v in ratios.items()),
                  "complete": not missing, "missing": missing}
     timed = [m for m in _methods.names() if not math.isnan(val(m, "exec_single_s"))]
     absent = [m for m in _methods.names() if m not in timed]
-    out["T4"] = {"value": {"followed": repeats == 30, "repeats": repeats, "methods": timed},
+    out["protocol"] = {"value": {"followed": repeats == 30, "repeats": repeats, "methods": timed},
                  "summary": f"warmed median of {repeats} rollouts of the median mission length, {len(timed)} methods",
                  "complete": not absent, "missing": absent}
     return out

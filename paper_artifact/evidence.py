@@ -24,20 +24,20 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from . import attribution, stats, sweeps
+from . import area_sweeps, attribution, stats, sweeps
 
 __all__ = ["LOWEST", "REDUCTION", "READINGS", "load", "reading_tables", "common_layouts", "setting_stats",
            "lowest", "second_measurements", "x3", "same_setting", "power_table", "PAPER_REDUCTIONS",
            "ATTRIBUTION_IN_SWEEP", "REPAIRED_READINGS", "repaired_table"]
 
-# the sweep claims this module reads, by sweep
-LOWEST = {"sweep_area": "S1", "sweep_noise": "S5", "sweep_density": "S8", "sweep_gain": "S12"}
-REDUCTION = {"sweep_area": "S2", "sweep_noise": "S6", "sweep_density": "S9", "sweep_gain": "S13"}
+# the sweep claims this module reads, by sweep: their ids
+LOWEST = {s: c.id for s, c in area_sweeps.LOWEST.items()}
+REDUCTION = {s: c.id for s, c in area_sweeps.REDUCTION.items()}
 READINGS = {"here": "as run here", "released": "against the released-faithful GA"}
 _SAME = ("completion_slots", "success", "delivered", "avg_rate", "energy", "path_length")
 # the paper's two reductions at the one physical setting eta / sigma^2 = 5 (Sec. VI-H and VI-D)
-PAPER_REDUCTIONS = {"eta=0.5 (gain sweep)": ("sweep_gain", 0.5, "S13", 64.0),
-                    "sigma^2=0.2 (noise sweep)": ("sweep_noise", 0.2, "S6", None)}
+PAPER_REDUCTIONS = {"eta=0.5 (gain sweep)": ("sweep_gain", 0.5, REDUCTION["sweep_gain"], 64.0),
+                    "sigma^2=0.2 (noise sweep)": ("sweep_noise", 0.2, REDUCTION["sweep_noise"], None)}
 
 
 def load(profile: str = "paper", *, data_root=None) -> dict:
@@ -110,16 +110,9 @@ def setting_stats(table: pd.DataFrame, against=sweeps.COMPARATORS) -> pd.DataFra
 
 
 def second_measurements(readings: dict) -> dict:
-    """The sweep claims (S1-S14) and H1 measured on the ``"released"`` reading: the claims'
-    second verdict, against GA as the paper ran it."""
-    from . import experiments as ex
-    from .measures import MEASURES
-    out = {}
-    for name, (table, _) in readings["released"].items():
-        if len(table):
-            out.update(sweeps.measure_claims(name, table, ex.get_experiment(name).values))
-    out["H1"] = MEASURES["H1"](readings["released"])
-    return out
+    """The sweep claims and H1 measured on the ``"released"`` reading: the claims' second
+    verdict, against GA as the paper ran it."""
+    return area_sweeps.measure_on(readings["released"])
 
 
 def x3_difference(readings: dict) -> dict:

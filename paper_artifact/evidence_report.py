@@ -1,4 +1,4 @@
-"""The claims report's statistics: what ``claims.report`` adds to the claims table.
+"""The claims report's statistics: what ``claims_md.report`` adds to the claims table.
 
 Computed from the finished shards (``evidence.load``; any subset), so the report completes
 itself as the released-faithful GA and power shards arrive:
@@ -17,23 +17,25 @@ from __future__ import annotations
 
 import math
 
-from . import attribution, evidence, sweeps
+from . import area_l4v_default, area_sweeps, attribution, evidence, sweeps
+from .claims import verdict
+from .judge import cache_key
 
 __all__ = ["CLAIM_SWEEP", "ATTRIBUTION_SETTING", "context", "second_verdict", "second_cell", "why", "sections"]
 
-CLAIM_SWEEP = {**{f"S{i}": "sweep_area" for i in (1, 2, 3, 4)}, **{f"S{i}": "sweep_noise" for i in (5, 6, 7)},
-               **{f"S{i}": "sweep_density" for i in (8, 9, 10)}, **{f"S{i}": "sweep_gain" for i in (11, 12, 13, 14)}}
-_NO_GA = {"S3"}                      # A2C and DDPG only
+CLAIM_SWEEP = area_sweeps.SWEEP_OF
+_NO_GA = area_sweeps.NO_GA                   # A2C and DDPG only
+_HEADLINE = area_sweeps.HEADLINE.id
 # the attribution study's setting for each sweep's claims: the largest area, eta = 0.5 (the
 # noise sweep's sigma^2 = 0.2 is the same physical setting), the default K = 4
 ATTRIBUTION_SETTING = {"sweep_area": "L=25", "sweep_noise": "eta=0.5", "sweep_gain": "eta=0.5",
-                       "sweep_density": "default", "H1": "L=25"}
+                       "sweep_density": "default", _HEADLINE: "L=25"}
 # where the study's setting is not a point of the claim's own sweep
 _ELSEWHERE = {"sweep_noise": " (the gain sweep's eta = 0.5, physically sigma^2 = 0.2 for every method but the "
                              "released-faithful GA, whose fitness drops sigma^2, and S6 states 14-41 % over the "
                              "noise sweep)"}
 # the claims on the collection rate, which the study's completion times do not explain
-_RATE_CLAIMS = {"S4", "S10"}
+_RATE_CLAIMS = area_sweeps.RATE
 _PARAM = {"sweep_area": "L", "sweep_noise": "sigma^2", "sweep_density": "K", "sweep_gain": "eta"}
 
 
@@ -43,8 +45,7 @@ _CONTEXT: dict = {}
 def context(profile: str = "paper", *, data_root=None) -> dict:
     """Everything the statistics need, computed once per profile and state of the data
     (keyed like ``judge.measure_all``: a changed shard or record is never read stale)."""
-    from . import judge
-    key = (profile, str(judge._root(data_root).resolve()), judge._key(profile, data_root))
+    key = cache_key(profile, data_root)
     if key not in _CONTEXT:
         _CONTEXT.clear()
         _CONTEXT[key] = _context(profile, data_root=data_root)
@@ -66,13 +67,12 @@ def second_cell(claim, ctx) -> str:
     """The claims table's "vs released GA" cell: the second verdict, "same (no GA)" for a
     sweep claim GA is not part of, "–" for the others."""
     v = second_verdict(claim, ctx)
-    return v or ("same (no GA)" if claim.id in _NO_GA or claim.id == "S15" else "–")
+    return v or ("same (no GA)" if claim.id in _NO_GA or claim is area_l4v_default.DEFAULT_MEDIAN else "–")
 
 
 def second_verdict(claim, ctx) -> str:
     """The claim's verdict against the released-faithful GA ("" where GA is not involved)."""
-    from .claims import verdict
-    if claim.id in _NO_GA or claim.id not in ctx["second"] or not (claim.id in CLAIM_SWEEP or claim.id == "H1"):
+    if claim.id in _NO_GA or claim.id not in ctx["second"] or not (claim.id in CLAIM_SWEEP or claim.id == _HEADLINE):
         return ""
     return verdict(claim, ctx["second"][claim.id])
 
@@ -158,44 +158,12 @@ def why(claim, verdict_here: str, ctx, measured: dict | None = None) -> str:
         if st is not None and len(st):
             parts.append("L4V's reduction as run here: " + "; ".join(
                 f"{_PARAM[sweep]}={r['value']:g}: {_interval(r)} vs {r['against'].upper()}" for r in st.to_dict("records")))
-    if claim.id in CLAIM_SWEEP and claim.id not in _NO_GA | _RATE_CLAIMS or claim.id == "H1":
-        parts.append(_attribution_clause(sweep or "H1", ctx))
-    cause = _CAUSES.get(claim.id)
-    if cause is not None and measured is not None:
-        parts.append(cause(measured["value"], ctx))
+    if claim.id in CLAIM_SWEEP and claim.id not in _NO_GA | _RATE_CLAIMS or claim.id == _HEADLINE:
+        parts.append(_attribution_clause(sweep or _HEADLINE, ctx))
+    if claim.cause is not None and measured is not None:
+        parts.append(claim.cause(measured["value"], ctx))
     parts = [p for p in parts if p]
     return "; ".join(parts) if parts else "unknown"
-
-
-def _t3(v, ctx) -> str:
-    from .claims import measurement
-    t2 = measurement("T2", ctx["profile"], data_root=ctx["data_root"])
-    ga = (t2 or {}).get("value", {}).get("ga solve")
-    return "" if ga is None else (f"GA solves one default scenario in {ga:.3g} s here against the paper's 2369 s "
-                                  "(its ratio to L4V's execution shrinks by the same factor)")
-
-
-def _p3(v, ctx) -> str:
-    return ("the decrease fails at the largest judged step sizes in some cases and holds at every smaller step: "
-            "the theorem's \"small enough\" step (set by a smoothness constant the paper does not state) is "
-            "smaller than the judged range there")
-
-
-def _r6(v, ctx) -> str:
-    tv = v.get("turn variation x1e-3", {})
-    return ("" if not tv else f"turn variation measured {min(tv.values()):.3g}-{max(tv.values()):.3g} x1e-3 against "
-            "the paper's 0.97-1.43: the paper does not define circular turn variation, and the reading used here "
-            "(mean of 1 - cos of the heading change per slot) is about 30 times its values, so the gap is "
-            "one of definition before it is one of result")
-
-
-def _r5(v, ctx) -> str:
-    alone = v.get("pretrain seconds timed alone")
-    return ("" if alone is None else f"the shard that made the policy recorded {v['pretrain seconds']:.4g} s of "
-            f"pretraining on a shared core; timed alone the same pretraining takes {alone:.4g} s (the paper: 453 s)")
-
-
-_CAUSES = {"T3": _t3, "P3": _p3, "R6": _r6, "R5": _r5}
 
 
 # ---------------------------------------------------------------------------

@@ -19,7 +19,10 @@ import math
 import numpy as np
 import pandas as pd
 
-from . import bands, evidence_report
+from . import area_attribution, area_l4v_default, area_sweeps, bands, evidence_report
+from . import claims as registry
+from .claims import verdict
+from .judge import measurement
 
 __all__ = ["VERDICT_COLORS", "VERDICT_MARKERS", "items", "left_out", "figure"]
 
@@ -27,7 +30,6 @@ __all__ = ["VERDICT_COLORS", "VERDICT_MARKERS", "items", "left_out", "figure"]
 VERDICT_COLORS = {"reproduced": "tab:green", "not reproduced": "tab:red", "incomplete": "tab:orange",
                   "no data": "0.6"}
 VERDICT_MARKERS = {"reproduced": "o", "not reproduced": "s", "incomplete": "^", "no data": "D"}
-_SWEEP_KEY = {"S2": "sweep_area", "S6": "sweep_noise", "S9": "sweep_density", "S13": "sweep_gain"}
 
 
 def _interval(st, key):
@@ -61,7 +63,6 @@ def items(profile: str = "paper", ctx: dict | None = None, *, data_root=None) ->
     """One row per plotted quantity: claim, label, verdict, ``x`` and its interval
     ``lo``-``hi`` (and ``plo``-``phi``, the power experiments') in band units, and the band
     ``band_lo``-``band_hi``."""
-    from .claims import CLAIMS, OWN, measurement, verdict
     from . import evidence
     ctx = ctx if ctx is not None else evidence_report.context(profile, data_root=data_root)
     st = ctx["stats"]["here"]
@@ -72,30 +73,31 @@ def items(profile: str = "paper", ctx: dict | None = None, *, data_root=None) ->
         rows.append({"claim": c.id, "label": f"{c.id} {label}".strip(), "verdict": v, "x": x, "lo": lo, "hi": hi,
                      "plo": plo, "phi": phi, "band_lo": band[0], "band_hi": band[1]})
 
-    for c in CLAIMS + OWN:
+    for c in registry.CLAIMS + registry.OWN:
         m = measurement(c, profile, data_root=data_root)
         if m is None or m.get("value") is None:
             continue
         v, val, b = verdict(c, m), m["value"], c.band
+        sweep = c.reads[0] if c.reads else None
         if isinstance(b, bands.Points):
             for k, p in b.paper.items():
                 if k in val:
-                    lo, hi = _interval(st.get(_SWEEP_KEY.get(c.id)), k)
-                    plo, phi = _power_interval(power, _SWEEP_KEY.get(c.id), k)
+                    lo, hi = _interval(st.get(sweep), k)
+                    plo, phi = _power_interval(power, sweep, k)
                     add(c, v, k, (val[k] - p) / b.pp, (lo - p) / b.pp, (hi - p) / b.pp, (plo - p) / b.pp,
                         (phi - p) / b.pp)
         elif isinstance(b, bands.AllWithin):
             mid, half = (b.lo + b.hi) / 2, (b.hi - b.lo) / 2 + b.pp
             for k, x in val.items():
-                lo, hi = _interval(st.get(_SWEEP_KEY.get(c.id)), k)
-                plo, phi = _power_interval(power, _SWEEP_KEY.get(c.id), k)
+                lo, hi = _interval(st.get(sweep), k)
+                plo, phi = _power_interval(power, sweep, k)
                 add(c, v, k, (x - mid) / half, (lo - mid) / half, (hi - mid) / half, (plo - mid) / half,
                     (phi - mid) / half)
         elif isinstance(b, bands.Percent) and not _nan(val):
-            lo, hi = _percent_interval(c.id, ctx)
+            lo, hi = _percent_interval(c, ctx)
             add(c, v, "", (val - b.paper) / b.pp, (lo - b.paper) / b.pp, (hi - b.paper) / b.pp)
         elif isinstance(b, bands.Near) and not _nan(val) and b.paper < 500:
-            lo, hi = _median_rows_interval(c.id, ctx)
+            lo, hi = _median_rows_interval(c, ctx)
             half = b.rel * b.paper
             add(c, v, "", (val - b.paper) / half, (lo - b.paper) / half, (hi - b.paper) / half)
         elif isinstance(b, bands.NearEach):
@@ -118,29 +120,29 @@ def _nan(x) -> bool:
     return not isinstance(x, (int, float)) or math.isnan(x)
 
 
-def _percent_interval(claim_id: str, ctx) -> tuple:
+def _percent_interval(claim, ctx) -> tuple:
     """H1: the interval at the setting of the largest reduction; X2: L4V against the
     released-faithful GA at the default (the attribution table)."""
-    if claim_id == "H1":
+    if claim is area_sweeps.HEADLINE:
         best = None
         for t in ctx["stats"]["here"].values():
             if len(t) and (best is None or t.reduction_pct.max() > best.reduction_pct):
                 best = t.loc[t.reduction_pct.idxmax()]
         return (best.ci_low, best.ci_high) if best is not None else (math.nan, math.nan)
     t = ctx["attribution"].get("default")
-    if claim_id == "X2" and t is not None and (t.arm == "GA released").any() and "l4v_ci_low" in t:
+    if claim is area_attribution.AGAINST_RELEASED_GA and t is not None and (t.arm == "GA released").any() and "l4v_ci_low" in t:
         r = t[t.arm == "GA released"].iloc[0]
         return r.l4v_ci_low, r.l4v_ci_high
     return math.nan, math.nan
 
 
-def _median_rows_interval(claim_id: str, ctx) -> tuple:
+def _median_rows_interval(claim, ctx) -> tuple:
     """S15: L4V's default median over its layouts; X1: the released-faithful GA's, by its
     released evaluation."""
-    if claim_id == "S15":
+    if claim is area_l4v_default.DEFAULT_MEDIAN:
         t = ctx["data"]["sweeps"]["sweep_area"][0]
         x = t[(t.method == "l4v") & (t.value == 10.0)].completion_slots if len(t) else []
-    elif claim_id == "X1":
+    elif claim is area_attribution.RELEASED_GA:
         t = ctx["data"]["attribution"]
         x = t[(t.arm == "GA released") & (t.value == "default")].get("released_eval_slots", []) if len(t) else []
     else:
@@ -150,9 +152,8 @@ def _median_rows_interval(claim_id: str, ctx) -> tuple:
 
 def left_out(it: pd.DataFrame) -> list[str]:
     """The ids of the registry's claims that have no row in ``it``."""
-    from .claims import CLAIMS, OWN
     drawn = set(it.claim) if len(it) else set()
-    return [c.id for c in CLAIMS + OWN if c.id not in drawn]
+    return [c.id for c in registry.CLAIMS + registry.OWN if c.id not in drawn]
 
 
 def figure(it: pd.DataFrame, clip: float = 4.0):

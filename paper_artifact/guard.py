@@ -26,6 +26,7 @@ import math
 from pathlib import Path
 
 from . import claims as _claims
+from .judge import measurement
 from .files import atomic_write
 from .files import ROOT
 
@@ -42,7 +43,7 @@ def current(profile: str = "paper", *, data_root=None) -> dict:
     """``{claim: {verdict, value, summary}}`` of today's measurements."""
     out = {}
     for c in _claims.CLAIMS + _claims.OWN:
-        m = _claims.measurement(c, profile, data_root=data_root)
+        m = measurement(c, profile, data_root=data_root)
         out[c.id] = {"verdict": _claims.verdict(c, m), "value": None if m is None else m.get("value"),
                      "summary": None if m is None else m.get("summary")}
     return out
@@ -114,7 +115,7 @@ def lost(profile: str = "paper", *, data_root=None, path=None) -> list[str]:
     now = current(profile, data_root=data_root)
     gone = ("no data", "incomplete")
     return [f"{cid}: judged {b['verdict']} in the baseline, now {now[cid]['verdict']}"
-            + (f" (missing: {', '.join(m['missing'])})" if (m := _claims.measurement(cid, profile, data_root=data_root))
+            + (f" (missing: {', '.join(m['missing'])})" if (m := measurement(cid, profile, data_root=data_root))
                and m.get("missing") else "")
             for cid, b in sorted(base.items()) if cid in now and b["verdict"] not in gone
             and now[cid]["verdict"] in gone]

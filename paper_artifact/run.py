@@ -186,7 +186,7 @@ def main(argv=None) -> int:
         print(f"claims report and result tables: not rewritten ({len(args.only)} of {len(NOTEBOOKS)} pages "
               f"rendered; python -m paper_artifact.claims --profile {args.profile} rewrites the report)")
         return 0
-    from . import claims, report  # regenerated from whatever the notebooks recorded
+    from . import claims_md, report  # regenerated from whatever the notebooks recorded
     try:
         # the README's tables first: they verify every shard they read, before anything is written
         problems = report.input_problems(args.profile) if args.profile == "paper" else []
@@ -194,7 +194,7 @@ def main(argv=None) -> int:
             raise ValueError(f"the result tables would be written from missing or stale inputs, nothing "
                              f"written: {problems[0]}" + (f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""))
         tables = report.blocks(args.profile) if args.profile == "paper" else None
-        for path in claims.write_report(args.profile):
+        for path in claims_md.write_report(args.profile):
             print(f"claims report: {path.relative_to(ROOT)}")
         print(f"index: {write_index(args.profile).relative_to(ROOT)}")
         if tables is not None:       # the README and docs/ report the paper profile's tables

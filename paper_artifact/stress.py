@@ -15,30 +15,29 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from .measures import claim
+from .judge import measured as claim
 from .experiments_stress import BETAS, MISMATCH, OBSERVATION
 from .world import WorldConfig
 
 __all__ = ["HORIZON", "PAPER", "load", "missing_text", "panel", "monotone_degradation", "paired_tests",
            "failures", "seed_intervals", "beta_panel", "nominal_medians", "measure_R1", "measure_R2",
-           "measure_R6", "notebook_claims"]
+           "measure_R6"]
 
 HORIZON = WorldConfig().horizon
 AT_USER = 2 * WorldConfig().delta ** 0.5      # within the clamp-disk diameter of an unserved user
-# the paper's numbers (Sec. VI-J), for tables and figures; the bands are in claims_stress.py
-# The paper's values of Fig. 6 (a, b, f), Sec. VI-J, declared here beside the measures that
-# compare with them; the claims' bands (``claims_stress``) are built from these.
+# The paper's values of Fig. 6 (a, b, f), Sec. VI-J, by panel, declared here beside the measures
+# that compare with them; the claims' bands (``area_fig_stress``) are built from these.
 PAPER = {
-    "R1": {"median": {"nominal": 63.0, "mild": 117.0, "severe": 500.0},
+    "mismatch": {"median": {"nominal": 63.0, "mild": 117.0, "severe": 500.0},
            "success %": {"nominal": 76.0, "mild": 68.0, "severe": 44.0}},
-    "R2": {"median": {"nominal": 57.0, "location bias": 56.0, "masking": 49.0, "both": 49.0},
+    "observation": {"median": {"nominal": 57.0, "location bias": 56.0, "masking": 49.0, "both": 49.0},
            "success %": {"nominal": 80.0, "location bias": 84.0, "masking": 88.0, "both": 92.0}},
-    "R6": {"median": {"beta=0": 60.0, "beta=0.0025": 67.0, "beta=0.01": 67.0, "beta=0.04": 57.0},
+    "beta": {"median": {"beta=0": 60.0, "beta=0.0025": 67.0, "beta=0.01": 67.0, "beta=0.04": 57.0},
            "success %": {"beta=0": 84.0, "beta=0.0025": 72.0, "beta=0.01": 80.0, "beta=0.04": 92.0},
            "turn variation x1e-3": {"beta=0": 1.43, "beta=0.0025": 1.31, "beta=0.01": 0.97, "beta=0.04": 1.18},
            "change %": {"TV at beta=0.01 vs 0": -32.0}, "slots change": {"beta=0.01 vs 0": 7.0}},
 }
-PAPER_CONDITIONS = {"R1": MISMATCH, "R2": OBSERVATION[:4], "R6": tuple(f"beta={b:g}" for b in BETAS)}
+PAPER_CONDITIONS = {"mismatch": MISMATCH, "observation": OBSERVATION[:4], "beta": tuple(f"beta={b:g}" for b in BETAS)}
 
 
 def load(names, profile: str, **kw) -> dict:
@@ -152,7 +151,7 @@ def beta_panel(table: pd.DataFrame) -> pd.DataFrame:
     """Per beta: ``panel``'s columns, the median of both turn-variation readings, and the
     changes against beta = 0 of the median turn variation (%) and the median completion
     (slots and %)."""
-    arms = PAPER_CONDITIONS["R6"]
+    arms = PAPER_CONDITIONS["beta"]
     s = panel(table, arms)
     if not len(s):
         return s
@@ -175,7 +174,7 @@ def nominal_medians(nominal: pd.DataFrame) -> pd.DataFrame:
     r = 100.0 * float(nominal.success.astype(bool).mean()) if len(nominal) else np.nan
     return pd.DataFrame([{"paper panel": k, "paper median": PAPER[k]["median"][c], "paper success %":
                           PAPER[k]["success %"][c], "measured median": m, "measured success %": r}
-                         for k, c in (("R1", "nominal"), ("R2", "nominal"), ("R6", "beta=0.01"))])
+                         for k, c in (("mismatch", "nominal"), ("observation", "nominal"), ("beta", "beta=0.01"))])
 
 
 # ---------------------------------------------------------------------------
@@ -199,7 +198,7 @@ def _text(v: dict) -> str:
 
 
 def measure_R1(table: pd.DataFrame, missing) -> dict:
-    arms = PAPER_CONDITIONS["R1"]
+    arms = PAPER_CONDITIONS["mismatch"]
     s = panel(table, arms)
     v = _medians_rates(s, arms)
     mono = monotone_degradation(s) if len(s) == len(arms) else {"monotone": None}
@@ -209,7 +208,7 @@ def measure_R1(table: pd.DataFrame, missing) -> dict:
 
 
 def measure_R2(table: pd.DataFrame, missing) -> dict:
-    arms = PAPER_CONDITIONS["R2"]
+    arms = PAPER_CONDITIONS["observation"]
     s = panel(table, arms)
     v = _medians_rates(s, arms)
     return claim(v, _text(v) + " (full / location bias / masking / both)",
@@ -217,7 +216,7 @@ def measure_R2(table: pd.DataFrame, missing) -> dict:
 
 
 def measure_R6(table: pd.DataFrame, missing) -> dict:
-    arms = PAPER_CONDITIONS["R6"]
+    arms = PAPER_CONDITIONS["beta"]
     s = beta_panel(table)
     v = _medians_rates(s, arms) if len(s) else {"median": {}, "success %": {}}
     tv = s.set_index("condition") if len(s) else pd.DataFrame()
@@ -233,8 +232,3 @@ def measure_R6(table: pd.DataFrame, missing) -> dict:
         + " x1e-3" + (f"; beta=0.01 vs 0: TV {change:+.0f} %, {tv.loc['beta=0.01', 'slots change']:+g} slots"
                       if v["change %"] else "")
     return claim(v, text, _missing(missing, arms) or ([] if len(s) == len(arms) else ["all"]))
-
-
-def notebook_claims(deploy, deploy_missing, beta, beta_missing) -> dict:
-    return {"R1": measure_R1(deploy, deploy_missing), "R2": measure_R2(deploy, deploy_missing),
-            "R6": measure_R6(beta, beta_missing)}

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from . import claims as registry
+from .area_fig_stress import FLEET, NOFLY, PANEL_CLAIM, ZEROSHOT
 from . import plots
 from .plots import METHOD_COLORS, METHOD_LABELS, METHOD_MARKERS, plain_log_axis
 from .stress import HORIZON, PAPER, PAPER_CONDITIONS, beta_panel, panel, seed_intervals
@@ -62,18 +62,18 @@ def _strip(ax, groups, *, paper_median=None, success=None, paper_success=None, m
     ax.set_ylabel("completion time (slots)")
 
 
-def _conditions(ax, table: pd.DataFrame, claim: str, title: str):
-    s = panel(table, PAPER_CONDITIONS[claim]) if len(table) else pd.DataFrame()
+def _conditions(ax, table: pd.DataFrame, key: str, title: str):
+    s = panel(table, PAPER_CONDITIONS[key]) if len(table) else pd.DataFrame()
     if len(s):
         groups = [(c, table[table.arm == c].completion_slots, None) for c in s.condition]
-        _strip(ax, groups, paper_median=PAPER[claim]["median"], success=dict(zip(s.condition, s["success %"])),
-               paper_success=PAPER[claim]["success %"])
+        _strip(ax, groups, paper_median=PAPER[key]["median"], success=dict(zip(s.condition, s["success %"])),
+               paper_success=PAPER[key]["success %"])
         ax.set_xticks(range(len(s)), [c.replace(" ", "\n", 1) for c in s.condition])
     ax.set_title(f"{title}: success", pad=18)
 
 
 def _fleet(ax, fleet: pd.DataFrame):
-    band = registry.get("R3").band
+    band = FLEET.band
     rows = fleet[(fleet.L == NOMINAL_AREA) & fleet.label.isin(["M=1", "M=2"])] if len(fleet) else fleet
     if len(rows):
         names = {"M=1": "one AAV", "M=2": "two AAVs"}
@@ -87,7 +87,7 @@ def _fleet(ax, fleet: pd.DataFrame):
 
 
 def _nofly(ax, nofly: pd.DataFrame):
-    band = registry.get("R4").band
+    band = NOFLY.band
     rows = nofly[nofly.arm.isin(["unaware", "aware"])] if len(nofly) else nofly
     if len(rows):
         s = nofly_summary(rows).set_index("arm")
@@ -100,7 +100,7 @@ def _nofly(ax, nofly: pd.DataFrame):
 
 
 def _zeroshot(ax, zs_rows: pd.DataFrame):
-    band = registry.get("R5").band
+    band = ZEROSHOT.band
     z = zs_rows[zs_rows.label == "zero-shot"] if len(zs_rows) else zs_rows
     if len(z):
         label = f"frozen policy,\n{z.scenario.nunique()} held-out layouts"
@@ -115,21 +115,21 @@ def _beta(ax, beta: pd.DataFrame):
     s = beta_panel(beta) if len(beta) else pd.DataFrame()
     if len(s):
         groups = [(f"{b:g}", beta[beta.arm == c].completion_slots, None) for b, c in zip(s.beta, s.condition)]
-        med = {f"{b:g}": PAPER["R6"]["median"][c] for b, c in zip(s.beta, s.condition)}
+        med = {f"{b:g}": PAPER["beta"]["median"][c] for b, c in zip(s.beta, s.condition)}
         _strip(ax, groups, paper_median=med, success=dict(zip(med, s["success %"])),
-               paper_success={f"{b:g}": PAPER["R6"]["success %"][c] for b, c in zip(s.beta, s.condition)})
+               paper_success={f"{b:g}": PAPER["beta"]["success %"][c] for b, c in zip(s.beta, s.condition)})
         tw = ax.twinx()
         x = np.arange(len(s))
         tw.plot(x, s["turn variation x1e-3"], color="tab:orange", marker="D", ms=3.5, lw=1.0,
                 label="median turn variation, ours")
-        tw.plot(x, [PAPER["R6"]["turn variation x1e-3"][c] for c in s.condition], color="tab:orange", marker="x",
+        tw.plot(x, [PAPER["beta"]["turn variation x1e-3"][c] for c in s.condition], color="tab:orange", marker="x",
                 ms=5, mew=1.4, ls=":", lw=0.8, label="paper's stated turn variation")
         tw.set_yscale("log")
         tw.set_ylim(0.3, 300)
         plain_log_axis(tw.yaxis)
         tw.set_ylabel("turn variation (x1e-3)", color="tab:orange")
         tw.grid(False)
-        paper_tv = np.array([PAPER["R6"]["turn variation x1e-3"][c] for c in s.condition])
+        paper_tv = np.array([PAPER["beta"]["turn variation x1e-3"][c] for c in s.condition])
         ratio = float(np.median(s["turn variation x1e-3"].to_numpy() / paper_tv))
         tw.text(0.02, 0.87, TV_NOTE.format(ratio=ratio), transform=tw.transAxes, fontsize=6, color="tab:orange", va="top")
     ax.set_xlabel("heading-smoothness weight β")
@@ -146,8 +146,8 @@ def figure(deploy: pd.DataFrame, beta: pd.DataFrame, fleet: pd.DataFrame, nofly:
     import matplotlib.pyplot as plt
     fig, axes = plt.subplots(3, 2, figsize=(plots.TEXT, 8.0), layout="constrained")
     a = axes.flat
-    _conditions(a[0], deploy, "R1", "(a) channel-generator mismatch")
-    _conditions(a[1], deploy, "R2", "(b) partial observations")
+    _conditions(a[0], deploy, "mismatch", "(a) channel-generator mismatch")
+    _conditions(a[1], deploy, "observation", "(b) partial observations")
     _fleet(a[2], fleet)
     _nofly(a[3], nofly)
     _zeroshot(a[4], zs_rows)
@@ -255,18 +255,18 @@ def figure_extra(deploy25: pd.DataFrame, planners: pd.DataFrame):
     import matplotlib.pyplot as plt
     fig, axes = plt.subplots(1, 2, figsize=(plots.TEXT, 3.0), layout="constrained", width_ratios=(3, 2))
     ax = axes[0]
-    arms = PAPER_CONDITIONS["R1"] + PAPER_CONDITIONS["R2"][1:] + ("AAV-position bias",)
+    arms = PAPER_CONDITIONS["mismatch"] + PAPER_CONDITIONS["observation"][1:] + ("AAV-position bias",)
     iv = seed_intervals(deploy25, arms)
     if len(iv):
         x = np.arange(len(iv))
         ax.errorbar(x, iv["success %"], yerr=[iv["success %"] - iv["success 95 % low"],
                                                iv["success 95 % high"] - iv["success %"]],
                     fmt="o", capsize=3, ms=3.5, color="tab:blue", label=f"measured, {iv.seeds.iloc[0]} seeds")
-        for k, (claim, marker) in enumerate((("R1", "x"), ("R2", "+"), ("R6", "1"))):
-            rate = {**PAPER[claim]["success %"], **({"nominal": PAPER["R6"]["success %"]["beta=0.01"]}
-                                                    if claim == "R6" else {})}
+        for k, (key, marker) in enumerate((("mismatch", "x"), ("observation", "+"), ("beta", "1"))):
+            rate = {**PAPER[key]["success %"], **({"nominal": PAPER["beta"]["success %"]["beta=0.01"]}
+                                                  if key == "beta" else {})}
             ax.plot(x, [rate.get(c, np.nan) for c in iv.condition], marker, color="k", ls="", ms=5,
-                    label=f"paper's stated rate ({claim}{', its nominal' if claim == 'R6' else ''})")
+                    label=f"paper's stated rate ({PANEL_CLAIM[key].id}{', its nominal' if key == 'beta' else ''})")
         ax.set_xticks(x, [c.replace(" ", "\n", 1) for c in iv.condition])
         ax.legend(fontsize=6, loc="lower left")
     ax.set_ylabel("success (%)")
@@ -277,7 +277,7 @@ def figure_extra(deploy25: pd.DataFrame, planners: pd.DataFrame):
                                   if len(planners) and m in set(planners.method)]
     width = 0.8 / len(rows)
     for k, (m, t) in enumerate(rows):
-        s = panel(t, PAPER_CONDITIONS["R1"])
+        s = panel(t, PAPER_CONDITIONS["mismatch"])
         if not len(s):
             continue
         x = np.arange(len(s)) + (k - (len(rows) - 1) / 2) * width
@@ -286,7 +286,7 @@ def figure_extra(deploy25: pd.DataFrame, planners: pd.DataFrame):
         ax.plot(x, s["median"], METHOD_MARKERS[m], color="k", ms=3, ls="none")
         for xi, (_, r) in zip(x, s.iterrows()):
             ax.text(xi, r["median"], f"{r['success %']:.0f}", ha="center", va="bottom", fontsize=6)
-    ax.set_xticks(range(3), PAPER_CONDITIONS["R1"])
+    ax.set_xticks(range(3), PAPER_CONDITIONS["mismatch"])
     ax.set_ylabel("median completion (slots)\nsuccess % on the bars")
     ax.margins(y=0.12)
     ax.legend(fontsize=6, loc="upper left")

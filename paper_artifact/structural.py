@@ -15,7 +15,7 @@ from .world import WorldConfig
 __all__ = ["load", "missing_text", "fleet_rows", "fleet_summary", "fleet_pairs", "nofly_summary",
            "zeroshot_rows", "zeroshot_summary", "amortisation", "ood_table", "pretrain_trace", "pretrain_timing",
            "measure_R3",
-           "measure_R4", "measure_R5", "measure_H3", "notebook_claims"]
+           "measure_R4", "measure_R5", "measure_H3"]
 
 HORIZON = WorldConfig().horizon
 NOMINAL_AREA = 10.0     # the fleet panel's nominal world (compared with the paper); 20.0 is the harder one
@@ -265,10 +265,3 @@ def measure_H3(zeroshot: pd.DataFrame, missing) -> dict:
     done = int(z.success.astype(bool).sum())
     return _claim({"complete %": r5["value"]["complete %"]}, f"{done}/{len(z)} frozen-policy rollouts complete",
                   r5["missing"])
-
-
-def notebook_claims(fleet: pd.DataFrame, fleet_missing, nofly: pd.DataFrame, nofly_missing,
-                    zeroshot: pd.DataFrame, zeroshot_missing, pretrain: dict | None = None) -> dict:
-    """``pretrain``: the dedicated pretraining timing (``pretrain_timing``), or None."""
-    return {"R3": measure_R3(fleet, fleet_missing), "R4": measure_R4(nofly, nofly_missing),
-            "R5": measure_R5(zeroshot, zeroshot_missing, pretrain), "H3": measure_H3(zeroshot, zeroshot_missing)}

@@ -23,8 +23,8 @@ _STYLE = ("body{font-family:sans-serif;max-width:64em;margin:2em auto;line-heigh
 
 def rows(profile: str, *, data_root=None) -> dict:
     """``{page: [(claim id, statement, reading, verdict)]}`` from the claims judged on the shards."""
-    from . import claims
-    judged, _ = claims.judged(profile, data_root=data_root)
+    from . import claims_md
+    judged, _ = claims_md.judged(profile, data_root=data_root)
     out = {}
     for r in judged:
         c = r["claim"]

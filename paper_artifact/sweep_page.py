@@ -13,17 +13,18 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from . import claims as registry
 from . import experiments as ex
 from . import methods as _methods
 from . import notebook, plots, sweeps
+from .area_sweeps import REDUCTION as REDUCTION_CLAIM
+from .bands import AllWithin, Points
+from .claims import verdict as judged
 
 __all__ = ["REDUCTION_CLAIM", "AXIS_LABELS", "plot_sweep", "plot_agreement", "figure", "figure_claims", "show_medians", "show_reductions", "show_extra",
            "show_title"]
 
-# The claim about L4V's reduction against the strongest comparator, per sweep (its band is
-# a Points or an AllWithin of the registry; tests check that measure_claims makes it).
-REDUCTION_CLAIM = {"sweep_area": "S2", "sweep_noise": "S6", "sweep_density": "S9", "sweep_gain": "S13"}
+# REDUCTION_CLAIM: the claim about L4V's reduction against the strongest comparator, per sweep
+# (its band is a Points or an AllWithin).
 
 
 # Axis labels in plain text (a TeX superscript prints under 6 pt), with the world's units.
@@ -77,20 +78,20 @@ def plot_agreement(ax, name: str, table: pd.DataFrame) -> str:
     """L4V's reduction against the strongest paper comparator per setting (the comparator
     named above each point), the paper's claimed value(s) and the pre-registered band of
     the sweep's reduction claim.  Returns the claim's verdict on ``table``."""
-    claim = registry.get(REDUCTION_CLAIM[name])
+    claim = REDUCTION_CLAIM[name]
     band = claim.band
     s = sweeps.summarize(table)
     red = sweeps.reduction(s)
     values = np.asarray(ex.get_experiment(name).values, dtype=float)
     width = 0.4 * float(np.min(np.diff(values))) if len(values) > 1 else 1.0
-    if isinstance(band, registry.Points):
+    if isinstance(band, Points):
         for i, (k, p) in enumerate(band.paper.items()):
             x = float(k)
             ax.bar(x, 2 * band.pp, bottom=p - band.pp, width=width, color="0.55", alpha=0.3, lw=0,
                    label="pre-registered band" if i == 0 else None)
             ax.plot([x - width / 2, x + width / 2], [p, p], color="k", lw=1.4,
                     label="paper's claimed value" if i == 0 else None)
-    elif isinstance(band, registry.AllWithin):
+    elif isinstance(band, AllWithin):
         ax.axhspan(band.lo - band.pp, band.hi + band.pp, color="0.55", alpha=0.3, lw=0, label="pre-registered band")
         ax.axhspan(band.lo, band.hi, facecolor="none", edgecolor="k", lw=1.0, hatch="////", alpha=0.6,
                    label="paper's claimed range")
@@ -104,8 +105,8 @@ def plot_agreement(ax, name: str, table: pd.DataFrame) -> str:
     for v, r, who in zip(red.value, red.reduction_pct, red.strongest):
         ax.annotate(plots.METHOD_LABELS[who], (v, r), textcoords="offset points", xytext=(0, 4),
                     ha="center", fontsize=6, color="0.25")
-    measured = sweeps.measure_claims(name, table, ex.get_experiment(name).values)[claim.id]
-    verdict = registry.verdict(claim, measured)
+    measured = sweeps.measure_claims(name, table, ex.get_experiment(name).values)["reduction"]
+    verdict = judged(claim, measured)
     ax.set_xticks(values)
     ax.set_xlabel(AXIS_LABELS[sweeps.SWEEP_PARAM[name]])
     ax.set_ylabel("L4V reduction (%)")
@@ -142,7 +143,7 @@ def figure_claims(results: dict, profile: str):
     import matplotlib.pyplot as plt
     fig, axes = plt.subplots(1, len(results), figsize=(plots.TEXT, 2.5), squeeze=False)
     for (name, (table, _)), ax in zip(results.items(), axes[0]):
-        cid = REDUCTION_CLAIM[name]
+        cid = REDUCTION_CLAIM[name].id
         if not len(table):
             ax.set_title(f"claim {cid}: no data")
             continue

@@ -25,7 +25,7 @@ from .files import ROOT
 __all__ = ["PAPER_METHODS", "COMPARATORS", "EXTRA_METHODS", "SWEEP_PARAM", "PARAM_LABELS",
            "summarize", "pivot", "reduction", "lowest_everywhere", "monotone", "same_ordering",
            "measure_claims", "extra_evidence", "released_summary", "reference_dir",
-           "load", "median_table", "notebook_claims", "extra_table"]
+           "load", "median_table", "extra_table"]
 
 # from the method registry, read when used (a registered method is in them)
 PAPER_METHODS = _methods.selection("paper")
@@ -154,7 +154,10 @@ def _claim(value, text, missing):
 
 
 def measure_claims(sweep: str, table: pd.DataFrame, values) -> dict:
-    """The measured value of each claim of ``sweep`` (S1-S14), for the claims report.
+    """The measured value of each claim of ``sweep``, by what it states: ``lowest`` (L4V
+    lowest at every setting), ``reduction`` (against the strongest comparator), ``growth``
+    (A2C's and DDPG's growth over the area), ``ordering``, ``monotone`` (completion) and
+    ``rate`` (the collection rate's trend); ``area_sweeps`` names the claim of each.
     ``values``: the sweep's settings (to detect absent shards)."""
     s = summarize(table)
     values = list(values)
@@ -174,40 +177,40 @@ def measure_claims(sweep: str, table: pd.DataFrame, values) -> dict:
     out = {}
     if sweep == "sweep_area":
         low = lowest_everywhere(s)
-        out["S1"] = _claim(low, holds_text(low, "L4V lowest"), missing)
+        out["lowest"] = _claim(low, holds_text(low, "L4V lowest"), missing)
         ends = red_at([values[0], values[-1]])
-        out["S2"] = _claim(ends, "reduction vs strongest comparator " + red_text(ends), missing)
+        out["reduction"] = _claim(ends, "reduction vs strongest comparator " + red_text(ends), missing)
         piv = pivot(s)
         ends = piv.reindex([values[0], values[-1]])
         ratios = {m: float(ends[m].iloc[1] / ends[m].iloc[0]) for m in ("a2c", "ddpg")
                   if m in ends.columns and ends[m].notna().all()}
-        out["S3"] = _claim(ratios, ", ".join(f"{m} x{r:.1f}" for m, r in ratios.items()),
+        out["growth"] = _claim(ratios, ", ".join(f"{m} x{r:.1f}" for m, r in ratios.items()),
                            _missing(s, [values[0], values[-1]], ("a2c", "ddpg")))
         order = same_ordering(s)
-        out["S4"] = _claim(order, holds_text(order, "same ordering"), missing)
+        out["ordering"] = _claim(order, holds_text(order, "same ordering"), missing)
     elif sweep == "sweep_noise":
         low = lowest_everywhere(s)
-        out["S5"] = _claim(low, holds_text(low, "L4V lowest"), missing)
+        out["lowest"] = _claim(low, holds_text(low, "L4V lowest"), missing)
         every = red_at(values)
-        out["S6"] = _claim(every, red_text(every), missing)
+        out["reduction"] = _claim(every, red_text(every), missing)
         mono = monotone(s, "completion_median", increasing=True)
-        out["S7"] = _claim(mono, holds_text(mono, "longer with noise"), missing)
+        out["monotone"] = _claim(mono, holds_text(mono, "longer with noise"), missing)
     elif sweep == "sweep_density":
         low = lowest_everywhere(s)
-        out["S8"] = _claim(low, holds_text(low, "L4V lowest"), missing)
+        out["lowest"] = _claim(low, holds_text(low, "L4V lowest"), missing)
         every = red_at(values)
-        out["S9"] = _claim(every, red_text(every), missing)
+        out["reduction"] = _claim(every, red_text(every), missing)
         mono = monotone(s, "rate_median", increasing=True)
-        out["S10"] = _claim(mono, holds_text(mono, "rate rises"), missing)
+        out["rate"] = _claim(mono, holds_text(mono, "rate rises"), missing)
     elif sweep == "sweep_gain":
         mono = monotone(s, "completion_median", increasing=False)
-        out["S11"] = _claim(mono, holds_text(mono, "shorter with gain"), missing)
+        out["monotone"] = _claim(mono, holds_text(mono, "shorter with gain"), missing)
         low = lowest_everywhere(s)
-        out["S12"] = _claim(low, holds_text(low, "L4V lowest"), missing)
+        out["lowest"] = _claim(low, holds_text(low, "L4V lowest"), missing)
         ends = red_at([values[0], values[-1]])
-        out["S13"] = _claim(ends, "reduction vs strongest comparator " + red_text(ends), missing)
+        out["reduction"] = _claim(ends, "reduction vs strongest comparator " + red_text(ends), missing)
         mono = monotone(s, "rate_median", increasing=True)
-        out["S14"] = _claim(mono, holds_text(mono, "rate rises"), missing)
+        out["rate"] = _claim(mono, holds_text(mono, "rate rises"), missing)
     else:
         raise ValueError(f"unknown sweep {sweep!r}; valid: {', '.join(SWEEP_PARAM)}")
     return out
@@ -289,14 +292,3 @@ def extra_table(results: dict) -> pd.DataFrame:
             e.insert(0, "sweep", name)
             extra.append(e)
     return pd.concat(extra, ignore_index=True) if extra else pd.DataFrame()
-
-
-def notebook_claims(results: dict) -> tuple[dict, pd.DataFrame]:
-    """Measure every claim of the given sweeps, plus the TSP/SCA evidence per sweep
-    (``extra_table``).  Returns ``(claims, extra)``."""
-    from . import experiments as ex
-    claims = {}
-    for name, (table, _) in results.items():
-        if len(table):
-            claims.update(measure_claims(name, table, ex.get_experiment(name).values))
-    return claims, extra_table(results)

@@ -2,8 +2,8 @@
 
 ``adjoint`` holds the mathematics; this module runs it on the committed default-
 configuration policies (experiment ``l4v_default``) the way the ``l4v_default``
-notebook shows it, so the notebook only displays and plots, and ``measures`` turns
-the rows into claim values.
+notebook shows it, so the notebook only displays and plots, and the area's claims
+turn the rows into claim values.
 
 * ``gradient_checks`` (P1, Proposition 1): autograd vs the explicit closed-loop adjoint
   vs central finite differences, on the deterministic channel and on one fixed draw of

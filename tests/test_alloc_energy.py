@@ -108,6 +108,8 @@ def test_fig4_experiments_are_paired_and_keep_keys():
 def test_no_finished_shard_is_reported_not_guessed():
     gone = [type("S", (), {"arm": a, "setting": "num_users=4"})() for a in ("learned", "gamma=0")]
     empty = pd.DataFrame()
-    claims_ = ae.notebook_claims(empty, gone, ae.energy_points(empty), gone)
+    points = ae.energy_points(empty)
+    claims_ = {"A1": ae.measure_A1(empty, gone), "A2": ae.measure_A2(empty, gone), "E1": ae.measure_E1(points, gone),
+               "E2": ae.measure_E2(points, gone), "E3": ae.measure_E3(points, gone), "E4": ae.measure_E4(points, gone)}
     assert all(not m["complete"] and claims.verdict(k, m) == "incomplete" for k, m in claims_.items())
     assert ae.pair_summary(ae.pairs(empty)).empty and ae.control_arm(empty).empty

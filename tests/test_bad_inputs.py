@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 import torch
 
-from paper_artifact import claims, cli, files, manifest, report, run, schedule, verify
+from paper_artifact import claims, claims_md, cli, files, manifest, report, run, schedule, verify
 from paper_artifact import experiments as ex
 from paper_artifact.methods import BUILTIN
 from paper_artifact.methods import get as method
@@ -111,8 +111,8 @@ CLI = [
      "run.log does not exist (--source runlog"),
     ("verify-workers-huge", verify.main, ["l4v_default", "--workers", "100000"], "--workers: must be at most"),
     ("verify-data", verify.main, ["l4v_default", "--data", "/nonexistent"], "--data: /nonexistent is not a folder"),
-    ("claims-profile", claims.main, ["--profile", "bogus"], "invalid choice: 'bogus'"),
-    ("claims-both", claims.main, ["--check", "--update-baseline"], "not allowed with argument"),
+    ("claims-profile", claims_md.main, ["--profile", "bogus"], "invalid choice: 'bogus'"),
+    ("claims-both", claims_md.main, ["--check", "--update-baseline"], "not allowed with argument"),
     ("manifest-profile", manifest.main, ["--profile", "bogus"], "invalid choice: 'bogus'"),
     ("report-profile", report.main, ["--profile", "smoke"], "invalid choice: 'smoke'"),
 ]
@@ -401,7 +401,7 @@ def test_a_first_run_of_one_page_renders_it_without_the_other_pages_reports(monk
     monkeypatch.setattr(ex, "run", lambda exp, profile, **kw: done.append(exp))
     monkeypatch.setattr(run, "render", lambda name, profile, **kw: done.append(name) or ex.ROOT / "notebooks" / "x")
     monkeypatch.setattr(run, "write_index", lambda profile: ex.ROOT / "index.html")
-    monkeypatch.setattr(claims, "write_report", lambda *a, **k: pytest.fail("the claims report was written"))
+    monkeypatch.setattr(claims_md, "write_report", lambda *a, **k: pytest.fail("the claims report was written"))
     monkeypatch.setattr(report, "write_all", lambda *a, **k: pytest.fail("a table was written"))
     assert run.main(["--profile", "smoke", "--only", "l4v_default"]) == 0
     assert done == ["l4v_default", "l4v_default"]

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from paper_artifact import claims, experiments, guard, report, run
-from paper_artifact.claims import AllWithin, AtMost, Holds, Near, Points, Ratio, Ratios
+from paper_artifact import claims, claims_md, experiments, guard, judge, report, run
+from paper_artifact.bands import AllWithin, AtMost, Holds, Near, Points, Ratio, Ratios
 
 
 def test_median_band_is_plus_minus_30_percent_and_cap_rule():
@@ -97,7 +97,7 @@ def test_registry_holds_every_claim_of_paper_claims_md():
 
 
 def _measured(claim_id):
-    return claims.measurement(claim_id, "paper", data_root=DATA)
+    return judge.measurement(claim_id, "paper", data_root=DATA)
 
 
 # the committed data, or a copy with a planted change (test_a_planted_change_fails_the_suite)
@@ -105,7 +105,7 @@ DATA = Path(os.environ.get("L4V_TEST_DATA_ROOT", experiments.ROOT / "data"))
 
 
 def test_own_hypotheses_are_registered_apart_with_their_preregistered_bands():
-    from paper_artifact.claims import Percent
+    from paper_artifact.bands import Percent
     assert [c.id for c in claims.OWN] == ["X1", "X2", "X3"]
     assert not {c.id for c in claims.OWN} & {c.id for c in claims.CLAIMS}
     assert claims.get("X1").band == Near(76.5) and claims.get("X2").band == Percent(35.0)
@@ -158,13 +158,13 @@ def test_committed_report_is_current():
     """CLAIMS.md is generated from the committed measurements; a stale copy fails."""
     path = experiments.ROOT / "CLAIMS.md"
     assert path.exists(), "CLAIMS.md missing: run python -m paper_artifact.claims --profile paper"
-    assert path.read_text() == "# Claims\n\n" + claims.report("paper"), \
+    assert path.read_text() == "# Claims\n\n" + claims_md.report("paper"), \
         "CLAIMS.md is stale: run python -m paper_artifact.claims --profile paper"
 
 
 def test_report_for_another_profile_never_touches_the_committed_one(tmp_path):
     (tmp_path / "smoke" / "measured").mkdir(parents=True)
-    out = claims.write_report("smoke", data_root=tmp_path, root=tmp_path)
+    out = claims_md.write_report("smoke", data_root=tmp_path, root=tmp_path)
     assert out == [tmp_path / "smoke" / "CLAIMS.md"] and not (tmp_path / "CLAIMS.md").exists()
     assert "| S1 |" in out[0].read_text()
 
@@ -181,9 +181,9 @@ def test_readme_result_tables_are_current():
 
 def test_readme_claims_tally_is_current():
     text = (experiments.ROOT / "README.md").read_text()
-    assert f"<!-- claims:start -->\n{claims.tally('paper')}<!-- claims:end -->" in text, \
+    assert f"<!-- claims:start -->\n{claims_md.tally('paper')}<!-- claims:end -->" in text, \
         "README claims tally is stale: run python -m paper_artifact.claims --profile paper"
-    counts = re.findall(r"^\| \*\*[a-z ]+\*\* \| (\d+) \|", claims.tally("paper"), flags=re.M)
+    counts = re.findall(r"^\| \*\*[a-z ]+\*\* \| (\d+) \|", claims_md.tally("paper"), flags=re.M)
     assert sum(map(int, counts)) == len(claims.CLAIMS)
 
 

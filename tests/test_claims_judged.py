@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from paper_artifact import claims, experiments, guard, judge, measures
+from paper_artifact import area_l4v_default, claims, claims_md, experiments, guard, judge
 from paper_artifact.bands import Part
 from paper_artifact.files import ROOT, sha256_file
 
@@ -40,8 +40,8 @@ def _replace(path: Path, text: str) -> None:
 
 
 def test_a_changed_measure_fails_naming_its_claim(monkeypatch):
-    real = measures.MEASURES["S15"]
-    monkeypatch.setitem(measures.MEASURES, "S15",
+    real = area_l4v_default.default_median
+    monkeypatch.setattr(area_l4v_default, "default_median",
                         lambda table: {**real(table), "value": real(table)["value"] + 25})
     judge._CACHE.clear()
     try:
@@ -154,7 +154,7 @@ def test_band_widths_are_the_preregistered_ones():
 
 
 def test_json_lists_every_claim_with_its_parts():
-    out = claims.as_json("paper")
+    out = claims_md.as_json("paper")
     assert [o["id"] for o in out] == [c.id for c in claims.CLAIMS + claims.OWN]
     by = {o["id"]: o for o in out}
     assert all(set(o) >= {"id", "verdict", "reading", "direction", "parts"} for o in out)
@@ -173,17 +173,17 @@ def test_json_lists_every_claim_with_its_parts():
 def test_readings_follow_the_declared_side():
     """A1 cuts more than stated (stronger); S13 less (weaker); R3's 'two AAVs fly less' is
     measured the other way round (fails)."""
-    readings = {o["id"]: o["reading"] for o in claims.as_json("paper")}
+    readings = {o["id"]: o["reading"] for o in claims_md.as_json("paper")}
     assert readings["A1"] == "stronger than stated" and readings["S13"] == "weaker than stated"
     assert readings["R3"] == "fails" and readings["S15"] == "reproduced"
     assert set(readings.values()) <= set(claims.READINGS)
 
 
-def test_every_claim_is_measured_by_its_page_function():
-    """Each claim's declared page has a function in judge.PAGES, and that function returns it."""
+def test_every_claim_is_measured_by_its_own_measure():
+    """Each claim has a measure, and its page shows what measure_all computes for it."""
     measured = judge.measure_all("paper")
     for c in claims.CLAIMS + claims.OWN:
-        assert c.notebook in judge.PAGES, c.id
+        assert callable(c.measure) and c.reads, c.id
         assert measured[c.id]["page"] == c.notebook, c.id
     assert set(measured) == {c.id for c in claims.CLAIMS + claims.OWN}
 

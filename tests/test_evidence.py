@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from paper_artifact import bands, claims, evidence, evidence_report, forest, measures, stats
+from paper_artifact import area_attribution, bands, claims, evidence, evidence_report, forest, stats
 
 
 def _sweep(settings: dict, param="eta") -> pd.DataFrame:
@@ -86,12 +86,12 @@ def _attribution_rows():
 
 def test_x1_and_x2_are_measured_from_the_released_arm():
     rows = _attribution_rows()
-    x1 = measures.MEASURES["X1"](rows)
+    x1 = area_attribution.released_ga_as_released(rows)
     assert x1["value"] == 74.5 and x1["complete"] and claims.verdict("X1", x1) == "reproduced"
-    x2 = measures.MEASURES["X2"](rows)
+    x2 = area_attribution.l4v_against_released_ga(rows)
     assert x2["value"] == pytest.approx(100 * (1 - 54.5 / 94.5)) and claims.verdict("X2", x2) == "reproduced"
     assert "10/0/0" in x2["summary"]
-    none = measures.MEASURES["X1"](rows[rows.arm == "L4V"])
+    none = area_attribution.released_ga_as_released(rows[rows.arm == "L4V"])
     assert not none["complete"] and claims.verdict("X1", none) == "incomplete"
 
 
@@ -111,7 +111,7 @@ def test_why_is_empty_for_a_reproduced_claim_and_unknown_without_evidence():
 def test_forest_items_scale_each_band_to_minus_one_one(monkeypatch):
     recorded = {"S2": {"value": {"5": 10.0, "25": 80.0}}, "S15": {"value": 65.0},
                 "S3": {"value": {"a2c": 20.0, "ddpg": 10.0}}, "T1": {"value": {"l4v solve": 146.5, "l4v exec": 0.053}}}
-    monkeypatch.setattr(claims, "measurement", lambda c, profile, data_root=None: {
+    monkeypatch.setattr(forest, "measurement", lambda c, profile, data_root=None: {
         **recorded[c.id], "complete": True, "missing": []} if c.id in recorded else None)
     empty = (pd.DataFrame(), [])
     ctx = {"stats": {"here": {}}, "attribution": {}, "data": {

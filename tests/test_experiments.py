@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 import torch
 
-from paper_artifact import experiments as ex
+from paper_artifact import experiments as ex, judge
 from paper_artifact.files import atomic_write
 from .rounding import frames_equal, tensors_equal
 
@@ -195,17 +195,17 @@ def test_smoke_profile_renders_end_to_end(smoke_render):
     # every claim of this issue is measured, on complete data (smoke runs every method)
     from paper_artifact import claims
     for cid in [f"S{k}" for k in range(1, 16)] + ["T1", "T2", "T3", "T4", "P1", "P2", "P3", "H1", "H2", "V1"]:
-        m = claims.measurement(cid, "smoke")
+        m = judge.measurement(cid, "smoke")
         assert m is not None and m["complete"], (cid, m)
     for name in ("fig_alloc_energy", "fig_alloc_energy_extra"):       # Fig. 4, every panel
         assert (ROOT / "figures" / "smoke" / f"{name}.png").stat().st_size > 1000
     for cid in ("A1", "A2", "E1", "E2", "E3", "E4"):
-        m = claims.measurement(cid, "smoke")
+        m = judge.measurement(cid, "smoke")
         assert m is not None and m["complete"], (cid, m)
     for name in ("fig_stress", "fig_stress_extra", "fig_stress_structural"):   # Fig. 6, every panel
         assert (ROOT / "figures" / "smoke" / f"{name}.png").stat().st_size > 1000
     for cid in ("R1", "R2", "R6"):
-        m = claims.measurement(cid, "smoke")
+        m = judge.measurement(cid, "smoke")
         assert m is not None and m["complete"], (cid, m)
     report = (ROOT / "data" / "smoke" / "CLAIMS.md").read_text()
     # every claim of the paper is measured in smoke (smoke runs every experiment)

@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-from paper_artifact import claims as registry, experiments as ex, notebook, pages, plots, run, sweep_page, sweeps
+from paper_artifact import bands, claims as registry, experiments as ex, notebook, pages, plots, run, sweep_page, sweeps
 
 EXECUTED = sorted((ex.ROOT / "notebooks" / "executed" / "paper").glob("*.ipynb"))
 
@@ -178,25 +178,25 @@ def _sweep_table(name, l4v_factor):
 
 
 def test_each_sweep_reduction_claim_is_measured_by_that_sweep():
-    for name, cid in sweep_page.REDUCTION_CLAIM.items():
+    for name, claim in sweep_page.REDUCTION_CLAIM.items():
         table = _sweep_table(name, 0.8)
-        assert cid in sweeps.measure_claims(name, table, ex.get_experiment(name).values)
-        assert isinstance(registry.get(cid).band, (registry.Points, registry.AllWithin))
+        assert "reduction" in sweeps.measure_claims(name, table, ex.get_experiment(name).values)
+        assert claim.reads == (name,) and isinstance(claim.band, (bands.Points, bands.AllWithin))
 
 
 @pytest.mark.parametrize("name", ["sweep_area", "sweep_noise"])
 def test_agreement_panel_draws_the_registry_band_and_the_verdict(name):
     import matplotlib.pyplot as plt
-    band = registry.get(sweep_page.REDUCTION_CLAIM[name]).band
+    band = sweep_page.REDUCTION_CLAIM[name].band
     fig, ax = plt.subplots()
     verdict = sweep_page.plot_agreement(ax, name, _sweep_table(name, 0.8))   # GA strongest (110 slots)
     # 27 %: inside S6's band (-1 to 56 %), 17 pp from S2's 10 % at L = 5
-    assert verdict == ("reproduced" if isinstance(band, registry.AllWithin) else "not reproduced")
+    assert verdict == ("reproduced" if isinstance(band, bands.AllWithin) else "not reproduced")
     line = ax.get_lines()[-1]
     assert np.allclose(line.get_ydata(), 100 * (1 - 80 / 110))
     spans = sorted((round(p.get_y(), 6), round(p.get_y() + p.get_height(), 6)) for p in ax.patches
                    if p.get_height() > 0 and p.get_facecolor()[3] > 0)
-    if isinstance(band, registry.Points):
+    if isinstance(band, bands.Points):
         assert spans == sorted((p - band.pp, p + band.pp) for p in band.paper.values())
     else:
         assert (band.lo - band.pp, band.hi + band.pp) in spans
@@ -264,7 +264,7 @@ def test_fig2_has_the_papers_four_panels_and_each_method_keeps_its_marker_in_the
     assert all(not t.get_text().startswith("claim") for t in fig.texts)
     plt.close(fig)
     fig = sweep_page.figure_claims(results, "paper")
-    assert [t.split(":")[0] for t in _titles(fig)] == [f"claim {sweep_page.REDUCTION_CLAIM[n]}" for n in names]
+    assert [t.split(":")[0] for t in _titles(fig)] == [f"claim {sweep_page.REDUCTION_CLAIM[n].id}" for n in names]
     plt.close(fig)
 
 
@@ -313,7 +313,7 @@ def test_fig6_has_the_papers_six_panels_in_one_figure_with_its_medians():
 
 def test_fig5_labels_each_path_with_the_papers_length():
     import matplotlib.pyplot as plt
-    from paper_artifact import measures, trajfig
+    from paper_artifact import area_fig_traj, trajfig
     from paper_artifact.world import sample_scenarios
     exp = ex.get_experiment("baselines_default")
     table = ex.run(exp, "paper", compute=False, progress=False)
@@ -321,7 +321,7 @@ def test_fig5_labels_each_path_with_the_papers_length():
         pytest.skip("committed paper shards are missing")
     world = ex.shards(exp, "paper")[0].world
     paper = registry.get("V1").band.paper
-    fig = trajfig.figure(measures.v1_instance(table), table, ex.load_artifacts(exp, "paper"),
+    fig = trajfig.figure(area_fig_traj.v1_instance(table), table, ex.load_artifacts(exp, "paper"),
                          sample_scenarios(world, table.scenario.nunique(), exp.seed), world, paper=paper)
     labels = fig.axes[0].get_legend_handles_labels()[1]
     for m, p in paper.items():

@@ -16,7 +16,7 @@ import pandas as pd
 import pytest
 import torch
 
-from paper_artifact import claims, files, guard, judge, manifest, measures, provenance, report, run
+from paper_artifact import area_l4v_default, claims, files, guard, judge, manifest, provenance, report, run
 from paper_artifact import experiments as ex
 
 torch.set_num_threads(1)
@@ -186,10 +186,10 @@ def test_a_hand_edited_value_is_an_error(measured):
 def test_the_guard_names_a_moved_value_and_a_changed_verdict(tmp_path, monkeypatch):
     base = tmp_path / "baseline.json"
     shutil.copy(guard.baseline_path(), base)
-    real = measures.MEASURES["S15"]
+    real = area_l4v_default.default_median
 
     def plant(value):
-        monkeypatch.setitem(measures.MEASURES, "S15", lambda t: {**real(t), "value": value})
+        monkeypatch.setattr(area_l4v_default, "default_median", lambda t: {**real(t), "value": value})
         judge._CACHE.clear()
     assert guard.problems("paper", path=base) == []
     plant(48.5)                                                  # still reproduced, value moved

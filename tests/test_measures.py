@@ -12,18 +12,27 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from paper_artifact import claims, experiments as ex, measures as M, run, theory, trajfig
-from paper_artifact.claims import Below, NearEach, Percent
+from paper_artifact import area_fig_traj, area_l4v_default, area_sweeps, area_tab_compute, claims
+from paper_artifact import area_fig_traj as M
+from paper_artifact import experiments as ex, run, theory, trajfig
+from paper_artifact.bands import Below, NearEach, Percent
 from paper_artifact.world import sample_scenarios
 
 matplotlib.use("Agg")
 
 
-def test_every_measure_is_a_registered_claim_with_a_rendered_notebook():
-    for cid in M.MEASURES:
-        c = claims.get(cid)
-        assert c.notebook in run.NOTEBOOKS, f"{cid}: notebook {c.notebook!r} is not rendered"
-        assert hasattr(c.band, "parts") and c.band.parts(None), f"{cid} is measured but its band has no parts"
+# the measures of this file's claims, by id
+MEASURES = {"S15": area_l4v_default.default_median, "P1": area_l4v_default.gradient_agreement,
+            "P2": area_l4v_default.growth_order, "P3": area_l4v_default.descent,
+            "H1": area_sweeps.largest_reduction, "H2": area_tab_compute.default_execution,
+            "V1": area_fig_traj.shared_instance}
+
+
+def test_every_claim_has_a_measure_and_a_rendered_notebook():
+    for c in claims.CLAIMS + claims.OWN:
+        assert c.measure is not None, f"{c.id} has no measure"
+        assert c.notebook in run.NOTEBOOKS, f"{c.id}: notebook {c.notebook!r} is not rendered"
+        assert hasattr(c.band, "parts") and c.band.parts(None), f"{c.id} is measured but its band has no parts"
 
 
 # ---------------------------------------------------------------------------
@@ -50,7 +59,7 @@ def test_near_each_percent_and_below_bands():
 # ---------------------------------------------------------------------------
 
 def test_s15_is_the_median_with_iqr():
-    m = M.MEASURES["S15"](pd.DataFrame({"completion_slots": [40, 50, 60, 500]}))
+    m = MEASURES["S15"](pd.DataFrame({"completion_slots": [40, 50, 60, 500]}))
     assert m["value"] == 55.0 and m["complete"] and "55 slots" in m["summary"] and "4 layouts" in m["summary"]
 
 
@@ -60,23 +69,23 @@ def _checks(ad_adj, ad_fd):
 
 
 def test_p1_takes_the_largest_difference_and_fails_on_disagreement():
-    m = M.MEASURES["P1"](_checks([1e-15, 2e-15], [1e-8, 3e-8]))
+    m = MEASURES["P1"](_checks([1e-15, 2e-15], [1e-8, 3e-8]))
     assert m["value"] == {"AD vs adjoint": 2e-15, "AD vs FD": 3e-8}
     assert claims.verdict("P1", m) == "reproduced"
-    assert claims.verdict("P1", M.MEASURES["P1"](_checks([1e-15, 2e-15], [1e-8, 0.01]))) == "not reproduced"
-    assert claims.verdict("P1", M.MEASURES["P1"](_checks([], []))) == "incomplete"
+    assert claims.verdict("P1", MEASURES["P1"](_checks([1e-15, 2e-15], [1e-8, 0.01]))) == "not reproduced"
+    assert claims.verdict("P1", MEASURES["P1"](_checks([], []))) == "incomplete"
 
 
 def test_p2_steepest_slope_and_bound_violations():
     rows = pd.DataFrame({"scenario": [0, 1], "slots": [20, 30], "product slope": [0.4, 0.9],
                          "co-state slope": [1.9, 1.2], "slots above bound": [0, 0]})
-    m = M.MEASURES["P2"](rows)
+    m = MEASURES["P2"](rows)
     assert m["value"] == {"product slope": 0.9, "co-state slope": 1.9, "slots above bound": 0}
     assert claims.verdict("P2", m) == "reproduced"
     geometric = rows.assign(**{"co-state slope": [2.5, 1.2]})
-    assert claims.verdict("P2", M.MEASURES["P2"](geometric)) == "not reproduced"
+    assert claims.verdict("P2", MEASURES["P2"](geometric)) == "not reproduced"
     over = rows.assign(**{"slots above bound": [0, 3]})
-    assert claims.verdict("P2", M.MEASURES["P2"](over)) == "not reproduced"
+    assert claims.verdict("P2", MEASURES["P2"](over)) == "not reproduced"
 
 
 def test_growth_slopes_count_slots_above_the_proofs_bound():
@@ -94,10 +103,10 @@ def _steps(holds):
 
 def test_p3_judges_only_the_small_steps():
     # a large step breaking the inequality is expected (zeta > 1/L_g) and not judged
-    m = M.MEASURES["P3"](_steps([False, False, True, True, True, True]))
+    m = MEASURES["P3"](_steps([False, False, True, True, True, True]))
     assert m["value"] == {"holds": 4, "of": 4} and claims.verdict("P3", m) == "reproduced"
     assert "up to r = 0.001" in m["summary"]
-    m = M.MEASURES["P3"](_steps([False, True, False, True, True, True]))
+    m = MEASURES["P3"](_steps([False, True, False, True, True, True]))
     assert m["value"] == {"holds": 3, "of": 4} and claims.verdict("P3", m) == "not reproduced"
     assert "up to r = 0.0001" in m["summary"]
 
@@ -134,25 +143,25 @@ def test_h1_is_the_largest_reduction_against_the_strongest_comparator():
     results = {"sweep_density": (_sweep({2: full, 4: {**full, "l4v": 20}}), []),
                "sweep_area": (_sweep({5: {**full, "mpc": 100, "ga": 100}}, "area_size"), []),
                "sweep_noise": (_sweep({0.1: full}, "sigma2"), []), "sweep_gain": (_sweep({1.0: full}, "eta"), [])}
-    m = M.MEASURES["H1"](results)
+    m = MEASURES["H1"](results)
     # K=4: strongest is MPC 55, 100 (1 - 20/55) = 63.6 %; L=5: 100 (1 - 50/100) = 50 %
     assert m["value"] == pytest.approx(100 * (1 - 20 / 55)) and m["complete"]
     assert "num_users=4" in m["summary"] and "MPC 55" in m["summary"]
     assert claims.verdict("H1", m) == "reproduced"
     # a missing sweep leaves it incomplete, even below the band (the maximum may still grow)
     low = {k: v for k, v in results.items() if k != "sweep_density"}
-    m = M.MEASURES["H1"](low)
+    m = MEASURES["H1"](low)
     assert m["value"] == pytest.approx(50.0) and m["missing"] == ["sweep_density (not loaded)"]
-    m = M.MEASURES["H1"]({**low, "sweep_area": (_sweep({5: full}, "area_size"), [])})
+    m = MEASURES["H1"]({**low, "sweep_area": (_sweep({5: full}, "area_size"), [])})
     assert claims.verdict("H1", m) == "incomplete"
 
 
 def test_h2_is_l4v_single_execution():
     t = pd.DataFrame({"method": ["l4v", "mpc"], "exec_single_s": [0.00612, 9.6], "median_slots": [48.0, 58.0]})
-    m = M.MEASURES["H2"](t)
+    m = MEASURES["H2"](t)
     assert m["value"] == {"l4v exec": 0.00612} and claims.verdict("H2", m) == "reproduced"
-    assert claims.verdict("H2", M.MEASURES["H2"](t.assign(exec_single_s=[0.06, 9.6]))) == "not reproduced"
-    m = M.MEASURES["H2"](t.assign(exec_single_s=[math.nan, 9.6]))
+    assert claims.verdict("H2", MEASURES["H2"](t.assign(exec_single_s=[0.06, 9.6]))) == "not reproduced"
+    m = MEASURES["H2"](t.assign(exec_single_s=[math.nan, 9.6]))
     assert not m["complete"] and m["missing"] == ["l4v exec (alone)"]
 
 
@@ -187,7 +196,7 @@ def default_rows():
 
 def test_v1_on_committed_shards_is_layout_7_and_reads_the_shards(default_rows):
     assert M.v1_instance(default_rows) == 7
-    m = M.MEASURES["V1"](default_rows)
+    m = MEASURES["V1"](default_rows)
     assert list(m["value"]) == ["l4v", "mpc", "ga", "dqn", "ddpg", "a2c"] and m["complete"]
     assert m["value"]["l4v"] == 51.0
     on_7 = default_rows[default_rows.scenario == 7].set_index("method").completion_slots

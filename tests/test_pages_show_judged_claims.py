@@ -1,5 +1,5 @@
-"""One computation per claim: each page's notebook shows the claims its function in
-``judge.PAGES`` computes from the shards, and measures none on its own, so a notebook, CLAIMS.md
+"""One computation per claim: each page's notebook shows the claims ``judge.page`` computes
+from the shards (each claim's own measure), and measures none on its own, so a notebook, CLAIMS.md
 and pytest cannot disagree."""
 import ast
 import json
@@ -10,7 +10,7 @@ import pytest
 from paper_artifact import claims, judge, pages
 
 NOTEBOOKS = Path(__file__).resolve().parent.parent / "notebooks"
-# calls that would measure a claim outside judge.PAGES
+# calls that would measure a claim outside judge.page
 MEASURING = {"MEASURES", "notebook_claims", "measure_claims", "with_headline"}
 
 
@@ -27,10 +27,9 @@ def _names(tree) -> set:
 
 def _shows_its_page(tree, page: str) -> bool:
     for node in ast.walk(tree):
-        if (isinstance(node, ast.Subscript) and isinstance(node.value, ast.Attribute)
-                and node.value.attr == "PAGES" and isinstance(node.value.value, ast.Name)
-                and node.value.value.id == "judge"):
-            key = node.slice
+        if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "page"
+                and isinstance(node.func.value, ast.Name) and node.func.value.id == "judge" and node.args):
+            key = node.args[0]
             if isinstance(key, ast.Constant) and key.value == page:
                 return True
             if isinstance(key, ast.Name) and key.id == "page" and pages.source(page) == "sweeps.ipynb":
@@ -41,16 +40,17 @@ def _shows_its_page(tree, page: str) -> bool:
 @pytest.mark.parametrize("page", pages.NOTEBOOKS)
 def test_a_page_shows_the_claims_judge_computes(page):
     tree = _code(pages.source(page))
-    assert _shows_its_page(tree, page), f"{pages.source(page)} does not show judge.PAGES[{page!r}]"
+    assert _shows_its_page(tree, page), f"{pages.source(page)} does not show judge.page({page!r}, profile)"
     assert not MEASURING & _names(tree), f"{pages.source(page)} measures a claim itself: {MEASURING & _names(tree)}"
 
 
-def test_every_claim_belongs_to_a_page_function():
-    assert set(judge.PAGES) == set(pages.NOTEBOOKS)
-    assert {c.notebook for c in claims.CLAIMS + claims.OWN} <= set(judge.PAGES)
+def test_every_claim_belongs_to_a_page_and_every_page_shows_claims():
+    assert {c.notebook for c in claims.CLAIMS + claims.OWN} == set(pages.NOTEBOOKS)
+    with pytest.raises(ValueError, match="page 'nowhere' shows no claim"):
+        judge.page("nowhere", "paper")
 
 
 def test_the_check_can_fail():
     tree = ast.parse("from paper_artifact import stress as s, judge\nclaims = s.notebook_claims(t, [], t, [])")
     assert not _shows_its_page(tree, "fig_stress") and "notebook_claims" in _names(tree)
-    assert _shows_its_page(ast.parse("claims = judge.PAGES['fig_stress'](profile)"), "fig_stress")
+    assert _shows_its_page(ast.parse("claims = judge.page('fig_stress', profile)"), "fig_stress")

@@ -70,7 +70,7 @@ def test_a_ninth_method_is_in_the_sweep_the_compute_table_and_the_report(registe
             for n in ("baselines_default", "compute_single")]
     table = compute.compute_table(*rows, execution)
     assert table.method.tolist() == ["straight"] and table.solve_batch_s.iloc[0] == pytest.approx(1e-3)
-    assert compute.measure_claims(table, repeats=1)["T4"]["value"]["methods"] == ["straight"]
+    assert compute.measure_claims(table, repeats=1)["protocol"]["value"]["methods"] == ["straight"]
 
     # the report: its label in the default table and in the area sweep's table, with numbers
     default = report.default_table("smoke", data_root=tmp_path)

@@ -80,8 +80,8 @@ def test_runner_computes_before_rendering_and_not_with_no_compute(monkeypatch, t
     monkeypatch.setattr(ex, "run", lambda exp, profile, **kw: calls.append(("run", exp, profile)))
     monkeypatch.setattr(run, "render", lambda name, profile, **kw: calls.append(("render", name))
                         or ex.ROOT / "notebooks" / f"{name}.ipynb")
-    from paper_artifact import claims
-    monkeypatch.setattr(claims, "write_report", lambda profile: [])
+    from paper_artifact import claims_md
+    monkeypatch.setattr(claims_md, "write_report", lambda profile: [])
     monkeypatch.setattr(run, "write_index", lambda profile: ex.ROOT / "index.html")   # it reads every page's claims
     assert run.main(["--profile", "smoke", "--only", "fig_area_noise", "tab_compute"]) == 0
     assert calls == [("run", "sweep_area", "smoke"), ("run", "sweep_noise", "smoke"), ("render", "fig_area_noise"),

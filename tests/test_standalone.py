@@ -10,7 +10,7 @@ import tomllib
 import yaml
 from packaging.specifiers import SpecifierSet
 
-from paper_artifact import report, sweeps
+from paper_artifact import claims_md, report, sweeps
 from paper_artifact.experiments import ROOT
 
 # Run in a fresh interpreter with every file opened recorded (an audit hook); what the
@@ -20,9 +20,9 @@ _PROBE = r"""
 import os, sys, tempfile
 opened = set()
 sys.addaudithook(lambda ev, args: opened.add(str(args[0])) if ev == "open" and isinstance(args[0], (str, bytes, os.PathLike)) else None)
-from paper_artifact import claims, report, sweep_page, sweeps
+from paper_artifact import claims_md, report, sweep_page, sweeps
 assert sweeps.released_summary() is not None
-claims.report("paper"); report.blocks("paper")
+claims_md.report("paper"); report.blocks("paper")
 fig = sweep_page.figure(sweeps.load(["sweep_area"], "paper", compute=False), sweeps.released_summary(), "paper")
 root = os.path.realpath(sys.argv[1])
 allowed = [root, sys.prefix, sys.base_prefix, sys.exec_prefix, tempfile.gettempdir(),

@@ -81,27 +81,27 @@ def test_same_ordering_detects_a_swap_in_rates():
 def test_claims_of_the_area_sweep_and_incompleteness():
     med = _full()
     claims = sweeps.measure_claims("sweep_area", _table(med), VALUES)
-    assert set(claims) == {"S1", "S2", "S3", "S4"}
-    assert claims["S1"]["complete"] and claims["S1"]["value"]["holds"] == 5
-    assert claims["S2"]["value"] == pytest.approx({"5": 75.0, "25": 100 * (1 - 50 / 120)})
-    assert claims["S3"]["value"]["a2c"] == pytest.approx((4 * 25 + 40) / (4 * 5 + 40))
+    assert set(claims) == {"lowest", "reduction", "growth", "ordering"}
+    assert claims["lowest"]["complete"] and claims["lowest"]["value"]["holds"] == 5
+    assert claims["reduction"]["value"] == pytest.approx({"5": 75.0, "25": 100 * (1 - 50 / 120)})
+    assert claims["growth"]["value"]["a2c"] == pytest.approx((4 * 25 + 40) / (4 * 5 + 40))
     # DQN absent at two settings: every claim that needs all paper methods is incomplete
     partial = {k: t for k, t in med.items() if not (k[0] == "dqn" and k[1] in (5.0, 10.0))}
     claims = sweeps.measure_claims("sweep_area", _table(partial), VALUES)
-    assert not claims["S1"]["complete"] and claims["S1"]["missing"] == ["dqn at 2 of 5 settings"]
-    assert claims["S3"]["complete"]                   # needs A2C and DDPG only
+    assert not claims["lowest"]["complete"] and claims["lowest"]["missing"] == ["dqn at 2 of 5 settings"]
+    assert claims["growth"]["complete"]                   # needs A2C and DDPG only
     # L4V absent at one setting: that setting is neither a success nor a counterexample
     partial = {k: t for k, t in med.items() if k != ("l4v", 15.0)}
     claims = sweeps.measure_claims("sweep_area", _table(partial), VALUES)
-    assert claims["S1"]["value"]["holds"] == claims["S1"]["value"]["of"] == 4
-    assert claims["S1"]["missing"] == ["l4v at 15"] and claims["S4"]["value"]["failing"] == []
+    assert claims["lowest"]["value"]["holds"] == claims["lowest"]["value"]["of"] == 4
+    assert claims["lowest"]["missing"] == ["l4v at 15"] and claims["ordering"]["value"]["failing"] == []
     mono = sweeps.monotone(sweeps.summarize(_table(partial)), "completion_median", increasing=True)
     # no comparator at all at two settings (only L4V ran there): reductions exist elsewhere only
     only_l4v = {k: t for k, t in med.items() if k[0] == "l4v" or k[1] not in (20.0, 25.0)}
     red = sweeps.reduction(sweeps.summarize(_table(only_l4v)))
     assert red.value.tolist() == [5.0, 10.0, 15.0]
     claims = sweeps.measure_claims("sweep_area", _table(only_l4v), VALUES)
-    assert set(claims["S2"]["value"]) == {"5"} and claims["S3"]["value"] == {}
+    assert set(claims["reduction"]["value"]) == {"5"} and claims["growth"]["value"] == {}
     assert mono["failing"] == [] and mono["of"] == 23
 
 
@@ -109,8 +109,13 @@ def test_every_sweep_measures_its_claims():
     ids = {}
     for sweep, param in sweeps.SWEEP_PARAM.items():
         ids[sweep] = set(sweeps.measure_claims(sweep, _table(_full(), param=param), VALUES))
-    assert ids == {"sweep_area": {"S1", "S2", "S3", "S4"}, "sweep_noise": {"S5", "S6", "S7"},
-                   "sweep_density": {"S8", "S9", "S10"}, "sweep_gain": {"S11", "S12", "S13", "S14"}}
+    assert ids == {"sweep_area": {"lowest", "reduction", "growth", "ordering"},
+                   "sweep_noise": {"lowest", "reduction", "monotone"}, "sweep_density": {"lowest", "reduction", "rate"},
+                   "sweep_gain": {"monotone", "lowest", "reduction", "rate"}}
+    # each declared sweep claim names one of them
+    from paper_artifact import area_sweeps
+    assert {(c.reads[0], w) for c in area_sweeps.S for w in [area_sweeps._STATES[c.id][1]]} == \
+        {(s, w) for s, ws in ids.items() for w in ws}
     with pytest.raises(ValueError, match="unknown sweep 'sweep_x'; valid: sweep_area"):
         sweeps.measure_claims("sweep_x", _table(_full()), VALUES)
 

@@ -62,40 +62,45 @@ MAPPING = {
     "pages": "runs.pages",
     "consistency": "runs.consistency",
     "deployment": "runs.deployment",               # made by MOVES
-    # claims: the claim type and registry, bands, statistics, records
+    # claims: the claim type and registry, bands, statistics, records, the judge and the guard
     "claims": "claims.registry",
     "bands": "claims.bands",
     "stats": "claims.stats",
-    "records": "claims.records",                   # made by MOVES
+    "records": "claims.records",
+    "judge": "claims.judge",
+    "guard": "claims.guard",
     "claims_fig4": "claims.fig4",
     "claims_stress": "claims.stress",
     "claims_structural": "claims.structural",
-    # areas: one module or folder per paper figure or table
-    "theory": "areas.l4v_default",
+    # areas: one folder per paper figure or table, each with its claims
+    "plots": "areas.plots",                        # figure style shared by the areas
+    "notebook": "areas.notebook",                  # what every notebook shows around its content
+    "theory": "areas.l4v_default.theory",
+    "area_l4v_default": "areas.l4v_default.claims",
     "sweeps": "areas.sweeps.results",
     "sweep_page": "areas.sweeps.page",
-    "compute": "areas.tab_compute",
+    "area_sweeps": "areas.sweeps.claims",
+    "compute": "areas.tab_compute.compute",
+    "area_tab_compute": "areas.tab_compute.claims",
     "alloc_energy": "areas.fig_alloc_energy.alloc_energy",
     "experiments_alloc_energy": "areas.fig_alloc_energy.experiments",
-    "trajfig": "areas.fig_traj",
+    "alloc_figures": "areas.fig_alloc_energy.figures",
+    "area_fig_alloc_energy": "areas.fig_alloc_energy.claims",
+    "trajfig": "areas.fig_traj.figure",
+    "area_fig_traj": "areas.fig_traj.claims",
     "stress": "areas.fig_stress.stress",
     "structural": "areas.fig_stress.structural",
     "experiments_stress": "areas.fig_stress.experiments_stress",
     "experiments_structural": "areas.fig_stress.experiments_structural",
     "stress_figures": "areas.fig_stress.figures",
-    "alloc_figures": "areas.fig_alloc_energy.figures",
+    "area_fig_stress": "areas.fig_stress.claims",
     "attribution": "areas.attribution.attribution",
     "experiments_attribution": "areas.attribution.experiments",
-    "plots": "areas.plots",                        # figure style shared by the areas
-    "notebook": "areas.notebook",                  # what every notebook shows around its content
-    "measures": "areas.judging.measures",          # the claims measured across the areas
-    "evidence": "areas.judging.evidence",
-    "evidence_report": "areas.judging.evidence_report",
-    "judge": "areas.judging.judge",
-    "homes": "areas.judging.homes",
+    "evidence": "areas.attribution.evidence",
+    "area_attribution": "areas.attribution.claims",
     # report: on top
-    "claims_md": "report.claims",                  # made by MOVES: CLAIMS.md, --json, --check
-    "guard": "report.guard",
+    "claims_md": "report.claims",                  # CLAIMS.md, --json, --check
+    "evidence_report": "report.evidence",
     "forest": "report.forest",
     "report": "report.tables",
     "run": "report.run",
@@ -116,14 +121,20 @@ PACKAGES = {   # new package -> its docstring
              "obstacle, faults, the certified lower bound, Solution and the one scorer.",
     "runs": "Running experiments: specs and profiles, shards, the manifest, provenance, the run log,\n"
             "the CLI and the executor.  Areas add their experiments (``specs``) without being imported.",
-    "claims": "The claim type and registry, band kinds, paired statistics and benchmark records.",
-    "areas": "One module or folder per paper figure or table: its experiments, its measures, its figures.",
-    "areas.sweeps": "Fig. 2 and 3: the sweeps over area, noise, density and gain.",
+    "claims": "The claim type and registry, band kinds, paired statistics, benchmark records, the judge\n"
+              "(every claim from the shards) and the guard against the committed baseline.  Areas\n"
+              "register their claims without being imported here by name.",
+    "areas": "One folder per paper figure or table: its experiments, its claims with their measures\n"
+             "(``claims.py``), its figures.",
+    "areas.l4v_default": "Sec. VI-A and IV-V: the default configuration and the theory checks.",
+    "areas.sweeps": "Fig. 2 and 3: the sweeps over area, noise, density and gain, and the headline.",
+    "areas.tab_compute": "Sec. VI-G: the compute table.",
     "areas.fig_alloc_energy": "Fig. 4: allocation under fading and the energy weight.",
+    "areas.fig_traj": "Fig. 5: one shared instance, every method's trajectory.",
     "areas.fig_stress": "Fig. 6: frozen deployment, the smoothness weight, the structural extensions.",
-    "areas.attribution": "Why the comparative claims fail: one arm per released deviation.",
-    "areas.judging": "The claims measured from the areas' shards and records, and their evidence.",
-    "report": "On top: CLAIMS.md, the README's tables, the forest plot, verify, the render driver.",
+    "areas.attribution": "Why the comparative claims fail: one arm per released deviation, and the\n"
+                         "artifact's own hypotheses X1-X3.",
+    "report": "On top: CLAIMS.md, the README's tables, the forest plot, verify, the audit, the render driver.",
 }
 # files written for the wings (the checker and its test): left as they are
 OWN_FILES = {"tools/import_graph.py", "tests/test_layers.py"}
@@ -147,29 +158,15 @@ MOVES = [
     # the executor runs deployment shards: runs/ must not import the Fig. 6 area
     ("experiments_stress", ["TRAINED", "deploys", "training_shard", "solve"], "deployment"),
     ("experiments_stress", ["pretrained"], "experiments"),
-    # benchmark records (read by tab_compute) below the judge that reads the areas
-    ("judge", ["RECORDS", "record_path", "write_record", "read_record"], "records"),
-    # the per-profile context of the statistics lives with the measurements it is keyed like
-    ("evidence_report", ["_CONTEXT", "context", "_context"], "judge"),
-    ("evidence", ["second_measurements"], "measures"),
-    # a claim's measurement reads the areas; CLAIMS.md and the command sit on top
-    ("claims", ["measurement"], "judge"),
-    ("claims", ["judged", "_plain", "as_json", "_root", "_anchor", "_section", "_counts", "report", "tally",
-                "write_report", "main", "__main__"], "claims_md"),
     # a figure names its notebook without importing the notebook helpers
     ("notebook", ["made_by"], "plots"),
 ]
-COPIES = [("judge", ["_root"], "records")]         # small helpers both modules keep
+COPIES = []
 NEW_DOCS = {
     "deployment": "Deployment shards: a shard whose options carry ``deploy`` executes the trained policies of\n"
                   "its training shard (or a planner) frozen under that condition (``deploy.py``).",
-    "records": "Benchmark records: what cannot come from shards (execution timings, the theory checks),\n"
-               "stored per profile with the provenance of the machine that made them.",
-    "claims_md": "CLAIMS.md, the README tally and ``--json``: every claim judged from the shards, and the\n"
-                 "command ``python -m paper_artifact.claims``.",
 }
-# (module, function, alias): the function imported ``alias`` for names a move brought into its module
-DROP_IMPORTS = [("judge", "attribution", "evidence_report")]
+DROP_IMPORTS = []
 # names re-exported by a module, read from where they are defined (to cut an import)
 REDIRECTS = {"manifest": {("experiments", "EXPERIMENTS"): "specs", ("experiments", "shards"): "shard",
                           ("experiments", "PROFILES"): "specs"}}
@@ -191,42 +188,7 @@ TEXT_EDITS = [
     ("paper_artifact/specs.py", "their own experiments from ``experiments_<area>.py``.",
      "their own experiments: each ``experiments*`` module under ``areas/`` has a ``specs(Experiment)``.", 1),
 ]
-_HOMES_OLD = """def _aliases(tree: ast.AST) -> dict:
-    out = {}
-    for node in ast.walk(tree):
-        if isinstance(node, ast.ImportFrom) and node.module == "paper_artifact":
-            out.update({a.asname or a.name: a.name for a in node.names})
-        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("paper_artifact."):
-            out.update({a.asname or a.name: (node.module.split(".", 1)[1], a.name) for a in node.names})
-    return out
-"""
-_HOMES_NEW = """def _aliases(tree: ast.AST) -> dict:
-    \"\"\"``{local name: module}`` for an imported module (dotted under the package), and
-    ``{local name: (module, name)}`` for a name imported from one.\"\"\"
-    package = Path(__file__).resolve().parent.parent / "paper_artifact"
-    out = {}
-    for node in ast.walk(tree):
-        if isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] == "paper_artifact":
-            base = node.module.partition(".")[2]
-            for a in node.names:
-                sub = f"{base}.{a.name}".lstrip(".")
-                path = package.joinpath(*sub.split("."))
-                module = path.is_dir() or path.with_suffix(".py").exists()
-                out[a.asname or a.name] = sub if module else (base, a.name)
-    return out
-"""
 TEXT_EDITS += [
-    # the notebooks' calls read through the imported module's dotted name, in any layout
-    ("tests/test_homes.py", _HOMES_OLD, _HOMES_NEW, 1),
-    ("tests/test_homes.py", 'return ("measures", "MEASURES", claim_id)',
-     'return (measures.__name__.partition(".")[2], "MEASURES", claim_id)', 1),
-]
-TEXT_EDITS += [
-    ("tests/test_homes.py", '    assert _calls(tree, _aliases(tree)) == {("stress", "measure_R1")}\n'
-                            '    assert ("stress", "notebook_claims") not in _calls(tree, _aliases(tree))\n',
-     '    stress = _aliases(tree)["s"]\n    assert stress.rpartition(".")[2] == "stress"\n'
-     '    assert _calls(tree, _aliases(tree)) == {(stress, "measure_R1")}\n'
-     '    assert (stress, "notebook_claims") not in _calls(tree, _aliases(tree))\n', 1),
     # a change to the code: the world model's file
     ("tests/test_integrity.py", 'repo / "paper_artifact" / "world.py"', 'repo / "paper_artifact" / "world" / "model.py"', 1),
 ]
