@@ -13,4 +13,4 @@ if [ "${1:-}" = "--audit" ]; then
     shift
     exec "$PY" -m paper_artifact.audit "$@"
 fi
-exec "$PY" -m paper_artifact.run "$@"
+exec "$PY" -m paper_artifact.report.run "$@"

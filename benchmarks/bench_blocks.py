@@ -24,12 +24,12 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from paper_artifact import experiments as E  # noqa: E402
-from paper_artifact.experiments_alloc_energy import FADING  # noqa: E402
+from paper_artifact.runs import experiments as E  # noqa: E402
+from paper_artifact.areas.fig_alloc_energy.experiments import FADING  # noqa: E402
 from paper_artifact.files import write_json  # noqa: E402
 from paper_artifact.methods import l4v  # noqa: E402
-from paper_artifact.provenance import speed_probe  # noqa: E402
-from paper_artifact.world import WorldConfig, sample_scenarios  # noqa: E402
+from paper_artifact.runs.provenance import speed_probe  # noqa: E402
+from paper_artifact.world.model import WorldConfig, sample_scenarios  # noqa: E402
 
 TIMING = ("train_seconds", "exec_seconds")
 

@@ -49,11 +49,11 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from paper_artifact import experiments as E  # noqa: E402
+from paper_artifact.runs import experiments as E  # noqa: E402
 from paper_artifact.files import ROOT, write_json  # noqa: E402
 from paper_artifact.methods import a2c, ddpg, dqn, ga_fitness, get, l4v  # noqa: E402
-from paper_artifact.nets import HIDDEN  # noqa: E402
-from paper_artifact.world import RowWorld, WorldConfig, obs_dim, sample_scenarios, step  # noqa: E402
+from paper_artifact.methods.nets import HIDDEN  # noqa: E402
+from paper_artifact.world.model import RowWorld, WorldConfig, obs_dim, sample_scenarios, step  # noqa: E402
 
 METHODS = ("l4v", "ga", "dqn", "a2c", "ddpg", "mpc", "tsp", "sca")
 # the shortened budgets of the achieved runs (quick: shorter still)

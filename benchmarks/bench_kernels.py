@@ -24,7 +24,7 @@ EXPERIMENT = "baselines_default"
 
 
 def compute(root: str, profile: str, methods: list) -> None:
-    from paper_artifact import experiments as ex
+    from paper_artifact.runs import experiments as ex
     ex.run(EXPERIMENT, profile, data_root=Path(root), methods=methods, progress=False, allow_dirty=True)
 
 
@@ -40,8 +40,9 @@ def main() -> int:
         return 0
     import pandas as pd
     import torch
-    from paper_artifact import experiments as ex, verify
-    from paper_artifact.provenance import record
+    from paper_artifact.runs import experiments as ex
+    from paper_artifact.report import verify
+    from paper_artifact.runs.provenance import record
     with tempfile.TemporaryDirectory(prefix="l4v-kernels-") as tmp:
         roots = {}
         for v in args.variants:

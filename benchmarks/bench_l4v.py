@@ -35,13 +35,12 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from paper_artifact.experiments import cpu_model  # noqa: E402
-from paper_artifact.experiments import provenance  # noqa: E402
+from paper_artifact.runs.experiments import cpu_model  # noqa: E402
+from paper_artifact.runs.experiments import provenance  # noqa: E402
 from paper_artifact.files import write_json  # noqa: E402
 from paper_artifact.methods import l4v  # noqa: E402
-from paper_artifact.nets import BatchedMLP, Tape  # noqa: E402
-from paper_artifact.world import (WorldConfig, closed_loop_rollout, obs_dim,  # noqa: E402
-                                  sample_scenarios)
+from paper_artifact.methods.nets import BatchedMLP, Tape  # noqa: E402
+from paper_artifact.world.model import WorldConfig, closed_loop_rollout, obs_dim, sample_scenarios
 
 PAPER_EXEC_MS = 53.0  # Table compute, on the paper's GPU
 

@@ -29,7 +29,7 @@ TRACES = 8     # float64 episode traces per agent (loss, return, length, ...): a
 
 def largest_group(method: str) -> list:
     """The shard files of the committed ``method`` group with the most agents."""
-    from paper_artifact import audit
+    from paper_artifact.report import audit
     best = max((u for u in audit.units() if u.shards[0].method == method),
                key=lambda u: (sum(s.n for s in u.shards), u.name))
     return [str(s.path(Path("."))) for s in best.shards]
@@ -39,9 +39,9 @@ def train(files: list, episodes: int) -> dict:
     """Train the group of shard ``files`` for ``episodes`` (in this process, which reads
     nothing else, so that its peak is the group's)."""
     import torch
-    from paper_artifact import experiments as ex
+    from paper_artifact.runs import experiments as ex
     from paper_artifact.methods.rl import replay
-    from paper_artifact.shard import run_group
+    from paper_artifact.runs.shard import run_group
     torch.set_num_threads(1)
     by_path = {str(s.path(Path("."))): s for e in ex.EXPERIMENTS for s in ex.shards(ex.get_experiment(e), "paper")}
     shards = [by_path[f] for f in files]
@@ -73,7 +73,7 @@ def main() -> int:
     if args.child:
         print(json.dumps(train(args.child, args.episodes)))
         return 0
-    from paper_artifact.provenance import record
+    from paper_artifact.runs.provenance import record
     rows = []
     for m in args.methods:
         out = subprocess.run([sys.executable, __file__, "--episodes", str(args.episodes), "--child", *largest_group(m)],

@@ -21,10 +21,10 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from paper_artifact.experiments import provenance  # noqa: E402
+from paper_artifact.runs.experiments import provenance  # noqa: E402
 from paper_artifact.files import atomic_write  # noqa: E402
 from paper_artifact.methods import get  # noqa: E402
-from paper_artifact.world import WorldConfig, sample_scenarios  # noqa: E402
+from paper_artifact.world.model import WorldConfig, sample_scenarios  # noqa: E402
 
 # Short slices of the paper budgets: enough work per call that timing is not noise.
 BUDGETS = {

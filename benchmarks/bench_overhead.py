@@ -48,14 +48,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_floor as BF  # noqa: E402
-from paper_artifact import experiments as E  # noqa: E402
-from paper_artifact import manifest  # noqa: E402
-from paper_artifact import world as W  # noqa: E402
+from paper_artifact.runs import experiments as E  # noqa: E402
+from paper_artifact.runs import manifest  # noqa: E402
+from paper_artifact.world import model as W  # noqa: E402
 from paper_artifact.files import ROOT, write_json  # noqa: E402
 from paper_artifact.methods import ddpg, dqn, get, l4v  # noqa: E402
 from paper_artifact.methods.rl import loop, replay  # noqa: E402
-from paper_artifact.nets import HIDDEN, RowAdam  # noqa: E402
-from paper_artifact.provenance import speed_probe  # noqa: E402
+from paper_artifact.methods.nets import HIDDEN, RowAdam  # noqa: E402
+from paper_artifact.runs.provenance import speed_probe  # noqa: E402
 
 EPISODES = {"full": 2, "quick": 1}      # DQN/DDPG training episodes per agent
 MISSION_RUNS = {"full": 30, "quick": 5}

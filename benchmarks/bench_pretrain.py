@@ -22,11 +22,11 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from paper_artifact import experiments as E  # noqa: E402
-from paper_artifact import shard as S  # noqa: E402
+from paper_artifact.runs import experiments as E  # noqa: E402
+from paper_artifact.runs import shard as S  # noqa: E402
 from paper_artifact.files import ROOT, write_json  # noqa: E402
 from paper_artifact.methods import l4v_zeroshot  # noqa: E402
-from paper_artifact.provenance import speed_probe  # noqa: E402
+from paper_artifact.runs.provenance import speed_probe  # noqa: E402
 
 NOT_BUDGET = ("train_noise", "eval_rollouts")   # solve's own arguments, not the pretraining's
 

@@ -36,12 +36,12 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from paper_artifact.experiments import provenance  # noqa: E402
+from paper_artifact.runs.experiments import provenance  # noqa: E402
 from paper_artifact.files import atomic_write  # noqa: E402
-from paper_artifact import nets  # noqa: E402
+from paper_artifact.methods import nets  # noqa: E402
 from paper_artifact.methods import ddpg, dqn  # noqa: E402
 from paper_artifact.methods.rl import loop, replay  # noqa: E402
-from paper_artifact.world import WorldConfig, sample_scenarios  # noqa: E402
+from paper_artifact.world.model import WorldConfig, sample_scenarios  # noqa: E402
 
 METHODS = {"dqn": dqn, "ddpg": ddpg}
 

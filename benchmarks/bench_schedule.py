@@ -14,7 +14,7 @@ On a shared machine the workers also compete with other load for the cores: the 
 average is recorded, and the sum of the parallel run's own shard times (against the serial
 sum) shows how much each shard slowed down.  The cost of the committed paper-profile shards
 (core-hours, critical path, simulated wall time on 2, 16 and 64 workers) is not stored
-here: ``paper_artifact.report`` generates it from the manifest into the README's schedule
+here: ``paper_artifact.report.tables`` generates it from the manifest into the README's schedule
 block, beside this measurement.  Results: ``benchmarks/results/bench_schedule.json``.
 """
 from __future__ import annotations
@@ -31,8 +31,8 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from paper_artifact import experiments as E  # noqa: E402
-from paper_artifact import schedule  # noqa: E402
+from paper_artifact.runs import experiments as E  # noqa: E402
+from paper_artifact.runs import schedule  # noqa: E402
 from paper_artifact.files import write_json  # noqa: E402
 
 

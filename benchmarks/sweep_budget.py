@@ -25,8 +25,8 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from paper_artifact import experiments as ex  # noqa: E402
-from paper_artifact import manifest  # noqa: E402
+from paper_artifact.runs import experiments as ex  # noqa: E402
+from paper_artifact.runs import manifest  # noqa: E402
 from paper_artifact.files import atomic_write  # noqa: E402
 
 

@@ -1,13 +1,13 @@
 """Reproducible artifact of "Learn for Variation: Efficient AAV Trajectory Learning
 through a Differentiable Wireless World Model" (L4V).
 
-Layers, bottom to top, each importing only its own and those below (the list that
-``tests/test_layers.py`` enforces): the world model (``world``, ``scenarios``, ``bounds``,
-``energy``, ``fleet``, ``obstacle``); files and provenance; ``nets``; ``solution``;
-``methods`` (one file per method, a registry) with the executable theory (``adjoint``);
-``experiments`` (specs, profiles, shards, pages, schedule); the measures of the claims
-(``measures`` and the per-figure modules); ``claims``, ``judge`` (every claim from the shards) and the reports; the figures
-and notebook helpers; ``run`` (renders the notebooks).
+Six wings, bottom to top, each importing only its own and those below (``tools/import_graph.py``
+checks it; ``tests/test_layers.py`` asserts it): ``world`` (the model, scenarios, energy, fleet,
+obstacle, faults, the lower bound, the scorer), ``methods`` (one file per algorithm, the
+batched nets, the registry), ``runs`` (specs, shards, the manifest, provenance, the executor),
+``claims`` (the claim type and registry, bands, statistics, records), ``areas`` (one module or
+folder per paper figure or table) and ``report`` (CLAIMS.md, the README's tables, verify, the
+render driver).  ``files`` (paths and atomic writes) sits below them all.
 """
 import os as _os
 from pathlib import Path as _Path
@@ -30,6 +30,6 @@ _os.environ.setdefault("ATEN_CPU_CAPABILITY", "avx2")
 if _os.environ.get("L4V_MKL_UNPINNED") != "1":
     _os.environ.setdefault("MKL_CBWR", "AVX2")
 
-from .world import WorldConfig, Scenarios, sample_scenarios  # noqa: E402,F401
+from paper_artifact.world.model import WorldConfig, Scenarios, sample_scenarios  # noqa: E402,F401
 
 __version__ = "0.1.0"

@@ -12,12 +12,12 @@ do not. So the same computation agrees only to rounding there, measured: L4V's f
 closed loop amplifies that rounding: its trajectories part, and a mission can end a slot earlier
 or later. The tests say so per case instead of skipping: exact where the instruction set is the
 one that promised it, to rounding (or for MPC to a slot) elsewhere. The rule and its tolerances
-are ``paper_artifact.verify``'s, so a reviewer's spot check and the tests accept the same.
+are ``paper_artifact.report.verify``'s, so a reviewer's spot check and the tests accept the same.
 """
 import pandas as pd
 import torch
 
-from paper_artifact.verify import BITWISE, ROW_ATOL, RTOL, tensors_close
+from paper_artifact.report.verify import BITWISE, ROW_ATOL, RTOL, tensors_close
 
 
 def frames_equal(a: pd.DataFrame, b: pd.DataFrame) -> None:

@@ -1,4 +1,4 @@
-"""Executable checks of the paper's Sec. IV (``paper_artifact.adjoint``), all in float64.
+"""Executable checks of the paper's Sec. IV (``paper_artifact.world.adjoint``), all in float64.
 
 * eqs. (closed_loop_adjoint)-(closed_loop_gradient) with explicit per-slot Jacobians equal
   plain BPTT and central finite differences (Proposition 1), and dropping either the
@@ -12,13 +12,12 @@ import math
 import pytest
 import torch
 
-from paper_artifact import adjoint as adj
+from paper_artifact.world import adjoint as adj
 from paper_artifact.methods import l4v
 from paper_artifact.methods.l4v import L4VPolicy
-from paper_artifact.nets import BatchedMLP
-from paper_artifact.world import (Scenarios, WorldConfig, closed_loop_rollout, completion_slots,
-                                  obs_dim, rollout, sample_channel_noise,
-                                  sample_scenarios)
+from paper_artifact.methods.nets import BatchedMLP
+from paper_artifact.world.model import (Scenarios, WorldConfig, closed_loop_rollout, completion_slots,
+                                        obs_dim, rollout, sample_channel_noise, sample_scenarios)
 
 torch.set_num_threads(1)
 F64 = torch.float64

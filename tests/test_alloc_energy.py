@@ -4,8 +4,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from paper_artifact import alloc_energy as ae, claims
-from paper_artifact import experiments as ex
+from paper_artifact.areas.fig_alloc_energy import alloc_energy as ae
+from paper_artifact.claims import registry as claims
+from paper_artifact.runs import experiments as ex
 
 
 def _alloc_table(learned, equal, K=4, rollouts=1):

@@ -7,8 +7,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from paper_artifact import attribution as at
-from paper_artifact import experiments as ex
+from paper_artifact.areas.attribution import attribution as at
+from paper_artifact.runs import experiments as ex
 
 
 def test_arms_that_equal_an_existing_shard_have_its_key():
@@ -92,7 +92,7 @@ def test_arms_option_names_a_bad_arm(capsys):
 
 
 def test_a_comparators_released_arm_is_one_line():
-    from paper_artifact.experiments_attribution import with_artifact_arms
+    from paper_artifact.areas.attribution.experiments import with_artifact_arms
     arms = with_artifact_arms({"GA": ("ga", {}), "A2C released": ("a2c", {"max_slots": 1000})})
     assert list(arms) == ["GA", "A2C", "A2C released"] and arms["A2C"] == ("a2c", {})
     assert at.artifact_arm("ga") == "GA" and at.artifact_arm("l4v") == "L4V"

@@ -9,7 +9,8 @@ import pandas as pd
 import pytest
 import torch
 
-from paper_artifact import audit, experiments as ex, pages
+from paper_artifact.report import audit
+from paper_artifact.runs import experiments as ex, pages
 
 torch.set_num_threads(1)
 
@@ -133,7 +134,7 @@ def test_a_difference_where_bits_were_promised_fails(committed, tmp_path):
 
 
 def test_kernels_this_cpu_lacks_make_another_sample_not_a_failure(committed, tmp_path, monkeypatch):
-    from paper_artifact import verify
+    from paper_artifact.report import verify
     monkeypatch.setattr(audit, "kernels_available", lambda: ("AVX2", "DEFAULT"))
     monkeypatch.setattr(verify, "kernels_available", lambda: ("AVX2", "DEFAULT"))
     data = _plant(committed, tmp_path, completion_slots=lambda c: c + 7, torch_kernels="AVX512")

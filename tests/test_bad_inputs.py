@@ -13,12 +13,15 @@ import pandas as pd
 import pytest
 import torch
 
-from paper_artifact import claims, claims_md, cli, files, manifest, report, run, schedule, verify
-from paper_artifact import experiments as ex
+from paper_artifact.claims import registry as claims
+from paper_artifact.report import claims as claims_md, tables as report, run, verify
+from paper_artifact.runs import cli, manifest, schedule
+from paper_artifact import files
+from paper_artifact.runs import experiments as ex
 from paper_artifact.methods import BUILTIN
 from paper_artifact.methods import get as method
 from paper_artifact.methods.rl.checkpoint import Checkpoint
-from paper_artifact.world import WorldConfig, sample_scenarios
+from paper_artifact.world.model import WorldConfig, sample_scenarios
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -252,7 +255,7 @@ def test_a_planted_checkpoint_beside_a_shard_stops_the_run_and_runs_nothing(tmp_
     monkeypatch.setattr(ex, "ROOT", tmp_path)
     assert ex.main([exp.name, "--profile", prof.name]) == 1
     err = [line for line in capsys.readouterr().err.splitlines() if "error" in line]   # below the progress bar
-    assert err == [f"python -m paper_artifact.experiments: error: checkpoint {ckpt} holds objects other than tensors "
+    assert err == [f"python -m paper_artifact.runs.experiments: error: checkpoint {ckpt} holds objects other than tensors "
                    "and plain data (it names getattr): not loaded; remove it to train from the start"]
     assert not marker.exists() and not ex.shards(exp, prof)[0].path(data).exists()
 
@@ -262,7 +265,7 @@ def test_a_checkpoint_holds_tensors_and_plain_data_only(tmp_path):
     with their shared parts shared (an optimiser's network is the network)."""
     import io
     from paper_artifact.methods.rl.checkpoint import pack
-    from paper_artifact.nets import BatchedMLP, RowAdam
+    from paper_artifact.methods.nets import BatchedMLP, RowAdam
     net = BatchedMLP(2, 3, 1, seed=0)
     opt = RowAdam(net, lr=1e-3)
     ck = Checkpoint(tmp_path / "s.ckpt")
@@ -368,7 +371,7 @@ def test_a_damaged_shard_in_compute_mode_is_one_line(tmp_path, monkeypatch, caps
     monkeypatch.setattr(ex, "run_group", lambda *a, **k: pytest.fail("work was started"))
     assert ex.main([EXP.name, "--profile", TINY.name]) == 1
     err = capsys.readouterr().err
-    _one_line(err, "python -m paper_artifact.experiments: error: shard ")
+    _one_line(err, "python -m paper_artifact.runs.experiments: error: shard ")
     assert f"{csv.parent.name}/{csv.name} is " in err       # damaged or unreadable: named, one line
 
 
@@ -383,7 +386,7 @@ def test_report_writes_nothing_from_missing_or_stale_inputs(tmp_path, monkeypatc
     # the committed data with one table's shard missing, and the execution record gone
     first = ex.shards(ex.get_experiment("baselines_default"), "paper")[0]
     monkeypatch.setattr(ex, "missing_shards", lambda name, *a, **k: [first] if name == "baselines_default" else [])
-    from paper_artifact import records
+    from paper_artifact.claims import records
     monkeypatch.setattr(records, "read_record", lambda *a, **k: None)
     problems = report.input_problems("paper")
     assert problems[0].startswith("baselines_default: 1 shard(s) not computed, e.g. paper/shards/")

@@ -79,7 +79,7 @@ def test_bench_pretrain_checks_it_timed_the_committed_pretraining(tmp_path, monk
 
 
 def test_bench_overhead_times_every_phase_of_a_mission_and_restores_what_it_patched(tmp_path):
-    from paper_artifact import world as W
+    from paper_artifact.world import model as W
     from paper_artifact.methods import l4v
     bench = _load("bench_overhead")
     before = (W.step, W.observe, W.feedback_loop, l4v.L4VPolicy.__dict__["__call__"])

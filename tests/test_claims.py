@@ -13,8 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from paper_artifact import claims, claims_md, experiments, guard, judge, report, run
-from paper_artifact.bands import AllWithin, AtMost, Holds, Near, Points, Ratio, Ratios
+from paper_artifact.claims import registry as claims, guard, judge
+from paper_artifact.report import claims as claims_md, tables as report, run
+from paper_artifact.runs import experiments
+from paper_artifact.claims.bands import AllWithin, AtMost, Holds, Near, Points, Ratio, Ratios
 
 
 def test_median_band_is_plus_minus_30_percent_and_cap_rule():
@@ -56,7 +58,7 @@ def test_a_compound_band_names_the_parts_outside_it():
     assert a1.outside({"K=4": 39.6, "K=8": 36.4}) == ["K=4 39.6 (paper 22)"]
     assert claims.get("A2").band.outside({"improved K=4": 5, "improved K=8": 4, "learned capped K=4": 1,
                                           "regressed K=8": 1}) == ["improved K=4 5 (paper 4)"]
-    from paper_artifact import evidence_report
+    from paper_artifact.report import evidence as evidence_report
     why = evidence_report.why(claims.get("R5"), "not reproduced", {"second": {}, "stats": {"here": {}}},
                               {"value": {"median": 63.0, "complete %": 100.0, "pretrain seconds": 3322.0,
                                          "rollout seconds": 0.044}})
@@ -105,7 +107,7 @@ DATA = Path(os.environ.get("L4V_TEST_DATA_ROOT", experiments.ROOT / "data"))
 
 
 def test_own_hypotheses_are_registered_apart_with_their_preregistered_bands():
-    from paper_artifact.bands import Percent
+    from paper_artifact.claims.bands import Percent
     assert [c.id for c in claims.OWN] == ["X1", "X2", "X3"]
     assert not {c.id for c in claims.OWN} & {c.id for c in claims.CLAIMS}
     assert claims.get("X1").band == Near(76.5) and claims.get("X2").band == Percent(35.0)
@@ -171,7 +173,7 @@ def test_report_for_another_profile_never_touches_the_committed_one(tmp_path):
 
 def test_readme_result_tables_are_current():
     """The result tables of the README and docs/ are generated (``python -m
-    paper_artifact.report``) from the committed shards and measurements; a hand-edited or
+    paper_artifact.report.tables``) from the committed shards and measurements; a hand-edited or
     stale table fails, and so does a block that went missing from its file."""
     assert {p.relative_to(experiments.ROOT).as_posix() for p in report.files("paper")} == \
         {"README.md", "docs/results.md", "docs/performance.md"}

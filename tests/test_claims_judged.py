@@ -11,8 +11,11 @@ from pathlib import Path
 
 import pytest
 
-from paper_artifact import area_l4v_default, claims, claims_md, experiments, guard, judge
-from paper_artifact.bands import Part
+from paper_artifact.areas.l4v_default import claims as area_l4v_default
+from paper_artifact.claims import registry as claims, guard, judge
+from paper_artifact.report import claims as claims_md
+from paper_artifact.runs import experiments
+from paper_artifact.claims.bands import Part
 from paper_artifact.files import ROOT, sha256_file
 
 PREREG = (ROOT / "reference" / "preregistration.md").read_text()
@@ -138,7 +141,8 @@ def test_band_widths_are_the_preregistered_ones():
     assert "within +-30 % of the paper's value" in table and "measured median >= 450" in table
     assert "+-15 percentage points" in table and "+-20 percentage points" in table
     assert "within a factor 2" in table and "within 0.02" in table
-    from paper_artifact import bands, claims_fig4, claims_stress, claims_structural
+    from paper_artifact.claims import (bands, fig4 as claims_fig4, stress as claims_stress, structural as
+                                       claims_structural)
     seen = set()
     for c in claims.CLAIMS + claims.OWN:
         b = c.band

@@ -6,10 +6,10 @@ import math
 import pytest
 import torch
 
-from paper_artifact import compute
-from paper_artifact import experiments as ex
+from paper_artifact.areas.tab_compute import compute
+from paper_artifact.runs import experiments as ex
 from paper_artifact import methods
-from paper_artifact.world import WorldConfig, closed_loop_rollout, completion_slots, sample_scenarios
+from paper_artifact.world.model import WorldConfig, closed_loop_rollout, completion_slots, sample_scenarios
 
 torch.set_num_threads(1)   # the bit-for-bit comparisons below assume one thread, like the shards
 EASY = WorldConfig(num_users=2, area_size=4.0)

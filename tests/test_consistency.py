@@ -1,7 +1,7 @@
 """Forged rows and laundering repairs, on copies of committed paper shards.
 
 A row edited and its checksum put into the manifest still disagrees with the trajectory
-saved beside it (``consistency``): ``python -m paper_artifact.manifest`` fails naming the
+saved beside it (``consistency``): ``python -m paper_artifact.runs.manifest`` fails naming the
 shard, the trial and the column.  A damaged manifest (not UTF-8, not CSV, junk rows, other
 columns, fewer entries than at git HEAD) is reported as such, and ``--add-missing`` adopts
 nothing from it, nor any shard whose rows disagree with their trajectories or whose commit
@@ -18,7 +18,7 @@ import pandas as pd
 import pytest
 import torch
 
-from paper_artifact import consistency, manifest
+from paper_artifact.runs import consistency, manifest
 
 torch.set_num_threads(1)
 ROOT = Path(__file__).resolve().parent.parent

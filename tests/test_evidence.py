@@ -6,7 +6,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from paper_artifact import area_attribution, bands, claims, evidence, evidence_report, forest, stats
+from paper_artifact.areas.attribution import claims as area_attribution, evidence
+from paper_artifact.claims import bands, registry as claims, stats
+from paper_artifact.report import evidence as evidence_report, forest
 
 
 def _sweep(settings: dict, param="eta") -> pd.DataFrame:
@@ -67,7 +69,7 @@ def test_the_shared_physical_setting_is_checked_row_by_row():
 
 
 def test_paper_reductions_come_from_the_released_medians():
-    from paper_artifact import sweeps
+    from paper_artifact.areas.sweeps import results as sweeps
     released = sweeps.released_summary()
     if released is None:
         pytest.skip("no released_summary.csv")

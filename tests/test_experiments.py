@@ -10,7 +10,8 @@ import pandas as pd
 import pytest
 import torch
 
-from paper_artifact import experiments as ex, judge
+from paper_artifact.runs import experiments as ex
+from paper_artifact.claims import judge
 from paper_artifact.files import atomic_write
 from .rounding import frames_equal, tensors_equal
 
@@ -166,7 +167,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def test_run_all_rejects_bad_arguments():
     for args in (["--profile", "bogus"], ["--frobnicate"], ["--only", "nope"]):
-        r = subprocess.run([sys.executable, "-m", "paper_artifact.run", *args], cwd=ROOT,
+        r = subprocess.run([sys.executable, "-m", "paper_artifact.report.run", *args], cwd=ROOT,
                            capture_output=True, text=True)
         assert r.returncode != 0
         assert len(r.stderr.strip().splitlines()) == 1 and "smoke, quick, paper" in r.stderr
@@ -193,7 +194,7 @@ def test_smoke_profile_renders_end_to_end(smoke_render):
     for name in ("fig_area_noise", "fig_density_gain", "tab_compute", "fig_traj"):
         assert (ROOT / "notebooks" / "executed" / "smoke" / f"{name}.html").stat().st_size > 10_000
     # every claim of this issue is measured, on complete data (smoke runs every method)
-    from paper_artifact import claims
+    from paper_artifact.claims import registry as claims
     for cid in [f"S{k}" for k in range(1, 16)] + ["T1", "T2", "T3", "T4", "P1", "P2", "P3", "H1", "H2", "V1"]:
         m = judge.measurement(cid, "smoke")
         assert m is not None and m["complete"], (cid, m)
@@ -216,7 +217,7 @@ def test_smoke_profile_renders_end_to_end(smoke_render):
 
 def test_failing_notebook_names_itself_and_the_cell(tmp_path):
     import nbformat
-    from paper_artifact import run
+    from paper_artifact.report import run
     nb = nbformat.v4.new_notebook()
     params = nbformat.v4.new_code_cell('profile = "smoke"')
     params.metadata["tags"] = ["parameters"]
@@ -312,7 +313,7 @@ def test_l4v_arms_that_differ_in_loss_weights_train_together_with_the_same_rows(
         assert all(tensors_equal(g["history"][k], a["history"][k]) for k in a["history"]), s.arm
     with pytest.raises(ValueError, match="row_weights may hold energy_gamma, smooth_beta, got 'lr'"):
         from paper_artifact.methods import l4v
-        from paper_artifact.world import WorldConfig, sample_scenarios
+        from paper_artifact.world.model import WorldConfig, sample_scenarios
         l4v.solve(sample_scenarios(WorldConfig(), 1, 0), WorldConfig(), seed=0, row_weights={"lr": [1.0]})
 
 
@@ -373,7 +374,7 @@ def test_values_option_picks_settings_by_number(monkeypatch, capsys):
     assert "--values ['L=7'] are not values of attribution" in capsys.readouterr().err
     # and the narrowed values are the settings that get shards (named worlds included)
     import dataclasses
-    from paper_artifact import shard
+    from paper_artifact.runs import shard
     narrowed = dataclasses.replace(ex.get_experiment("attribution"), values=("L=25",))
     assert {(s.value, s.world.area_size) for s in shard.shards(narrowed, "smoke")} == {("L=25", 25.0)}
 

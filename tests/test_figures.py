@@ -12,7 +12,11 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-from paper_artifact import bands, claims as registry, experiments as ex, notebook, pages, plots, run, sweep_page, sweeps
+from paper_artifact.claims import bands, registry
+from paper_artifact.runs import experiments as ex, pages
+from paper_artifact.areas import notebook, plots
+from paper_artifact.report import run
+from paper_artifact.areas.sweeps import page as sweep_page, results as sweeps
 
 EXECUTED = sorted((ex.ROOT / "notebooks" / "executed" / "paper").glob("*.ipynb"))
 
@@ -58,7 +62,7 @@ def test_executed_notebook_opens_with_its_provenance_and_reads_offline(path):
     first = next(o for c in nb.cells if c.cell_type == "code" and "parameters" not in c.metadata.get("tags", [])
                  and "injected-parameters" not in c.metadata.get("tags", []) for o in c.outputs)
     md = first["data"]["text/markdown"]
-    assert notebook.made_by(path.stem, "`") in md and "`paper`" in md
+    assert plots.made_by(path.stem, "`") in md and "`paper`" in md
     assert re.search(r"\| commit \| `[0-9a-f]{40}(\+modified)?` \|", md), md
     assert "| machine |" in md and "| mode |" in md and "| rendered |" in md
     html = path.with_suffix(".html").read_text()
@@ -121,7 +125,7 @@ def test_every_committed_figure_records_the_notebook_and_commit_that_made_it():
         path = ex.ROOT / rel
         meta = Image.open(path).text if path.suffix == ".png" else None
         pdf = path.read_bytes() if path.suffix == ".pdf" else b""
-        subject = f"{notebook.made_by(page)}, profile paper"
+        subject = f"{plots.made_by(page)}, profile paper"
         if meta is not None:
             assert meta["Subject"] == subject, (rel, meta.get("Subject"))
             assert re.fullmatch(r"commit [0-9a-f]{40}(\+modified)?", meta["Keywords"]), (rel, meta.get("Keywords"))
@@ -277,7 +281,7 @@ def _committed(loader, names):
 
 def test_fig4_is_the_papers_2x2_with_its_stated_values_marked():
     import matplotlib.pyplot as plt
-    from paper_artifact import alloc_energy as ae, alloc_figures
+    from paper_artifact.areas.fig_alloc_energy import alloc_energy as ae, figures as alloc_figures
     res = _committed(ae.load, ["alloc_paired", "energy_gamma"])
     fig = alloc_figures.figure(ae.pairs(res["alloc_paired"][0]), ae.energy_points(res["energy_gamma"][0]))
     titled = [ax for ax in fig.axes if ax.get_title()]
@@ -296,7 +300,7 @@ def test_fig4_is_the_papers_2x2_with_its_stated_values_marked():
 
 def test_fig6_has_the_papers_six_panels_in_one_figure_with_its_medians():
     import matplotlib.pyplot as plt
-    from paper_artifact import stress, stress_figures, structural as st
+    from paper_artifact.areas.fig_stress import stress, figures as stress_figures, structural as st
     res = _committed(stress.load, ["stress_deploy", "stress_beta"])
     sres = _committed(st.load, ["fleet", "fleet_wsep", "nofly", "zeroshot", "zeroshot_reference"])
     fig = stress_figures.figure(res["stress_deploy"][0], res["stress_beta"][0],
@@ -313,8 +317,8 @@ def test_fig6_has_the_papers_six_panels_in_one_figure_with_its_medians():
 
 def test_fig5_labels_each_path_with_the_papers_length():
     import matplotlib.pyplot as plt
-    from paper_artifact import area_fig_traj, trajfig
-    from paper_artifact.world import sample_scenarios
+    from paper_artifact.areas.fig_traj import claims as area_fig_traj, figure as trajfig
+    from paper_artifact.world.model import sample_scenarios
     exp = ex.get_experiment("baselines_default")
     table = ex.run(exp, "paper", compute=False, progress=False)
     if not len(table):
@@ -333,7 +337,7 @@ def test_fig5_labels_each_path_with_the_papers_length():
 def test_forest_tells_verdicts_by_shape_and_names_the_claims_it_leaves_out():
     import math
     import matplotlib.pyplot as plt
-    from paper_artifact import forest
+    from paper_artifact.report import forest
     assert len(set(forest.VERDICT_MARKERS.values())) == len(forest.VERDICT_COLORS)
     it = pd.DataFrame([{"claim": c, "label": c, "verdict": v, "x": 0.2, "lo": math.nan, "hi": math.nan,
                         "plo": math.nan, "phi": math.nan, "band_lo": -1.0, "band_hi": 1.0}
@@ -378,7 +382,8 @@ def test_executed_figure_and_table_cells_print_no_raw_dict(path):
 
 def test_the_paper_figures_draw_their_panels_without_data():
     import matplotlib.pyplot as plt
-    from paper_artifact import alloc_figures, stress_figures
+    from paper_artifact.areas.fig_alloc_energy import figures as alloc_figures
+    from paper_artifact.areas.fig_stress import figures as stress_figures
     empty = pd.DataFrame()
     figs = [alloc_figures.figure(empty, empty), alloc_figures.figure_extra(empty, empty, empty),
             stress_figures.figure(empty, empty, empty, empty, empty), stress_figures.figure_structural(empty, empty, empty),
@@ -390,7 +395,7 @@ def test_the_paper_figures_draw_their_panels_without_data():
 
 def test_fig4_keeps_capped_runs_on_the_sliver_and_the_papers_marks_inside_the_frame():
     import matplotlib.pyplot as plt
-    from paper_artifact import alloc_figures
+    from paper_artifact.areas.fig_alloc_energy import figures as alloc_figures
     p = pd.DataFrame({"K": [4, 4, 8], "scenario": [0, 1, 0], "rollout": 0, "completion_slots_a": [500, 500, 500],
                       "completion_slots_b": [500, 40, 500], "energy_a": [8000.0] * 3, "energy_b": [8000.0, 600, 8000],
                       "success_a": False, "success_b": [False, True, False], "lower_bound_a": 10, "lower_bound_b": 10,

@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 import torch
 
-from paper_artifact import fleet as F
-from paper_artifact.bounds import completion_lower_bound
+from paper_artifact.world import fleet as F
+from paper_artifact.world.bounds import completion_lower_bound
 from paper_artifact.methods import l4v, l4v_fleet
-from paper_artifact.solution import fleet_mission_metrics, mission_metrics
-from paper_artifact.world import (WorldConfig, closed_loop_rollout, completion_slots, evaluation_draws, fading,
-                                  observe, sample_scenarios, step)
+from paper_artifact.world.solution import fleet_mission_metrics, mission_metrics
+from paper_artifact.world.model import (WorldConfig, closed_loop_rollout, completion_slots, evaluation_draws,
+                                        fading, observe, sample_scenarios, step)
 
 FADING = WorldConfig(num_users=3, area_size=4.0, kappa=0.15, rician_k=6.0, horizon=80)
 

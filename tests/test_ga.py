@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import torch
 
-from paper_artifact.bounds import completion_lower_bound
+from paper_artifact.world.bounds import completion_lower_bound
 from paper_artifact.methods import ga
-from paper_artifact.world import (Scenarios, WorldConfig, completion_slots, rollout, sample_scenarios,
-                                  trial_generator)
+from paper_artifact.world.model import (Scenarios, WorldConfig, completion_slots, rollout, sample_scenarios,
+                                        trial_generator)
 
 from .resume import killed_then_resumed
 

@@ -16,8 +16,12 @@ import pandas as pd
 import pytest
 import torch
 
-from paper_artifact import area_l4v_default, claims, files, guard, judge, manifest, provenance, report, run
-from paper_artifact import experiments as ex
+from paper_artifact.areas.l4v_default import claims as area_l4v_default
+from paper_artifact.claims import registry as claims, guard, judge
+from paper_artifact import files
+from paper_artifact.runs import manifest, provenance
+from paper_artifact.report import tables as report, run
+from paper_artifact.runs import experiments as ex
 
 torch.set_num_threads(1)
 ROOT = Path(__file__).resolve().parent.parent
@@ -141,7 +145,7 @@ def test_the_committed_paper_shards_match_their_manifest():
 
 def test_concurrent_manifest_writers_lose_no_entry(tmp_path):
     """Processes adding entries at once: every one is listed (the lock and atomic rewrite)."""
-    code = ("import sys; from paper_artifact import manifest as m; from pathlib import Path\n"
+    code = ("import sys; from paper_artifact.runs import manifest as m; from pathlib import Path\n"
             "key = f'{int(sys.argv[2]):012x}'\n"
             "for i in range(20): m._add(Path(sys.argv[1]), 'test', [dict(file=f'x/{key}__trials{i}-{i}.csv', "
             "key=key, first=i, rows=1, csv_sha256='0' * 64, pt_sha256='0' * 64, "
@@ -314,7 +318,7 @@ def test_paper_shards_refuse_a_dirty_tree_before_any_work(tmp_path, monkeypatch)
 
 def test_the_commit_is_the_one_loaded_not_the_one_at_writing(tmp_path):
     """Captured at import: a commit made while a run computes is not credited with it."""
-    code = ("import subprocess, paper_artifact.provenance as p\n"
+    code = ("import subprocess, paper_artifact.runs.provenance as p\n"
             "before = p.git_commit()\n"
             "subprocess.run(['git', 'commit', '-q', '--allow-empty', '-m', 'later'], check=True)\n"
             "print(before == p.git_commit() and p.COMMIT != subprocess.run(['git', 'rev-parse', 'HEAD'], "
@@ -328,7 +332,7 @@ def test_the_commit_is_the_one_loaded_not_the_one_at_writing(tmp_path):
     r = subprocess.run([sys.executable, "-c", code], cwd=repo, env=env, capture_output=True, text=True)
     assert r.stdout.strip() == "True", r.stderr[-1000:]
     (repo / "untracked.txt").write_text("x")                   # untracked files are not dirty
-    r = subprocess.run([sys.executable, "-c", "import paper_artifact.provenance as p; print(p.DIRTY)"],
+    r = subprocess.run([sys.executable, "-c", "import paper_artifact.runs.provenance as p; print(p.DIRTY)"],
                        cwd=repo, env=env, capture_output=True, text=True)
     assert r.stdout.strip() == "False"
 
@@ -386,26 +390,26 @@ def test_only_the_sources_make_the_tree_dirty(tmp_path):
         subprocess.run(cmd, cwd=repo, check=True, env=env)
 
     def dirty():
-        r = subprocess.run([sys.executable, "-c", "import paper_artifact.provenance as p; print(p.DIRTY)"],
+        r = subprocess.run([sys.executable, "-c", "import paper_artifact.runs.provenance as p; print(p.DIRTY)"],
                            cwd=repo, env=env, capture_output=True, text=True)
         return r.stdout.strip()
     (repo / "data" / "record.json").write_text('{"rendered": 1}')     # an output, tracked
     assert dirty() == "False"
-    with open(repo / "paper_artifact" / "world.py", "a") as f:          # the code
+    with open(repo / "paper_artifact" / "world" / "model.py", "a") as f:          # the code
         f.write("\n# changed\n")
     assert dirty() == "True"
 
 
 def test_a_key_that_looks_like_a_number_is_read_as_text():
     # a hex key such as "1009353624e2" parses as 1.0e11 unless it is read as text
-    from paper_artifact.manifest import _parse
+    from paper_artifact.runs.manifest import _parse
     t = _parse(b"scenario,shard_key,git_commit\n0,1009353624e2,1234e5\n", "x.csv")
     assert t.shard_key.tolist() == ["1009353624e2"] and t.git_commit.tolist() == ["1234e5"]
 
 
 def test_a_stochastic_shard_has_one_row_per_trial_and_rollout():
     import pandas as pd
-    from paper_artifact.manifest import _problems
+    from paper_artifact.runs.manifest import _problems
     shard = next(s for s in ex.shards(ex.get_experiment("alloc_paired"), "smoke"))
     R = shard.options["eval_rollouts"]
     good = pd.DataFrame({"scenario": [i for i in range(shard.n) for _ in range(R)],

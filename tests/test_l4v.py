@@ -6,8 +6,8 @@ import pytest
 import torch
 
 from paper_artifact.methods import get, l4v
-from paper_artifact.nets import BatchedMLP, MaskedAdam, clip_grad_norm_per_scenario
-from paper_artifact.world import WorldConfig, obs_dim, sample_scenarios
+from paper_artifact.methods.nets import BatchedMLP, MaskedAdam, clip_grad_norm_per_scenario
+from paper_artifact.world.model import WorldConfig, obs_dim, sample_scenarios
 
 torch.set_num_threads(1)
 from .easy import EASY, assert_common_guarantees
@@ -116,7 +116,7 @@ def test_released_initialisation():
 def test_allocation_head_and_paper_loss_run():
     w = WorldConfig(num_users=2, area_size=4.0, kappa=0.15, rician_k=6.0)
     s = sample_scenarios(w, 2, seed=0)
-    from paper_artifact.world import sample_channel_noise
+    from paper_artifact.world.model import sample_channel_noise
     noise = sample_channel_noise(w, 2, w.horizon, seed=0)
     sol = l4v.solve(s, w, seed=0, max_updates=5, learn_allocation=True, loss="paper", noise=noise,
                     train_noise="fixed")
@@ -168,8 +168,8 @@ def test_a_rollout_that_half_finishes_in_its_last_training_slot(monkeypatch):
     # Nothing runs after the last slot, so nothing is dropped: the loss equals the
     # never-compacted rollout's bit for bit.
     from paper_artifact.methods import l4v_loss
-    from paper_artifact.nets import Tape
-    from paper_artifact.scenarios import Scenarios
+    from paper_artifact.methods.nets import Tape
+    from paper_artifact.world.scenarios import Scenarios
     w = WorldConfig(num_users=3, area_size=5.0)
     s = sample_scenarios(w, 16, seed=3)
     tiny = torch.full((8, 3), 1.01 * w.done_threshold / 3)     # served within one slot

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from paper_artifact.methods import l4v, l4v_loss
-from paper_artifact.world import WorldConfig, sample_scenarios
+from paper_artifact.world.model import WorldConfig, sample_scenarios
 
 from .easy import EASY
 
@@ -77,8 +77,8 @@ def test_vector_heading_has_no_seam():
 
 def test_vector_heading_changes_only_the_heading_head(scen):
     vec = l4v.solve(scen, EASY, seed=0, max_updates=3, heading="vector")
-    from paper_artifact.nets import BatchedMLP
-    from paper_artifact.world import obs_dim
+    from paper_artifact.methods.nets import BatchedMLP
+    from paper_artifact.world.model import obs_dim
     a = BatchedMLP(3, obs_dim(2), 2, seed=0)
     b = BatchedMLP(3, obs_dim(2), 3, seed=0)
     for k in range(3):                               # the trunk's initial weights are shared

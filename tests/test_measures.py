@@ -12,11 +12,18 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from paper_artifact import area_fig_traj, area_l4v_default, area_sweeps, area_tab_compute, claims
-from paper_artifact import area_fig_traj as M
-from paper_artifact import experiments as ex, run, theory, trajfig
-from paper_artifact.bands import Below, NearEach, Percent
-from paper_artifact.world import sample_scenarios
+from paper_artifact.areas.fig_traj import claims as area_fig_traj
+from paper_artifact.areas.l4v_default import claims as area_l4v_default
+from paper_artifact.areas.sweeps import claims as area_sweeps
+from paper_artifact.areas.tab_compute import claims as area_tab_compute
+from paper_artifact.claims import registry as claims
+from paper_artifact.areas.fig_traj import claims as M
+from paper_artifact.runs import experiments as ex
+from paper_artifact.report import run
+from paper_artifact.areas.l4v_default import theory
+from paper_artifact.areas.fig_traj import figure as trajfig
+from paper_artifact.claims.bands import Below, NearEach, Percent
+from paper_artifact.world.model import sample_scenarios
 
 matplotlib.use("Agg")
 

@@ -4,8 +4,7 @@ import pytest
 import torch
 
 from paper_artifact.methods import mpc
-from paper_artifact.world import (WorldConfig, sample_channel_noise,
-                                  sample_scenarios)
+from paper_artifact.world.model import WorldConfig, sample_channel_noise, sample_scenarios
 
 from .easy import EASY, EASY_SCENARIOS, assert_common_guarantees
 from .rounding import BITWISE
@@ -38,7 +37,7 @@ def test_a_single_solve_from_the_start_lowers_the_window_cost():
     w = WorldConfig()
     s = sample_scenarios(w, 6, seed=2)
     ctrl = mpc.MPCController(s, w, mpc.MPCConfig())
-    from paper_artifact.world import observe
+    from paper_artifact.world.model import observe
     rel = s.users - s.start.unsqueeze(1)
     ctrl(observe(s.start, rel, s.demand))
     assert (ctrl.window_last[:, 0] < ctrl.window_first[:, 0]).all()

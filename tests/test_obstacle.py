@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 import torch
 
-from paper_artifact import fleet as F
-from paper_artifact import obstacle
+from paper_artifact.world import fleet as F
+from paper_artifact.world import obstacle
 from paper_artifact.methods import l4v_nofly
-from paper_artifact.solution import fleet_mission_metrics
-from paper_artifact.world import WorldConfig
+from paper_artifact.world.solution import fleet_mission_metrics
+from paper_artifact.world.model import WorldConfig
 
 WORLD = WorldConfig(num_users=3, area_size=10.0, horizon=60)
 

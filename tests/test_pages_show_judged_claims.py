@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from paper_artifact import claims, judge, pages
+from paper_artifact.claims import registry as claims, judge
+from paper_artifact.runs import pages
 
 NOTEBOOKS = Path(__file__).resolve().parent.parent / "notebooks"
 # calls that would measure a claim outside judge.page
@@ -51,6 +52,6 @@ def test_every_claim_belongs_to_a_page_and_every_page_shows_claims():
 
 
 def test_the_check_can_fail():
-    tree = ast.parse("from paper_artifact import stress as s, judge\nclaims = s.notebook_claims(t, [], t, [])")
+    tree = ast.parse("from paper_artifact.areas.fig_stress import stress as s\nfrom paper_artifact.claims import judge\nclaims = s.notebook_claims(t, [], t, [])")
     assert not _shows_its_page(tree, "fig_stress") and "notebook_claims" in _names(tree)
     assert _shows_its_page(ast.parse("claims = judge.page('fig_stress', profile)"), "fig_stress")

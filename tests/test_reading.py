@@ -2,7 +2,7 @@
 at-a-glance table and a section per claim."""
 import re
 
-from paper_artifact import claims
+from paper_artifact.claims import registry as claims
 from paper_artifact.files import ROOT
 
 README = (ROOT / "README.md").read_text()
@@ -54,7 +54,8 @@ def test_summary_page_lists_every_figure_and_claim():
     """The gallery is the reproduction summary: every paper figure or table with its figures, its
     claims with their readings, links to its page; it names the commit it was generated from."""
     import html
-    from paper_artifact import pages, run
+    from paper_artifact.runs import pages
+    from paper_artifact.report import run
     out = ROOT / "notebooks" / "executed" / "paper"
     page = (out / "index.html").read_text()
     assert re.search(r"commit <code>[0-9a-f]{12}</code>", page)

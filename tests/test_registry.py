@@ -7,11 +7,15 @@ import matplotlib.pyplot as plt
 import pytest
 import torch
 
-from paper_artifact import compute, methods, plots, report, sweep_page, sweeps
-from paper_artifact import experiments as ex
+from paper_artifact.areas.tab_compute import compute
+from paper_artifact import methods
+from paper_artifact.areas import plots
+from paper_artifact.report import tables as report
+from paper_artifact.areas.sweeps import page as sweep_page, results as sweeps
+from paper_artifact.runs import experiments as ex
 from paper_artifact.methods.spec import Method, replay_executor, validate_config
-from paper_artifact.solution import Solution, check_budget, mission_metrics
-from paper_artifact.world import rollout
+from paper_artifact.world.solution import Solution, check_budget, mission_metrics
+from paper_artifact.world.model import rollout
 
 torch.set_num_threads(1)
 

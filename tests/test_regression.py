@@ -10,8 +10,8 @@ import pandas as pd
 import pytest
 import torch
 
-from paper_artifact import experiments as ex
-from paper_artifact.verify import ADDED, EXCLUDED, RECORDED
+from paper_artifact.runs import experiments as ex
+from paper_artifact.report.verify import ADDED, EXCLUDED, RECORDED
 
 from .rounding import BITWISE, frames_equal, tensors_equal
 

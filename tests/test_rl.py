@@ -16,10 +16,10 @@ from paper_artifact.methods.rl.checkpoint import Checkpoint
 from paper_artifact.methods.rl.env import MissionMDP, project_into_area
 from paper_artifact.methods.rl.loop import StopRule
 from paper_artifact.methods.rl.replay import ReplayBuffer, ScenarioStreams
-from paper_artifact.nets import BatchedMLP, RowAdam
-from paper_artifact.solution import METRIC_COLUMNS
-from paper_artifact.world import (Scenarios, WorldConfig, completion_slots, rollout, sample_scenarios,
-                                  service_rate)
+from paper_artifact.methods.nets import BatchedMLP, RowAdam
+from paper_artifact.world.solution import METRIC_COLUMNS
+from paper_artifact.world.model import (Scenarios, WorldConfig, completion_slots, rollout, sample_scenarios,
+                                        service_rate)
 
 torch.set_num_threads(1)
 EASY = WorldConfig(num_users=2, area_size=4.0)

@@ -9,8 +9,8 @@ import torch
 
 from paper_artifact.methods import a2c, ddpg
 from paper_artifact.methods.rl.loop import RELEASED_SLOTS, Training, score
-from paper_artifact.nets import BatchedMLP
-from paper_artifact.world import Scenarios, WorldConfig
+from paper_artifact.methods.nets import BatchedMLP
+from paper_artifact.world.model import Scenarios, WorldConfig
 
 torch.set_num_threads(1)
 # a weak channel: a mission takes hundreds of slots, so 500-slot episodes are truncated

@@ -7,7 +7,8 @@ import re
 import pytest
 import torch
 
-from paper_artifact import experiments as ex, pages, run, runlog
+from paper_artifact.runs import experiments as ex, pages, runlog
+from paper_artifact.report import run
 
 torch.set_num_threads(1)
 TINY = ex.Profile("test", trials=2, budgets={"l4v": {"max_updates": 3, "train_slots": 40}})
@@ -80,7 +81,7 @@ def test_runner_computes_before_rendering_and_not_with_no_compute(monkeypatch, t
     monkeypatch.setattr(ex, "run", lambda exp, profile, **kw: calls.append(("run", exp, profile)))
     monkeypatch.setattr(run, "render", lambda name, profile, **kw: calls.append(("render", name))
                         or ex.ROOT / "notebooks" / f"{name}.ipynb")
-    from paper_artifact import claims_md
+    from paper_artifact.report import claims as claims_md
     monkeypatch.setattr(claims_md, "write_report", lambda profile: [])
     monkeypatch.setattr(run, "write_index", lambda profile: ex.ROOT / "index.html")   # it reads every page's claims
     assert run.main(["--profile", "smoke", "--only", "fig_area_noise", "tab_compute"]) == 0
@@ -94,7 +95,7 @@ def test_runner_computes_before_rendering_and_not_with_no_compute(monkeypatch, t
     # with workers, every page's experiments first as one pool (then each page finds them cached);
     # the paper profile adds the attribution page's paper-only experiments
     monkeypatch.setattr(ex, "run_many", lambda names, profile, **kw: calls.append(("many", tuple(names), profile)))
-    from paper_artifact import report          # the paper profile's README tables and index: not rewritten here
+    from paper_artifact.report import tables as report          # the paper profile's README tables and index: not rewritten here
     monkeypatch.setattr(report, "blocks", lambda profile: {})
     monkeypatch.setattr(report, "write_all", lambda **kw: [])
     monkeypatch.setattr(run, "write_index", lambda profile: ex.ROOT / "index.html")

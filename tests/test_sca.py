@@ -5,8 +5,8 @@ import pytest
 import torch
 
 from paper_artifact.methods import sca, tsp
-from paper_artifact.world import (WorldConfig, fading, rollout, sample_channel_noise,
-                                  sample_scenarios, service_rate)
+from paper_artifact.world.model import (WorldConfig, fading, rollout, sample_channel_noise, sample_scenarios,
+                                        service_rate)
 
 from .easy import EASY, EASY_SCENARIOS, assert_common_guarantees
 

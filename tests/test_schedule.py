@@ -1,4 +1,4 @@
-"""The schedule simulation of measured shard times (paper_artifact.schedule) and the floor
+"""The schedule simulation of measured shard times (paper_artifact.runs.schedule) and the floor
 benchmark's arithmetic counts (benchmarks/bench_floor.py), on hand-checkable inputs."""
 import csv
 import importlib.util
@@ -9,8 +9,8 @@ import pandas as pd
 import pytest
 import torch
 
-from paper_artifact import manifest, runlog, schedule
-from paper_artifact.world import WorldConfig
+from paper_artifact.runs import manifest, runlog, schedule
+from paper_artifact.world.model import WorldConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -81,7 +81,7 @@ def test_schedule_block_states_the_manifests_numbers(tmp_path, monkeypatch):
     so its core-hours, critical path, long units and simulated wall times move with them."""
     import json
 
-    from paper_artifact import report
+    from paper_artifact.report import tables as report
     _manifest(tmp_path, [("tsp/a__trials0-9.csv", "a", "tsp", "base", 2.0),
                          ("dqn/d__trials0-9.csv", "d", "dqn", "base", 7200.0)])
     monkeypatch.setattr(schedule, "unmeasured", lambda root, profile: {"sweep_gain": 3})
@@ -233,8 +233,8 @@ def test_projected_borrows_the_nearest_measured_spec(tmp_path):
     block of its setting, then its setting with more options on, then its options elsewhere,
     then its setting's plain method, then the method), and none where its method has no
     measured shard; the README's sentence says so."""
-    from paper_artifact import experiments as ex
-    from paper_artifact import report
+    from paper_artifact.runs import experiments as ex
+    from paper_artifact.report import tables as report
 
     def shard(exp, method, setting, first=0, arm=None):
         return next(s for s in ex.shards(ex.get_experiment(exp), "paper") if s.method == method

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from paper_artifact import experiments as ex
+from paper_artifact.runs import experiments as ex
 from paper_artifact.files import try_lock
 
 from .test_experiments import EXP, TINY
@@ -16,19 +16,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 # one run of EXP into argv[1], noting every shard it computes in argv[2]; each group takes
 # at least 0.5 s so that the two runs overlap
-RUN = """
-import sys, time
-from paper_artifact import experiments as ex
-from tests.test_experiments import EXP, TINY
-real = ex.run_group
-def noted(group, **kw):
-    with open(sys.argv[2], "a") as f:
-        f.write("".join(f"{s.key} {s.first}\\n" for s in group))
-    time.sleep(0.5)
-    return real(group, **kw)
-ex.run_group, ex.LOCK_POLL = noted, 0.1
-ex.run(EXP, TINY, data_root=sys.argv[1], progress=False).to_csv(sys.argv[3], index=False)
-"""
+RUN = '\nimport sys, time\nfrom paper_artifact.runs import experiments as ex\nfrom tests.test_experiments import EXP, TINY\nreal = ex.run_group\ndef noted(group, **kw):\n    with open(sys.argv[2], "a") as f:\n        f.write("".join(f"{s.key} {s.first}\\n" for s in group))\n    time.sleep(0.5)\n    return real(group, **kw)\nex.run_group, ex.LOCK_POLL = noted, 0.1\nex.run(EXP, TINY, data_root=sys.argv[1], progress=False).to_csv(sys.argv[3], index=False)\n'
 
 
 def test_two_concurrent_runs_compute_each_shard_once(tmp_path):

@@ -10,8 +10,9 @@ import tomllib
 import yaml
 from packaging.specifiers import SpecifierSet
 
-from paper_artifact import claims_md, report, sweeps
-from paper_artifact.experiments import ROOT
+from paper_artifact.report import claims as claims_md, tables as report
+from paper_artifact.areas.sweeps import results as sweeps
+from paper_artifact.runs.experiments import ROOT
 
 # Run in a fresh interpreter with every file opened recorded (an audit hook); what the
 # figures, the claims report and the README/docs tables need must all come from inside
@@ -20,7 +21,8 @@ _PROBE = r"""
 import os, sys, tempfile
 opened = set()
 sys.addaudithook(lambda ev, args: opened.add(str(args[0])) if ev == "open" and isinstance(args[0], (str, bytes, os.PathLike)) else None)
-from paper_artifact import claims_md, report, sweep_page, sweeps
+from paper_artifact.report import claims as claims_md, tables as report
+from paper_artifact.areas.sweeps import page as sweep_page, results as sweeps
 assert sweeps.released_summary() is not None
 claims_md.report("paper"); report.blocks("paper")
 fig = sweep_page.figure(sweeps.load(["sweep_area"], "paper", compute=False), sweeps.released_summary(), "paper")

@@ -1,9 +1,9 @@
-"""Paired statistics (``paper_artifact.stats``): the interval, the counts, the test, the verdict."""
+"""Paired statistics (``paper_artifact.claims.stats``): the interval, the counts, the test, the verdict."""
 import numpy as np
 import pandas as pd
 import pytest
 
-from paper_artifact import stats
+from paper_artifact.claims import stats
 
 
 def test_paired_counts_reduction_and_a_clear_difference():

@@ -5,9 +5,9 @@ import pytest
 import torch
 
 from paper_artifact.methods import l4v, mpc, sca, tsp
-from paper_artifact.solution import mission_metrics
-from paper_artifact.world import (Scenarios, WorldConfig, closed_loop_rollout, evaluation_draws, fading,
-                                  rollout, sample_channel_noise, sample_scenarios)
+from paper_artifact.world.solution import mission_metrics
+from paper_artifact.world.model import (Scenarios, WorldConfig, closed_loop_rollout, evaluation_draws, fading,
+                                        rollout, sample_channel_noise, sample_scenarios)
 
 FADING = WorldConfig(num_users=2, area_size=4.0, kappa=0.15, rician_k=6.0, horizon=120)
 

@@ -10,11 +10,15 @@ import pandas as pd
 import pytest
 import torch
 
-from paper_artifact import claims, deploy, experiments as ex, experiments_stress as es, faults, stress
+from paper_artifact.claims import registry as claims
+from paper_artifact.world import deploy, faults
+from paper_artifact.runs import experiments as ex
+from paper_artifact.areas.fig_stress import experiments_stress as es, stress
+from paper_artifact.runs import deployment
 from paper_artifact import methods
 from paper_artifact.methods import l4v
-from paper_artifact.world import (WorldConfig, closed_loop_rollout, evaluation_draws, fading, observe,
-                                  rollout, sample_scenarios)
+from paper_artifact.world.model import (WorldConfig, closed_loop_rollout, evaluation_draws, fading, observe,
+                                        rollout, sample_scenarios)
 
 torch.set_num_threads(1)
 NOMINAL = WorldConfig(kappa=0.15, rician_k=6.0, horizon=80)
@@ -75,7 +79,7 @@ def test_no_observe_fn_is_bit_identical_to_the_true_observation():
     world, B = NOMINAL, 4
     sc = sample_scenarios(world, B, 0)
     eps = evaluation_draws(world, B, 1, 0)[:, 0]
-    from paper_artifact.nets import BatchedMLP
+    from paper_artifact.methods.nets import BatchedMLP
     policy = l4v.L4VPolicy(BatchedMLP(B, 3 * 4 + 2, 6, seed=0), world, learn_allocation=True)
     with torch.no_grad():
         a, acts_a = closed_loop_rollout(policy, sc, world, noise=eps)
@@ -134,7 +138,7 @@ def test_stress_experiments_share_the_nominal_set_and_name_their_training():
         exp = ex.get_experiment(name)
         trained = {s.key for n in exp.needs for s in ex.shards(ex.get_experiment(n), prof)}
         for s in ex.shards(exp, prof):
-            t = es.training_shard(s)
+            t = deployment.training_shard(s)
             assert t.key in trained, (name, s.arm)                     # its training runs first
             assert "deploy" not in t.options and t.world == s.world    # trained on the nominal channel
     d25 = ex.shards(ex.get_experiment("stress_deploy25"), prof)

@@ -4,8 +4,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from paper_artifact import claims, structural as st
-from paper_artifact import experiments as ex
+from paper_artifact.claims import registry as claims
+from paper_artifact.areas.fig_stress import structural as st
+from paper_artifact.runs import experiments as ex
 
 
 def _rows(arm, slots, value=None, **cols):
@@ -86,7 +87,7 @@ def test_zeroshot_measures_and_verdicts():
 
 def test_pretrain_timing_is_used_only_for_the_committed_shard_bit_for_bit(tmp_path):
     import json
-    from paper_artifact import shard
+    from paper_artifact.runs import shard
     assert st.pretrain_timing("smoke") is None
     assert st.pretrain_timing("paper", root=tmp_path) is None            # no benchmark record
     base = [s for s in shard.shards(ex.get_experiment("zeroshot"), "paper") if s.arm == "zero-shot"][0]
@@ -103,7 +104,7 @@ def test_pretrain_timing_is_used_only_for_the_committed_shard_bit_for_bit(tmp_pa
 
 
 def test_several_experiments_run_in_one_process_in_order(monkeypatch):
-    from paper_artifact import experiments as ex
+    from paper_artifact.runs import experiments as ex
     seen = []
     monkeypatch.setattr(ex, "run", lambda exp, profile, **kw: seen.append(exp.name) or pd.DataFrame(
         {"method": ["x"], "arm": [""], "value": [""], "completion_slots": [1]}))

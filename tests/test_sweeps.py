@@ -4,7 +4,7 @@ import itertools
 import pandas as pd
 import pytest
 
-from paper_artifact import sweeps
+from paper_artifact.areas.sweeps import results as sweeps
 
 
 def _table(medians: dict, param="area_size", rates=None):
@@ -113,7 +113,7 @@ def test_every_sweep_measures_its_claims():
                    "sweep_noise": {"lowest", "reduction", "monotone"}, "sweep_density": {"lowest", "reduction", "rate"},
                    "sweep_gain": {"monotone", "lowest", "reduction", "rate"}}
     # each declared sweep claim names one of them
-    from paper_artifact import area_sweeps
+    from paper_artifact.areas.sweeps import claims as area_sweeps
     assert {(c.reads[0], w) for c in area_sweeps.S for w in [area_sweeps._STATES[c.id][1]]} == \
         {(s, w) for s, ws in ids.items() for w in ws}
     with pytest.raises(ValueError, match="unknown sweep 'sweep_x'; valid: sweep_area"):

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from paper_artifact.methods import tsp
-from paper_artifact.world import Scenarios, WorldConfig, sample_scenarios
+from paper_artifact.world.model import Scenarios, WorldConfig, sample_scenarios
 
 from .easy import EASY, EASY_SCENARIOS, assert_common_guarantees
 
@@ -103,7 +103,7 @@ def test_noise_is_the_evaluation_draw():
     # planned on the mean channel, executed as the feedback rule on the draw (test_stochastic)
     w = WorldConfig(num_users=2, area_size=4.0, rician_k=3.0, kappa=0.5)
     s = sample_scenarios(w, 2, seed=3)
-    from paper_artifact.world import sample_channel_noise
+    from paper_artifact.world.model import sample_channel_noise
     noise = sample_channel_noise(w, 2, w.horizon, seed=3)
     m = tsp.solve(s, w, seed=0, noise=noise).metrics
     assert m.success.all() and (m.completion_slots >= m.lower_bound).all()

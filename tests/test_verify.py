@@ -1,10 +1,11 @@
-"""``python -m paper_artifact.verify``: recomputed shards are diffed row by row against
+"""``python -m paper_artifact.report.verify``: recomputed shards are diffed row by row against
 the committed ones; a planted difference is found, named, and fails the exit code."""
 import pandas as pd
 import pytest
 import torch
 
-from paper_artifact import experiments as ex, verify
+from paper_artifact.runs import experiments as ex
+from paper_artifact.report import verify
 
 torch.set_num_threads(1)
 ARGS = ["baselines_default", "--method", "tsp", "mpc", "--profile", "smoke"]
@@ -166,7 +167,7 @@ def test_a_shard_re_runs_with_the_kernels_it_recorded(committed, tmp_path, capsy
     pd.read_csv(path).assign(torch_kernels=other).to_csv(path, index=False)
     import subprocess
     import sys
-    out = subprocess.run([sys.executable, "-m", "paper_artifact.verify", "baselines_default", "--method", "tsp",
+    out = subprocess.run([sys.executable, "-m", "paper_artifact.report.verify", "baselines_default", "--method", "tsp",
                           "--profile", "smoke", "--data", str(tmp_path / "data")], capture_output=True, text=True,
                          cwd=ex.ROOT)
     assert f"restarting with ATEN_CPU_CAPABILITY={other.lower()}" in out.stderr

@@ -4,12 +4,11 @@ import math
 import pytest
 import torch
 
-from paper_artifact.bounds import completion_lower_bound
-from paper_artifact.energy import energy_per_slot, propulsion_power
-from paper_artifact.world import (
-    RowWorld, Scenarios, WorldConfig, closed_loop_rollout, completion_slots, fading, freeze_after_completion,
-    observe, rollout, sample_channel_noise, sample_scenarios, service_rate, step,
-)
+from paper_artifact.world.bounds import completion_lower_bound
+from paper_artifact.world.energy import energy_per_slot, propulsion_power
+from paper_artifact.world.model import (RowWorld, Scenarios, WorldConfig, closed_loop_rollout,
+                                        completion_slots, fading, freeze_after_completion, observe, rollout,
+                                        sample_channel_noise, sample_scenarios, service_rate, step)
 
 torch.set_num_threads(1)
 W = WorldConfig()

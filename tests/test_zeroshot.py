@@ -4,9 +4,9 @@ and a world with fewer users is fed through finished phantom users."""
 import pytest
 import torch
 
-from paper_artifact.experiments_structural import TEST20
+from paper_artifact.areas.fig_stress.experiments_structural import TEST20
 from paper_artifact.methods import l4v, l4v_zeroshot as zs
-from paper_artifact.world import WorldConfig, sample_channel_noise, sample_scenarios
+from paper_artifact.world.model import WorldConfig, sample_channel_noise, sample_scenarios
 
 WORLD = WorldConfig(num_users=2, area_size=4.0, kappa=0.15, rician_k=6.0, horizon=40)
 TINY = dict(pretrain_layouts=4, train_slots=20, pretrain_users=2, pretrain_area=4.0)

@@ -173,19 +173,19 @@ REDIRECTS = {"manifest": {("experiments", "EXPERIMENTS"): "specs", ("experiments
 # exact text edits (file, old, new, count) on the flat layout, before the moves
 TEXT_EDITS = [
     # plots names the notebook of a figure itself (made_by moves there)
-    ("paper_artifact/plots.py", "    from .notebook import made_by as source_of\n", "", 1),
-    ("paper_artifact/plots.py", "made_by = source_of(notebook) if notebook else", "by = made_by(notebook) if notebook else", 1),
-    ("paper_artifact/plots.py", '"Subject": f"{made_by}, profile {profile}"', '"Subject": f"{by}, profile {profile}"', 1),
+    ("paper_artifact/areas/plots.py", "    from .notebook import made_by as source_of\n", "", 1),
+    ("paper_artifact/areas/plots.py", "made_by = source_of(notebook) if notebook else", "by = made_by(notebook) if notebook else", 1),
+    ("paper_artifact/areas/plots.py", '"Subject": f"{made_by}, profile {profile}"', '"Subject": f"{by}, profile {profile}"', 1),
     # the paper's comparators from the method registry, not from the sweeps area
-    ("paper_artifact/stats.py", "    from .sweeps import COMPARATORS\n    against = tuple(against) if against is not None else COMPARATORS\n",
+    ("paper_artifact/claims/stats.py", "    from .sweeps import COMPARATORS\n    against = tuple(against) if against is not None else COMPARATORS\n",
      "    from .methods import names\n    against = tuple(against) if against is not None else names(\"comparators\")\n", 1),
-    ("paper_artifact/shard.py", "(``experiments_stress.pretrained``)", "(``experiments.pretrained``)", 1),
+    ("paper_artifact/runs/shard.py", "(``experiments_stress.pretrained``)", "(``experiments.pretrained``)", 1),
     # the areas add their experiments: specs imports no area
-    ("paper_artifact/specs.py", "from . import experiments_alloc_energy as _fig4\n"
+    ("paper_artifact/runs/specs.py", "from . import experiments_alloc_energy as _fig4\n"
                                 "from . import experiments_attribution as _attribution\n"
                                 "from . import experiments_stress as _stress\n"
                                 "from . import experiments_structural as _fig6s\n", "", 1),
-    ("paper_artifact/specs.py", "their own experiments from ``experiments_<area>.py``.",
+    ("paper_artifact/runs/specs.py", "their own experiments from ``experiments_<area>.py``.",
      "their own experiments: each ``experiments*`` module under ``areas/`` has a ``specs(Experiment)``.", 1),
 ]
 TEXT_EDITS += [

@@ -21,7 +21,7 @@ from __future__ import annotations
 import importlib
 from collections.abc import Mapping, Sequence
 
-from .spec import ROLES, Method
+from paper_artifact.methods.spec import ROLES, Method
 
 __all__ = ["Method", "ROLES", "BUILTIN", "VARIANTS", "METHODS", "registered", "get", "names", "register",
            "unregister", "Selection", "selection", "Attribute", "budgets_of"]

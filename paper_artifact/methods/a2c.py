@@ -58,13 +58,14 @@ from dataclasses import dataclass, replace
 import torch
 import torch.nn.functional as F
 
-from ..nets import BatchedMLP, RowAdam, clip_grad_norm_per_scenario, keep_rows, store_rows
-from ..solution import Solution, check_budget
-from ..world import Scenarios, WorldConfig, obs_dim
-from .rl.env import InArea, MissionMDP, observation, reset, step
-from .rl.loop import RELEASED_SLOTS, Training, make_rule, score
-from .rl.replay import ScenarioStreams
-from .spec import Method, check_outputs, validate_config
+from paper_artifact.methods.nets import (BatchedMLP, RowAdam, clip_grad_norm_per_scenario, keep_rows,
+                                         store_rows)
+from paper_artifact.world.solution import Solution, check_budget
+from paper_artifact.world.model import Scenarios, WorldConfig, obs_dim
+from paper_artifact.methods.rl.env import InArea, MissionMDP, observation, reset, step
+from paper_artifact.methods.rl.loop import RELEASED_SLOTS, Training, make_rule, score
+from paper_artifact.methods.rl.replay import ScenarioStreams
+from paper_artifact.methods.spec import Method, check_outputs, validate_config
 
 __all__ = ["A2CConfig", "A2CPolicy", "episode_loss", "discounted_returns", "solve"]
 

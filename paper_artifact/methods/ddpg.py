@@ -48,12 +48,12 @@ from dataclasses import dataclass, replace
 
 import torch
 
-from ..nets import BatchedMLP, RowAdam, clip_grad_norm_per_scenario, keep_rows
-from ..solution import Solution, check_budget
-from ..world import Scenarios, WorldConfig, obs_dim
-from .rl.env import InArea, stack_settings
-from .rl.loop import RELEASED_SLOTS, score, train_off_policy
-from .spec import Method, validate_config
+from paper_artifact.methods.nets import BatchedMLP, RowAdam, clip_grad_norm_per_scenario, keep_rows
+from paper_artifact.world.solution import Solution, check_budget
+from paper_artifact.world.model import Scenarios, WorldConfig, obs_dim
+from paper_artifact.methods.rl.env import InArea, stack_settings
+from paper_artifact.methods.rl.loop import RELEASED_SLOTS, score, train_off_policy
+from paper_artifact.methods.spec import Method, validate_config
 
 __all__ = ["DDPGConfig", "DDPGPolicy", "DDPGLearner", "solve", "solve_settings", "soft_update", "noise_after", "q_value"]
 

@@ -45,12 +45,12 @@ from dataclasses import dataclass, replace
 import torch
 import torch.nn.functional as F
 
-from ..nets import BatchedMLP, RowAdam, keep_rows, store_rows
-from ..solution import Solution, check_budget
-from ..world import Scenarios, WorldConfig, obs_dim
-from .rl.env import InArea, stack_settings
-from .rl.loop import score, train_off_policy
-from .spec import Method, check_outputs, validate_config
+from paper_artifact.methods.nets import BatchedMLP, RowAdam, keep_rows, store_rows
+from paper_artifact.world.solution import Solution, check_budget
+from paper_artifact.world.model import Scenarios, WorldConfig, obs_dim
+from paper_artifact.methods.rl.env import InArea, stack_settings
+from paper_artifact.methods.rl.loop import score, train_off_policy
+from paper_artifact.methods.spec import Method, check_outputs, validate_config
 
 __all__ = ["DQNConfig", "DQNPolicy", "DQNLearner", "epsilon_after", "solve", "solve_settings"]
 

@@ -83,12 +83,13 @@ from dataclasses import dataclass, fields, replace
 
 import torch
 
-from ..solution import Solution, check_budget, mission_metrics
-from ..world import Scenarios, WorldConfig, freeze_after_completion, rollout, trial_generator
-from .ga_fitness import (PENALTY, RELEASED_EVALUATION, FitnessChannel, fitness, fitness_reference,  # noqa: F401
-                         fitness_reference_released)
-from .rl.checkpoint import fingerprint
-from .spec import Method, replay_executor, validate_config
+from paper_artifact.world.solution import Solution, check_budget, mission_metrics
+from paper_artifact.world.model import (Scenarios, WorldConfig, freeze_after_completion, rollout,
+                                        trial_generator)
+from paper_artifact.methods.ga_fitness import (PENALTY, RELEASED_EVALUATION, FitnessChannel, fitness,
+                                               fitness_reference, fitness_reference_released)
+from paper_artifact.methods.rl.checkpoint import fingerprint
+from paper_artifact.methods.spec import Method, replay_executor, validate_config
 
 __all__ = ["GAConfig", "FitnessChannel", "RELEASED", "RELEASED_EVALUATION", "solve", "fitness",
            "fitness_reference", "fitness_reference_released", "smart_init", "crossover",
@@ -270,7 +271,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     B, P, G, dtype = len(scenarios), cfg.population, world.horizon, scenarios.dtype
     gens = [trial_generator(seed, first + i, "method") for i in range(B)]
     fp = None if checkpoint is None else fingerprint(
-        cfg, scenarios, world, cfg, seed, first, modules=("paper_artifact.methods.ga_fitness", "paper_artifact.world"))
+        cfg, scenarios, world, cfg, seed, first, modules=("paper_artifact.methods.ga_fitness", "paper_artifact.world.model"))
     saved = None if checkpoint is None else checkpoint.load(fp)
 
     t0 = time.perf_counter() - (saved["elapsed"] if saved else 0.0)

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import torch
 
-from ..world import WorldConfig, service_rate
+from paper_artifact.world.model import WorldConfig, service_rate
 
 __all__ = ["PENALTY", "FitnessChannel", "RELEASED_EVALUATION", "fitness", "fitness_reference",
            "fitness_reference_released"]

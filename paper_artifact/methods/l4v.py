@@ -22,7 +22,7 @@ ReLU, so it is only active outside the diamond |x| + |y| > L; it is reproduced a
 Repairs (options, off by default; the paper's L4V, which every claim uses, is the default)
 ------------------------------------------------------------------------------------------
 The comparators have released-faithful options; these are L4V's, for symmetry (the
-attribution study, ``paper_artifact.attribution``):
+attribution study, ``paper_artifact.areas.attribution.attribution``):
 
 - ``select="best"``: return the policy of the training rollout with the lowest completion
   time (ties: the lower training loss; the earliest on equal loss) instead of the policy
@@ -59,14 +59,14 @@ from dataclasses import dataclass, replace
 import pandas as pd
 import torch
 
-from ..nets import BatchedMLP
-from ..solution import Solution, check_budget, mission_metrics
-from ..world import (Scenarios, WorldConfig, closed_loop_rollout, evaluation_draws, obs_dim,
-                     sample_channel_noise, service_rate, step, trial_indices)
-from .l4v_loss import MIN_DROP, ROW_WEIGHTS, training_loss   # solve looks training_loss up here (tests replace it)
-from .l4v_train import optimizer, train, training_fading
-from .rl.checkpoint import fingerprint
-from .spec import Method, validate_config
+from paper_artifact.methods.nets import BatchedMLP
+from paper_artifact.world.solution import Solution, check_budget, mission_metrics
+from paper_artifact.world.model import (Scenarios, WorldConfig, closed_loop_rollout, evaluation_draws,
+                                        obs_dim, sample_channel_noise, service_rate, step, trial_indices)
+from paper_artifact.methods.l4v_loss import MIN_DROP, ROW_WEIGHTS, training_loss   # solve looks training_loss up here (tests replace it)
+from paper_artifact.methods.l4v_train import optimizer, train, training_fading
+from paper_artifact.methods.rl.checkpoint import fingerprint
+from paper_artifact.methods.spec import Method, validate_config
 
 __all__ = ["L4VConfig", "LOSS_PRESETS", "solve", "solve_blocks", "train", "training_loss", "L4VPolicy", "train_one_eager"]
 
@@ -256,8 +256,8 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
 
     fp = None if checkpoint is None else fingerprint(
         policy, scenarios, world, (cfg, loss, train_noise, init is not None, row_weights), seed, first,
-        modules=("paper_artifact.methods.l4v_loss", "paper_artifact.methods.l4v_train", "paper_artifact.nets",
-                 "paper_artifact.world", "paper_artifact.energy"))
+        modules=("paper_artifact.methods.l4v_loss", "paper_artifact.methods.l4v_train", "paper_artifact.methods.nets",
+                 "paper_artifact.world.model", "paper_artifact.world.energy"))
     updates, converged_at, history, train_seconds, marks = train(
         mlp, opt, rollout_loss, cfg, B, progress, checkpoint=checkpoint, fingerprint=fp, select=cfg.select,
         blocks=blocks)

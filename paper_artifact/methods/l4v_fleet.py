@@ -30,14 +30,14 @@ from dataclasses import dataclass, fields, replace
 import pandas as pd
 import torch
 
-from .. import fleet as F
-from .. import obstacle
-from ..nets import BatchedMLP
-from ..solution import Solution, fleet_mission_metrics
-from ..world import Scenarios, WorldConfig, trial_indices
-from .l4v import LOSS_PRESETS, L4VConfig, check_solve_args
-from .l4v_train import optimizer, train, training_fading
-from .spec import Method, variant_execute
+from paper_artifact.world import fleet as F
+from paper_artifact.world import obstacle
+from paper_artifact.methods.nets import BatchedMLP
+from paper_artifact.world.solution import Solution, fleet_mission_metrics
+from paper_artifact.world.model import Scenarios, WorldConfig, trial_indices
+from paper_artifact.methods.l4v import LOSS_PRESETS, L4VConfig, check_solve_args
+from paper_artifact.methods.l4v_train import optimizer, train, training_fading
+from paper_artifact.methods.spec import Method, variant_execute
 
 __all__ = ["FleetConfig", "FleetPolicy", "solve", "training_loss", "D_SEP"]
 

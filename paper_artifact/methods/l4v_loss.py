@@ -8,12 +8,12 @@ from typing import TYPE_CHECKING
 
 import torch
 
-from ..energy import energy_per_slot
-from ..nets import Tape
-from ..world import Scenarios, WorldConfig, observe, step
+from paper_artifact.world.energy import energy_per_slot
+from paper_artifact.methods.nets import Tape
+from paper_artifact.world.model import Scenarios, WorldConfig, observe, step
 
 if TYPE_CHECKING:
-    from .l4v import L4VConfig, L4VPolicy
+    from paper_artifact.methods.l4v import L4VConfig, L4VPolicy
 
 __all__ = ["training_loss", "ROW_WEIGHTS", "MIN_DROP"]
 

@@ -7,12 +7,12 @@ are scored with the hard collision indicator on every executed segment; a collid
 is a failure recorded at the horizon."""
 from __future__ import annotations
 
-from ..obstacle import ObstacleScenarios, sample_scenarios
-from ..solution import Solution
-from ..world import WorldConfig
-from . import l4v_fleet
-from .l4v import L4VConfig
-from .spec import Method, variant_execute
+from paper_artifact.world.obstacle import ObstacleScenarios, sample_scenarios
+from paper_artifact.world.solution import Solution
+from paper_artifact.world.model import WorldConfig
+from paper_artifact.methods import l4v_fleet
+from paper_artifact.methods.l4v import L4VConfig
+from paper_artifact.methods.spec import Method, variant_execute
 
 __all__ = ["solve", "sample_scenarios"]
 

@@ -8,8 +8,8 @@ import time
 
 import torch
 
-from ..nets import BatchedMLP, MaskedAdam, Tape, clip_grad_norm_per_scenario
-from ..world import fading
+from paper_artifact.methods.nets import BatchedMLP, MaskedAdam, Tape, clip_grad_norm_per_scenario
+from paper_artifact.world.model import fading
 
 __all__ = ["train", "optimizer", "training_fading"]
 

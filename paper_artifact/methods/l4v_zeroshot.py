@@ -33,14 +33,15 @@ from dataclasses import dataclass, replace
 import pandas as pd
 import torch
 
-from ..nets import BatchedMLP, MaskedAdam, Tape, clip_grad_norm_per_scenario
-from ..solution import Solution, check_budget, mission_metrics
-from ..world import (Scenarios, WorldConfig, closed_loop_rollout, evaluation_draws, fading, obs_dim, observe,
-                     sample_channel_noise, sample_scenarios, trial_indices)
-from . import l4v, l4v_loss
-from .l4v import L4VConfig, L4VPolicy
-from .l4v_train import _progress
-from .spec import Method, variant_execute
+from paper_artifact.methods.nets import BatchedMLP, MaskedAdam, Tape, clip_grad_norm_per_scenario
+from paper_artifact.world.solution import Solution, check_budget, mission_metrics
+from paper_artifact.world.model import (Scenarios, WorldConfig, closed_loop_rollout, evaluation_draws, fading,
+                                        obs_dim, observe, sample_channel_noise, sample_scenarios,
+                                        trial_indices)
+from paper_artifact.methods import l4v, l4v_loss
+from paper_artifact.methods.l4v import L4VConfig, L4VPolicy
+from paper_artifact.methods.l4v_train import _progress
+from paper_artifact.methods.spec import Method, variant_execute
 
 __all__ = ["ZeroShotConfig", "configs", "pretrain", "frozen_policy", "solve", "PRETRAIN_SEED"]
 

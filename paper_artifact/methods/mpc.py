@@ -49,9 +49,9 @@ from dataclasses import dataclass, replace
 
 import torch
 
-from ..solution import Solution, check_budget, mission_metrics
-from ..world import Scenarios, WorldConfig, closed_loop_rollout, rollout
-from .spec import Method, validate_config
+from paper_artifact.world.solution import Solution, check_budget, mission_metrics
+from paper_artifact.world.model import Scenarios, WorldConfig, closed_loop_rollout, rollout
+from paper_artifact.methods.spec import Method, validate_config
 
 __all__ = ["MPCConfig", "MPCController", "solve"]
 

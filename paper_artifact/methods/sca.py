@@ -68,10 +68,10 @@ import cvxpy as cp
 import numpy as np
 import torch
 
-from ..solution import Solution, check_budget, mission_metrics
-from ..world import Scenarios, WorldConfig, completion_slots
-from . import tsp
-from .spec import Method, replay_executor, validate_config
+from paper_artifact.world.solution import Solution, check_budget, mission_metrics
+from paper_artifact.world.model import Scenarios, WorldConfig, completion_slots
+from paper_artifact.methods import tsp
+from paper_artifact.methods.spec import Method, replay_executor, validate_config
 
 __all__ = ["SCAConfig", "SCAProblem", "solve", "rate_lower_bound", "positions_to_controls"]
 

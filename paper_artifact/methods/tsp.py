@@ -50,9 +50,10 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 import torch
 
-from ..solution import Solution, check_budget, mission_metrics
-from ..world import Rollout, Scenarios, WorldConfig, closed_loop_rollout, freeze_after_completion, rollout
-from .spec import Method, replay_executor, validate_config
+from paper_artifact.world.solution import Solution, check_budget, mission_metrics
+from paper_artifact.world.model import (Rollout, Scenarios, WorldConfig, closed_loop_rollout,
+                                        freeze_after_completion, rollout)
+from paper_artifact.methods.spec import Method, replay_executor, validate_config
 
 __all__ = ["TSPConfig", "solve", "held_karp", "brute_force_order", "path_length", "plan",
            "execute_plan"]

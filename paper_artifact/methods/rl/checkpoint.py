@@ -17,14 +17,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ...files import atomic_write
-from ...world import RowWorld, trial_indices
+from paper_artifact.files import atomic_write
+from paper_artifact.world.model import RowWorld, trial_indices
 
 __all__ = ["Checkpoint", "fingerprint", "TRAINING_MODULES", "pack", "unpack"]
 
 # the modules whose source makes a training step: a save is resumed only by the same code
 TRAINING_MODULES = ("paper_artifact.methods.rl.env", "paper_artifact.methods.rl.replay",
-                    "paper_artifact.methods.rl.loop", "paper_artifact.nets", "paper_artifact.world")
+                    "paper_artifact.methods.rl.loop", "paper_artifact.methods.nets", "paper_artifact.world.model")
 
 
 class Checkpoint:

@@ -23,7 +23,8 @@ from typing import NamedTuple
 
 import torch
 
-from ...world import RowWorld, Scenarios, WorldConfig, observe, step as world_step, trial_indices
+from paper_artifact.world.model import (RowWorld, Scenarios, WorldConfig, observe, step as world_step,
+                                        trial_indices)
 
 __all__ = ["project_into_area", "InArea", "stack_settings", "MissionMDP", "EnvState", "reset", "restart",
            "observation", "step"]

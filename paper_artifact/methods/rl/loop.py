@@ -34,12 +34,12 @@ from typing import Protocol
 
 import torch
 
-from ...nets import BatchedMLP, keep_rows, store_rows
-from ...solution import Solution, mission_metrics
-from ...world import WorldConfig, closed_loop_rollout, completion_slots, obs_dim
-from .checkpoint import Checkpoint, fingerprint
-from .env import InArea, MissionMDP, observation, reset, restart, step
-from .replay import ReplayBuffer, ScenarioStreams
+from paper_artifact.methods.nets import BatchedMLP, keep_rows, store_rows
+from paper_artifact.world.solution import Solution, mission_metrics
+from paper_artifact.world.model import WorldConfig, closed_loop_rollout, completion_slots, obs_dim
+from paper_artifact.methods.rl.checkpoint import Checkpoint, fingerprint
+from paper_artifact.methods.rl.env import InArea, MissionMDP, observation, reset, restart, step
+from paper_artifact.methods.rl.replay import ReplayBuffer, ScenarioStreams
 
 __all__ = ["StopRule", "make_rule", "Training", "OffPolicyLearner", "train_off_policy", "score",
            "RELEASED_SLOTS", "FLUSH_DENORMALS", "FLUSH_EXACT_ABOVE"]

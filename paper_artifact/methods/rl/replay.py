@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ...world import trial_indices
+from paper_artifact.world.model import trial_indices
 
 __all__ = ["ReplayBuffer", "ScenarioStreams"]
 

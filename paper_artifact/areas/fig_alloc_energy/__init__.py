@@ -1,0 +1,1 @@
+"""Fig. 4: allocation under fading and the energy weight."""

@@ -1,0 +1,1 @@
+"""Fig. 6: frozen deployment, the smoothness weight, the structural extensions."""

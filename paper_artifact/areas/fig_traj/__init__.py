@@ -1,0 +1,1 @@
+"""Fig. 5: one shared instance, every method's trajectory."""

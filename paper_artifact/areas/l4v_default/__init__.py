@@ -1,0 +1,1 @@
+"""Sec. VI-A and IV-V: the default configuration and the theory checks."""

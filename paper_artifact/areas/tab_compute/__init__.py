@@ -1,0 +1,1 @@
+"""Sec. VI-G: the compute table."""

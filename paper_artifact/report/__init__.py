@@ -1,0 +1,1 @@
+"""On top: CLAIMS.md, the README's tables, the forest plot, verify, the audit, the render driver."""
