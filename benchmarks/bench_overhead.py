@@ -1,5 +1,5 @@
 """Where the time goes beyond the compute floor: DQN's and DDPG's lockstep training slot and
-one L4V mission, phase by phase (issue 19's measured explanation of the gaps bench_floor shows).
+one L4V mission, phase by phase (the measured explanation of the gaps bench_floor shows).
 
     python benchmarks/bench_overhead.py [--quick] [--methods dqn ddpg l4v_mission] [--out FILE] [--reanalyse]
 

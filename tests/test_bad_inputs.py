@@ -235,7 +235,7 @@ def test_a_planted_checkpoint_runs_nothing_it_carries(tmp_path):
 
 
 def test_a_planted_checkpoint_beside_a_shard_stops_the_run_and_runs_nothing(tmp_path, monkeypatch, capsys):
-    """The issue's attack: a crafted ``.ckpt`` where a DQN group resumes, its header carrying
+    """The attack: a crafted ``.ckpt`` where a DQN group resumes, its header carrying
     the run's fingerprint (made constant here; anyone with the code can compute it)."""
     from paper_artifact.methods.rl import loop
     marker = tmp_path / "ran"

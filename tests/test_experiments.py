@@ -193,7 +193,7 @@ def test_smoke_profile_renders_end_to_end(smoke_render):
     assert measured["values"]["grad_check_max_rel_ad_vs_adjoint"] < 1e-8
     for name in ("fig_area_noise", "fig_density_gain", "tab_compute", "fig_traj"):
         assert (ROOT / "notebooks" / "executed" / "smoke" / f"{name}.html").stat().st_size > 10_000
-    # every claim of this issue is measured, on complete data (smoke runs every method)
+    # these claims are measured, on complete data (smoke runs every method)
     from paper_artifact.claims import registry as claims
     for cid in [f"S{k}" for k in range(1, 16)] + ["T1", "T2", "T3", "T4", "P1", "P2", "P3", "H1", "H2", "V1"]:
         m = judge.measurement(cid, "smoke")

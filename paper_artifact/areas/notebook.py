@@ -49,7 +49,8 @@ def provenance_text(notebook: str, profile: str, compute: bool) -> str:
             ("machine", f"{p['machine']}; Python {p['python']}, torch {p['torch']} "
                         f"({p['torch_threads']} thread(s)), pandas {p['pandas']}"),
             ("mode", mode)]
-    return "| provenance | |\n|---|---|\n" + "\n".join(f"| {k} | {v} |" for k, v in rows)
+    return pd.DataFrame(rows, columns=["provenance", ""]).to_markdown(index=False, tablefmt="github",
+                                                                     disable_numparse=True)
 
 
 def provenance(notebook: str, profile: str, compute: bool) -> None:

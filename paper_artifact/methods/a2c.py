@@ -62,6 +62,7 @@ from paper_artifact.methods.nets import (BatchedMLP, RowAdam, clip_grad_norm_per
                                          store_rows)
 from paper_artifact.world.solution import Solution, check_budget
 from paper_artifact.world.model import Scenarios, WorldConfig, obs_dim
+from paper_artifact.methods.rl.config import RewardStop
 from paper_artifact.methods.rl.env import InArea, MissionMDP, observation, reset, step
 from paper_artifact.methods.rl.loop import RELEASED_SLOTS, Training, make_rule, score
 from paper_artifact.methods.rl.replay import ScenarioStreams
@@ -71,8 +72,9 @@ __all__ = ["A2CConfig", "A2CPolicy", "episode_loss", "discounted_returns", "solv
 
 
 @dataclass(frozen=True)
-class A2CConfig:
-    """Hyperparameters, in one place; defaults are the paper's / the released code's."""
+class A2CConfig(RewardStop):
+    """Hyperparameters, in one place (the reward and stop rule: ``rl.config.RewardStop``); defaults
+    are the paper's / the released code's."""
 
     num_headings: int = 8          # headings k pi / 4 at speed v_max
     lr: float = 1e-3               # Adam
@@ -85,16 +87,6 @@ class A2CConfig:
     released_entropy: bool = False  # True: the released -pi(a) log pi(a) of the sampled action
     released_cap: bool = False     # True: the released 1000-slot episodes (training and execution)
     eval_greedy: bool = False      # False: evaluation samples, as released
-    reward_scale: float = 10.0     # reward = reward_scale * delivered ...
-    success_bonus: float = 100.0   # ... + bonus at completion ...
-    oob_penalty: float = 5.0       # ... - penalty for a move out of the area
-    cap_reward: bool = False       # True: count only what was really delivered
-    conv_min_episodes: int = 10    # released rule (rl.loop.StopRule)
-    conv_window: int = 10
-    conv_tol: float = 1e-3
-    conv_patience: int = 5
-    high_return: float = 2000.0
-    high_return_after: int = 100
 
     def __post_init__(self):
         validate_config(self, unit=("gamma",), may_be_inf=("high_return_after",),

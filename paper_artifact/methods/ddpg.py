@@ -51,6 +51,7 @@ import torch
 from paper_artifact.methods.nets import BatchedMLP, RowAdam, clip_grad_norm_per_scenario, keep_rows
 from paper_artifact.world.solution import Solution, check_budget
 from paper_artifact.world.model import Scenarios, WorldConfig, obs_dim
+from paper_artifact.methods.rl.config import RewardStop
 from paper_artifact.methods.rl.env import InArea, stack_settings
 from paper_artifact.methods.rl.loop import RELEASED_SLOTS, score, train_off_policy
 from paper_artifact.methods.spec import Method, validate_config
@@ -59,8 +60,9 @@ __all__ = ["DDPGConfig", "DDPGPolicy", "DDPGLearner", "solve", "solve_settings",
 
 
 @dataclass(frozen=True)
-class DDPGConfig:
-    """Hyperparameters, in one place; defaults are the paper's / the released code's."""
+class DDPGConfig(RewardStop):
+    """Hyperparameters, in one place (the reward and stop rule: ``rl.config.RewardStop``); defaults
+    are the paper's / the released code's."""
 
     actor_lr: float = 1e-3
     critic_lr: float = 2e-3
@@ -75,17 +77,7 @@ class DDPGConfig:
     grad_clip: float = 1.0        # global L2 norm, per scenario, both networks
     max_episodes: int = 2000
     max_slots: int = 500          # episode cap (released: 1000; see deviations)
-    reward_scale: float = 10.0    # reward = reward_scale * delivered ...
-    success_bonus: float = 100.0  # ... + bonus at completion ...
-    oob_penalty: float = 5.0      # ... - penalty for a move out of the area
-    cap_reward: bool = False      # True: count only what was really delivered
     released_cap: bool = False    # True: the released 1000-slot episodes (training and execution)
-    conv_min_episodes: int = 10   # released rule (rl.loop.StopRule)
-    conv_window: int = 10
-    conv_tol: float = 1e-3
-    conv_patience: int = 5
-    high_return: float = 2000.0
-    high_return_after: int = 100
 
     def __post_init__(self):
         validate_config(self, unit=("gamma", "target_tau", "noise_decay"), may_be_inf=("high_return_after",),

@@ -48,6 +48,7 @@ import torch.nn.functional as F
 from paper_artifact.methods.nets import BatchedMLP, RowAdam, keep_rows, store_rows
 from paper_artifact.world.solution import Solution, check_budget
 from paper_artifact.world.model import Scenarios, WorldConfig, obs_dim
+from paper_artifact.methods.rl.config import RewardStop
 from paper_artifact.methods.rl.env import InArea, stack_settings
 from paper_artifact.methods.rl.loop import score, train_off_policy
 from paper_artifact.methods.spec import Method, check_outputs, validate_config
@@ -56,8 +57,9 @@ __all__ = ["DQNConfig", "DQNPolicy", "DQNLearner", "epsilon_after", "solve", "so
 
 
 @dataclass(frozen=True)
-class DQNConfig:
-    """Hyperparameters, in one place; defaults are the paper's / the released code's."""
+class DQNConfig(RewardStop):
+    """Hyperparameters, in one place (the reward and stop rule: ``rl.config.RewardStop``); defaults
+    are the paper's / the released code's."""
 
     num_headings: int = 256       # discrete headings k 2 pi / 256 at speed v_max
     lr: float = 1e-3              # Adam
@@ -72,16 +74,7 @@ class DQNConfig:
     grad_value_clip: float = 1.0  # elementwise clip (released: value, not norm)
     max_episodes: int = 2000
     max_slots: int = 500          # training episode cap (evaluation: world.horizon)
-    reward_scale: float = 10.0    # reward = reward_scale * delivered ...
-    success_bonus: float = 100.0  # ... + bonus at completion ...
-    oob_penalty: float = 5.0      # ... - penalty for a move out of the area
-    cap_reward: bool = False      # True: count only what was really delivered
-    conv_min_episodes: int = 5    # released rule (rl.loop.StopRule)
-    conv_window: int = 10
-    conv_tol: float = 1e-3
-    conv_patience: int = 5
-    high_return: float = 2000.0   # also stop once the 10-episode mean return exceeds this
-    high_return_after: int = 100  # ... after this episode index (inf disables)
+    conv_min_episodes: int = 5    # released: the rule applies from the 5th episode
 
     def __post_init__(self):
         validate_config(self, unit=("gamma", "eps_start", "eps_end", "eps_decay"),

@@ -61,6 +61,7 @@ import torch
 from paper_artifact.runs import experiments as ex
 from paper_artifact.runs import deployment
 from paper_artifact.runs import pages
+from paper_artifact.report.tables import markdown
 from paper_artifact.report import verify
 from paper_artifact.runs.cli import Parser, positive_int
 from paper_artifact.files import ROOT, atomic_write
@@ -351,18 +352,14 @@ def summary(outcomes: list[Outcome], page_names=pages.NOTEBOOKS, with_shards=())
             + (f" (not: {', '.join(missing)}, whose cheapest unit does not fit)" if missing else ""))
 
 
-def _cell(text) -> str:
-    return str(text).replace("|", "\\|").replace("\n", " ")
-
-
 def write_report(path: Path, outcomes: list[Outcome], header: dict, page_names=pages.NOTEBOOKS,
                  with_shards=()) -> Path:
     """``audit-<seed>.md``: the header (what was run, where, how), a table row per shard,
     the differences beyond rounding, and the summary line; written whole or not at all."""
     lines = ["# Audit of the committed paper-profile shards", ""]
     lines += [f"* {k}: {v}" for k, v in header.items()]
-    lines += ["", "| # | role | page(s) | method | setting | trials | committed on | kernels | result | "
-              "seconds here (expected; committed) |", "|---|---|---|---|---|---|---|---|---|---|"]
+    lines.append("")
+    table = []
     i = 0
     notes = []
     for o in outcomes:
@@ -375,9 +372,10 @@ def write_report(path: Path, outcomes: list[Outcome], header: dict, page_names=p
                 result += f": {_side_by_side(r)}"
                 notes.append((i, s, r))
             kern = _kernels_cell(r.kernels) if r is not None else "-"
-            lines.append("| " + " | ".join(_cell(x) for x in (
-                i, o.role, ", ".join(u.pages), s.method, s.setting, f"{s.first}-{s.first + s.n - 1}", u.machine,
-                kern, result, f"{o.seconds:.0f} ({o.estimate:.0f}; {u.cost:.0f})")) + " |")
+            table.append([i, o.role, ", ".join(u.pages), s.method, s.setting, f"{s.first}-{s.first + s.n - 1}",
+                          u.machine, kern, result, f"{o.seconds:.0f} ({o.estimate:.0f}; {u.cost:.0f})"])
+    lines.append(markdown(table, ["#", "role", "page(s)", "method", "setting", "trials", "committed on", "kernels",
+                                  "result", "seconds here (expected; committed)"]))
     if notes:
         lines += ["", "## Differences beyond rounding", ""]
         for i, s, r in notes:

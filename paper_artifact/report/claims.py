@@ -19,6 +19,7 @@ from paper_artifact.claims import registry
 from paper_artifact.report import evidence as evidence_report
 from paper_artifact.claims.registry import READINGS, reading, verdict
 from paper_artifact.files import ROOT, atomic_write
+from paper_artifact.report.tables import markdown
 from paper_artifact.claims.judge import measurement
 
 __all__ = ["judged", "as_json", "report", "tally", "write_report", "main"]
@@ -105,10 +106,9 @@ def _section(r: dict) -> str:
                   + (f" (provisional; missing: {', '.join(m['missing'])})" if m.get("missing") else ""), ""]
     rows = [p for p in r["parts"]]
     if rows:
-        lines += ["| part | paper | measured | band | holds |", "|---|---|---|---|---|"]
-        lines += [f"| {_md(p.name)} | {_md(_fmt(p.paper))} | {_md(_fmt(p.measured))} | {_md(p.band)} | "
-                  f"{'-' if p.holds is None else ('yes' if p.holds else '**no**')} |" for p in rows]
-        lines.append("")
+        lines += [markdown([[p.name, _fmt(p.paper), _fmt(p.measured), p.band,
+                             "-" if p.holds is None else ("yes" if p.holds else "**no**")] for p in rows],
+                           ["part", "paper", "measured", "band", "holds"]), ""]
     if r["second"] not in ("", "–"):
         lines += [f"Against the released-faithful GA: {r['second']}.", ""]
     if r["why"]:
@@ -143,22 +143,18 @@ def report(profile: str = "paper", *, data_root=None) -> str:
             "Readings: " + "; ".join(f"{k} {len(v)}" for k, v in counts.items()) + ". The reading categories were "
             "added after the results ([`reference/preregistration.md`](reference/preregistration.md), "
             "2026-12-22); the bands and verdicts are the pre-registered ones.\n\n")
-    table = ["| id | claim | paper | measured | reading | details |", "|---|---|---|---|---|---|"]
-    for r in paper_rows:
+    def row(r, paper_width):
         c, m = r["claim"], r["m"]
-        got = "-" if m is None else _cut(_fmt(m["value"]) if not isinstance(m["value"], (int, float))
-                                         else _fmt(m["value"]), 100)
-        table.append(f"| {c.id} | {_md(_cut(c.statement, 100))} | {_md(_cut(c.paper, 40))} | {_md(got)} | "
-                     f"**{r['reading']}** | [{c.id}](#{_anchor(c.id)}) |")
+        got = "-" if m is None else _cut(_fmt(m["value"]), 100)
+        return [c.id, _cut(c.statement, 100), _cut(c.paper, paper_width), got, f"**{r['reading']}**",
+                f"[{c.id}](#{_anchor(c.id)})"]
+    table = markdown([row(r, 40) for r in paper_rows], ["id", "claim", "paper", "measured", "reading", "details"])
     own = [r for r in rows if r["claim"].own]
-    own_table = ["| id | hypothesis | target | measured | reading | details |", "|---|---|---|---|---|---|"]
-    own_table += [f"| {r['claim'].id} | {_md(_cut(r['claim'].statement, 100))} | {_md(r['claim'].paper)} | "
-                  f"{_md(_cut(_fmt(r['m']['value']) if r['m'] else '-', 100))} | **{r['reading']}** | "
-                  f"[{r['claim'].id}](#{_anchor(r['claim'].id)}) |" for r in own]
+    own_table = markdown([row(r, 100) for r in own], ["id", "hypothesis", "target", "measured", "reading", "details"])
     moves = (_root(data_root) / profile / "claims-moves.md")
     moved = f"\n## Moves from the previous baseline\n\n{moves.read_text()}" if moves.exists() else ""
-    return (head + "\n".join(table) + "\n" + moved + "\n## The artifact's own hypotheses (X1-X3)\n\nNot claims of the paper: "
-            "pre-registered by this artifact (bands fixed 2026-12-16).\n\n" + "\n".join(own_table) + "\n"
+    return (head + table + "\n" + moved + "\n## The artifact's own hypotheses (X1-X3)\n\nNot claims of the paper: "
+            "pre-registered by this artifact (bands fixed 2026-12-16).\n\n" + own_table + "\n"
             "\n## Claim by claim\n\n" + "\n".join(_section(r) for r in rows)
             + evidence_report.sections(ctx, profile, data_root=data_root))
 
@@ -173,10 +169,8 @@ def tally(profile: str = "paper", *, data_root=None) -> str:
                "fails": "a stated yes/no part does not hold",
                "within noise": "\"L4V lowest\" fails only on ties within the paired intervals",
                "incomplete": "a result it needs is missing", "no data": "nothing measured"}
-    lines = [f"| {len(paper_rows)} claims of the paper | n | which | means |", "|---|---|---|---|"]
-    for k, ids in _counts(paper_rows).items():
-        lines.append(f"| **{k}** | {len(ids)} | {', '.join(ids)} | {meaning[k]} |")
-    return "\n".join(lines) + "\n"
+    rows = [[f"**{k}**", len(ids), ", ".join(ids), meaning[k]] for k, ids in _counts(paper_rows).items()]
+    return markdown(rows, [f"{len(paper_rows)} claims of the paper", "n", "which", "means"]) + "\n"
 
 
 _START, _END = "<!-- claims:start -->", "<!-- claims:end -->"

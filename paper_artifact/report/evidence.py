@@ -21,6 +21,7 @@ from paper_artifact.areas.l4v_default import claims as area_l4v_default
 from paper_artifact.areas.sweeps import claims as area_sweeps, results as sweeps
 from paper_artifact.areas.attribution import attribution, evidence
 from paper_artifact.claims.registry import verdict
+from paper_artifact.report.tables import markdown
 from paper_artifact.claims.judge import cache_key
 
 __all__ = ["CLAIM_SWEEP", "ATTRIBUTION_SETTING", "context", "second_verdict", "second_cell", "why", "sections"]
@@ -172,10 +173,6 @@ def why(claim, verdict_here: str, ctx, measured: dict | None = None) -> str:
 # the sections after the claims table
 # ---------------------------------------------------------------------------
 
-def _md(text) -> str:
-    return str(text).replace("|", "\\|").replace("\n", " ")
-
-
 def _cells(r) -> list:
     if r is None:
         return ["–"] * 5
@@ -193,17 +190,16 @@ def _sweep_tables(ctx) -> str:
         rel = {} if rel is None or not len(rel) else {r["value"]: r for r in rel.to_dict("records")}
         ids = [c for c, s in CLAIM_SWEEP.items() if s == name and (c in evidence.LOWEST.values()
                                                                     or c in evidence.REDUCTION.values())]
-        lines = [f"**{name}** ({', '.join(ids)}; {_PARAM[name]}):\n",
-                 "| " + _PARAM[name] + " | L4V | strongest (here) | reduction [95 % CI] | L4V better/tie/worse | "
-                 "Wilcoxon p | L4V lowest? | strongest (released GA) | reduction [95 % CI] | better/tie/worse | p | "
-                 "L4V lowest? |", "|" + "---|" * 12]
+        rows = []
         for r in here.to_dict("records"):
             r2 = rel.get(r["value"])
             if r2 is not None and r2["missing"]:
                 r2 = {**r2, "lowest": f"{r2['lowest']} (without {', '.join(m.upper() for m in r2['missing'])})"}
-            lines.append("| " + " | ".join(_md(x) for x in [f"{r['value']:g}", f"{r['median_a']:g}", *_cells(r),
-                                                            *_cells(r2)]) + " |")
-        out.append("\n".join(lines) + "\n")
+            rows.append([f"{r['value']:g}", f"{r['median_a']:g}", *_cells(r), *_cells(r2)])
+        out.append(f"**{name}** ({', '.join(ids)}; {_PARAM[name]}):\n\n" + markdown(rows, [
+            _PARAM[name], "L4V", "strongest (here)", "reduction [95 % CI]", "L4V better/tie/worse", "Wilcoxon p",
+            "L4V lowest?", "strongest (released GA)", "reduction [95 % CI]", "better/tie/worse", "p",
+            "L4V lowest?"]) + "\n")
     return "\n".join(out)
 
 
@@ -211,13 +207,10 @@ def _repaired(ctx) -> str:
     t = ctx.get("repaired")
     if t is None or not len(t):
         return "No finished shards of the repaired L4V and the sweep at the attribution settings yet.\n"
-    rows = ["| setting | comparators | L4V arm | median | strongest | reduction [95 % CI] | better/tie/worse | "
-            "Wilcoxon p | L4V lowest? | paper |", "|" + "---|" * 10]
-    for r in t.to_dict("records"):
-        rows.append("| " + " | ".join(_md(x) for x in [r["setting"], evidence.REPAIRED_READINGS[r["reading"]][2],
-                                                        r["arm"],
-                                                        f"{r['median_a']:g}", *_cells(r),
-                                                        r["paper"]]) + " |")
+    rows = markdown([[r["setting"], evidence.REPAIRED_READINGS[r["reading"]][2], r["arm"], f"{r['median_a']:g}",
+                      *_cells(r), r["paper"]] for r in t.to_dict("records")],
+                    ["setting", "comparators", "L4V arm", "median", "strongest", "reduction [95 % CI]",
+                     "better/tie/worse", "Wilcoxon p", "L4V lowest?", "paper"])
     return ("At the attribution study's three settings, the paper's L4V (the claims' one) and the repaired L4V "
             f"(`{attribution.REPAIRED}`: the best training rollout's policy, the heading without the seam at ±π, "
             "no early stop) against the strongest paper comparator of the broad sweep there, paired on the "
@@ -225,7 +218,7 @@ def _repaired(ctx) -> str:
             "are the sweep's worlds and seed), as run here and with "
             "GA replaced by the released-faithful GA, and against only what the released code contains (no MPC). "
             "*paper*: the reduction the paper states there. The claims "
-            "keep the paper's L4V.\n\n" + "\n".join(rows) + "\n" + _mpc_note(t))
+            "keep the paper's L4V.\n\n" + rows + "\n" + _mpc_note(t))
 
 
 def _mpc_note(t) -> str:
@@ -251,9 +244,9 @@ def _same_setting(ctx) -> str:
     t = evidence.same_setting(ctx["data"])
     if not len(t):
         return "No finished shards at eta = 0.5 and sigma² = 0.2 yet.\n"
-    rows = ["| method | layouts | identical rows | median at eta = 0.5 | median at sigma² = 0.2 |", "|---|---|---|---|---|"]
-    rows += [f"| {r['method']} | {r['layouts']} | {r['identical']} | {r['median_eta_0.5']:g} | {r['median_sigma2_0.2']:g} |"
-             for r in t.to_dict("records")]
+    rows = markdown([[r["method"], r["layouts"], r["identical"], f"{r['median_eta_0.5']:g}",
+                      f"{r['median_sigma2_0.2']:g}"] for r in t.to_dict("records")],
+                    ["method", "layouts", "identical rows", "median at eta = 0.5", "median at sigma² = 0.2"])
     here = {n: ctx["stats"]["here"].get(n) for n in ("sweep_gain", "sweep_noise")}
     measured = []
     for label, (name, value, cid, paper) in evidence.PAPER_REDUCTIONS.items():
@@ -262,7 +255,7 @@ def _same_setting(ctx) -> str:
         released = evidence.paper_reduction_released(sweeps.released_summary(), sweeps.SWEEP_PARAM[name], value)
         stated = f"{paper:g} % (stated, {cid})" if paper is not None else \
             f"{_pct(released)} % (from its released medians; the top of {cid}'s 14-41 %)"
-        measured.append(f"| {label} | {stated} | {_pct(released)} % | {_interval(r[0]) if r else '–'} |")
+        measured.append([label, stated, f"{_pct(released)} %", _interval(r[0]) if r else "–"])
     ours = t[t.method != "ga (released-faithful)"]
     same = bool((ours.identical == ours.layouts).all())
     return ("The rate depends on eta / sigma² only, so eta = 0.5 (gain sweep, sigma² = 0.1) and sigma² = 0.2 "
@@ -270,30 +263,30 @@ def _same_setting(ctx) -> str:
             "success, delivered, rate, energy, path): " + ("**identical for every method run here**" if same else
                                                           "**not identical** (see the table)") +
             ". The released-faithful GA's fitness drops sigma², so for it they are two problems.\n\n"
-            + "\n".join(rows) + "\n\nThe paper's two reductions there, side by side:\n\n"
-            "| setting | paper | paper's released medians | measured here (L4V vs strongest) |\n|---|---|---|---|\n"
-            + "\n".join(measured) + "\n")
+            + rows + "\n\nThe paper's two reductions there, side by side:\n\n"
+            + markdown(measured, ["setting", "paper", "paper's released medians", "measured here (L4V vs strongest)"])
+            + "\n")
 
 
 def _power(ctx) -> str:
     t = evidence.power_table(ctx["data"])
     if not len(t):
         return "No finished power shards yet.\n"
-    rows = ["| sweep | setting | 10 layouts: vs | reduction [95 % CI] | L4V lowest? | all layouts: n | vs | "
-            "reduction [95 % CI] | better/tie/worse | Wilcoxon p | L4V lowest? |", "|" + "---|" * 11]
+    rows = []
     for r in t.to_dict("records"):
         ten = {k[:-3]: v for k, v in r.items() if k.endswith("_10")}
         full = {k[:-4]: v for k, v in r.items() if k.endswith("_all")}
-        rows.append("| " + " | ".join(_md(x) for x in [
-            r["sweep"], f"{_PARAM[r['sweep']]}={r['value']:g}", ten["against"].upper(), _interval(ten), ten["lowest"],
-            full["n"], full["against"].upper(), _interval(full), f"{full['better']}/{full['tie']}/{full['worse']}",
-            f"{full['wilcoxon_p']:.2g}", full["lowest"]]) + " |")
+        rows.append([r["sweep"], f"{_PARAM[r['sweep']]}={r['value']:g}", ten["against"].upper(), _interval(ten),
+                     ten["lowest"], full["n"], full["against"].upper(), _interval(full),
+                     f"{full['better']}/{full['tie']}/{full['worse']}", f"{full['wilcoxon_p']:.2g}", full["lowest"]])
+    rows = markdown(rows, ["sweep", "setting", "10 layouts: vs", "reduction [95 % CI]", "L4V lowest?", "all layouts: n",
+                           "vs", "reduction [95 % CI]", "better/tie/worse", "Wilcoxon p", "L4V lowest?"])
     return ("L4V against the stronger of GA and MPC (the paper comparators the power experiments run) at the "
             "default and both ends of each sweep, on the paper protocol's 10 layouts and on every layout computed "
             "so far (up to 50; only layouts every method has run are paired). The claims keep their 10-layout "
             "verdicts. \"L4V lowest?\" reads the interval of the reduction of the median; the Wilcoxon signed-rank "
             "p-value tests the layouts' paired differences, so a small p beside an interval that reaches 0 says "
-            "that L4V is shorter (or longer) on most layouts by margins that leave the medians within noise.\n\n" + "\n".join(rows) + "\n")
+            "that L4V is shorter (or longer) on most layouts by margins that leave the medians within noise.\n\n" + rows + "\n")
 
 
 def sections(ctx, profile: str = "paper", *, data_root=None) -> str:

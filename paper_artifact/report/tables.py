@@ -44,10 +44,11 @@ BLOCKS = {"default": "README.md", "sweeps": "docs/results.md", "compute": "docs/
 
 
 def markdown(rows: list[list], header: list) -> str:
-    """A GitHub-markdown table (pandas' ``to_markdown`` needs tabulate, not a dependency)."""
-    lines = ["| " + " | ".join(map(str, header)) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(map(str, r)) + " |" for r in rows]
-    return "\n".join(lines)
+    """A GitHub-markdown table of ``rows`` under ``header``, every cell as the text given (a
+    ``|`` inside a cell escaped, so it stays one cell)."""
+    cells = [[str(x).replace("|", "\\|").replace("\n", " ") for x in r] for r in rows]
+    head = [str(h).replace("|", "\\|") for h in header]
+    return pd.DataFrame(cells, columns=head).to_markdown(index=False, tablefmt="github", disable_numparse=True)
 
 
 def _g(x) -> str:

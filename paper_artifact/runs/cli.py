@@ -101,7 +101,11 @@ def check_scheduler(address: str, deadline: float | None = None) -> None:
     handshake message within ``deadline`` seconds of the connect (``SCHEDULER_DEADLINE``).
     A Dask server speaks first: an 8-byte little-endian length, then that many bytes;
     something else (an HTTP server, a silent port) would otherwise hang ``Client`` or make
-    it allocate whatever its first bytes read as a length."""
+    it allocate whatever its first bytes read as a length.  ``distributed.Client(address,
+    timeout=...)`` alone does not bound this (measured with distributed 2026.11.0: against an
+    HTTP server it raised MemoryError allocating 3.07 EiB, against a port that accepts and
+    stays silent it was still waiting after 60 s with timeout="3s"), so the handshake is read
+    here first, with its own deadline; the run then connects with ``Client``."""
     import socket
     import struct
     from urllib.parse import urlsplit

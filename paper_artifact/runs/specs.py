@@ -109,7 +109,7 @@ POWER_METHODS = _methods.selection("fast")      # minutes per setting, not hours
 
 EXPERIMENTS = {
     "l4v_default": Experiment("l4v_default", methods=("l4v",)),
-    # every method on the same 10 default-configuration layouts (the baselines issue)
+    # every method on the same 10 default-configuration layouts
     "baselines_default": Experiment("baselines_default", methods=ALL_METHODS),
     # The broad sweeps (Figs. area/noise and density/gain): one parameter varied at a time
     # around the default.  Values are written with the field's own type (10.0, not 10) so
@@ -142,7 +142,7 @@ SWEEPS = ("sweep_area", "sweep_noise", "sweep_density", "sweep_gain")
 # elitism (``GAConfig(fidelity="released")``), scored on the shared world model as every
 # method is, plus the released GA's own evaluation formula as an extra column
 # (``released_eval_slots``).  So every S-claim can be judged against GA as run here and
-# against GA as released (the attribution issue).
+# against GA as released (the attribution page).
 RELEASED_GA = {"ga": {"fidelity": "released", "released_scoring": True}}
 EXPERIMENTS.update({f"released_ga_{name[6:]}": dataclasses.replace(
     EXPERIMENTS[name], name=f"released_ga_{name[6:]}", methods=("ga",), options=RELEASED_GA) for name in SWEEPS})

@@ -1,6 +1,7 @@
 """What the reinforcement-learning baselines (``dqn``, ``a2c``, ``ddpg``; paper Sec. VI-B)
 share, each algorithm reading top to bottom in its own file on top of it:
 
+* ``config``: the reward and stopping rule the three share (``RewardStop``);
 * ``env``: the mission MDP as a pure batched step (released reward, moves cut at the area
   boundary), several settings stacked into one batch, and ``InArea`` to execute a policy
   under the rule it was trained in;
