@@ -8,9 +8,9 @@ set -uo pipefail
 source "$(dirname "$0")/tools/venv.sh"
 cd "$ROOT"
 # ./run_all.sh --audit [--minutes M] [--seed S] [--workers N]: re-compute a seeded random
-# sample of the committed paper-profile shards and compare them (python -m paper_artifact.audit)
+# sample of the committed paper-profile shards and compare them (python -m paper_artifact.report.audit)
 if [ "${1:-}" = "--audit" ]; then
     shift
-    exec "$PY" -m paper_artifact.audit "$@"
+    exec "$PY" -m paper_artifact.report.audit "$@"
 fi
 exec "$PY" -m paper_artifact.report.run "$@"

@@ -1,4 +1,4 @@
-"""The claim measures of ``paper_artifact.measures`` (S15, P1-P3, H1, H2, V1), the theory
+"""The claim measures of the areas' claims modules (S15, P1-P3, H1, H2, V1), the theory
 rows they read (``theory``), and Fig. 5 (``trajfig``).
 
 Each measure is checked on small hand-made rows whose answer is known (including rows

@@ -2,7 +2,7 @@
 time budget, with every page that has shards represented, and report it shard by shard.
 
     ./run_all.sh --audit [--minutes 10] [--seed S] [--workers 2]
-    python -m paper_artifact.audit --minutes 3 --seed 11
+    python -m paper_artifact.report.audit --minutes 3 --seed 11
 
 Units.  A unit is what is recomputed in one go: a committed shard, or, where its shard was
 trained in a group (its ``.pt`` names the group), the whole group, since a shard solved in
