@@ -93,6 +93,35 @@ def test_the_forged_row_fails_naming_the_shard_the_trial_and_the_column(data, ca
         manifest.verified_table(_shard(TSP), data)
 
 
+def test_an_extra_column_with_a_matching_checksum_is_refused(data, capsys):
+    """A column no code writes (added, its checksum put into the manifest) fails by name."""
+    path = data / "paper" / "shards" / TSP
+    t = pd.read_csv(path, keep_default_na=False, na_values=[""], dtype=manifest.TEXT_COLUMNS)
+    t["verified_by"] = "me"
+    t.to_csv(path, index=False, lineterminator="\n")
+    _relist(data, TSP, "csv_sha256", path)
+    code, _, err = _cli(data, capsys)
+    assert code == 1 and "column(s) 'verified_by' that no code writes for a tsp shard" in err
+    with pytest.raises(manifest.ShardError, match="column\\(s\\) 'verified_by' that no code writes"):
+        manifest.verified_table(_shard(TSP), data)
+
+
+def test_another_methods_column_is_refused(data):
+    """A real column, but of another method (GA's evaluation count in an L4V shard)."""
+    rel = SHARDS[1]
+    _relist(data, rel, "csv_sha256", _edit_row(data, rel, "fitness_evaluations", 7))
+    with pytest.raises(manifest.ShardError, match="'fitness_evaluations' that no code writes for a l4v shard"):
+        manifest.verified_table(_shard(rel), data)
+
+
+def test_every_committed_shard_holds_only_declared_columns():
+    from paper_artifact.runs.shard import columns_of
+    known = _known()
+    for rel, s in known.items():
+        cols = pd.read_csv(PAPER / "shards" / rel, nrows=0).columns
+        assert set(cols) <= columns_of(s), (rel, sorted(set(cols) - columns_of(s)))
+
+
 @pytest.mark.parametrize("column, value", [("success", False), ("delivered", 11.0), ("path_length", 3.0)])
 def test_every_re_derived_column_is_checked(data, column, value):
     rel = SHARDS[1]

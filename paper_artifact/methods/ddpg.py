@@ -240,4 +240,5 @@ def _execute(artifacts, scenarios, world, rows, **_):
 METHOD = Method(
     name="ddpg", label="DDPG", config=DDPGConfig, solve=solve, solve_settings=solve_settings, execute=_execute,
     role="comparator", trained=True, color="tab:purple", marker="D", fast=False, released_name="ddpg",
+    columns=("converged_at", "env_steps", "episodes"),
     budgets={"smoke": {"max_episodes": 2}, "quick": {"max_episodes": 8}}, paper_times=(3506.0, 0.111))

@@ -33,7 +33,7 @@ import torch
 from paper_artifact.world import fleet as F
 from paper_artifact.world import obstacle
 from paper_artifact.methods.nets import BatchedMLP
-from paper_artifact.world.solution import Solution, fleet_mission_metrics
+from paper_artifact.world.solution import FLEET_COLUMNS, Solution, fleet_mission_metrics
 from paper_artifact.world.model import Scenarios, WorldConfig, trial_indices
 from paper_artifact.methods.l4v import LOSS_PRESETS, L4VConfig, check_solve_args
 from paper_artifact.methods.l4v_train import optimizer, train, training_fading
@@ -226,5 +226,6 @@ METHOD = Method(
     name="l4v_fleet", label="L4V, M AAVs", config=L4VConfig, solve=solve,
     execute=variant_execute("l4v_fleet"), role="variant",
     trained=True, color="tab:cyan", marker="v", fast=False,
+    columns=("converged_at", "diverged", "diverged_at", *FLEET_COLUMNS),
     budgets={"smoke": {"max_updates": 10, "train_slots": 100}, "quick": {"max_updates": 80}})
 

@@ -8,7 +8,7 @@ is a failure recorded at the horizon."""
 from __future__ import annotations
 
 from paper_artifact.world.obstacle import ObstacleScenarios, sample_scenarios
-from paper_artifact.world.solution import Solution
+from paper_artifact.world.solution import FLEET_COLUMNS, Solution
 from paper_artifact.world.model import WorldConfig
 from paper_artifact.methods import l4v_fleet
 from paper_artifact.methods.l4v import L4VConfig
@@ -35,5 +35,6 @@ METHOD = Method(
     name="l4v_nofly", label="L4V, no-fly region", config=L4VConfig, solve=solve,
     execute=variant_execute("l4v_nofly"), role="variant",
     trained=True, color="tab:olive", marker="X", fast=False,
+    columns=("converged_at", "diverged", "diverged_at", *FLEET_COLUMNS),
     budgets={"smoke": {"max_updates": 10, "train_slots": 100}, "quick": {"max_updates": 80}})
 

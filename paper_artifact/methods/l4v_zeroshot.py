@@ -208,5 +208,7 @@ METHOD = Method(
     name="l4v_zeroshot", label="L4V, zero-shot", config=ZeroShotConfig, solve=solve,
     execute=variant_execute("l4v_zeroshot"), role="variant",
     trained=True, color="tab:pink", marker="*", fast=False,
+    columns=("converged_at", "diverged", "diverged_at", "finetune", "pretrain_batch", "pretrain_layouts",
+             "pretrain_seconds", "pretrain_updates"),
     budgets={"smoke": {"pretrain_layouts": 32, "train_slots": 100}, "quick": {"pretrain_layouts": 320}})
 

@@ -273,4 +273,5 @@ def _progress(total, enabled):
 METHOD = Method(
     name="sca", label="SCA", config=SCAConfig, solve=solve, execute=replay_executor, role="extra",
     trained=False, color="tab:olive", marker="*", fast=True,
+    columns=("best_iterate", "sca_horizon", "start_completion"),
     budgets={"smoke": {"max_iters": 3}, "quick": {"max_iters": 5}})

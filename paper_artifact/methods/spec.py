@@ -42,7 +42,8 @@ class Method:
     hours (it gets the extra layouts of the power experiments).  ``budgets``: profile name
     -> budget overrides (``smoke``, ``quick``; the defaults are the paper's).
     ``paper_times``: the paper's compute table, (solve, execution) seconds per scenario
-    (None where the paper gives none).  ``released_name``: its name in the paper's
+    (None where the paper gives none).  ``columns``: the metric columns its rows carry beyond
+    ``solution.METRIC_COLUMNS`` (a shard's table may hold no other).  ``released_name``: its name in the paper's
     released results."""
 
     name: str
@@ -62,6 +63,7 @@ class Method:
     budgets: dict = field(default_factory=dict)
     paper_times: tuple | None = None
     released_name: str | None = None
+    columns: tuple = ()
 
     def __post_init__(self):
         if not (isinstance(self.name, str) and self.name.isidentifier() and self.name.islower()):

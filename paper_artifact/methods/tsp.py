@@ -227,4 +227,4 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
 
 METHOD = Method(
     name="tsp", label="TSP", config=TSPConfig, solve=solve, execute=replay_executor, role="extra",
-    trained=False, color="tab:gray", marker="h", fast=True)
+    trained=False, color="tab:gray", marker="h", fast=True, columns=("tour_length",))

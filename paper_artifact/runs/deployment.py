@@ -1,10 +1,11 @@
 """Deployment shards: a shard whose options carry ``deploy`` executes the trained policies of
 its training shard (or a planner) frozen under that condition (``deploy.py``)."""
 from __future__ import annotations
+
 import dataclasses
 
-
 TRAINED = ("l4v",)          # methods whose deployment executes trained weights
+COLUMNS = ("training_shard",)   # what a deployment shard's rows add to the deployed rollout's
 
 
 def deploys(shard) -> bool:
@@ -35,5 +36,5 @@ def solve(shard, scenarios, world, *, pretrained: dict | None, seed: int, first:
     policy = policy_from_state(trained["policy_state"], world, learn_allocation=allocates, dtype=scenarios.dtype)
     sol = _deploy.deploy_policy(policy, scenarios, world, deploy, seed=seed, first=first, rollouts=eval_rollouts,
                                 allocation="free" if allocates else "equal", updates=trained["updates"])
-    sol.metrics["training_shard"] = training_shard(shard).key      # where the weights came from
+    sol.metrics["training_shard"] = training_shard(shard).key      # where the weights came from (COLUMNS)
     return sol

@@ -44,6 +44,7 @@ import pandas as pd
 
 from paper_artifact.files import atomic_write, sha256_file
 from paper_artifact.files import ROOT
+from paper_artifact.runs.shard import columns_of
 
 __all__ = ["ShardError", "COLUMNS", "INPUTS", "manifest_path", "entries", "check", "verified_table",
            "record", "add_missing", "verify_all", "note_file", "changed_inputs"]
@@ -204,6 +205,9 @@ def _problems(shard, table: pd.DataFrame) -> list[str]:
     keys = set(table["shard_key"].astype(str)) if "shard_key" in table else set()
     if keys != {shard.key}:
         out.append(f"shard_key {sorted(keys)}, expected {shard.key}")
+    unknown = [c for c in table.columns if c not in columns_of(shard)]
+    if unknown:
+        out.append(f"column(s) {', '.join(map(repr, unknown))} that no code writes for a {shard.method} shard")
     return out
 
 

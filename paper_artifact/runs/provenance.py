@@ -16,7 +16,7 @@ from pathlib import Path
 
 from paper_artifact.files import ROOT
 
-__all__ = ["ROOT", "SOURCES", "COMMIT", "DIRTY", "git_commit", "source_commit", "sources_dirty", "cpu_model", "machine", "machines", "record",
+__all__ = ["RECORD_KEYS", "ROOT", "SOURCES", "COMMIT", "DIRTY", "git_commit", "source_commit", "sources_dirty", "cpu_model", "machine", "machines", "record",
            "kernels", "kernels_available", "blas", "speed_probe"]
 
 SOURCES = ("paper_artifact", ":(glob)notebooks/*.ipynb", "environment.lock", "pyproject.toml")
@@ -117,8 +117,12 @@ def blas() -> str:
     return out + f", MKL_CBWR={os.environ.get('MKL_CBWR', 'unset')}"
 
 
+# what ``record`` gives, and what records of earlier versions of it gave
+RECORD_KEYS = ("git_commit", "python", "torch", "numpy", "pandas", "machine", "torch_threads", "torch_kernels", "blas")
+
+
 def record() -> dict:
-    """What every result row and measurement carries."""
+    """What every result row and measurement carries (``RECORD_KEYS``)."""
     import numpy
     import pandas as pd
     import torch

@@ -30,11 +30,12 @@ from paper_artifact import methods as _methods
 from paper_artifact.runs import provenance as _prov
 from paper_artifact.runs import runlog
 from paper_artifact.methods.rl.checkpoint import Checkpoint
-from paper_artifact.world.solution import on_held_out_draws
+from paper_artifact.world import deploy as _deploy
+from paper_artifact.world.solution import METRIC_COLUMNS, on_held_out_draws
 from paper_artifact.runs.specs import Experiment, Profile, get_profile
 from paper_artifact.world.model import RowWorld, WorldConfig, sample_scenarios
 
-__all__ = ["Shard", "shards", "GROUP", "groups", "run_shard", "run_group", "CHECKPOINT_SECONDS", "checkpoint_path"]
+__all__ = ["Shard", "ROW_COLUMNS", "columns_of", "shards", "GROUP", "groups", "run_shard", "run_group", "CHECKPOINT_SECONDS", "checkpoint_path"]
 
 
 @dataclass(frozen=True)
@@ -205,6 +206,22 @@ def run_group(group: list[Shard], progress: bool = False, checkpoint: Path | str
         if ckpt is not None:
             artifacts["resumed"] = ckpt.resumed
         out.append((table, artifacts))
+    return out
+
+
+# what ``_result`` adds to every row, beside the world's fields and the provenance record
+ROW_COLUMNS = ("method", "param", "value", "arm", "profile", "seed", "budget", "options", "shard_key",
+               "shard_wall_seconds", "started_utc")
+
+
+def columns_of(shard: Shard) -> set:
+    """Every column a row of ``shard`` may carry: the scorer's metrics, its method's own
+    (``Method.columns``), a deployment's, the row's provenance; a column beyond these was
+    written by no code of the artifact."""
+    out = {*ROW_COLUMNS, *METRIC_COLUMNS, *(f"world.{f.name}" for f in dataclasses.fields(WorldConfig)),
+           *_prov.RECORD_KEYS, *_methods.get(shard.method).columns}
+    if deployment.deploys(shard):
+        out |= {*_deploy.COLUMNS, *deployment.COLUMNS}
     return out
 
 

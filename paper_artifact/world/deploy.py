@@ -33,11 +33,14 @@ from paper_artifact.world.solution import Solution, mission_metrics
 from paper_artifact.world.model import (Scenarios, WorldConfig, closed_loop_rollout, completion_slots,
                                         evaluation_draws, trial_indices)
 
-__all__ = ["CONDITION_KEYS", "check_condition", "condition_world", "turn_variation", "diagnostics",
+__all__ = ["COLUMNS", "CONDITION_KEYS", "check_condition", "condition_world", "turn_variation", "diagnostics",
            "deploy_policy", "deploy_method", "KEPT"]
 
 CONDITION_KEYS = ("world", "faults", "bias_std", "mask_prob")
 MISMATCH_FIELDS = ("kappa", "rician_k", "nu")      # what a deployment channel may change
+# the columns a deployed rollout adds to its method's (``_columns``)
+COLUMNS = ("turn_variation", "turn_variation_resultant", "backlog_left", "users_left", "hover_fraction",
+           "final_gap", *(f"deploy.{k}" for k in MISMATCH_FIELDS), "faults")
 KEPT = ("positions", "backlog", "speed", "heading")  # the per-rollout trajectories saved
 HOVER = 0.05                                        # a slot flown below 5 % of v_max is hovering
 

@@ -17,9 +17,11 @@ from paper_artifact.world.bounds import completion_lower_bound
 from paper_artifact.world.energy import energy_per_slot
 from paper_artifact.world.model import Rollout, Scenarios, WorldConfig, completion_slots, trial_indices
 
-__all__ = ["Solution", "mission_metrics", "fleet_mission_metrics", "on_held_out_draws", "METRIC_COLUMNS",
+__all__ = ["Solution", "mission_metrics", "fleet_mission_metrics", "on_held_out_draws", "METRIC_COLUMNS", "FLEET_COLUMNS",
            "check_budget"]
 
+# the columns ``fleet_mission_metrics`` adds (a fleet or a no-fly mission)
+FLEET_COLUMNS = ("fleet_distance", "min_separation", "min_clearance", "collided", "completion_raw")
 METRIC_COLUMNS = [
     "scenario", "rollout", "completion_slots", "success", "lower_bound", "delivered", "avg_rate",
     "energy", "path_length", "max_step", "train_seconds", "exec_seconds", "updates",
