@@ -9,6 +9,7 @@ import pandas as pd
 import pytest
 import torch
 
+from tests._markdown import squeeze
 from paper_artifact.report import audit
 from paper_artifact.runs import experiments as ex, pages
 
@@ -143,7 +144,7 @@ def test_kernels_this_cpu_lacks_make_another_sample_not_a_failure(committed, tmp
     assert audit._verdict(r) == "another sample" and not o.failed and r.kernels.run == "AVX2"
     assert "this CPU lacks" in r.kernels.note
     path = audit.write_report(tmp_path / "out" / "audit-7.md", [o], {"command": "x"}, with_shards=["fig_traj"])
-    text = path.read_text()
+    text = squeeze(path.read_text())
     t = pd.read_csv(o.unit.shards[0].path(data))
     med, ok = t.completion_slots.median(), int(t.success.sum())
     assert (f"another sample: committed median {med:g} slots, {ok}/3 successes; "

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from tests._markdown import squeeze
 from paper_artifact.claims import registry as claims, guard, judge
 from paper_artifact.report import claims as claims_md, tables as report, run
 from paper_artifact.runs import experiments
@@ -115,7 +116,7 @@ def test_own_hypotheses_are_registered_apart_with_their_preregistered_bands():
     assert claims.get("X1").band.check(99.4) and not claims.get("X1").band.check(99.5)
     assert claims.get("X2").band.check(20.0) and not claims.get("X2").band.check(19.9)
     # the claims report lists them in their own section, not in the paper's table
-    text = (experiments.ROOT / "CLAIMS.md").read_text()
+    text = squeeze((experiments.ROOT / "CLAIMS.md").read_text())
     head, own = text.split("## The artifact's own hypotheses (X1-X3)")
     assert "| X1 |" not in head and "| X1 |" in own and "| S1 |" not in own.split("## Claim by claim")[0]
 
@@ -168,7 +169,7 @@ def test_report_for_another_profile_never_touches_the_committed_one(tmp_path):
     (tmp_path / "smoke" / "measured").mkdir(parents=True)
     out = claims_md.write_report("smoke", data_root=tmp_path, root=tmp_path)
     assert out == [tmp_path / "smoke" / "CLAIMS.md"] and not (tmp_path / "CLAIMS.md").exists()
-    assert "| S1 |" in out[0].read_text()
+    assert "| S1 |" in squeeze(out[0].read_text())
 
 
 def test_readme_result_tables_are_current():
@@ -185,7 +186,7 @@ def test_readme_claims_tally_is_current():
     text = (experiments.ROOT / "README.md").read_text()
     assert f"<!-- claims:start -->\n{claims_md.tally('paper')}<!-- claims:end -->" in text, \
         "README claims tally is stale: run python -m paper_artifact.claims --profile paper"
-    counts = re.findall(r"^\| \*\*[a-z ]+\*\* \| (\d+) \|", claims_md.tally("paper"), flags=re.M)
+    counts = re.findall(r"^\| \*\*[a-z ]+\*\* \| (\d+) \|", squeeze(claims_md.tally("paper")), flags=re.M)
     assert sum(map(int, counts)) == len(claims.CLAIMS)
 
 
@@ -216,7 +217,7 @@ def test_result_blocks_move_with_their_files(tmp_path):
         (tmp_path / rel).write_text("".join(f"x\n<!-- {n}:start -->\nold\n<!-- {n}:end -->\n" for n in names))
     written = report.write_all("paper", root=tmp_path)
     assert len(written) == 3 and "old" not in (tmp_path / "docs" / "results.md").read_text()
-    assert "| L4V | 48 (41.25-55.75) | 10/10 |" in (tmp_path / "README.md").read_text()
+    assert "| L4V | 48 (41.25-55.75) | 10/10 |" in squeeze((tmp_path / "README.md").read_text())
     (tmp_path / "docs" / "performance.md").write_text("no block here\n")
     before = (tmp_path / "README.md").read_text()
     with pytest.raises(ValueError, match="docs/performance.md: no <!-- budget:start -->"):

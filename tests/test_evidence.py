@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from tests._markdown import squeeze
 from paper_artifact.areas.attribution import claims as area_attribution, evidence
 from paper_artifact.claims import bands, registry as claims, stats
 from paper_artifact.report import evidence as evidence_report, forest
@@ -152,7 +153,7 @@ def test_the_repaired_l4v_is_compared_on_the_sweeps_layouts_and_the_pairing_is_c
     rep = t.loc[("released", "L4V repaired")]
     assert rep.against == "mpc" and rep.median_a == 34.5 and rep.lowest == "lowest" and rep.better == 10
     assert rep.reduction_pct == pytest.approx(100 * (1 - 34.5 / 56.5))
-    text = evidence_report._repaired({"repaired": t.reset_index()})
+    text = squeeze(evidence_report._repaired({"repaired": t.reset_index()}))
     assert "| default | against the released-faithful GA | L4V repaired | 34.5 | MPC 56.5 |" in text
     assert "the strongest paper comparator left against the repaired L4V is MPC at default" in text
     assert "Against the comparators the released code contains, L4V's reduction there is default: 42 %" in text
@@ -175,6 +176,6 @@ def test_the_power_view_pairs_ten_and_all_layouts_and_reports_the_wilcoxon_p():
     assert (row.better_all, row.tie_all, row.worse_all) == (full["better"], full["tie"], full["worse"]) == (10, 0, 40)
     assert row.wilcoxon_p_all == pytest.approx(full["wilcoxon_p"])
     assert row.wilcoxon_p_10 == pytest.approx(stats.paired(l4v[:10], base[:10])["wilcoxon_p"])
-    text = evidence_report._power({"data": data})
+    text = squeeze(evidence_report._power({"data": data}))
     line = next(x for x in text.splitlines() if x.startswith("| sweep_gain"))
     assert f"| 10/0/40 | {full['wilcoxon_p']:.2g} |" in line

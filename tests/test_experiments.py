@@ -10,6 +10,7 @@ import pandas as pd
 import pytest
 import torch
 
+from tests._markdown import squeeze
 from paper_artifact.runs import experiments as ex
 from paper_artifact.claims import judge
 from paper_artifact.files import atomic_write
@@ -208,7 +209,7 @@ def test_smoke_profile_renders_end_to_end(smoke_render):
     for cid in ("R1", "R2", "R6"):
         m = judge.measurement(cid, "smoke")
         assert m is not None and m["complete"], (cid, m)
-    report = (ROOT / "data" / "smoke" / "CLAIMS.md").read_text()
+    report = squeeze((ROOT / "data" / "smoke" / "CLAIMS.md").read_text())
     # every claim of the paper is measured in smoke (smoke runs every experiment)
     assert report.count("| S") == 15 and "no data" not in report
     missing = [c.id for c in claims.CLAIMS if f"| {c.id} |" not in report]

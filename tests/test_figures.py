@@ -12,6 +12,7 @@ import pandas as pd
 import pytest
 from PIL import Image
 
+from tests._markdown import squeeze
 from paper_artifact.claims import bands, registry
 from paper_artifact.runs import experiments as ex, pages
 from paper_artifact.areas import notebook, plots
@@ -61,7 +62,7 @@ def test_executed_notebook_opens_with_its_provenance_and_reads_offline(path):
     nb = nbformat.read(path, as_version=4)
     first = next(o for c in nb.cells if c.cell_type == "code" and "parameters" not in c.metadata.get("tags", [])
                  and "injected-parameters" not in c.metadata.get("tags", []) for o in c.outputs)
-    md = first["data"]["text/markdown"]
+    md = squeeze(first["data"]["text/markdown"])
     assert plots.made_by(path.stem, "`") in md and "`paper`" in md
     assert re.search(r"\| commit \| `[0-9a-f]{40}(\+modified)?` \|", md), md
     assert "| machine |" in md and "| mode |" in md and "| rendered |" in md

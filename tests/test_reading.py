@@ -2,11 +2,12 @@
 at-a-glance table and a section per claim."""
 import re
 
+from tests._markdown import squeeze
 from paper_artifact.claims import registry as claims
 from paper_artifact.files import ROOT
 
 README = (ROOT / "README.md").read_text()
-REPORT = (ROOT / "CLAIMS.md").read_text()
+REPORT = squeeze((ROOT / "CLAIMS.md").read_text())
 
 
 def test_first_screen_holds_the_verdicts_the_setup_and_the_run_times():

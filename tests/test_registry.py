@@ -7,6 +7,7 @@ import matplotlib.pyplot as plt
 import pytest
 import torch
 
+from tests._markdown import squeeze
 from paper_artifact.areas.tab_compute import compute
 from paper_artifact import methods
 from paper_artifact.areas import plots
@@ -77,9 +78,9 @@ def test_a_ninth_method_is_in_the_sweep_the_compute_table_and_the_report(registe
     assert compute.measure_claims(table, repeats=1)["protocol"]["value"]["methods"] == ["straight"]
 
     # the report: its label in the default table and in the area sweep's table, with numbers
-    default = report.default_table("smoke", data_root=tmp_path)
+    default = squeeze(report.default_table("smoke", data_root=tmp_path))
     assert "| Straight |" in default and "(not in the paper)" in default
-    sweep = report.sweep_tables("smoke", data_root=tmp_path)
+    sweep = squeeze(report.sweep_tables("smoke", data_root=tmp_path))
     line = next(x for x in sweep.splitlines() if x.startswith("| Straight |"))
     assert line.count(" - ") < 5                               # numbers in the area sweep
 
