@@ -10,10 +10,15 @@ import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["ROOT", "WriteError", "atomic_write", "check_writable", "try_lock", "lock_holder", "write_json", "clean_stale", "sha256_file", "canonical_json", "json_digest"]
+__all__ = ["ROOT", "data_folder", "WriteError", "atomic_write", "check_writable", "try_lock", "lock_holder", "write_json", "clean_stale", "sha256_file", "canonical_json", "json_digest"]
 
 # the repository (this checkout): data/, figures/, notebooks/, reference/ live under it
 ROOT = Path(__file__).resolve().parent.parent
+
+
+def data_folder(data_root=None) -> Path:
+    """The data folder: ``data_root`` when given, else the repository's ``data/``."""
+    return Path(data_root) if data_root is not None else ROOT / "data"
 
 
 class WriteError(RuntimeError):

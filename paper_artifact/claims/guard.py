@@ -27,8 +27,7 @@ from pathlib import Path
 
 from paper_artifact.claims import registry as _claims
 from paper_artifact.claims.judge import measurement
-from paper_artifact.files import atomic_write
-from paper_artifact.files import ROOT
+from paper_artifact.files import atomic_write, data_folder
 
 __all__ = ["REL_TOL", "baseline_path", "current", "problems", "lost", "stale", "update_baseline"]
 
@@ -36,7 +35,7 @@ REL_TOL = 1e-9
 
 
 def baseline_path(profile: str = "paper", data_root=None) -> Path:
-    return (Path(data_root) if data_root is not None else ROOT / "data") / profile / "claims-baseline.json"
+    return data_folder(data_root) / profile / "claims-baseline.json"
 
 
 def current(profile: str = "paper", *, data_root=None) -> dict:

@@ -17,15 +17,11 @@ from pathlib import Path
 
 from paper_artifact.claims import registry
 from paper_artifact.runs import experiments as ex
-from paper_artifact.files import ROOT, sha256_file
+from paper_artifact.files import data_folder, sha256_file
 from paper_artifact.runs.pages import experiments_of
 from paper_artifact.claims.records import RECORDS, read_record
 
 __all__ = ["Inputs", "measured", "missing_record", "measure_all", "measurement", "page", "page_of"]
-
-
-def _root(data_root) -> Path:
-    return Path(data_root) if data_root is not None else ROOT / "data"
 
 
 def measured(value, summary: str, missing=()) -> dict:
@@ -72,7 +68,7 @@ class Inputs:
 
 def _key(profile: str, data_root) -> tuple:
     """What the measurements depend on: the manifest and the records, by checksum."""
-    root = _root(data_root) / profile
+    root = data_folder(data_root) / profile
     files = [root / "manifest.csv", *sorted((root / "records").glob("*.json"))]
     return tuple((str(p), sha256_file(p) if p.exists() else None) for p in files)
 
@@ -98,7 +94,7 @@ _CACHE: dict = {}
 
 def cache_key(profile: str, data_root) -> tuple:
     """The state of the data the measurements were made on (profile, folder, checksums)."""
-    return profile, str(_root(data_root).resolve()), _key(profile, data_root)
+    return profile, str(data_folder(data_root).resolve()), _key(profile, data_root)
 
 
 def measure_all(profile: str = "paper", data_root=None) -> dict:

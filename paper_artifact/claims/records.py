@@ -10,7 +10,7 @@ import json
 from pathlib import Path
 
 from paper_artifact.runs import provenance as _prov
-from paper_artifact.files import ROOT, atomic_write, canonical_json
+from paper_artifact.files import atomic_write, canonical_json, data_folder
 
 __all__ = ["RECORDS", "record_path", "read_record", "write_record"]
 
@@ -19,14 +19,10 @@ RECORDS = {"execution": "tab_compute (when it computes: 30 warmed rollouts per m
            "theory": "l4v_default (when it computes: the gradient, growth and descent checks)"}
 
 
-def _root(data_root) -> Path:
-    return Path(data_root) if data_root is not None else ROOT / "data"
-
-
 def record_path(name: str, profile: str, data_root=None) -> Path:
     if name not in RECORDS:
         raise ValueError(f"record {name!r} is not one of {', '.join(RECORDS)}")
-    return _root(data_root) / profile / "records" / f"{name}.json"
+    return data_folder(data_root) / profile / "records" / f"{name}.json"
 
 
 def write_record(name: str, profile: str, values: dict, *, data_root=None) -> Path:

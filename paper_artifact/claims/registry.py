@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from paper_artifact.files import ROOT
+from paper_artifact.files import ROOT, data_folder
 from paper_artifact.files import json_digest
 
 __all__ = ["Claim", "CLAIMS", "OWN", "register", "get", "verdict", "reading", "READINGS", "records"]
@@ -155,7 +155,7 @@ def records(profile: str = "paper", *, data_root=None) -> dict:
     """``{notebook: record}`` of ``data/<profile>/measured/``, each verified: a file that is
     no notebook's record, invalid JSON, a record of another notebook or profile, or values
     that differ from their digest raise ``ValueError`` naming the file."""
-    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    data_root = data_folder(data_root)
     folder, known, out = data_root / profile / "measured", notebooks(), {}
     for path in sorted(folder.glob("*")) if folder.is_dir() else []:
         if path.name.endswith(".tmp"):      # a concurrent or interrupted write (files.clean_stale)

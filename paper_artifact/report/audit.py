@@ -64,7 +64,7 @@ from paper_artifact.runs import pages
 from paper_artifact.report.tables import markdown
 from paper_artifact.report import verify
 from paper_artifact.runs.cli import Parser, positive_int
-from paper_artifact.files import ROOT, atomic_write
+from paper_artifact.files import ROOT, atomic_write, data_folder
 from paper_artifact.runs.provenance import COMMIT, DIRTY, kernels, kernels_available, machine
 
 __all__ = ["Unit", "units", "order", "makespan", "draw", "calibration_units", "Outcome", "write_report", "main"]
@@ -106,7 +106,7 @@ def _pages_of(computed_for: dict) -> dict:
 
 def units(data_root: Path | None = None) -> list[Unit]:
     """Every committed paper-profile shard on a page, as units (the module docstring)."""
-    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    data_root = data_folder(data_root)
     manifest = pd.read_csv(data_root / PROFILE / "manifest.csv")
     wall = {f"{PROFILE}/shards/{f}": w for f, w in zip(manifest.file, manifest.wall_seconds)}
     known = _pages_of({f"{PROFILE}/shards/{f}": e for f, e in zip(manifest.file, manifest.experiment)})
@@ -432,7 +432,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
     seed = secrets.randbelow(1_000_000) if args.seed is None else args.seed
-    data_root = Path(args.data) if args.data is not None else ROOT / "data"
+    data_root = data_folder(args.data)
     if not (data_root / PROFILE / "manifest.csv").is_file():
         ap.error(f"--data: no {PROFILE}-profile manifest under {data_root}")
     out_path = Path(args.out) / f"audit-{seed}.md"

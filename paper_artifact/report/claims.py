@@ -18,7 +18,7 @@ from pathlib import Path
 from paper_artifact.claims import registry
 from paper_artifact.report import evidence as evidence_report
 from paper_artifact.claims.registry import READINGS, reading, verdict
-from paper_artifact.files import ROOT, atomic_write
+from paper_artifact.files import ROOT, atomic_write, data_folder
 from paper_artifact.report.tables import markdown
 from paper_artifact.claims.judge import measurement
 
@@ -85,10 +85,6 @@ def as_json(profile: str = "paper", *, data_root=None) -> list[dict]:
                                "holds": p.holds, "judged": p.judged} for p in r["parts"]]}) for r in rows]
 
 
-def _root(data_root) -> Path:
-    return Path(data_root) if data_root is not None else ROOT / "data"
-
-
 def _anchor(cid: str) -> str:
     return cid.lower()
 
@@ -151,7 +147,7 @@ def report(profile: str = "paper", *, data_root=None) -> str:
     table = markdown([row(r, 40) for r in paper_rows], ["id", "claim", "paper", "measured", "reading", "details"])
     own = [r for r in rows if r["claim"].own]
     own_table = markdown([row(r, 100) for r in own], ["id", "hypothesis", "target", "measured", "reading", "details"])
-    moves = (_root(data_root) / profile / "claims-moves.md")
+    moves = (data_folder(data_root) / profile / "claims-moves.md")
     moved = f"\n## Moves from the previous baseline\n\n{moves.read_text()}" if moves.exists() else ""
     return (head + table + "\n" + moved + "\n## The artifact's own hypotheses (X1-X3)\n\nNot claims of the paper: "
             "pre-registered by this artifact (bands fixed 2026-12-16).\n\n" + own_table + "\n"

@@ -26,7 +26,7 @@ from paper_artifact.areas.tab_compute import compute as cp
 from paper_artifact.runs import experiments as ex
 from paper_artifact import methods as _methods
 from paper_artifact.areas.sweeps import results as sweeps
-from paper_artifact.files import ROOT, atomic_write
+from paper_artifact.files import ROOT, atomic_write, data_folder
 from paper_artifact.world.model import WorldConfig
 
 __all__ = ["BLOCKS", "markdown", "default_table", "sweep_tables", "compute_table", "budget_table", "overhead_table",
@@ -311,7 +311,7 @@ def pages_table(profile: str = "paper", data_root=None, executed=None) -> str:
     recorded core-hours and how many of its shards are not computed yet."""
     from paper_artifact.runs import manifest
     executed = Path(executed) if executed is not None else ROOT / "notebooks" / "executed" / profile
-    root = Path(data_root) if data_root is not None else ROOT / "data"
+    root = data_folder(data_root)
     wall = {e["key"]: float(e["wall_seconds"]) for e in manifest.entries(root, profile).values()}
     rows, total_h, total_missing, total_render = [], 0.0, 0, 0.0
     for name, keys in _page_shards(profile).items():

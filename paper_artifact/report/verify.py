@@ -37,6 +37,7 @@ from pathlib import Path
 import pandas as pd
 import torch
 
+from paper_artifact.files import data_folder
 from paper_artifact.runs import experiments as ex
 from paper_artifact.runs.provenance import COMMIT, DIRTY, blas, kernels, kernels_available, machine, machines
 
@@ -265,7 +266,7 @@ def compare(shard: ex.Shard, data_root: Path, scratch: Path, current: str | None
 
 def _chosen(exp, profile, methods, values, data_root):
     exp = select(ex.get_experiment(exp) if isinstance(exp, str) else exp, methods, values)
-    data_root = Path(data_root) if data_root is not None else ex.ROOT / "data"
+    data_root = data_folder(data_root)
     chosen = ex.shards(exp, profile)
     absent = [s for s in chosen if not s.path(data_root).exists()]
     if absent:

@@ -29,7 +29,7 @@ from paper_artifact.runs import manifest as _manifest
 from paper_artifact.runs import provenance as _prov
 from paper_artifact.runs import runlog
 from paper_artifact.runs.cli import check_scheduler, check_workers
-from paper_artifact.files import (ROOT, atomic_write, canonical_json, check_writable, clean_stale,
+from paper_artifact.files import (ROOT, atomic_write, canonical_json, check_writable, clean_stale, data_folder,
                                   json_digest, lock_holder, try_lock)
 # ``run`` looks up ``get_experiment``, ``groups`` and ``run_group`` here: tests replace them here
 from paper_artifact.runs.shard import (CHECKPOINT_SECONDS, GROUP, Shard, checkpoint_path, groups, run_group,
@@ -84,7 +84,7 @@ def missing_shards(exp: Experiment | str, profile: Profile | str, *, data_root=N
     """The shards of ``exp`` under ``profile`` that have no finished result yet (no CSV,
     or an artifact that is missing or not the listed one); a damaged shard raises."""
     exp = get_experiment(exp) if isinstance(exp, str) else exp
-    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    data_root = data_folder(data_root)
     return [s for s in shards(exp, profile) if _manifest.check(s, data_root) != "finished"]
 
 
@@ -130,7 +130,7 @@ def run(exp: Experiment | str, profile: Profile | str, *, data_root: Path | str 
     exp = get_experiment(exp) if isinstance(exp, str) else exp
     exp = check_run_args(exp, methods, workers, group, scheduler if compute else None)
     profile = get_profile(profile) if isinstance(profile, str) else profile
-    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    data_root = data_folder(data_root)
     if compute:
         for name in exp.needs:     # e.g. the training of the policies a deployment executes
             run(name, profile, data_root=data_root, scheduler=scheduler, progress=progress, workers=workers,
@@ -200,7 +200,7 @@ def run_many(experiments, profile: Profile | str, *, data_root: Path | str | Non
     starts when the one it needs has finished.  A shard two experiments share is computed
     once; each experiment's units are the ones ``run`` would make, so the rows are the same."""
     profile = get_profile(profile) if isinstance(profile, str) else profile
-    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    data_root = data_folder(data_root)
     if allow_dirty is None:
         allow_dirty = os.environ.get("L4V_ALLOW_DIRTY") == "1"
     exps = {e.name: check_run_args(e, None, workers, group, scheduler) for e in with_needs(experiments)}
@@ -360,7 +360,7 @@ def load_artifacts(exp: Experiment | str, profile: Profile | str, *, data_root=N
     blocks of the same setting are concatenated along the scenario axis.  An experiment
     with ``arms`` is keyed ``(method, value, arm)``."""
     exp = get_experiment(exp) if isinstance(exp, str) else exp
-    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    data_root = data_folder(data_root)
     out = {}
     for s in shards(exp, profile):
         status = _manifest.check(s, data_root)
@@ -392,7 +392,7 @@ def record_measurements(name: str, profile: str, values: dict, *, data_root=None
     ``provenance_of``: an earlier record whose measurement this one carries over unchanged
     (``tab_compute --no-compute``: timings are not re-taken), so its time, commit and
     machine are kept, with this render's beside them."""
-    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    data_root = data_folder(data_root)
     path = data_root / profile / "measured" / f"{name}.json"
     values = canonical_json(values)
     now = {"recorded_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"), **provenance()}

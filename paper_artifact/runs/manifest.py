@@ -42,7 +42,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from paper_artifact.files import atomic_write, sha256_file
+from paper_artifact.files import atomic_write, data_folder, sha256_file
 from paper_artifact.files import ROOT
 from paper_artifact.runs.shard import columns_of
 
@@ -386,7 +386,7 @@ def add_missing(profile: str, data_root: Path | None = None) -> tuple[list[str],
     and an artifact that loads and whose trajectories give its rows (``consistency``).
     Returns ``(added, refused)``; ``refused`` says why for each.  A damaged manifest
     (``entries``) raises ``ShardError`` before anything is adopted."""
-    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    data_root = data_folder(data_root)
     listed, known = entries(data_root, profile), _known(profile, data_root)
     added, refused, new = [], [], []
     for path in sorted((data_root / profile / "shards").glob("*/*.csv")):
@@ -425,7 +425,7 @@ def note_file(profile: str, rel: str, data_root: Path | None = None) -> Path:
     """Record in ``INPUTS`` a result file a notebook reads beside the shards (``rel``: its
     path in the repository, e.g. a benchmark's JSON) by its checksum, or None if absent;
     returns its path."""
-    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    data_root = data_folder(data_root)
     path = data_root.parent / rel
     INPUTS[f"{profile}/file:{rel}"] = sha256_file(path) if path.exists() else None
     return path
@@ -435,7 +435,7 @@ def changed_inputs(inputs: dict, profile: str, data_root: Path | None = None) ->
     """The shards of ``inputs`` (``{name: checksum or None}``, as a record keeps ``INPUTS``)
     that are not what they were: missing then and finished now, read then and gone or
     changed now.  Empty: a render from these inputs would read the same rows."""
-    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    data_root = data_folder(data_root)
     now, out = entries(data_root, profile), []
     for key, then in sorted(inputs.items()):
         prof, _, rel = key.partition("/")
@@ -460,7 +460,7 @@ def changed_inputs(inputs: dict, profile: str, data_root: Path | None = None) ->
 def verify_all(profile: str, data_root: Path | None = None) -> list[str]:
     """Every problem with the shards of ``profile``: damaged, unlisted, unfinished, or
     listed but absent."""
-    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    data_root = data_folder(data_root)
     known, listed, out = _known(profile, data_root), entries(data_root, profile), []
     for path in sorted((data_root / profile / "shards").glob("*/*.csv")):
         shard = known.get(f"{path.parent.name}/{path.name}")
@@ -488,7 +488,7 @@ def main(argv=None) -> int:
     ap.add_argument("--add-missing", action="store_true",
                     help="adopt finished shards that have no manifest entry (after verifying them)")
     args = ap.parse_args(argv)
-    data_root = Path(args.data) if args.data is not None else ROOT / "data"
+    data_root = data_folder(args.data)
     try:
         if not manifest_path(data_root, args.profile).exists() and not any(
                 (data_root / args.profile / "shards").glob("*/*.csv")):

@@ -44,7 +44,7 @@ from paper_artifact.runs import experiments as _exp
 from paper_artifact.runs import manifest as _manifest
 from paper_artifact import methods as _methods
 from paper_artifact.runs import runlog
-from paper_artifact.files import ROOT, atomic_write
+from paper_artifact.files import atomic_write, data_folder
 
 __all__ = ["SPLIT_SECONDS", "BASES", "PLAIN_BASIS", "simulate", "units", "units_from_runlog", "unmeasured",
            "projected", "report", "main"]
@@ -91,7 +91,7 @@ def units(data_root: Path | str | None = None, profile: str = "paper") -> pd.Dat
     ``as_run_seconds`` is the group's whole wall time as it ran (a share times the group's
     size), longer where a shard of the group was later recomputed elsewhere."""
     import torch
-    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    data_root = data_folder(data_root)
     entries = _manifest.entries(data_root, profile)
     if not entries:
         raise FileNotFoundError(f"no manifest of profile {profile!r} under {data_root}")
@@ -136,7 +136,7 @@ def units_from_runlog(path: Path | str) -> pd.DataFrame:
 def unmeasured(data_root: Path | str | None = None, profile: str = "paper") -> dict:
     """``{experiment: shards}`` of the profile's shards with no manifest entry (not computed:
     their time is not in the schedule)."""
-    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    data_root = data_folder(data_root)
     done = {e["key"] for e in _manifest.entries(data_root, profile).values()}
     seen, out = set(), {}
     for name, exp in _exp.EXPERIMENTS.items():
@@ -171,7 +171,7 @@ def projected(data_root: Path | str | None = None, profile: str = "paper") -> pd
     sums their projections).  A shard whose method has no committed shard at all has basis
     ``"none"`` and no seconds (NaN)."""
     from paper_artifact.runs.shard import groups
-    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    data_root = data_folder(data_root)
     entries = _manifest.entries(data_root, profile)
     wall = {e["key"]: float(e["wall_seconds"]) for e in entries.values()}
     spec = {}
@@ -233,7 +233,7 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", nargs="+", type=positive_int, default=list(WORKERS))
     ap.add_argument("--json", default=None, help="also write the report here")
     args = ap.parse_args(argv)
-    root = Path(args.data_root) if args.data_root else ROOT / "data"
+    root = data_folder(args.data_root or None)
     if not root.is_dir():
         ap.error(f"--data-root: {root} is not a folder")
     source = root / args.profile / ("manifest.csv" if args.source == "manifest" else "run.log")

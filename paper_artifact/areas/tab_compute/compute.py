@@ -30,7 +30,7 @@ import pandas as pd
 import torch
 
 from paper_artifact import methods as _methods
-from paper_artifact.files import ROOT
+from paper_artifact.files import data_folder
 from paper_artifact.world.model import Scenarios, WorldConfig, closed_loop_rollout, sample_scenarios
 
 __all__ = ["executor", "time_execution", "execution_table", "repeats_of", "REPEATS", "recorded_execution", "PAPER_TIMES",
@@ -120,7 +120,7 @@ def execution_table(profile: str = "paper", data_root=None, repeats: int = 30) -
     methods, whose ``train_seconds`` is 0) and ``torch_threads``."""
     from paper_artifact.runs import experiments as ex
 
-    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    data_root = data_folder(data_root)
     out = []
     # baselines_default has one shard (all trials) per method
     for s in ex.shards(ex.get_experiment("baselines_default"), profile):
