@@ -1,4 +1,4 @@
-"""The claims' statistics (``evidence``, ``evidence_report``), the X claims' measures and
+"""The claims' statistics (``evidence``, ``report.evidence``), the X claims' measures and
 the forest plot's scaling, on small tables built by hand."""
 import math
 

@@ -1,5 +1,5 @@
 """The claim measures of the areas' claims modules (S15, P1-P3, H1, H2, V1), the theory
-rows they read (``theory``), and Fig. 5 (``trajfig``).
+rows they read (``theory``), and Fig. 5 (``areas.fig_traj.figure``).
 
 Each measure is checked on small hand-made rows whose answer is known (including rows
 that must give "not reproduced" or "incomplete"), and V1's instance rule and mission

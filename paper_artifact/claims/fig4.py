@@ -1,4 +1,4 @@
-"""The band kinds Fig. 4's claims add (``area_fig_alloc_energy`` declares the claims, with
+"""The band kinds Fig. 4's claims add (``areas.fig_alloc_energy.claims`` declares the claims, with
 their values from ``reference/preregistration.md``): counts as stated, values within a share
 of the paper's, one value within a margin, a yes/no flag."""
 from __future__ import annotations

@@ -15,7 +15,7 @@ after a claim gets its first data).  ``problems`` then lists, per claim:
 shard adopted, replaced or removed since): their verdicts are not today's data's until
 the notebook is rendered again.
 
-Every claim is computed from the committed shards and benchmark records (``judge.py``), so
+Every claim is computed from the committed shards and benchmark records (``claims/judge.py``), so
 a wall-clock claim is compared like any other: a re-timed record that moves a value or a
 verdict is a change, named here.
 """

@@ -1,4 +1,4 @@
-"""The band kind of Fig. 6's deployment panels (``area_fig_stress`` declares the claims, with
+"""The band kind of Fig. 6's deployment panels (``areas.fig_stress.claims`` declares the claims, with
 their values from ``reference/preregistration.md``): each median completion within ``Near``'s band (+-30 %;
 a paper value at the 500 cap needs >= 450), each success rate within +-20 percentage
 points, each stated change within +-15 points, and the stated monotone trend."""

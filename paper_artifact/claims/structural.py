@@ -1,4 +1,4 @@
-"""The band kind of Fig. 6 (c, d, e)'s claims (``area_fig_stress`` declares them, with their
+"""The band kind of Fig. 6 (c, d, e)'s claims (``areas.fig_stress.claims`` declares them, with their
 values from ``reference/preregistration.md``): a median within +-30 % of the paper's
 (>= 450 slots where the paper's is the 500 cap), a rate within +-20 percentage points, a
 wall-clock time at most the paper's."""

@@ -1,4 +1,4 @@
-"""The claims report's statistics: what ``claims_md.report`` adds to the claims table.
+"""The claims report's statistics: what ``report.claims.report`` adds to the claims table.
 
 Computed from the finished shards (``evidence.load``; any subset), so the report completes
 itself as the released-faithful GA and power shards arrive:

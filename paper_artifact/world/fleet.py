@@ -1,5 +1,5 @@
 """M AAVs under one radio budget (paper Sec. VI-J, Fig. stress c): the world model of
-``world.py`` with positions ``[B, M, 2]``.  Pure, batched torch, like ``world.py``.
+``world/model.py`` with positions ``[B, M, 2]``.  Pure, batched torch, like ``world/model.py``.
 
 * One global softmax allocation over every AAV-user pair, ``sum_{j,i} a_{j,i} = 1``, and
   user ``i`` is served by the sum over the AAVs,
@@ -13,7 +13,7 @@
   same order (tested against ``world.step``, ``world.closed_loop_rollout`` and
   ``bounds.completion_lower_bound``).
 
-The slot convention is ``world.py``'s: the action of slot ``t`` moves every AAV from
+The slot convention is ``world/model.py``'s: the action of slot ``t`` moves every AAV from
 ``q[t]`` to ``q[t+1]`` and the slot is served at ``q[t+1]``.
 """
 from __future__ import annotations
@@ -49,7 +49,7 @@ def fleet_noise(world: WorldConfig, n: int, fleet: int, slots: int, seed: int, *
     """Standard normals ``[n, slots, M, N, 3]``, one independent draw per link.  AAV 0's are
     ``world.sample_channel_noise(..., stream, draw)`` itself; AAV ``j >= 1``'s come from the
     counter ``(seed, stream, trial, draw, j)`` (a nonzero last word: distinct from every
-    four-word counter of ``world.py``)."""
+    four-word counter of ``world/model.py``)."""
     M = _check_fleet(fleet)
     base = sample_channel_noise(world, n, slots, seed, first=first, dtype=dtype, stream=stream, draw=draw)
     extra = [torch.as_tensor(np.stack([

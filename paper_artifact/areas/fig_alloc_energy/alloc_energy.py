@@ -1,7 +1,7 @@
 """Fig. 4: learned allocation under fading (A1, A2) and the energy weight gamma (E1-E4).
 
-Measures (one function per claim, ``area_fig_alloc_energy`` declares them) and tables of ``fig_alloc_energy.ipynb``, from the
-rows of the experiments in ``experiments_alloc_energy``; its figures are ``alloc_figures``.  Pairs are (trial, evaluation
+Measures (one function per claim, ``areas.fig_alloc_energy.claims`` declares them) and tables of ``fig_alloc_energy.ipynb``, from the
+rows of the experiments in ``fig_alloc_energy.experiments``; its figures are ``fig_alloc_energy.figures``.  Pairs are (trial, evaluation
 draw): both arms of a pair share the layout, the initial trunk, the training draws and the
 evaluation draw.  The paper's protocol is one point per trial, evaluation draw r = 0; the
 25-rollout (r = 0-4) and 25-layout versions are supplementary.

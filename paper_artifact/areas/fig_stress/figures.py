@@ -1,5 +1,5 @@
 """Fig. 6 (the paper's ``fig-stress``, panels a-f in one figure) and its companions, from
-the rows and summaries of ``stress.py`` and ``structural.py``.
+the rows and summaries of ``stress`` and ``structural``.
 
 Every panel keeps the paper's marks: a thin mark per rollout, a thick bar at each
 condition's median and a thick IQR bar beside it, the success rate (the safe-completion

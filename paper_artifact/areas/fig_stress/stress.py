@@ -1,5 +1,5 @@
 """Fig. 6 (a, b, f): measures, tables and claims of the deployment stress tests, from the
-per-(trial, condition, rollout) rows of ``experiments_stress``.
+per-(trial, condition, rollout) rows of ``fig_stress.experiments_stress``.
 
 Every statistic is over rollouts: the paper's 5 seeds x 5 paired channel rollouts = 25 per
 condition, capped runs counted at the horizon (500).  Conditions of a panel are paired:
@@ -26,7 +26,7 @@ __all__ = ["HORIZON", "PAPER", "load", "missing_text", "panel", "monotone_degrad
 HORIZON = WorldConfig().horizon
 AT_USER = 2 * WorldConfig().delta ** 0.5      # within the clamp-disk diameter of an unserved user
 # The paper's values of Fig. 6 (a, b, f), Sec. VI-J, by panel, declared here beside the measures
-# that compare with them; the claims' bands (``area_fig_stress``) are built from these.
+# that compare with them; the claims' bands (``areas.fig_stress.claims``) are built from these.
 PAPER = {
     "mismatch": {"median": {"nominal": 63.0, "mild": 117.0, "severe": 500.0},
            "success %": {"nominal": 76.0, "mild": 68.0, "severe": 44.0}},

@@ -1,7 +1,7 @@
 """Fig. 6 (c, d, e): two AAVs under one radio budget (R3), a no-fly region (R4) and the
 zero-shot policy (R5, H3).  Measures (one function per claim id) and tables of
 ``fig_stress.ipynb`` (panels c, d, e), from the rows of the experiments in
-``experiments_structural``; the figures are ``stress_figures``.  Statistics are over every (trial, evaluation draw) rollout;
+``fig_stress.experiments_structural``; the figures are ``fig_stress.figures``.  Statistics are over every (trial, evaluation draw) rollout;
 capped and collided runs count as 500 slots.
 """
 from __future__ import annotations

@@ -3,8 +3,8 @@ shared K = 4 instance, and a small-multiples supplement with all default layouts
 
 No new compute: the paths are the executed trajectories saved with the
 ``baselines_default`` shards (``trajectories.positions [B, T+1, 2]``, frozen once a
-mission completes).  Which instance is shown is decided by ``area_fig_traj.v1_instance``
-from L4V's results alone; ``area_fig_traj.largest_gap_instance`` gives the most favourable
+mission completes).  Which instance is shown is decided by ``areas.fig_traj.claims.v1_instance``
+from L4V's results alone; ``areas.fig_traj.claims.largest_gap_instance`` gives the most favourable
 one for contrast.  TSP and SCA are drawn dashed and marked as not in the paper.
 """
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """The broad sweeps (paper Sec. VI-C, D, E, H): summaries and claim measurements (their
-figures: ``sweep_page``).
+figures: ``sweeps.page``).
 
 One parameter is varied at a time around the default (``experiments.SWEEPS``); every
 method sees the same 10 paired layouts per setting.  Everything here works from the
@@ -157,7 +157,7 @@ def measure_claims(sweep: str, table: pd.DataFrame, values) -> dict:
     """The measured value of each claim of ``sweep``, by what it states: ``lowest`` (L4V
     lowest at every setting), ``reduction`` (against the strongest comparator), ``growth``
     (A2C's and DDPG's growth over the area), ``ordering``, ``monotone`` (completion) and
-    ``rate`` (the collection rate's trend); ``area_sweeps`` names the claim of each.
+    ``rate`` (the collection rate's trend); ``areas.sweeps.claims`` names the claim of each.
     ``values``: the sweep's settings (to detect absent shards)."""
     s = summarize(table)
     values = list(values)

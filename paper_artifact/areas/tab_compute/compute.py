@@ -227,7 +227,7 @@ def formatted(table: pd.DataFrame) -> pd.DataFrame:
 def measure_claims(table: pd.DataFrame, *, repeats: int) -> dict:
     """The compute table's claims, by what they time: ``l4v`` (its solve and execution),
     ``baselines`` (the others'), ``ratios`` (L4V's execution against MPC's and GA's solves)
-    and ``protocol`` (how execution was timed); ``area_tab_compute`` names them.  The paper solved and executed one scenario at a
+    and ``protocol`` (how execution was timed); ``areas.tab_compute.claims`` names them.  The paper solved and executed one scenario at a
     time, so its times are compared with ours for a single scenario alone; the amortised
     numbers are in the table beside them.  Ratios to the paper's values are hardware
     dependent (its GPU, our 2-core CPU) and are stated, never judged on their own."""
