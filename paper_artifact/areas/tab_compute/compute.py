@@ -30,7 +30,7 @@ import pandas as pd
 import torch
 
 from paper_artifact import methods as _methods
-from paper_artifact.files import ROOT
+from paper_artifact.files import data_folder
 from paper_artifact.world.model import Scenarios, WorldConfig, closed_loop_rollout, sample_scenarios
 
 __all__ = ["executor", "time_execution", "execution_table", "repeats_of", "REPEATS", "recorded_execution", "PAPER_TIMES",
@@ -120,7 +120,7 @@ def execution_table(profile: str = "paper", data_root=None, repeats: int = 30) -
     methods, whose ``train_seconds`` is 0) and ``torch_threads``."""
     from paper_artifact.runs import experiments as ex
 
-    data_root = Path(data_root) if data_root is not None else ROOT / "data"
+    data_root = data_folder(data_root)
     out = []
     # baselines_default has one shard (all trials) per method
     for s in ex.shards(ex.get_experiment("baselines_default"), profile):
@@ -227,7 +227,7 @@ def formatted(table: pd.DataFrame) -> pd.DataFrame:
 def measure_claims(table: pd.DataFrame, *, repeats: int) -> dict:
     """The compute table's claims, by what they time: ``l4v`` (its solve and execution),
     ``baselines`` (the others'), ``ratios`` (L4V's execution against MPC's and GA's solves)
-    and ``protocol`` (how execution was timed); ``area_tab_compute`` names them.  The paper solved and executed one scenario at a
+    and ``protocol`` (how execution was timed); ``areas.tab_compute.claims`` names them.  The paper solved and executed one scenario at a
     time, so its times are compared with ours for a single scenario alone; the amortised
     numbers are in the table beside them.  Ratios to the paper's values are hardware
     dependent (its GPU, our 2-core CPU) and are stated, never judged on their own."""
