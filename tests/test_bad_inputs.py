@@ -253,6 +253,7 @@ def test_a_planted_checkpoint_beside_a_shard_stops_the_run_and_runs_nothing(tmp_
     monkeypatch.setitem(ex.EXPERIMENTS, exp.name, exp)
     monkeypatch.setitem(ex.PROFILES, prof.name, prof)
     monkeypatch.setattr(ex, "ROOT", tmp_path)
+    monkeypatch.setattr(files, "ROOT", tmp_path)          # the default data folder (files.data_folder)
     assert ex.main([exp.name, "--profile", prof.name]) == 1
     err = [line for line in capsys.readouterr().err.splitlines() if "error" in line]   # below the progress bar
     assert err == [f"python -m paper_artifact.runs.experiments: error: checkpoint {ckpt} holds objects other than tensors "
@@ -368,6 +369,7 @@ def test_a_damaged_shard_in_compute_mode_is_one_line(tmp_path, monkeypatch, caps
     monkeypatch.setitem(ex.EXPERIMENTS, EXP.name, EXP)
     monkeypatch.setitem(ex.PROFILES, TINY.name, TINY)
     monkeypatch.setattr(ex, "ROOT", tmp_path)
+    monkeypatch.setattr(files, "ROOT", tmp_path)          # the default data folder (files.data_folder)
     monkeypatch.setattr(ex, "run_group", lambda *a, **k: pytest.fail("work was started"))
     assert ex.main([EXP.name, "--profile", TINY.name]) == 1
     err = capsys.readouterr().err
