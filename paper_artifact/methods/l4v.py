@@ -63,6 +63,7 @@ from ..nets import BatchedMLP
 from ..solution import Solution, check_budget, mission_metrics
 from ..world import (Scenarios, WorldConfig, closed_loop_rollout, evaluation_draws, obs_dim,
                      sample_channel_noise, service_rate, step, trial_indices)
+from . import l4v_fast
 from .l4v_loss import MIN_DROP, ROW_WEIGHTS, training_loss   # solve looks training_loss up here (tests replace it)
 from .l4v_train import optimizer, train, training_fading
 from .rl.checkpoint import fingerprint
@@ -93,6 +94,8 @@ class L4VConfig:
     c_v: float = 1.0                  # speed conversion of the energy model
     heading: str = "tanh"             # released: pi tanh(z); "vector": the angle of a 2-vector
     select: str = "last"              # released: the last policy; "best": the best training rollout's
+    fast: bool = False                # the compiled rollout and gradient (``l4v_fast``): same objective,
+                                      # other rounding; off: the eager path every committed shard used
 
     def __post_init__(self):
         validate_config(self, positive=("lr", "grad_clip", "max_updates", "conv_patience", "train_slots"),
@@ -242,6 +245,8 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     if init is not None:
         mlp.load_state_dict({k: v.to(dtype).expand_as(t).clone() for (k, t), v in
                              zip(mlp.state_dict().items(), (init[k] for k in mlp.state_dict()))})
+    if cfg.fast:
+        l4v_fast.check(cfg, world)
     policy = L4VPolicy(mlp, world, cfg.learn_allocation, cfg.heuristic_allocation, cfg.heading)
     # (W1, b1, W2, b2, ...): the order in which ``grads`` is assembled below
     opt = optimizer(mlp, cfg)
@@ -254,13 +259,18 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
         return training_loss(policy, forward, scenarios[idx], world, cfg, train_xi(idx, e), compact=blocks is None,
                              weights={k: w[idx] for k, w in weights.items()})
 
+    def rollout_gradient(idx, Ws, bs, e):   # the fast path: loss, slots and gradients in one call
+        return l4v_fast.rollout_gradient(Ws, bs, scenarios[idx], world, cfg, train_xi(idx, e),
+                                         {k: w[idx] for k, w in weights.items()})
+
     fp = None if checkpoint is None else fingerprint(
-        policy, scenarios, world, (cfg, loss, train_noise, init is not None, row_weights), seed, first,
+        policy, scenarios, world, (cfg, loss, train_noise, init is not None, row_weights,
+                                   l4v_fast.SOURCE.read_text() if cfg.fast else None), seed, first,
         modules=("paper_artifact.methods.l4v_loss", "paper_artifact.methods.l4v_train", "paper_artifact.nets",
-                 "paper_artifact.world", "paper_artifact.energy"))
+                 "paper_artifact.world", "paper_artifact.energy", "paper_artifact.methods.l4v_fast"))
     updates, converged_at, history, train_seconds, marks = train(
         mlp, opt, rollout_loss, cfg, B, progress, checkpoint=checkpoint, fingerprint=fp, select=cfg.select,
-        blocks=blocks)
+        blocks=blocks, gradient=rollout_gradient if cfg.fast else None)
 
     R = 1 if eval_noise is None else eval_noise.shape[1]
     spans, lo = [], 0

@@ -37,7 +37,7 @@ def training_fading(world, train_noise, eval_noise, draw):
 
 
 def train(mlp: BatchedMLP, opt: MaskedAdam, rollout_loss, cfg, B: int, progress: bool = False, *,
-          checkpoint=None, fingerprint: str | None = None, select: str = "last", blocks=None):
+          checkpoint=None, fingerprint: str | None = None, select: str = "last", blocks=None, gradient=None):
     """The update loop shared by every per-scenario L4V (``solve``, ``l4v_fleet``): per update,
     every still-training scenario's rollout loss (``rollout_loss(idx, forward, update) ->
     (loss [len(idx)], executed slots)``, on its own rows of the weights through a ``Tape``),
@@ -53,6 +53,10 @@ def train(mlp: BatchedMLP, opt: MaskedAdam, rollout_loss, cfg, B: int, progress:
     ``checkpoint`` (a ``methods.rl.checkpoint.Checkpoint``; ``fingerprint``: what the run is a
     function of): the whole training state is saved there now and then, and a restarted run
     resumes from it with exactly the results of an uninterrupted one.
+
+    ``gradient`` (``(idx, Ws, bs, update) -> (loss [len(idx)], executed slots,
+    (dWs, dbs))``, e.g. ``l4v_fast.rollout_gradient``): the rollout loss and its weight
+    gradients in one call, in place of ``rollout_loss`` and a ``Tape``.
 
     ``blocks`` (row counts summing to ``B``; ``rollout_loss`` must then keep every row):
     the rows are several blocks of trials trained together (``l4v.solve_blocks``); each
@@ -95,12 +99,17 @@ def train(mlp: BatchedMLP, opt: MaskedAdam, rollout_loss, cfg, B: int, progress:
                              "state": [t.detach().clone() for t in state]})
         idx = active.nonzero().squeeze(1)
         # Only still-training scenarios are rolled out, on their own rows of the weights.
-        Ws = [W.detach()[idx].requires_grad_() for W in mlp.weights]
-        bs = [b.detach()[idx].requires_grad_() for b in mlp.biases]
-        tape = Tape(Ws, bs)
-        loss_i, executed = rollout_loss(idx, tape.forward, e)
-        loss_i.sum().backward()
-        dWs, dbs = tape.grads(None if blocks is None else _spans(block_of[idx], executed))
+        if gradient is not None:
+            Ws = [W.detach()[idx] for W in mlp.weights]
+            bs = [b.detach()[idx] for b in mlp.biases]
+            loss_i, executed, (dWs, dbs) = gradient(idx, Ws, bs, e)
+        else:
+            Ws = [W.detach()[idx].requires_grad_() for W in mlp.weights]
+            bs = [b.detach()[idx].requires_grad_() for b in mlp.biases]
+            tape = Tape(Ws, bs)
+            loss_i, executed = rollout_loss(idx, tape.forward, e)
+            loss_i.sum().backward()
+            dWs, dbs = tape.grads(None if blocks is None else _spans(block_of[idx], executed))
         grads = [g for pair in zip(dWs, dbs) for g in pair]
         clip_grad_norm_per_scenario(grads, cfg.grad_clip)
         L = loss_i.detach().double()

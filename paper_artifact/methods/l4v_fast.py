@@ -1,0 +1,224 @@
+"""L4V's training rollout and its gradient in one compiled call per update (``fast=True``).
+
+The eager path (``l4v_loss.training_loss``, differentiated by autograd through a ``Tape``)
+dispatches some 80 torch operations per lockstep slot, forward and backward, at 10 to 40
+microseconds each whatever the batch, and every rollout of a batch lasts as long as its
+slowest scenario.  At the batch sizes of a shard a slot costs its dispatch, not its
+arithmetic.  Here the whole rollout and its adjoint are one call into a small C++ kernel
+(``l4v_kernel.cpp``), scenario by scenario: each scenario's rollout runs exactly to its own
+completion (or the slot cap), its loss terms are summed in double, and the adjoint of its
+rollout is accumulated into its own weight gradient.  No slot-row is spent on a scenario
+that has finished, and nothing is dispatched per slot.
+
+It is the same objective as ``training_loss`` and the same gradient up to float rounding:
+a finished scenario's later slots carry zero weight in every loss term (``training_loss``'s
+mask), so they contribute nothing to the loss or the gradient, and stopping there is exact
+(``tests/test_l4v_fast.py`` compares loss and gradients with autograd's in float64).  It
+does not round like the eager path (another order of summation, double loss sums), so its
+rows are not the committed shards' bits: it is opt-in (``L4VConfig.fast``), and the shards
+computed with it carry the option in their key.
+
+Supported: the ``tanh`` heading, the equal split (no allocation head), deterministic or
+stochastic channel (training draws ``xi``), every loss weight (per-row ``weights`` too) and
+``WorldConfig`` worlds; ``check`` names what is not.
+
+The kernel is compiled once per machine with the system's C++ compiler (``$CXX``, else
+``c++``/``g++``; a couple of seconds) into a cache folder (``$L4V_KERNEL_CACHE``, else
+``~/.cache/l4v-artifact``), named by a digest of its source, flags and compiler, and loaded
+with ``ctypes``.  Built without fused multiply-adds or reassociation (with AVX2 where the
+CPU has it, which changes no bit): its results depend on its inputs, IEEE arithmetic and
+the C library's ``exp``/``log1p``/``tanh``/``sin``/``cos``/``pow``.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import threading
+from pathlib import Path
+
+import torch
+
+from ..energy import ROTARY_WING
+
+__all__ = ["rollout_gradient", "rollout_losses", "check", "supported", "available", "library"]
+
+SOURCE = Path(__file__).with_name("l4v_kernel.cpp")
+FLAGS = ("-O3", "-std=c++17", "-shared", "-fPIC", "-ffp-contract=off", "-fno-math-errno")
+
+
+def isa_flags() -> tuple:
+    """``-mavx2`` where the CPU has it: wider vectors, the same bits (every sum is taken in
+    the order the source writes, and no multiply-add is fused; tested against the baseline
+    build)."""
+    return ("-mavx2",) if torch.backends.cpu.get_cpu_capability() in ("AVX2", "AVX512") else ()
+
+
+def supported(cfg, world=None) -> str | None:
+    """Why ``cfg`` (and ``world``) cannot take the compiled path; None: it can."""
+    if cfg.heading != "tanh":
+        return f"heading={cfg.heading!r} (the fast path has the tanh heading only)"
+    if cfg.allocates:
+        return "an allocation head or rule (the fast path has the equal split only)"
+    if world is not None and type(world).__name__ != "WorldConfig":
+        return f"a {type(world).__name__} world (the fast path takes one WorldConfig)"
+    return None
+
+
+def check(cfg, world) -> None:
+    why = supported(cfg, world)
+    if why is not None:
+        raise ValueError(f"l4v: fast=True does not support {why}; use fast=False")
+
+
+# ---------------------------------------------------------------------------
+# building and loading the kernel
+# ---------------------------------------------------------------------------
+
+_lib = None
+_lock = threading.Lock()
+
+
+def _compiler() -> str | None:
+    for name in (os.environ.get("CXX"), "c++", "g++", "clang++"):
+        if name and shutil.which(name):
+            return name
+    return None
+
+
+def cache_dir() -> Path:
+    if os.environ.get("L4V_KERNEL_CACHE"):
+        return Path(os.environ["L4V_KERNEL_CACHE"])
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "l4v-artifact"
+
+
+def available() -> bool:
+    """Whether the kernel can be built (a C++ compiler is on the path) or is built."""
+    try:
+        library()
+        return True
+    except RuntimeError:
+        return False
+
+
+def library():
+    """The loaded kernel, built first if this machine's cache does not hold it."""
+    global _lib
+    with _lock:
+        if _lib is not None:
+            return _lib
+        cxx = _compiler()
+        if cxx is None:
+            raise RuntimeError("l4v: fast=True needs a C++ compiler (set CXX, or install g++)")
+        try:
+            version = subprocess.run([cxx, "--version"], capture_output=True, text=True, check=True).stdout
+        except (OSError, subprocess.CalledProcessError) as err:
+            raise RuntimeError(f"l4v: the C++ compiler {cxx!r} does not run: {err}") from None
+        flags = FLAGS + isa_flags()
+        digest = hashlib.sha256(SOURCE.read_bytes() + repr(flags).encode() + version.encode()).hexdigest()[:16]
+        folder = cache_dir()
+        path = folder / f"l4v_kernel-{digest}.so"
+        if not path.exists():
+            folder.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(suffix=".so", dir=folder)
+            os.close(fd)
+            try:
+                res = subprocess.run([cxx, *flags, str(SOURCE), "-o", tmp], capture_output=True, text=True)
+                if res.returncode != 0:
+                    raise RuntimeError(f"l4v: building the fast kernel failed:\n{res.stderr[-2000:]}")
+                os.replace(tmp, path)
+            finally:
+                if os.path.exists(tmp):
+                    os.unlink(tmp)
+        lib = ctypes.CDLL(str(path))
+        P = ctypes.c_void_p
+        for name in ("l4v_rollout_f32", "l4v_rollout_f64"):
+            fn = getattr(lib, name)
+            fn.restype = ctypes.c_int
+            fn.argtypes = [ctypes.c_int64] * 4 + [P] * 15 + [ctypes.c_int]
+        _lib = lib
+        return lib
+
+
+# ---------------------------------------------------------------------------
+# one rollout per scenario, and its gradient
+# ---------------------------------------------------------------------------
+
+def _consts(world, cfg) -> torch.Tensor:
+    k = ROTARY_WING
+    return torch.tensor([world.v_max, world.tau, world.delta, world.sigma2, world.eta, world.area_size,
+                         world.done_threshold, world.nu / 2.0, cfg.position_penalty, cfg.c_v, cfg.preact_l2,
+                         k["P0"], k["Pi"], k["U_tip"], k["v0"], k["d0"], k["rho"], k["s"], k["A"]],
+                        dtype=torch.float64)
+
+
+def _ptr(t: torch.Tensor | None):
+    return None if t is None else ctypes.c_void_p(t.data_ptr())
+
+
+def _ptrs(ts):
+    return (ctypes.c_void_p * len(ts))(*(t.data_ptr() for t in ts))
+
+
+def _call(Ws, bs, scenarios, world, cfg, xi, weights, grad: bool):
+    lib = library()
+    dtype = Ws[0].dtype
+    if dtype not in (torch.float32, torch.float64):
+        raise ValueError(f"l4v: the fast path computes in float32 or float64, got {dtype}")
+    B, N = scenarios.demand.shape
+    slots = cfg.train_slots or world.horizon
+    Ws = [W.detach().to(dtype).contiguous() for W in Ws]
+    bs = [b.detach().to(dtype).contiguous() for b in bs]
+    if Ws[-1].shape[2] != 2:
+        raise ValueError(f"l4v: the fast path needs the heading and speed head (2 outputs), got {Ws[-1].shape[2]}")
+    dims = torch.tensor([Ws[0].shape[1], *(W.shape[2] for W in Ws)], dtype=torch.int64)
+    users, start, demand = (x.detach().to(dtype).contiguous() for x in
+                            (scenarios.users, scenarios.start, scenarios.demand))
+    if xi is not None:
+        xi = xi.detach().to(dtype).contiguous()
+        if xi.shape != (B, slots, N):
+            raise ValueError(f"l4v: training fading of shape {tuple(xi.shape)}, expected {(B, slots, N)}")
+    weights = weights or {}
+
+    def per_row(x):
+        return torch.as_tensor(x, dtype=torch.float64).expand(B).contiguous()
+    scale = (1.0 / demand.sum(-1)).double() if cfg.normalize_by_demand else per_row(1.0)
+    gamma = per_row(weights.get("energy_gamma", cfg.energy_gamma))
+    beta = per_row(weights.get("smooth_beta", cfg.smooth_beta))
+    consts = _consts(world, cfg)
+    terms = torch.zeros(B, 5, dtype=torch.float64)
+    loss = torch.zeros(B, dtype=torch.float64)
+    dWs = [torch.zeros_like(W) for W in Ws] if grad else []
+    dbs = [torch.zeros_like(b) for b in bs] if grad else []
+    fn = lib.l4v_rollout_f32 if dtype == torch.float32 else lib.l4v_rollout_f64
+    rc = fn(B, N, slots, len(Ws), _ptr(dims), _ptr(consts), _ptrs(Ws), _ptrs(bs), _ptr(users), _ptr(start),
+            _ptr(demand), _ptr(xi), _ptr(scale), _ptr(gamma), _ptr(beta), _ptr(terms), _ptr(loss),
+            _ptrs(dWs) if grad else None, _ptrs(dbs) if grad else None, int(grad))
+    if rc != 0:
+        raise ValueError(f"l4v: the fast kernel takes at most 8 layers, got {len(Ws)}")
+    return loss, terms, dWs, dbs
+
+
+@torch.no_grad()
+def rollout_gradient(Ws, bs, scenarios, world, cfg, xi=None, weights=None):
+    """Each scenario's closed-loop training rollout of its network (``Ws, bs``: ``[B,in,out]``,
+    ``[B,out]``) on ``scenarios``, to its own completion: the per-scenario loss ``[B]``, the
+    executed slots ``[B]`` (in the weights' dtype) and the gradients ``(dWs, dbs)`` of the
+    loss, as ``training_loss`` and its backward pass give them up to rounding.  ``xi``: the
+    training fading ``[B, slots, N]`` (None: deterministic); ``weights``: per-row loss
+    weights (``l4v_loss.ROW_WEIGHTS``)."""
+    loss, terms, dWs, dbs = _call(Ws, bs, scenarios, world, cfg, xi, weights, grad=True)
+    dtype = Ws[0].dtype
+    return loss.to(dtype), terms[:, 0].to(dtype), (dWs, dbs)
+
+
+@torch.no_grad()
+def rollout_losses(Ws, bs, scenarios, world, cfg, xi=None, weights=None) -> dict:
+    """The rollout alone (no gradient): per-scenario ``loss`` and the loss terms' sums
+    (``executed``, ``stage``, ``preact``, ``smooth``, ``energy``), float64."""
+    loss, terms, _, _ = _call(Ws, bs, scenarios, world, cfg, xi, weights, grad=False)
+    return {"loss": loss, **dict(zip(("executed", "stage", "preact", "smooth", "energy"), terms.unbind(1)))}
