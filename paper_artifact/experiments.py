@@ -32,7 +32,7 @@ from . import runlog
 from .cli import check_scheduler, check_workers
 from .files import ROOT, atomic_write, canonical_json, check_writable, clean_stale, json_digest, lock_holder, try_lock
 # ``run`` looks up ``get_experiment``, ``groups`` and ``run_group`` here: tests replace them here
-from .shard import CHECKPOINT_SECONDS, GROUP, Shard, checkpoint_path, groups, run_group, run_shard, shards
+from .shard import CHECKPOINT_SECONDS, FAST_ENV, GROUP, Shard, checkpoint_path, groups, run_group, run_shard, shards
 from .specs import (ALL_METHODS, EXPERIMENTS, POWER, POWER_METHODS, PROFILES, RELEASED_GA, RELEASED_GA_SWEEPS,
                     SWEEPS, Experiment, Profile, get_experiment, get_profile)
 
@@ -428,7 +428,11 @@ def main(argv=None) -> int:
                     help="only these arms (e.g. to leave an arm another process is computing)")
     ap.add_argument("--allow-dirty", action="store_true",
                     help="write paper-profile shards from a tree with uncommitted changes (recorded)")
+    ap.add_argument("--fast", action="store_true",
+                    help="L4V's opt-in fast path (its own shards: other rounding than the committed ones)")
     args = ap.parse_args(argv)
+    if args.fast:
+        os.environ[FAST_ENV] = "1"
     if len(args.experiment) > 1 and (args.values is not None or args.methods is not None or args.arms is not None):
         ap.error("--values, --methods and --arms name one experiment's values, methods and arms: give a single experiment")
     exps = []

@@ -141,7 +141,13 @@ def main(argv=None) -> int:
                     help="compute nothing: render from the finished shards (a partial run says what is missing)")
     ap.add_argument("--allow-dirty", action="store_true",
                     help="write paper-profile shards from a tree with uncommitted changes (recorded as -dirty)")
+    ap.add_argument("--fast", action="store_true",
+                    help="L4V's opt-in fast path: its own shards (same objective, other rounding than the "
+                         "committed ones, which stay as they are)")
     args = ap.parse_args(argv)
+    if args.fast:     # read by every shard expansion, here, in the notebook kernels and on local workers
+        from .shard import FAST_ENV
+        os.environ[FAST_ENV] = "1"
     try:                                        # every page writes its record, figures and HTML there
         for folder, what in ((ROOT / "data" / args.profile, "the data folder"),
                              (ROOT / "notebooks" / "executed" / args.profile, "the rendered-notebook folder")):

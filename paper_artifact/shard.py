@@ -18,6 +18,7 @@ import functools
 import hashlib
 import inspect
 import json
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -34,7 +35,18 @@ from .solution import on_held_out_draws
 from .specs import Experiment, Profile, get_profile
 from .world import RowWorld, WorldConfig, sample_scenarios
 
-__all__ = ["Shard", "shards", "GROUP", "groups", "run_shard", "run_group", "CHECKPOINT_SECONDS", "checkpoint_path"]
+__all__ = ["Shard", "shards", "GROUP", "groups", "run_shard", "run_group", "CHECKPOINT_SECONDS", "checkpoint_path",
+           "FAST_ENV", "fast_enabled"]
+
+# Set (to anything but "" or "0") by ``--fast`` of the runners: every shard of a method with an
+# opt-in fast path (``Method.fast_budget``: L4V) takes it.  The option is part of the shard's
+# budget and so of its key: fast shards never replace, and are never mistaken for, the shards
+# of the default path (other rounding, other bits).
+FAST_ENV = "L4V_FAST"
+
+
+def fast_enabled() -> bool:
+    return os.environ.get(FAST_ENV, "") not in ("", "0")
 
 
 @dataclass(frozen=True)
@@ -82,15 +94,19 @@ def shards(exp: Experiment, profile: Profile | str) -> list[Shard]:
     n = n or profile.trials * exp.trials_factor
     block = exp.block or min(n, profile.trials)
     arms = exp.arms or {"": {}}
+    fast = fast_enabled()
     out = []
     for arm, arm_options in arms.items():
         for m in [m for m in exp.methods if not exp.arms_only_named or m in arm_options]:
+            fast_budget = _methods.get(m).fast_budget if fast else None
             for value, world in exp.settings():
                 for first in range(0, n, block):
+                    options = {**exp.options.get(m, {}), **arm_options.get(m, {})}
+                    budget = {**profile.budgets.get(m, {}), **exp.budgets.get(profile.name, {}).get(m, {})}
+                    if fast_budget is not None:
+                        budget.update(fast_budget(options))
                     out.append(Shard(exp.name, profile.name, m, exp.param, value, world, exp.seed, first,
-                                     min(block, n - first),
-                                     {**profile.budgets.get(m, {}), **exp.budgets.get(profile.name, {}).get(m, {})},
-                                     {**exp.options.get(m, {}), **arm_options.get(m, {})}, arm))
+                                     min(block, n - first), budget, options, arm))
     return out
 
 

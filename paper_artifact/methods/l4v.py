@@ -287,7 +287,8 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
             eps = None if eval_noise is None else eval_noise[rows, r]
             t1 = time.perf_counter()
             with torch.no_grad():
-                roll, acts = closed_loop_rollout(pol, sc, world, noise=eps)
+                roll, acts = (l4v_fast.execute(pol.mlp, sc, world, noise=eps) if cfg.fast else
+                              closed_loop_rollout(pol, sc, world, noise=eps))
             exec_seconds = (time.perf_counter() - t1) / len(rows)
             m = mission_metrics(sc, world, roll, train_seconds=train_seconds, exec_seconds=exec_seconds,
                                 updates=updates[rows], noise=eps, first=first if blocks is None else
@@ -433,6 +434,13 @@ def policy_from_state(state: dict, world: WorldConfig, *, learn_allocation: bool
     return L4VPolicy(mlp, world, learn_allocation, heading=heading)
 
 
+def _fast_budget(options: dict) -> dict:
+    """``{"fast": True}`` for a shard whose options the fast path supports, else ``{}``."""
+    fields = {f for f in L4VConfig.__dataclass_fields__}
+    cfg = L4VConfig(**{k: v for k, v in options.items() if k in fields})
+    return {} if l4v_fast.supported(cfg) else {"fast": True}
+
+
 def _execute(artifacts, scenarios, world, rows, budget=None, **_):
     heading = (budget or {}).get("heading", "tanh")
     net = BatchedMLP.from_state(artifacts["policy_state"], rows)
@@ -443,4 +451,5 @@ METHOD = Method(
     name="l4v", label="L4V", config=L4VConfig, solve=solve, execute=_execute, role="proposed",
     solve_settings=solve_blocks, group_over="trials", group_rows=MIN_DROP, row_options=ROW_WEIGHTS,
     trained=True, color="tab:blue", marker="o", fast=True, released_name="dso",
-    budgets={"smoke": {"max_updates": 10, "train_slots": 100}, "quick": {"max_updates": 80}}, paper_times=(293.0, 0.053))
+    budgets={"smoke": {"max_updates": 10, "train_slots": 100}, "quick": {"max_updates": 80}}, paper_times=(293.0, 0.053),
+    fast_budget=_fast_budget)

@@ -44,7 +44,7 @@ import torch
 
 from ..energy import ROTARY_WING
 
-__all__ = ["rollout_gradient", "rollout_losses", "check", "supported", "available", "library"]
+__all__ = ["rollout_gradient", "rollout_losses", "execute", "check", "supported", "available", "library"]
 
 SOURCE = Path(__file__).with_name("l4v_kernel.cpp")
 FLAGS = ("-O3", "-std=c++17", "-shared", "-fPIC", "-ffp-contract=off", "-fno-math-errno")
@@ -140,6 +140,10 @@ def library():
             fn = getattr(lib, name)
             fn.restype = ctypes.c_int
             fn.argtypes = [ctypes.c_int64] * 4 + [P] * 15 + [ctypes.c_int]
+        for name in ("l4v_execute_f32", "l4v_execute_f64"):
+            fn = getattr(lib, name)
+            fn.restype = ctypes.c_int
+            fn.argtypes = [ctypes.c_int64] * 4 + [P] * 8 + [ctypes.c_int] + [P] * 6
         _lib = lib
         return lib
 
@@ -157,6 +161,7 @@ def _consts(world, cfg) -> torch.Tensor:
 
 
 def _ptr(t: torch.Tensor | None):
+    # the caller holds ``t`` until the call returns (a pointer does not keep it alive)
     return None if t is None else ctypes.c_void_p(t.data_ptr())
 
 
@@ -222,3 +227,46 @@ def rollout_losses(Ws, bs, scenarios, world, cfg, xi=None, weights=None) -> dict
     (``executed``, ``stage``, ``preact``, ``smooth``, ``energy``), float64."""
     loss, terms, _, _ = _call(Ws, bs, scenarios, world, cfg, xi, weights, grad=False)
     return {"loss": loss, **dict(zip(("executed", "stage", "preact", "smooth", "energy"), terms.unbind(1)))}
+
+
+@torch.no_grad()
+def execute(mlp, scenarios, world, *, slots: int | None = None, noise: torch.Tensor | None = None,
+            stop_when_done: bool = True):
+    """The frozen policy ``mlp`` (a ``BatchedMLP`` with the tanh heading and speed head, as
+    ``L4VPolicy`` executes it) in closed loop: ``world.closed_loop_rollout``'s result (the
+    ``Rollout`` and the actions ``speed``, ``z``, ``heading``) in one call, up to float
+    rounding.  ``noise``: standard normals ``[B, slots, N, 3]`` of a stochastic channel."""
+    from ..world import Rollout, fading
+    scenarios.check_world(world)
+    lib = library()
+    Ws = [W.detach().contiguous() for W in mlp.weights]
+    bs = [b.detach().contiguous() for b in mlp.biases]
+    dtype = Ws[0].dtype
+    if dtype not in (torch.float32, torch.float64) or Ws[-1].shape[2] != 2:
+        raise ValueError("l4v: the fast executor takes a float32/float64 policy with the tanh heading and speed head")
+    B, N = scenarios.demand.shape
+    T = world.horizon if slots is None else slots
+    xi = fading(noise, world)
+    if xi is not None:
+        xi = xi[:, :T].to(dtype).contiguous()
+    users, start, demand = (x.detach().to(dtype).contiguous() for x in
+                            (scenarios.users, scenarios.start, scenarios.demand))
+    dims = torch.tensor([Ws[0].shape[1], *(W.shape[2] for W in Ws)], dtype=torch.int64)
+    consts = _consts(world, _Consts())     # held here: the kernel reads its memory
+    pos, backlog = torch.empty(B, T + 1, 2, dtype=dtype), torch.empty(B, T + 1, N, dtype=dtype)
+    rates = torch.empty(B, T, N, dtype=dtype)
+    speed, heading, z = (torch.empty(B, T, dtype=dtype) for _ in range(3))
+    fn = lib.l4v_execute_f32 if dtype == torch.float32 else lib.l4v_execute_f64
+    rc = fn(B, N, T, len(Ws), _ptr(dims), _ptr(consts), _ptrs(Ws), _ptrs(bs), _ptr(users),
+            _ptr(start), _ptr(demand), _ptr(xi), int(stop_when_done), _ptr(pos), _ptr(backlog), _ptr(rates),
+            _ptr(speed), _ptr(heading), _ptr(z))
+    if rc != 0:
+        raise ValueError(f"l4v: the fast kernel takes at most 8 layers, got {len(Ws)}")
+    return Rollout(pos, backlog, rates), {"speed": speed, "z": z, "heading": heading}
+
+
+class _Consts:
+    """The loss fields ``_consts`` reads, for an execution (no loss)."""
+
+    def __init__(self):
+        self.position_penalty, self.c_v, self.preact_l2 = 0.0, 1.0, 0.0

@@ -282,6 +282,121 @@ void run(const Params& p, const T* const* W, const T* const* b, const T* users, 
                    grad != 0);
 }
 
+// The policy's heading pre-activation and speed gate at an observation (the forward pass alone).
+template <typename T>
+inline void policy_head(const Params& p, const T* const* Wr, const T* const* br, const T* obs, T* bufa, T* bufb,
+                        T& z, T& sg) {
+    const T* x = obs;
+    T* y = bufa;
+    for (int64_t k = 0; k < p.layers; ++k) {
+        affine(x, Wr[k], br[k], y, p.dims[k], p.dims[k + 1]);
+        if (k < p.layers - 1)
+            for (int64_t o = 0; o < p.dims[k + 1]; ++o) if (y[o] < 0) y[o] = 0;
+        x = y;
+        y = (y == bufa) ? bufb : bufa;
+    }
+    z = x[0];
+    sg = (T)1 / ((T)1 + std::exp(-x[1]));
+}
+
+// The executed mission of a frozen policy, as world.closed_loop_rollout runs it: after its
+// completion a scenario hovers (speed 0), is no longer served and its state no longer
+// changes, while the policy still acts on its frozen observation; with stop_when_done the
+// loop ends once every scenario has finished, and every array is padded with the final
+// state (speed 0, no service, the last heading held).  Outputs: positions [B, slots+1, 2],
+// backlog [B, slots+1, N], rates [B, slots, N], speed, heading, z [B, slots].
+template <typename T>
+void execute(const Params& p, const T* const* W, const T* const* b, const T* users_all, const T* start,
+             const T* demand, const T* xi_all, int stop_when_done, T* pos, T* backlog, T* rates, T* speed_out,
+             T* heading_out, T* z_out) {
+    const int64_t N = p.N, L = p.layers, S = p.dims[0], TT = p.slots;
+    int64_t width = 0;
+    for (int64_t k = 0; k <= L; ++k) if (p.dims[k] > width) width = p.dims[k];
+    std::vector<T> obs(S), bufa(width), bufb(width), q(2), d(N);
+    std::vector<int64_t> finished(p.B);
+    const T pi = (T)M_PI;
+    bool all_done = true;
+    for (int64_t r = 0; r < p.B; ++r) {
+        const T* Wr[MAXL];
+        const T* br[MAXL];
+        for (int64_t k = 0; k < L; ++k) {
+            Wr[k] = W[k] + r * p.dims[k] * p.dims[k + 1];
+            br[k] = b[k] + r * p.dims[k + 1];
+        }
+        const T* users = users_all + r * N * 2;
+        const T* xi = xi_all ? xi_all + r * TT * N : nullptr;
+        T* P = pos + r * (TT + 1) * 2;
+        T* D = backlog + r * (TT + 1) * N;
+        T* R = rates + r * TT * N;
+        q[0] = start[r * 2]; q[1] = start[r * 2 + 1];
+        for (int64_t i = 0; i < N; ++i) d[i] = demand[r * N + i];
+        P[0] = q[0]; P[1] = q[1];
+        for (int64_t i = 0; i < N; ++i) D[i] = d[i];
+        bool done = false, frozen_known = false;
+        T zf = 0, thf = 0;
+        int64_t tc = TT;
+        for (int64_t t = 0; t < TT; ++t) {
+            if (!done || !frozen_known) {
+                obs[0] = q[0]; obs[1] = q[1];
+                for (int64_t i = 0; i < N; ++i) {
+                    obs[2 + 2 * i] = users[2 * i] - q[0];
+                    obs[3 + 2 * i] = users[2 * i + 1] - q[1];
+                    obs[2 + 2 * N + i] = d[i];
+                }
+            }
+            T z, sg;
+            if (done) {
+                if (!frozen_known) {
+                    policy_head(p, Wr, br, obs.data(), bufa.data(), bufb.data(), zf, sg);
+                    thf = pi * std::tanh(zf);
+                    frozen_known = true;
+                }
+                z_out[r * TT + t] = zf;
+                heading_out[r * TT + t] = thf;
+                speed_out[r * TT + t] = 0;
+                for (int64_t i = 0; i < N; ++i) R[t * N + i] = 0;
+            } else {
+                policy_head(p, Wr, br, obs.data(), bufa.data(), bufb.data(), z, sg);
+                const T speed = (T)p.v_max * sg;
+                const T th = pi * std::tanh(z);
+                z_out[r * TT + t] = z;
+                heading_out[r * TT + t] = th;
+                speed_out[r * TT + t] = speed;
+                q[0] = q[0] + speed * std::cos(th);
+                q[1] = q[1] + speed * std::sin(th);
+                T dsum = 0;
+                for (int64_t i = 0; i < N; ++i) {
+                    const T rx = users[2 * i] - q[0], ry = users[2 * i + 1] - q[1];
+                    T dist2 = rx * rx + ry * ry;
+                    if (dist2 < (T)p.delta) dist2 = (T)p.delta;
+                    const T path = p.half_nu == 1.0 ? dist2 : std::pow(dist2, (T)p.half_nu);
+                    T snr = (T)p.eta / ((T)p.sigma2 * path);
+                    if (xi) snr *= xi[t * N + i];
+                    const T rate = std::log1p(snr);
+                    R[t * N + i] = rate;
+                    const T dn = d[i] - (T)p.tau * rate;
+                    d[i] = dn > 0 ? dn : (T)0;
+                    dsum += d[i];
+                }
+                if ((double)dsum < p.thr) { done = true; tc = t + 1; }
+            }
+            P[(t + 1) * 2] = q[0]; P[(t + 1) * 2 + 1] = q[1];
+            for (int64_t i = 0; i < N; ++i) D[(t + 1) * N + i] = d[i];
+        }
+        finished[r] = tc;
+        if (!done) all_done = false;
+    }
+    if (stop_when_done && all_done && p.B > 0) {   // the loop ended at the last completion: padded
+        int64_t end = 0;
+        for (int64_t r = 0; r < p.B; ++r) if (finished[r] > end) end = finished[r];
+        for (int64_t r = 0; r < p.B; ++r)
+            for (int64_t t = end; t < TT; ++t) {
+                heading_out[r * TT + t] = heading_out[r * TT + end - 1];
+                z_out[r * TT + t] = z_out[r * TT + end - 1];
+            }
+    }
+}
+
 }  // namespace
 
 extern "C" {
@@ -313,5 +428,18 @@ int l4v_rollout_f64(int64_t B, int64_t N, int64_t slots, int64_t layers, const i
     run<double>(p, W, b, users, start, demand, xi, scale, gamma, beta, terms, loss, dW, db, grad);
     return 0;
 }
+
+
+#define L4V_EXECUTE(NAME, T)                                                                                \
+    int NAME(int64_t B, int64_t N, int64_t slots, int64_t layers, const int64_t* dims, const double* c,     \
+             const T* const* W, const T* const* b, const T* users, const T* start, const T* demand,        \
+             const T* xi, int stop_when_done, T* pos, T* backlog, T* rates, T* speed, T* heading, T* z) { \
+        if (layers > MAXL) return 1;                                                                      \
+        L4V_PARAMS(B, N, slots, layers, dims, c);                                                         \
+        execute<T>(p, W, b, users, start, demand, xi, stop_when_done, pos, backlog, rates, speed, heading, z); \
+        return 0;                                                                                         \
+    }
+L4V_EXECUTE(l4v_execute_f32, float)
+L4V_EXECUTE(l4v_execute_f64, double)
 
 }

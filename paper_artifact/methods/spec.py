@@ -43,7 +43,9 @@ class Method:
     -> budget overrides (``smoke``, ``quick``; the defaults are the paper's).
     ``paper_times``: the paper's compute table, (solve, execution) seconds per scenario
     (None where the paper gives none).  ``released_name``: its name in the paper's
-    released results."""
+    released results.  ``fast_budget(options) -> dict``: the budget overrides of the method's
+    opt-in fast path for a shard with these options (``{}``: none for them), added to every
+    shard's budget, and so to its key, when the fast path is asked for (``shard.FAST_ENV``)."""
 
     name: str
     label: str
@@ -62,6 +64,7 @@ class Method:
     budgets: dict = field(default_factory=dict)
     paper_times: tuple | None = None
     released_name: str | None = None
+    fast_budget: Callable | None = None
 
     def __post_init__(self):
         if not (isinstance(self.name, str) and self.name.isidentifier() and self.name.islower()):
