@@ -1,6 +1,6 @@
 """The compute floor of one paper-profile shard per method, beside what the code achieves.
 
-    python benchmarks/bench_floor.py [--quick] [--methods l4v dqn ...] [--out FILE]
+    python benchmarks/bench_floor.py [--quick] [--methods l4v dqn ...] [--out FILE] [--docs [FILE]]
 
 For each method, the arithmetic one paper-profile shard needs is counted (the base setting
 of the broad sweep, trials 0-9: its committed table and artifact say how many agent-updates,
@@ -31,7 +31,9 @@ structure in one batch).  The floor assumes the whole batch stays in lockstep to
 ``achieved_seconds``: the method itself, in this run, on the same shard's scenarios with a
 shortened budget (``SHORT``), scaled linearly to the shard's counts (per agent-update, slot,
 evaluation or update as stated); the committed shard's own recorded wall time (another
-time, another load) is given beside it.  ``floor_ratio = achieved_seconds / floor_seconds``.
+time, another load) is given beside it.  ``floor_ratio = achieved_seconds / floor_seconds``.  The row ``l4v-fast`` is L4V with its
+opt-in fast path (``fast=True``) on the same shard, against the same floor; its committed
+shard is the eager one (no fast shard is committed).
 One thread; the load average is recorded.  Results: ``benchmarks/results/bench_floor.json``.
 """
 from __future__ import annotations
@@ -55,13 +57,20 @@ from paper_artifact.methods import a2c, ddpg, dqn, ga_fitness, get, l4v  # noqa:
 from paper_artifact.nets import HIDDEN  # noqa: E402
 from paper_artifact.world import RowWorld, WorldConfig, obs_dim, sample_scenarios, step  # noqa: E402
 
-METHODS = ("l4v", "ga", "dqn", "a2c", "ddpg", "mpc", "tsp", "sca")
+METHODS = ("l4v", "l4v-fast", "ga", "dqn", "a2c", "ddpg", "mpc", "tsp", "sca")
+# rows that run a method with an opt-in option, on the same shard and against the same floor
+VARIANTS = {"l4v-fast": ("l4v", {"fast": True})}
 # the shortened budgets of the achieved runs (quick: shorter still)
 SHORT = {"l4v": {"max_updates": 20}, "ga": {"max_generations": 60}, "dqn": {"max_episodes": 2},
          "a2c": {"max_episodes": 20}, "ddpg": {"max_episodes": 2}, "mpc": {}, "tsp": {}, "sca": {}}
 QUICK = {"l4v": {"max_updates": 4}, "ga": {"max_generations": 10}, "dqn": {"max_episodes": 1},
          "a2c": {"max_episodes": 3}, "ddpg": {"max_episodes": 1}, "mpc": {"inner_steps": 3},
          "tsp": {}, "sca": {}}
+
+
+def method_of(name: str) -> tuple[str, dict]:
+    """The method a row runs and the budget options it adds."""
+    return VARIANTS.get(name, (name, {}))
 
 
 # ---------------------------------------------------------------------------
@@ -226,7 +235,12 @@ def largest_batch(method: str) -> int:
 
 
 def runner_batch(method: str, trials: int) -> int:
-    return trials * (E.GROUP if get(method).solve_settings is not None else 1)
+    """The rows the runner trains together: a group of ``GROUP`` settings for a method that
+    groups over settings (DQN, DDPG); the shard's own trials otherwise (L4V groups blocks of
+    at most ``group_rows`` trials, and a shard of 10 trials is above that)."""
+    m = get(method)
+    grouped = m.solve_settings is not None and (m.group_over == "settings" or trials <= (m.group_rows or 0))
+    return trials * (E.GROUP if grouped else 1)
 
 
 def counts(method: str, table: pd.DataFrame, path: Path, sh: dict) -> dict:
@@ -316,7 +330,7 @@ def achieved(method: str, shard, c: dict, budget: dict, repeats: int) -> dict:
     the run is taken as it is)."""
     m = get(method)
     settings = [(sample_scenarios(shard.world, shard.n, shard.seed, first=shard.first), shard.world)]
-    if m.solve_settings is not None:       # the runner's group: the area sweep's next settings
+    if m.solve_settings is not None and m.group_over == "settings":   # the runner's group: the area sweep's next settings
         areas = [v for v in E.get_experiment("sweep_area").values if v != shard.value][:E.GROUP - 1]
         settings += [(sample_scenarios(w, shard.n, shard.seed, first=shard.first), w)
                      for w in (shard.world.replace(area_size=a) for a in areas)]
@@ -326,7 +340,7 @@ def achieved(method: str, shard, c: dict, budget: dict, repeats: int) -> dict:
     for _ in range(repeats):
         with _CountPlanSlots() as counter:
             t = time.perf_counter()
-            if m.solve_settings is not None:
+            if len(settings) > 1:
                 sols = m.solve_settings(settings, seed=shard.seed, first=shard.first, **budget)
             else:
                 sols = [m.solve(*settings[0], seed=shard.seed, first=shard.first, **budget)]
@@ -343,13 +357,56 @@ def achieved(method: str, shard, c: dict, budget: dict, repeats: int) -> dict:
                 short_run_train_seconds=train, short_run_units=done, short_budget=budget, scaled_by=scale)
 
 
+FLOOR_OF = {"l4v": "MLP fwd + bwd per rollout slot", "ga": "world.step per plan-slot (reference)",
+            "dqn": "Q-net act, minibatch fwd/bwd, target, Adam", "a2c": "act fwd per step, episode fwd/bwd, Adam",
+            "ddpg": "actor + critic, targets, Adam", "mpc": "world.step fwd+bwd per window slot",
+            "tsp": "none (tour search)", "sca": "none (convex solver)"}
+LABELS = {"l4v": "L4V", "l4v-fast": "L4V, fast path (opt-in)", "ga": "GA", "dqn": "DQN", "a2c": "A2C",
+          "ddpg": "DDPG", "mpc": "MPC", "tsp": "TSP", "sca": "SCA"}
+
+
+def table(payload: dict) -> str:
+    """The markdown table of a result file (docs/performance.md's floor block)."""
+    f = lambda x, p=1: "-" if x is None else f"{x:.{p}f}"  # noqa: E731
+    lines = ["| method | floor of | batch / largest | floor s | floor s, largest batch | achieved s (this run) "
+             "| floor_ratio | committed shard s | committed / floor |", "|" + "---|" * 9]
+    for r in payload["rows"]:
+        method = method_of(r["method"])[0]
+        lines.append(f"| {LABELS.get(r['method'], r['method'])} | {FLOOR_OF.get(method, '')} | {r['batch']} / "
+                     f"{r['largest_batch']} | {f(r['floor_seconds'])} | {f(r['floor_seconds_largest_batch'])} | "
+                     f"{f(r['achieved_seconds'])} | {f(r['floor_ratio'], 2)} | {f(r['committed_shard_seconds'])} | "
+                     f"{f(r['committed_floor_ratio'], 2)} |")
+    p = payload
+    lines += ["", f"machine {p['machine']}, torch {p['torch']}, {p['torch_threads']} thread, load average "
+              f"{p['load_average_before'][0]:.1f} -> {p['load_average_after'][0]:.1f}, commit {p['git_commit'][:12]}, "
+              f"{p['recorded_utc']}"]
+    return "\n".join(lines)
+
+
+def write_docs(payload: dict, path: Path) -> Path:
+    """Replace the ``floor`` block of ``path`` (docs/performance.md) with ``table(payload)``."""
+    sys.path.insert(0, str(ROOT))
+    from paper_artifact.report import update
+    path.write_text(update(path.read_text(), {"floor": table(payload)}))
+    return path
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a sub-minute check (shorter runs, one repeat)")
     ap.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS))
     ap.add_argument("--repeats", type=int, default=None, help="timings per figure, the best kept")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "bench_floor.json"))
+    ap.add_argument("--docs", nargs="?", const=str(ROOT / "docs" / "performance.md"), default=None,
+                    help="also rewrite this file's floor block from the results (default docs/performance.md); "
+                         "with --from, only that")
+    ap.add_argument("--from", dest="source", default=None, help="a result file to write --docs from (no run)")
     args = ap.parse_args(argv)
+    if args.source is not None:
+        if args.docs is None:
+            ap.error("--from needs --docs")
+        print(f"wrote {write_docs(json.loads(Path(args.source).read_text()), Path(args.docs))}")
+        return 0
     if args.repeats is not None and args.repeats < 1:
         ap.error(f"--repeats must be at least 1, got {args.repeats}")
     repeats = args.repeats or (1 if args.quick else 3)
@@ -360,15 +417,19 @@ def main(argv=None) -> int:
     rows = []
     print(f"{'method':6} {'batch':>5} {'largest':>7} {'floor s':>9} {'floor@L s':>9} {'achieved s':>10} "
           f"{'ratio':>7} {'committed s':>11}")
+    floors = {}
     for name in args.methods:
-        shard, table, path = paper_shard(name)
-        sh = shapes(name, shard.world)
-        c = counts(name, table, path, sh)
-        batch, largest = runner_batch(name, shard.n), largest_batch(name)
-        budget = (QUICK if args.quick else SHORT)[name]
-        got = achieved(name, shard, c, budget, 1 if args.quick else min(repeats, 2))
-        floor = floor_time(name, sh, c, shard.world, batch, repeats)
-        floor_l = floor_time(name, sh, c, shard.world, largest, repeats)
+        method, extra = method_of(name)
+        shard, table, path = paper_shard(method)
+        sh = shapes(method, shard.world)
+        c = counts(method, table, path, sh)
+        batch, largest = runner_batch(method, shard.n), largest_batch(method)
+        budget = {**(QUICK if args.quick else SHORT)[method], **extra}
+        got = achieved(method, shard, c, budget, 1 if args.quick else min(repeats, 2))
+        if method not in floors:            # a variant is measured against its method's floor
+            floors[method] = (floor_time(method, sh, c, shard.world, batch, repeats),
+                              floor_time(method, sh, c, shard.world, largest, repeats))
+        floor, floor_l = floors[method]
         committed = float(table.shard_wall_seconds.iloc[0])
         row = dict(method=name, shard=path.name, unit=sh.get("unit"), counts=c, batch=batch, largest_batch=largest,
                    floor_seconds=floor, floor_seconds_largest_batch=floor_l, **got,
@@ -384,6 +445,8 @@ def main(argv=None) -> int:
                "recorded_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **E.provenance()}
     out = write_json(args.out, payload)
     print(f"wrote {out}")
+    if args.docs is not None:
+        print(f"wrote {write_docs(payload, Path(args.docs))}")
     return 0
 
 

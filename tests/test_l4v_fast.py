@@ -24,8 +24,8 @@ def _eager(mlp, sc, world, cfg, xi=None, weights=None, compact=True):
     Ws = [W.detach().clone().requires_grad_() for W in mlp.weights]
     bs = [b.detach().clone().requires_grad_() for b in mlp.biases]
     tape = Tape(Ws, bs)
-    loss, executed = l4v.training_loss(l4v.L4VPolicy(mlp, world, False), tape.forward, sc, world, cfg, xi,
-                                       compact=compact, weights=weights)
+    policy = l4v.L4VPolicy(mlp, world, cfg.learn_allocation, cfg.heuristic_allocation, cfg.heading)
+    loss, executed = l4v.training_loss(policy, tape.forward, sc, world, cfg, xi, compact=compact, weights=weights)
     loss.sum().backward()
     dW, db = tape.grads()
     return loss.detach(), executed, [*dW, *db]
@@ -44,7 +44,17 @@ CASES = {
     "fading": (FADING, dict(train_slots=61), None),
     "per-row weights": (WorldConfig(num_users=3, area_size=5.0), dict(train_slots=120),
                         {"smooth_beta": [0.0, 0.01, 0.1, 0.0, 1.0], "energy_gamma": [0.0, 0.0, 1e-3, 1e-4, 0.0]}),
+    "vector heading": (WorldConfig(num_users=3, area_size=5.0), dict(train_slots=120, heading="vector"), None),
+    "learned allocation, fading": (FADING, dict(train_slots=61, learn_allocation=True), None),
+    "allocation rule": (WorldConfig(num_users=3, area_size=5.0), dict(train_slots=120, heuristic_allocation=True),
+                        None),
+    "everything": (FADING, dict(train_slots=61, heading="vector", learn_allocation=True, energy_gamma=1e-3), None),
 }
+
+
+def _mlp(B, world, cfg, dtype=torch.float64):
+    return BatchedMLP(B, obs_dim(world.num_users), cfg.head + (world.num_users if cfg.learn_allocation else 0),
+                      seed=1, dtype=dtype)
 
 
 @pytest.mark.parametrize("case", list(CASES))
@@ -52,7 +62,7 @@ def test_loss_and_gradients_equal_autograds_in_float64(case):
     world, budget, weights = CASES[case]
     cfg = replace(l4v.L4VConfig(), **budget)
     sc = sample_scenarios(world, 5, seed=3, dtype=torch.float64)
-    mlp = BatchedMLP(5, obs_dim(world.num_users), 2, seed=1, dtype=torch.float64)
+    mlp = _mlp(5, world, cfg)
     xi = None if world.deterministic_channel else fading(
         sample_channel_noise(world, 5, cfg.train_slots, 0, dtype=torch.float64), world)
     w = None if weights is None else {k: torch.tensor(v, dtype=torch.float64) for k, v in weights.items()}
@@ -107,17 +117,23 @@ def test_a_scenarios_numbers_do_not_depend_on_its_batch():
         assert torch.equal(a, b[rows])
 
 
-@pytest.mark.parametrize("world", [WorldConfig(), FADING], ids=["deterministic", "fading"])
-def test_the_executor_is_the_closed_loop_rollout(world):
+EXECUTED = {"deterministic": (WorldConfig(), {}), "fading": (FADING, {"train_noise": "resample"}),
+            "vector heading": (WorldConfig(), {"heading": "vector"}),
+            "learned allocation": (FADING, {"train_noise": "resample", "learn_allocation": True}),
+            "allocation rule": (WorldConfig(), {"heuristic_allocation": True})}
+
+
+@pytest.mark.parametrize("case", list(EXECUTED))
+def test_the_executor_is_the_closed_loop_rollout(case):
+    world, kw = EXECUTED[case]
     sc = sample_scenarios(world, 6, seed=0, dtype=torch.float64)
-    kw = {} if world.deterministic_channel else {"train_noise": "resample"}
     policy = l4v.solve(sc, world, seed=0, max_updates=15, fast=True, **kw).policy
     noise = None if world.deterministic_channel else sample_channel_noise(world, 6, world.horizon, 5,
                                                                           dtype=torch.float64)
     for stop in (True, False):
         with torch.no_grad():
             roll, acts = closed_loop_rollout(policy, sc, world, noise=noise, stop_when_done=stop)
-        froll, facts = l4v_fast.execute(policy.mlp, sc, world, noise=noise, stop_when_done=stop)
+        froll, facts = l4v_fast.execute(policy, sc, world, noise=noise, stop_when_done=stop)
         for a, b in zip(froll, roll):
             assert torch.allclose(a, b, rtol=0, atol=1e-12)
         assert list(facts) == list(acts)
@@ -145,12 +161,10 @@ def test_the_default_path_does_not_use_the_fast_one(monkeypatch):
     l4v.solve(s, WorldConfig(), seed=0, max_updates=2, train_slots=20)
 
 
-def test_unsupported_options_are_refused_by_name():
-    s = sample_scenarios(WorldConfig(), 2, seed=0)
-    with pytest.raises(ValueError, match="heading='vector'"):
-        l4v.solve(s, WorldConfig(), seed=0, max_updates=1, fast=True, heading="vector")
-    with pytest.raises(ValueError, match="allocation"):
-        l4v.solve(s, WorldConfig(), seed=0, max_updates=1, fast=True, learn_allocation=True)
+def test_a_stacked_world_is_refused_by_name():
+    from paper_artifact.world import RowWorld
+    with pytest.raises(ValueError, match="RowWorld"):
+        l4v_fast.check(l4v.L4VConfig(fast=True), RowWorld([WorldConfig(), WorldConfig(area_size=5.0)]))
 
 
 def test_the_fast_option_is_in_the_shard_key_only_when_asked_for(monkeypatch):
@@ -161,9 +175,7 @@ def test_the_fast_option_is_in_the_shard_key_only_when_asked_for(monkeypatch):
     assert all("fast" not in s.budget for s in plain)
     monkeypatch.setenv(shard.FAST_ENV, "1")
     fast = [s for s in E.shards(exp, "quick") if s.method == "l4v"]
+    assert len(plain) == len(fast)
     for a, b in zip(plain, fast):
-        ok = l4v_fast.supported(replace(l4v.L4VConfig(), **{k: v for k, v in a.options.items()
-                                                            if k in l4v.L4VConfig.__dataclass_fields__})) is None
-        assert b.budget == ({**a.budget, "fast": True} if ok else a.budget)
-        assert (b.key != a.key) == ok
-    assert get("l4v").fast_budget({"heading": "vector"}) == {}
+        assert b.budget == {**a.budget, "fast": True} and b.key != a.key
+    assert get("l4v").fast_budget({"heading": "vector"}) == {"fast": True}

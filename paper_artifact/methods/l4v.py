@@ -287,7 +287,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
             eps = None if eval_noise is None else eval_noise[rows, r]
             t1 = time.perf_counter()
             with torch.no_grad():
-                roll, acts = (l4v_fast.execute(pol.mlp, sc, world, noise=eps) if cfg.fast else
+                roll, acts = (l4v_fast.execute(pol, sc, world, noise=eps) if cfg.fast else
                               closed_loop_rollout(pol, sc, world, noise=eps))
             exec_seconds = (time.perf_counter() - t1) / len(rows)
             m = mission_metrics(sc, world, roll, train_seconds=train_seconds, exec_seconds=exec_seconds,

@@ -18,9 +18,10 @@ does not round like the eager path (another order of summation, double loss sums
 rows are not the committed shards' bits: it is opt-in (``L4VConfig.fast``), and the shards
 computed with it carry the option in their key.
 
-Supported: the ``tanh`` heading, the equal split (no allocation head), deterministic or
-stochastic channel (training draws ``xi``), every loss weight (per-row ``weights`` too) and
-``WorldConfig`` worlds; ``check`` names what is not.
+Supported: both headings (``tanh``, ``vector``), the equal split, the learned allocation
+head and the allocation rule, deterministic or stochastic channel (training draws ``xi``),
+every loss weight (per-row ``weights`` too), ``WorldConfig`` worlds (not a ``RowWorld``);
+``check`` names what is not.
 
 The kernel is compiled once per machine with the system's C++ compiler (``$CXX``, else
 ``c++``/``g++``; a couple of seconds) into a cache folder (``$L4V_KERNEL_CACHE``, else
@@ -58,11 +59,7 @@ def isa_flags() -> tuple:
 
 
 def supported(cfg, world=None) -> str | None:
-    """Why ``cfg`` (and ``world``) cannot take the compiled path; None: it can."""
-    if cfg.heading != "tanh":
-        return f"heading={cfg.heading!r} (the fast path has the tanh heading only)"
-    if cfg.allocates:
-        return "an allocation head or rule (the fast path has the equal split only)"
+    """Why ``cfg`` (and ``world``) cannot take the fast path; None: it can."""
     if world is not None and type(world).__name__ != "WorldConfig":
         return f"a {type(world).__name__} world (the fast path takes one WorldConfig)"
     return None
@@ -139,11 +136,11 @@ def library():
         for name in ("l4v_rollout_f32", "l4v_rollout_f64"):
             fn = getattr(lib, name)
             fn.restype = ctypes.c_int
-            fn.argtypes = [ctypes.c_int64] * 4 + [P] * 15 + [ctypes.c_int]
+            fn.argtypes = [P] * 16 + [ctypes.c_int]
         for name in ("l4v_execute_f32", "l4v_execute_f64"):
             fn = getattr(lib, name)
             fn.restype = ctypes.c_int
-            fn.argtypes = [ctypes.c_int64] * 4 + [P] * 8 + [ctypes.c_int] + [P] * 6
+            fn.argtypes = [P] * 9 + [ctypes.c_int] + [P] * 7
         _lib = lib
         return lib
 
@@ -169,20 +166,41 @@ def _ptrs(ts):
     return (ctypes.c_void_p * len(ts))(*(t.data_ptr() for t in ts))
 
 
-def _call(Ws, bs, scenarios, world, cfg, xi, weights, grad: bool):
-    lib = library()
+HEADS = {"tanh": 0, "vector": 1}
+ALLOCATIONS = {"equal": 0, "learned": 1, "rule": 2}
+
+
+def _kinds(heading: str, learned: bool, rule: bool) -> tuple[int, int]:
+    return HEADS[heading], ALLOCATIONS["learned" if learned else "rule" if rule else "equal"]
+
+
+def _head_width(heading: str, learned: bool, N: int) -> int:
+    return (2 if heading == "tanh" else 3) + (N if learned else 0)
+
+
+def _tensors(Ws, bs, scenarios, heading, learned):
+    Ws = [W.detach().contiguous() for W in Ws]
+    bs = [b.detach().contiguous() for b in bs]
     dtype = Ws[0].dtype
     if dtype not in (torch.float32, torch.float64):
         raise ValueError(f"l4v: the fast path computes in float32 or float64, got {dtype}")
-    B, N = scenarios.demand.shape
-    slots = cfg.train_slots or world.horizon
-    Ws = [W.detach().to(dtype).contiguous() for W in Ws]
-    bs = [b.detach().to(dtype).contiguous() for b in bs]
-    if Ws[-1].shape[2] != 2:
-        raise ValueError(f"l4v: the fast path needs the heading and speed head (2 outputs), got {Ws[-1].shape[2]}")
+    N = scenarios.demand.shape[1]
+    if Ws[-1].shape[2] != _head_width(heading, learned, N):
+        raise ValueError(f"l4v: the fast path needs {_head_width(heading, learned, N)} policy outputs for "
+                         f"heading={heading!r}{' with the allocation head' if learned else ''}, "
+                         f"got {Ws[-1].shape[2]}")
     dims = torch.tensor([Ws[0].shape[1], *(W.shape[2] for W in Ws)], dtype=torch.int64)
     users, start, demand = (x.detach().to(dtype).contiguous() for x in
                             (scenarios.users, scenarios.start, scenarios.demand))
+    return Ws, bs, dims, users, start, demand
+
+
+def _call(Ws, bs, scenarios, world, cfg, xi, weights, grad: bool):
+    lib = library()
+    Ws, bs, dims, users, start, demand = _tensors(Ws, bs, scenarios, cfg.heading, cfg.learn_allocation)
+    dtype = Ws[0].dtype
+    B, N = scenarios.demand.shape
+    slots = cfg.train_slots or world.horizon
     if xi is not None:
         xi = xi.detach().to(dtype).contiguous()
         if xi.shape != (B, slots, N):
@@ -194,14 +212,16 @@ def _call(Ws, bs, scenarios, world, cfg, xi, weights, grad: bool):
     scale = (1.0 / demand.sum(-1)).double() if cfg.normalize_by_demand else per_row(1.0)
     gamma = per_row(weights.get("energy_gamma", cfg.energy_gamma))
     beta = per_row(weights.get("smooth_beta", cfg.smooth_beta))
+    ints = torch.tensor([B, N, slots, len(Ws), *_kinds(cfg.heading, cfg.learn_allocation, cfg.heuristic_allocation)],
+                        dtype=torch.int64)
     consts = _consts(world, cfg)
     terms = torch.zeros(B, 5, dtype=torch.float64)
     loss = torch.zeros(B, dtype=torch.float64)
     dWs = [torch.zeros_like(W) for W in Ws] if grad else []
     dbs = [torch.zeros_like(b) for b in bs] if grad else []
     fn = lib.l4v_rollout_f32 if dtype == torch.float32 else lib.l4v_rollout_f64
-    rc = fn(B, N, slots, len(Ws), _ptr(dims), _ptr(consts), _ptrs(Ws), _ptrs(bs), _ptr(users), _ptr(start),
-            _ptr(demand), _ptr(xi), _ptr(scale), _ptr(gamma), _ptr(beta), _ptr(terms), _ptr(loss),
+    rc = fn(_ptr(ints), _ptr(dims), _ptr(consts), _ptrs(Ws), _ptrs(bs), _ptr(users), _ptr(start), _ptr(demand),
+            _ptr(xi), _ptr(scale), _ptr(gamma), _ptr(beta), _ptr(terms), _ptr(loss),
             _ptrs(dWs) if grad else None, _ptrs(dbs) if grad else None, int(grad))
     if rc != 0:
         raise ValueError(f"l4v: the fast kernel takes at most 8 layers, got {len(Ws)}")
@@ -230,43 +250,43 @@ def rollout_losses(Ws, bs, scenarios, world, cfg, xi=None, weights=None) -> dict
 
 
 @torch.no_grad()
-def execute(mlp, scenarios, world, *, slots: int | None = None, noise: torch.Tensor | None = None,
+def execute(policy, scenarios, world, *, slots: int | None = None, noise: torch.Tensor | None = None,
             stop_when_done: bool = True):
-    """The frozen policy ``mlp`` (a ``BatchedMLP`` with the tanh heading and speed head, as
-    ``L4VPolicy`` executes it) in closed loop: ``world.closed_loop_rollout``'s result (the
-    ``Rollout`` and the actions ``speed``, ``z``, ``heading``) in one call, up to float
-    rounding.  ``noise``: standard normals ``[B, slots, N, 3]`` of a stochastic channel."""
+    """A frozen ``L4VPolicy`` in closed loop: ``world.closed_loop_rollout(policy, ...)``'s
+    result (the ``Rollout`` and the actions: ``speed``, ``z`` (tanh heading), ``heading``,
+    ``alloc`` (with an allocation)) in one call, up to float rounding.  ``noise``: standard
+    normals ``[B, slots, N, 3]`` of a stochastic channel."""
     from ..world import Rollout, fading
     scenarios.check_world(world)
     lib = library()
-    Ws = [W.detach().contiguous() for W in mlp.weights]
-    bs = [b.detach().contiguous() for b in mlp.biases]
+    learned, rule = policy.learn_allocation, policy.heuristic
+    Ws, bs, dims, users, start, demand = _tensors(list(policy.mlp.weights), list(policy.mlp.biases), scenarios,
+                                                  policy.heading, learned)
     dtype = Ws[0].dtype
-    if dtype not in (torch.float32, torch.float64) or Ws[-1].shape[2] != 2:
-        raise ValueError("l4v: the fast executor takes a float32/float64 policy with the tanh heading and speed head")
     B, N = scenarios.demand.shape
     T = world.horizon if slots is None else slots
     xi = fading(noise, world)
     if xi is not None:
         xi = xi[:, :T].to(dtype).contiguous()
-    users, start, demand = (x.detach().to(dtype).contiguous() for x in
-                            (scenarios.users, scenarios.start, scenarios.demand))
-    dims = torch.tensor([Ws[0].shape[1], *(W.shape[2] for W in Ws)], dtype=torch.int64)
-    consts = _consts(world, _Consts())     # held here: the kernel reads its memory
+    ints = torch.tensor([B, N, T, len(Ws), *_kinds(policy.heading, learned, rule)], dtype=torch.int64)
+    consts = _consts(world, _NoLoss())     # held here: the kernel reads its memory
     pos, backlog = torch.empty(B, T + 1, 2, dtype=dtype), torch.empty(B, T + 1, N, dtype=dtype)
     rates = torch.empty(B, T, N, dtype=dtype)
-    speed, heading, z = (torch.empty(B, T, dtype=dtype) for _ in range(3))
+    speed, heading = torch.empty(B, T, dtype=dtype), torch.empty(B, T, dtype=dtype)
+    z = torch.empty(B, T, dtype=dtype) if policy.heading == "tanh" else None
+    alloc = torch.empty(B, T, N, dtype=dtype) if learned or rule else None
     fn = lib.l4v_execute_f32 if dtype == torch.float32 else lib.l4v_execute_f64
-    rc = fn(B, N, T, len(Ws), _ptr(dims), _ptr(consts), _ptrs(Ws), _ptrs(bs), _ptr(users),
-            _ptr(start), _ptr(demand), _ptr(xi), int(stop_when_done), _ptr(pos), _ptr(backlog), _ptr(rates),
-            _ptr(speed), _ptr(heading), _ptr(z))
+    rc = fn(_ptr(ints), _ptr(dims), _ptr(consts), _ptrs(Ws), _ptrs(bs), _ptr(users), _ptr(start), _ptr(demand),
+            _ptr(xi), int(stop_when_done), _ptr(pos), _ptr(backlog), _ptr(rates), _ptr(speed), _ptr(heading),
+            _ptr(z), _ptr(alloc))
     if rc != 0:
         raise ValueError(f"l4v: the fast kernel takes at most 8 layers, got {len(Ws)}")
-    return Rollout(pos, backlog, rates), {"speed": speed, "z": z, "heading": heading}
+    acts = {"speed": speed, **({"z": z} if z is not None else {}), "heading": heading,
+            **({"alloc": alloc} if alloc is not None else {})}
+    return Rollout(pos, backlog, rates), acts
 
 
-class _Consts:
+class _NoLoss:
     """The loss fields ``_consts`` reads, for an execution (no loss)."""
 
-    def __init__(self):
-        self.position_penalty, self.c_v, self.preact_l2 = 0.0, 1.0, 0.0
+    position_penalty, c_v, preact_l2 = 0.0, 1.0, 0.0

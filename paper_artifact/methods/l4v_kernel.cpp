@@ -1,4 +1,5 @@
-// L4V's training rollout and its exact gradient, one scenario at a time (l4v_fast.py).
+// L4V's training rollout and its exact gradient, one scenario at a time (l4v_fast.py), and
+// the closed-loop execution of a frozen policy.
 //
 // For each scenario (row) of the batch: its closed-loop training rollout through the
 // world model until its own completion (or the slot cap), its loss terms summed in double,
@@ -6,11 +7,13 @@
 // scenario's loss with respect to its own network.  The arithmetic is that of
 // l4v_loss.training_loss and its backward pass (l4v docstring: the loss terms), written out:
 //
-//   obs  = [q, users - q, d]                      (world.observe)
-//   out  = MLP(obs)   (ReLU trunk, linear head)   (nets.BatchedMLP)
-//   th   = pi tanh(out0),  v = v_max sigmoid(out1)
+//   obs  = [q, users - q, d]                           (world.observe)
+//   out  = MLP(obs)   (ReLU trunk, linear head)        (nets.BatchedMLP)
+//   heading: pi tanh(out0) ("tanh") or atan2(out2, 1 + out0) ("vector"); v = v_max sigmoid(out1)
+//   alloc:   none (equal split), softmax(out[head:]) (learned), or a_i ∝ R_i(q) [d_i > 0] (rule)
 //   q'   = q + v (cos th, sin th)
-//   d'   = max(d - tau log1p(eta xi / (sigma2 max(|w - q'|^2, delta)^(nu/2))), 0)
+//   d'_i = max(d_i - tau f_i log1p(eta xi_i / (sigma2 max(|w_i - q'|^2, delta)^(nu/2))), 0),
+//          f_i = N a_i with an allocation, 1 without
 //   cost = sum d' + pp relu(|q'_x| + |q'_y| - L)
 //
 // A scenario's rows never mix with another's: no slot-row is spent after a scenario has
@@ -26,19 +29,21 @@
 namespace {
 
 constexpr int MAXL = 8;   // layers at most
+enum Head { TANH = 0, VECTOR = 1 };
+enum Alloc { EQUAL = 0, LEARNED = 1, RULE = 2 };
 
 struct Params {
-    int64_t B, N, slots, layers;
-    const int64_t* dims;      // layers + 1 sizes: in, hidden..., out (out = 2)
+    int64_t B, N, slots, layers, head, alloc;
+    const int64_t* dims;      // layers + 1 sizes: in, hidden..., out
     double v_max, tau, delta, sigma2, eta, area, thr, half_nu, pp, c_v, preact_l2;
     // energy model (energy.ROTARY_WING)
     double P0, Pi, U_tip, v0, d0, rho, s, A;
+    int64_t hw() const { return head == TANH ? 2 : 3; }   // outputs before the allocation logits
 };
 
-template <typename T>
-inline void power_and_slope(const Params& p, T v, double& P, double& dP) {
+inline void power_and_slope(const Params& p, double v, double& P, double& dP) {
     // energy.propulsion_power at c_v v, and its derivative with respect to v
-    const double vb = p.c_v * (double)v, v2 = vb * vb;
+    const double vb = p.c_v * v, v2 = vb * vb;
     const double v04 = p.v0 * p.v0 * p.v0 * p.v0, v02 = p.v0 * p.v0;
     const double root = std::sqrt(1.0 + v2 * v2 / (4.0 * v04));
     const double induced = std::sqrt(root - v2 / (2.0 * v02));
@@ -78,131 +83,220 @@ inline void affine_t(const T* g, const T* W, T* gx, int64_t in, int64_t out) {
     }
 }
 
+// the network of row r: its layers' weights and biases (and their gradients)
 template <typename T>
-void run_row(const Params& p, int64_t r, const T* const* W, const T* const* b, const T* users_all,
-             const T* start, const T* demand, const T* xi_all, double scale, double gamma, double beta,
-             double* terms_out, double* loss_out, T* const* dW, T* const* db, bool grad) {
-    const int64_t N = p.N, L = p.layers, S = p.dims[0];
-    const T* Wr[MAXL];
-    const T* br[MAXL];
-    T* dWr[MAXL];
-    T* dbr[MAXL];
-    int64_t width = 0, hidden_total = 0;
-    for (int64_t k = 0; k < L; ++k) {
-        const int64_t in = p.dims[k], out = p.dims[k + 1];
-        Wr[k] = W[k] + r * in * out;
-        br[k] = b[k] + r * out;
-        if (grad) { dWr[k] = dW[k] + r * in * out; dbr[k] = db[k] + r * out; }
-        if (out > width) width = out;
-        if (in > width) width = in;
-        if (k > 0) hidden_total += in;   // the trunk's outputs, stored per slot
+struct Net {
+    const T* W[MAXL];
+    const T* b[MAXL];
+    int64_t width = 0, hidden = 0;   // the widest layer; the trunk's outputs per slot
+    Net(const Params& p, const T* const* Ws, const T* const* bs, int64_t r) {
+        for (int64_t k = 0; k < p.layers; ++k) {
+            const int64_t in = p.dims[k], out = p.dims[k + 1];
+            W[k] = Ws[k] + r * in * out;
+            b[k] = bs[k] + r * out;
+            if (out > width) width = out;
+            if (in > width) width = in;
+            if (k > 0) hidden += in;
+        }
     }
+};
+
+// The MLP forward pass at obs: the head's outputs into out; the trunk's outputs appended to
+// hid (if given).  bufa, bufb: scratch of the widest layer.
+template <typename T>
+inline void forward(const Params& p, const Net<T>& net, const T* obs, T* out, T* bufa, T* bufb,
+                    std::vector<T>* hid) {
+    const T* x = obs;
+    T* y = bufa;
+    for (int64_t k = 0; k < p.layers; ++k) {
+        const int64_t n = p.dims[k + 1];
+        affine(x, net.W[k], net.b[k], k == p.layers - 1 ? out : y, p.dims[k], n);
+        if (k < p.layers - 1) {
+            for (int64_t o = 0; o < n; ++o) if (y[o] < 0) y[o] = 0;   // relu (NaN stays NaN)
+            if (hid) hid->insert(hid->end(), y, y + n);
+            x = y;
+            y = (y == bufa) ? bufb : bufa;
+        }
+    }
+}
+
+template <typename T>
+inline T sigmoid(T x) { return (T)1 / ((T)1 + std::exp(-x)); }
+
+// The per-user xi = 1 rate at distance^2 r2 (the rule's weight), and the world's SNR.
+template <typename T>
+inline T snr_at(const Params& p, T r2) {
+    const T dist2 = r2 < (T)p.delta ? (T)p.delta : r2;
+    const T path = p.half_nu == 1.0 ? dist2 : std::pow(dist2, (T)p.half_nu);
+    return (T)p.eta / ((T)p.sigma2 * path);
+}
+
+// The policy's action at obs from the head's outputs: heading, speed gate, allocation a[N]
+// (unused for the equal split).
+template <typename T>
+inline void act(const Params& p, const T* obs, const T* out, T& th, T& sg, T* a) {
+    const int64_t N = p.N;
+    th = p.head == TANH ? (T)M_PI * std::tanh(out[0]) : std::atan2(out[2], (T)1 + out[0]);
+    sg = sigmoid(out[1]);
+    if (p.alloc == LEARNED) {                 // softmax, as torch: shifted by the maximum
+        const T* z = out + p.hw();
+        T m = z[0];
+        for (int64_t i = 1; i < N; ++i) if (z[i] > m) m = z[i];
+        T s = 0;
+        for (int64_t i = 0; i < N; ++i) { a[i] = std::exp(z[i] - m); s += a[i]; }
+        for (int64_t i = 0; i < N; ++i) a[i] = a[i] / s;
+    } else if (p.alloc == RULE) {             // l4v.heuristic_allocation
+        T total = 0;
+        for (int64_t i = 0; i < N; ++i) {
+            const T rx = obs[2 + 2 * i], ry = obs[3 + 2 * i];
+            const T w = std::log1p(snr_at(p, rx * rx + ry * ry));
+            a[i] = obs[2 + 2 * N + i] > 0 ? w : (T)0;
+            total += a[i];
+        }
+        const T div = total < (T)1e-30 ? (T)1e-30 : total;
+        for (int64_t i = 0; i < N; ++i) a[i] = total > 0 ? a[i] / div : (T)1 / (T)N;
+    }
+}
+
+template <typename T>
+inline void observe(const Params& p, const T* users, const T* q, const T* d, T* obs) {
+    obs[0] = q[0]; obs[1] = q[1];
+    for (int64_t i = 0; i < p.N; ++i) {
+        obs[2 + 2 * i] = users[2 * i] - q[0];
+        obs[3 + 2 * i] = users[2 * i + 1] - q[1];
+        obs[2 + 2 * p.N + i] = d[i];
+    }
+}
+
+// One world step in place (q, d) from the action; rates[i] = the slot's service rate.
+// Returns the total backlog after the slot.
+template <typename T>
+inline T step(const Params& p, const T* users, const T* xi, T th, T speed, const T* a, T* q, T* d, T* rates) {
+    q[0] = q[0] + speed * std::cos(th);
+    q[1] = q[1] + speed * std::sin(th);
+    T dsum = 0;
+    for (int64_t i = 0; i < p.N; ++i) {
+        const T rx = users[2 * i] - q[0], ry = users[2 * i + 1] - q[1];
+        T snr = snr_at(p, rx * rx + ry * ry);
+        if (xi) snr *= xi[i];
+        T rate = std::log1p(snr);
+        if (p.alloc != EQUAL) rate = (T)p.N * a[i] * rate;
+        if (rates) rates[i] = rate;
+        const T dn = d[i] - (T)p.tau * rate;
+        d[i] = dn > 0 ? dn : (T)0;
+        dsum += d[i];
+    }
+    return dsum;
+}
+
+template <typename T>
+inline T wrap(T x) {   // into [-pi, pi), as torch.remainder(x + pi, 2 pi) - pi
+    const T two_pi = (T)(2 * M_PI);
+    T r = std::fmod(x + (T)M_PI, two_pi);
+    if (r < 0) r += two_pi;
+    return r - (T)M_PI;
+}
+
+template <typename T>
+void train_row(const Params& p, int64_t r, const T* const* W, const T* const* b, const T* users_all,
+               const T* start, const T* demand, const T* xi_all, double scale, double gamma, double beta,
+               double* terms_out, double* loss_out, T* const* dW, T* const* db, bool grad) {
+    const int64_t N = p.N, L = p.layers, S = p.dims[0], O = p.dims[L], H = p.hw();
+    const Net<T> net(p, W, b, r);
     const T* users = users_all + r * N * 2;
     const T* xi = xi_all ? xi_all + r * p.slots * N : nullptr;
+    const bool alloc = p.alloc != EQUAL;
 
-    // per slot: the observation, every hidden layer's output, the head's pre-activations,
-    // the position and backlog before the slot
-    std::vector<T> obs_s, hid_s, z_s, sg_s, q_s, d_s;
-    const int64_t cap = p.slots;
-    obs_s.reserve(cap * S);
-    hid_s.reserve(cap * hidden_total);
-    z_s.reserve(cap); sg_s.reserve(cap); q_s.reserve(cap * 2); d_s.reserve(cap * N);
+    // per slot: the observation, the trunk's outputs, the head's outputs, the allocation,
+    // the heading, the position and backlog before the slot
+    std::vector<T> obs_s, hid_s, out_s, a_s, th_s, q_s, d_s;
+    obs_s.reserve(p.slots * S);
+    hid_s.reserve(p.slots * net.hidden);
+    out_s.reserve(p.slots * O);
+    th_s.reserve(p.slots);
+    q_s.reserve(p.slots * 2);
+    d_s.reserve(p.slots * N);
+    if (alloc) a_s.reserve(p.slots * N);
 
-    std::vector<T> q(2), d(N), obs(S), bufa(width), bufb(width);
+    std::vector<T> q(2), d(N), obs(S), out(O), a(N, 0), bufa(net.width), bufb(net.width);
     q[0] = start[r * 2]; q[1] = start[r * 2 + 1];
     for (int64_t i = 0; i < N; ++i) d[i] = demand[r * N + i];
     double executed = 0, stage = 0, preact = 0, smooth = 0, energy = 0;
     T hprev = 0;
-    const T pi = (T)M_PI;
     int64_t t = 0;
     for (; t < p.slots; ++t) {
-        obs[0] = q[0]; obs[1] = q[1];
-        for (int64_t i = 0; i < N; ++i) {
-            obs[2 + 2 * i] = users[2 * i] - q[0];
-            obs[3 + 2 * i] = users[2 * i + 1] - q[1];
-            obs[2 + 2 * N + i] = d[i];
-        }
+        observe(p, users, q.data(), d.data(), obs.data());
         obs_s.insert(obs_s.end(), obs.begin(), obs.end());
         q_s.insert(q_s.end(), q.begin(), q.end());
         d_s.insert(d_s.end(), d.begin(), d.end());
-        const T* x = obs.data();
-        T* y = bufa.data();
-        for (int64_t k = 0; k < L; ++k) {
-            affine(x, Wr[k], br[k], y, p.dims[k], p.dims[k + 1]);
-            if (k < L - 1) {
-                for (int64_t o = 0; o < p.dims[k + 1]; ++o) if (y[o] < 0) y[o] = 0;   // relu (NaN stays NaN)
-                hid_s.insert(hid_s.end(), y, y + p.dims[k + 1]);
-            }
-            x = y;
-            y = (y == bufa.data()) ? bufb.data() : bufa.data();
-        }
-        const T z = x[0];
-        const T sg = (T)1 / ((T)1 + std::exp(-x[1]));
-        z_s.push_back(z);
-        sg_s.push_back(sg);
+        forward(p, net, obs.data(), out.data(), bufa.data(), bufb.data(), &hid_s);
+        out_s.insert(out_s.end(), out.begin(), out.end());
+        T th, sg;
+        act(p, obs.data(), out.data(), th, sg, a.data());
+        if (alloc) a_s.insert(a_s.end(), a.begin(), a.end());
+        th_s.push_back(th);
         const T speed = (T)p.v_max * sg;
-        const T th = pi * std::tanh(z);
-        q[0] = q[0] + speed * std::cos(th);
-        q[1] = q[1] + speed * std::sin(th);
-        T dsum = 0;
-        for (int64_t i = 0; i < N; ++i) {
-            const T rx = users[2 * i] - q[0], ry = users[2 * i + 1] - q[1];
-            T dist2 = rx * rx + ry * ry;
-            if (dist2 < (T)p.delta) dist2 = (T)p.delta;
-            const T path = p.half_nu == 1.0 ? dist2 : std::pow(dist2, (T)p.half_nu);
-            T snr = (T)p.eta / ((T)p.sigma2 * path);
-            if (xi) snr *= xi[t * N + i];
-            T dn = d[i] - (T)p.tau * std::log1p(snr);
-            d[i] = dn > 0 ? dn : (T)0;
-            dsum += d[i];
-        }
+        const T dsum = step(p, users, xi ? xi + t * N : nullptr, th, speed, a.data(), q.data(), d.data(),
+                            (T*)nullptr);
         double cost = (double)dsum;
         if (p.pp != 0) {
-            const double a = (double)(std::fabs(q[0]) + std::fabs(q[1])) - p.area;
-            if (a > 0) cost += p.pp * a;
+            const double e = (double)(std::fabs(q[0]) + std::fabs(q[1])) - p.area;
+            if (e > 0) cost += p.pp * e;
         }
         executed += 1;
         stage += cost;
-        preact += (double)z * (double)z;
-        if (t > 0) smooth += ((double)th - (double)hprev) * ((double)th - (double)hprev);
+        if (p.head == TANH) preact += (double)out[0] * (double)out[0];
+        if (t > 0) {
+            T dh = th - hprev;
+            if (p.head == VECTOR) dh = wrap(dh);
+            smooth += (double)dh * (double)dh;
+        }
         if (gamma != 0) {
             double P, dP;
-            power_and_slope(p, speed, P, dP);
+            power_and_slope(p, (double)speed, P, dP);
             energy += P * p.tau;
         }
         hprev = th;
         if ((double)dsum < p.thr) { ++t; break; }
     }
     const int64_t T_ = t;
+    const double preact_l2 = p.head == TANH ? p.preact_l2 : 0.0;
     const double c_smooth = beta != 0 ? beta / (executed - 1 > 1 ? executed - 1 : 1) : 0.0;
-    double loss = scale * stage + p.preact_l2 * preact + c_smooth * smooth;
+    double loss = scale * stage + preact_l2 * preact + c_smooth * smooth;
     if (gamma != 0) loss += gamma * energy;
-    terms_out[r * 5 + 0] = executed;
-    terms_out[r * 5 + 1] = stage;
-    terms_out[r * 5 + 2] = preact;
-    terms_out[r * 5 + 3] = smooth;
-    terms_out[r * 5 + 4] = energy;
+    double* tr = terms_out + r * 5;
+    tr[0] = executed; tr[1] = stage; tr[2] = preact; tr[3] = smooth; tr[4] = energy;
     loss_out[r] = loss;
     if (!grad) return;
 
+    T* dWr[MAXL];
+    T* dbr[MAXL];
+    for (int64_t k = 0; k < L; ++k) {
+        dWr[k] = dW[k] + r * p.dims[k] * p.dims[k + 1];
+        dbr[k] = db[k] + r * p.dims[k + 1];
+    }
     // the adjoint, last slot to first: lq, ld w.r.t. the state after the slot, lth w.r.t.
     // the slot's heading through the next slot's smoothness term
-    std::vector<T> lq(2, 0), ld(N, 0), ldp(N), gx(width), g(width);
+    std::vector<T> lq(2, 0), ld(N, 0), ldp(N), la(N), gx(net.width), g(net.width);
     T lth = 0;
+    const T pi = (T)M_PI;
     for (int64_t s = T_ - 1; s >= 0; --s) {
         const T* qs = &q_s[s * 2];
         const T* ds = &d_s[s * N];
-        const T zs = z_s[s], sgs = sg_s[s];
-        const T speed = (T)p.v_max * sgs;
-        const T tz = std::tanh(zs);
-        const T th = pi * tz;
+        const T* os = &out_s[s * O];
+        const T* obs0 = &obs_s[s * S];
+        const T* as = alloc ? &a_s[s * N] : nullptr;
+        const T* xis = xi ? xi + s * N : nullptr;
+        const T th = th_s[s];
+        const T sg = sigmoid(os[1]);
+        const T speed = (T)p.v_max * sg;
         const T cth = std::cos(th), sth = std::sin(th);
         const T qn0 = qs[0] + speed * cth, qn1 = qs[1] + speed * sth;
         const T ws = (T)scale;
         for (int64_t i = 0; i < N; ++i) ld[i] += ws;
         if (p.pp != 0) {
-            const double a = (double)(std::fabs(qn0) + std::fabs(qn1)) - p.area;
-            if (a > 0) {
+            const double e = (double)(std::fabs(qn0) + std::fabs(qn1)) - p.area;
+            if (e > 0) {
                 const T c = (T)(scale * p.pp);
                 lq[0] += c * (qn0 > 0 ? (T)1 : qn0 < 0 ? (T)-1 : (T)0);
                 lq[1] += c * (qn1 > 0 ? (T)1 : qn1 < 0 ? (T)-1 : (T)0);
@@ -212,13 +306,16 @@ void run_row(const Params& p, int64_t r, const T* const* W, const T* const* b, c
             const T rx = users[2 * i] - qn0, ry = users[2 * i + 1] - qn1;
             const T r2 = rx * rx + ry * ry;
             const T dist2 = r2 < (T)p.delta ? (T)p.delta : r2;
-            const T path = p.half_nu == 1.0 ? dist2 : std::pow(dist2, (T)p.half_nu);
-            T snr = (T)p.eta / ((T)p.sigma2 * path);
-            if (xi) snr *= xi[s * N + i];
-            const T dd = ds[i] - (T)p.tau * std::log1p(snr);
+            T snr = snr_at(p, r2);
+            if (xis) snr *= xis[i];
+            const T lg = std::log1p(snr);
+            const T f = alloc ? (T)N * as[i] : (T)1;
+            const T dd = ds[i] - (T)p.tau * (alloc ? f * lg : lg);
             const T ldd = dd >= 0 ? ld[i] : (T)0;
             ldp[i] = ldd;
-            const T lsnr = -(T)p.tau * ldd / ((T)1 + snr);
+            const T lrate = -(T)p.tau * ldd;
+            if (alloc) la[i] = lrate * (T)N * lg;
+            const T lsnr = lrate * f / ((T)1 + snr);
             const T ldist = r2 >= (T)p.delta ? lsnr * (T)(-p.half_nu) * snr / dist2 : (T)0;
             lq[0] -= (T)2 * rx * ldist;      // rel = users - q'
             lq[1] -= (T)2 * ry * ldist;
@@ -227,38 +324,53 @@ void run_row(const Params& p, int64_t r, const T* const* W, const T* const* b, c
         T lth_s = lth + speed * (lq[1] * cth - lq[0] * sth);
         lth = 0;
         if (s > 0 && c_smooth != 0) {
-            const T gsm = (T)(2.0 * c_smooth) * (th - pi * std::tanh(z_s[s - 1]));
+            T dh = th - th_s[s - 1];
+            if (p.head == VECTOR) dh = wrap(dh);
+            const T gsm = (T)(2.0 * c_smooth) * dh;
             lth_s += gsm;
             lth = -gsm;
         }
         if (gamma != 0) {
             double P, dP;
-            power_and_slope(p, speed, P, dP);
+            power_and_slope(p, (double)speed, P, dP);
             lspeed += (T)(gamma * p.tau * dP);
         }
-        g[0] = lth_s * pi * ((T)1 - tz * tz) + (T)(2.0 * p.preact_l2) * zs;
-        g[1] = lspeed * (T)p.v_max * sgs * ((T)1 - sgs);
+        // the head
+        for (int64_t o = 0; o < O; ++o) g[o] = 0;
+        if (p.head == TANH) {
+            const T tz = std::tanh(os[0]);
+            g[0] = lth_s * pi * ((T)1 - tz * tz) + (T)(2.0 * preact_l2) * os[0];
+        } else {
+            const T u = (T)1 + os[0], v = os[2], n2 = u * u + v * v;
+            g[0] = lth_s * (-v / n2);
+            g[2] = lth_s * (u / n2);
+        }
+        g[1] = lspeed * (T)p.v_max * sg * ((T)1 - sg);
+        T sa = 0;
+        if (alloc) for (int64_t i = 0; i < N; ++i) sa += as[i] * la[i];
+        if (p.alloc == LEARNED)
+            for (int64_t i = 0; i < N; ++i) g[H + i] = as[i] * (la[i] - sa);
         // the MLP, last layer first; layer k's input is the observation (k = 0) or the
         // stored output of layer k - 1
-        int64_t off = hidden_total;
+        int64_t off = net.hidden;
         for (int64_t k = L - 1; k >= 0; --k) {
-            const int64_t in = p.dims[k], out = p.dims[k + 1];
+            const int64_t in = p.dims[k], out_k = p.dims[k + 1];
             const T* xin;
             if (k == 0) {
-                xin = &obs_s[s * S];
+                xin = obs0;
             } else {
                 off -= in;
-                xin = &hid_s[s * hidden_total + off];
+                xin = &hid_s[s * net.hidden + off];
             }
             T* dw = dWr[k];
             for (int64_t i = 0; i < in; ++i) {
                 const T xv = xin[i];
                 if (xv == 0) continue;
-                T* row = dw + i * out;
-                for (int64_t o = 0; o < out; ++o) row[o] += xv * g[o];
+                T* row = dw + i * out_k;
+                for (int64_t o = 0; o < out_k; ++o) row[o] += xv * g[o];
             }
-            for (int64_t o = 0; o < out; ++o) dbr[k][o] += g[o];
-            affine_t(g.data(), Wr[k], gx.data(), in, out);
+            for (int64_t o = 0; o < out_k; ++o) dbr[k][o] += g[o];
+            affine_t(g.data(), net.W[k], gx.data(), in, out_k);
             if (k > 0)
                 for (int64_t i = 0; i < in; ++i) g[i] = xin[i] > 0 ? gx[i] : (T)0;
             else
@@ -267,62 +379,52 @@ void run_row(const Params& p, int64_t r, const T* const* W, const T* const* b, c
         // the observation [q, users - q, d]
         T gq0 = g[0], gq1 = g[1];
         for (int64_t i = 0; i < N; ++i) { gq0 -= g[2 + 2 * i]; gq1 -= g[3 + 2 * i]; }
+        if (p.alloc == RULE) {   // the rule's allocation depends on the observed distances
+            T total = 0;
+            for (int64_t i = 0; i < N; ++i) {
+                const T rx = obs0[2 + 2 * i], ry = obs0[3 + 2 * i];
+                if (obs0[2 + 2 * N + i] > 0) total += std::log1p(snr_at(p, rx * rx + ry * ry));
+            }
+            if (total > 0) {
+                const T div = total < (T)1e-30 ? (T)1e-30 : total;
+                const bool clamped = total < (T)1e-30;
+                for (int64_t i = 0; i < N; ++i) {
+                    if (!(obs0[2 + 2 * N + i] > 0)) continue;
+                    const T lw = clamped ? la[i] / div : (la[i] - sa) / div;
+                    const T rx = obs0[2 + 2 * i], ry = obs0[3 + 2 * i];
+                    const T r2 = rx * rx + ry * ry;
+                    const T dist2 = r2 < (T)p.delta ? (T)p.delta : r2;
+                    const T snr = snr_at(p, r2);
+                    const T ldist = r2 >= (T)p.delta ? lw / ((T)1 + snr) * (T)(-p.half_nu) * snr / dist2 : (T)0;
+                    gq0 -= (T)2 * rx * ldist;
+                    gq1 -= (T)2 * ry * ldist;
+                }
+            }
+        }
         lq[0] += gq0;
         lq[1] += gq1;
         for (int64_t i = 0; i < N; ++i) ld[i] = ldp[i] + g[2 + 2 * N + i];
     }
 }
 
-template <typename T>
-void run(const Params& p, const T* const* W, const T* const* b, const T* users, const T* start,
-         const T* demand, const T* xi, const double* scale, const double* gamma, const double* beta,
-         double* terms, double* loss, T* const* dW, T* const* db, int grad) {
-    for (int64_t r = 0; r < p.B; ++r)
-        run_row<T>(p, r, W, b, users, start, demand, xi, scale[r], gamma[r], beta[r], terms, loss, dW, db,
-                   grad != 0);
-}
-
-// The policy's heading pre-activation and speed gate at an observation (the forward pass alone).
-template <typename T>
-inline void policy_head(const Params& p, const T* const* Wr, const T* const* br, const T* obs, T* bufa, T* bufb,
-                        T& z, T& sg) {
-    const T* x = obs;
-    T* y = bufa;
-    for (int64_t k = 0; k < p.layers; ++k) {
-        affine(x, Wr[k], br[k], y, p.dims[k], p.dims[k + 1]);
-        if (k < p.layers - 1)
-            for (int64_t o = 0; o < p.dims[k + 1]; ++o) if (y[o] < 0) y[o] = 0;
-        x = y;
-        y = (y == bufa) ? bufb : bufa;
-    }
-    z = x[0];
-    sg = (T)1 / ((T)1 + std::exp(-x[1]));
-}
-
 // The executed mission of a frozen policy, as world.closed_loop_rollout runs it: after its
 // completion a scenario hovers (speed 0), is no longer served and its state no longer
 // changes, while the policy still acts on its frozen observation; with stop_when_done the
 // loop ends once every scenario has finished, and every array is padded with the final
-// state (speed 0, no service, the last heading held).  Outputs: positions [B, slots+1, 2],
-// backlog [B, slots+1, N], rates [B, slots, N], speed, heading, z [B, slots].
+// state (speed 0, no service, the other controls held).  Outputs: positions [B, slots+1, 2],
+// backlog [B, slots+1, N], rates [B, slots, N], speed, heading, z (tanh heading only)
+// [B, slots], alloc [B, slots, N] (with an allocation only).
 template <typename T>
 void execute(const Params& p, const T* const* W, const T* const* b, const T* users_all, const T* start,
              const T* demand, const T* xi_all, int stop_when_done, T* pos, T* backlog, T* rates, T* speed_out,
-             T* heading_out, T* z_out) {
-    const int64_t N = p.N, L = p.layers, S = p.dims[0], TT = p.slots;
-    int64_t width = 0;
-    for (int64_t k = 0; k <= L; ++k) if (p.dims[k] > width) width = p.dims[k];
-    std::vector<T> obs(S), bufa(width), bufb(width), q(2), d(N);
+             T* heading_out, T* z_out, T* alloc_out) {
+    const int64_t N = p.N, S = p.dims[0], O = p.dims[p.layers], TT = p.slots;
+    const bool alloc = p.alloc != EQUAL;
     std::vector<int64_t> finished(p.B);
-    const T pi = (T)M_PI;
     bool all_done = true;
     for (int64_t r = 0; r < p.B; ++r) {
-        const T* Wr[MAXL];
-        const T* br[MAXL];
-        for (int64_t k = 0; k < L; ++k) {
-            Wr[k] = W[k] + r * p.dims[k] * p.dims[k + 1];
-            br[k] = b[k] + r * p.dims[k + 1];
-        }
+        const Net<T> net(p, W, b, r);
+        std::vector<T> obs(S), out(O), a(N, 0), af(N, 0), bufa(net.width), bufb(net.width), q(2), d(N);
         const T* users = users_all + r * N * 2;
         const T* xi = xi_all ? xi_all + r * TT * N : nullptr;
         T* P = pos + r * (TT + 1) * 2;
@@ -336,48 +438,31 @@ void execute(const Params& p, const T* const* W, const T* const* b, const T* use
         T zf = 0, thf = 0;
         int64_t tc = TT;
         for (int64_t t = 0; t < TT; ++t) {
-            if (!done || !frozen_known) {
-                obs[0] = q[0]; obs[1] = q[1];
-                for (int64_t i = 0; i < N; ++i) {
-                    obs[2 + 2 * i] = users[2 * i] - q[0];
-                    obs[3 + 2 * i] = users[2 * i + 1] - q[1];
-                    obs[2 + 2 * N + i] = d[i];
-                }
-            }
-            T z, sg;
-            if (done) {
+            T th, sg;
+            if (done) {      // the policy acts on the frozen observation: the same action every slot
                 if (!frozen_known) {
-                    policy_head(p, Wr, br, obs.data(), bufa.data(), bufb.data(), zf, sg);
-                    thf = pi * std::tanh(zf);
+                    observe(p, users, q.data(), d.data(), obs.data());
+                    forward(p, net, obs.data(), out.data(), bufa.data(), bufb.data(), (std::vector<T>*)nullptr);
+                    act(p, obs.data(), out.data(), thf, sg, af.data());
+                    zf = out[0];
                     frozen_known = true;
                 }
-                z_out[r * TT + t] = zf;
+                if (z_out) z_out[r * TT + t] = zf;
                 heading_out[r * TT + t] = thf;
                 speed_out[r * TT + t] = 0;
+                if (alloc) for (int64_t i = 0; i < N; ++i) alloc_out[(r * TT + t) * N + i] = af[i];
                 for (int64_t i = 0; i < N; ++i) R[t * N + i] = 0;
             } else {
-                policy_head(p, Wr, br, obs.data(), bufa.data(), bufb.data(), z, sg);
+                observe(p, users, q.data(), d.data(), obs.data());
+                forward(p, net, obs.data(), out.data(), bufa.data(), bufb.data(), (std::vector<T>*)nullptr);
+                act(p, obs.data(), out.data(), th, sg, a.data());
                 const T speed = (T)p.v_max * sg;
-                const T th = pi * std::tanh(z);
-                z_out[r * TT + t] = z;
+                if (z_out) z_out[r * TT + t] = out[0];
                 heading_out[r * TT + t] = th;
                 speed_out[r * TT + t] = speed;
-                q[0] = q[0] + speed * std::cos(th);
-                q[1] = q[1] + speed * std::sin(th);
-                T dsum = 0;
-                for (int64_t i = 0; i < N; ++i) {
-                    const T rx = users[2 * i] - q[0], ry = users[2 * i + 1] - q[1];
-                    T dist2 = rx * rx + ry * ry;
-                    if (dist2 < (T)p.delta) dist2 = (T)p.delta;
-                    const T path = p.half_nu == 1.0 ? dist2 : std::pow(dist2, (T)p.half_nu);
-                    T snr = (T)p.eta / ((T)p.sigma2 * path);
-                    if (xi) snr *= xi[t * N + i];
-                    const T rate = std::log1p(snr);
-                    R[t * N + i] = rate;
-                    const T dn = d[i] - (T)p.tau * rate;
-                    d[i] = dn > 0 ? dn : (T)0;
-                    dsum += d[i];
-                }
+                if (alloc) for (int64_t i = 0; i < N; ++i) alloc_out[(r * TT + t) * N + i] = a[i];
+                const T dsum = step(p, users, xi ? xi + t * N : nullptr, th, speed, a.data(), q.data(), d.data(),
+                                    R + t * N);
                 if ((double)dsum < p.thr) { done = true; tc = t + 1; }
             }
             P[(t + 1) * 2] = q[0]; P[(t + 1) * 2 + 1] = q[1];
@@ -392,7 +477,10 @@ void execute(const Params& p, const T* const* W, const T* const* b, const T* use
         for (int64_t r = 0; r < p.B; ++r)
             for (int64_t t = end; t < TT; ++t) {
                 heading_out[r * TT + t] = heading_out[r * TT + end - 1];
-                z_out[r * TT + t] = z_out[r * TT + end - 1];
+                if (z_out) z_out[r * TT + t] = z_out[r * TT + end - 1];
+                if (alloc)
+                    for (int64_t i = 0; i < N; ++i)
+                        alloc_out[(r * TT + t) * N + i] = alloc_out[(r * TT + end - 1) * N + i];
             }
     }
 }
@@ -401,43 +489,36 @@ void execute(const Params& p, const T* const* W, const T* const* b, const T* use
 
 extern "C" {
 
-// consts: v_max, tau, delta, sigma2, eta, area, thr, half_nu, pp, c_v, preact_l2,
-//         P0, Pi, U_tip, v0, d0, rho, s, A
-#define L4V_PARAMS(B, N, slots, layers, dims, c)                                               \
-    Params p{B, N, slots, layers, dims, c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], \
-             c[10], c[11], c[12], c[13], c[14], c[15], c[16], c[17], c[18]}
+// ints: B, N, slots, layers, head, alloc; consts: v_max, tau, delta, sigma2, eta, area, thr,
+// half_nu, pp, c_v, preact_l2, P0, Pi, U_tip, v0, d0, rho, s, A
+#define L4V_PARAMS(n, dims, c)                                                                           \
+    Params p{n[0], n[1], n[2], n[3], n[4], n[5], dims, c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], \
+             c[9], c[10], c[11], c[12], c[13], c[14], c[15], c[16], c[17], c[18]}
 
-int l4v_rollout_f32(int64_t B, int64_t N, int64_t slots, int64_t layers, const int64_t* dims,
-                    const double* c, const float* const* W, const float* const* b, const float* users,
-                    const float* start, const float* demand, const float* xi, const double* scale,
-                    const double* gamma, const double* beta, double* terms, double* loss,
-                    float* const* dW, float* const* db, int grad) {
-    if (layers > MAXL) return 1;
-    L4V_PARAMS(B, N, slots, layers, dims, c);
-    run<float>(p, W, b, users, start, demand, xi, scale, gamma, beta, terms, loss, dW, db, grad);
-    return 0;
-}
+#define L4V_TRAIN(NAME, T)                                                                                   \
+    int NAME(const int64_t* n, const int64_t* dims, const double* c, const T* const* W, const T* const* b,  \
+             const T* users, const T* start, const T* demand, const T* xi, const double* scale,             \
+             const double* gamma, const double* beta, double* terms, double* loss, T* const* dW,            \
+             T* const* db, int grad) {                                                                       \
+        if (n[3] > MAXL) return 1;                                                                          \
+        L4V_PARAMS(n, dims, c);                                                                              \
+        for (int64_t r = 0; r < p.B; ++r)                                                                    \
+            train_row<T>(p, r, W, b, users, start, demand, xi, scale[r], gamma[r], beta[r], terms, loss, dW, \
+                         db, grad != 0);                                                                     \
+        return 0;                                                                                            \
+    }
+L4V_TRAIN(l4v_rollout_f32, float)
+L4V_TRAIN(l4v_rollout_f64, double)
 
-int l4v_rollout_f64(int64_t B, int64_t N, int64_t slots, int64_t layers, const int64_t* dims,
-                    const double* c, const double* const* W, const double* const* b, const double* users,
-                    const double* start, const double* demand, const double* xi, const double* scale,
-                    const double* gamma, const double* beta, double* terms, double* loss,
-                    double* const* dW, double* const* db, int grad) {
-    if (layers > MAXL) return 1;
-    L4V_PARAMS(B, N, slots, layers, dims, c);
-    run<double>(p, W, b, users, start, demand, xi, scale, gamma, beta, terms, loss, dW, db, grad);
-    return 0;
-}
-
-
-#define L4V_EXECUTE(NAME, T)                                                                                \
-    int NAME(int64_t B, int64_t N, int64_t slots, int64_t layers, const int64_t* dims, const double* c,     \
-             const T* const* W, const T* const* b, const T* users, const T* start, const T* demand,        \
-             const T* xi, int stop_when_done, T* pos, T* backlog, T* rates, T* speed, T* heading, T* z) { \
-        if (layers > MAXL) return 1;                                                                      \
-        L4V_PARAMS(B, N, slots, layers, dims, c);                                                         \
-        execute<T>(p, W, b, users, start, demand, xi, stop_when_done, pos, backlog, rates, speed, heading, z); \
-        return 0;                                                                                         \
+#define L4V_EXECUTE(NAME, T)                                                                                 \
+    int NAME(const int64_t* n, const int64_t* dims, const double* c, const T* const* W, const T* const* b,  \
+             const T* users, const T* start, const T* demand, const T* xi, int stop_when_done, T* pos,      \
+             T* backlog, T* rates, T* speed, T* heading, T* z, T* alloc) {                                   \
+        if (n[3] > MAXL) return 1;                                                                          \
+        L4V_PARAMS(n, dims, c);                                                                              \
+        execute<T>(p, W, b, users, start, demand, xi, stop_when_done, pos, backlog, rates, speed, heading, z, \
+                   alloc);                                                                                   \
+        return 0;                                                                                            \
     }
 L4V_EXECUTE(l4v_execute_f32, float)
 L4V_EXECUTE(l4v_execute_f64, double)
