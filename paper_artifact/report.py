@@ -29,7 +29,7 @@ from . import sweeps
 from .files import ROOT, atomic_write
 from .world import WorldConfig
 
-__all__ = ["BLOCKS", "markdown", "default_table", "sweep_tables", "compute_table", "budget_table", "overhead_table",
+__all__ = ["BLOCKS", "fast_projection", "markdown", "default_table", "sweep_tables", "compute_table", "budget_table", "overhead_table",
            "schedule_summary", "pages_table", "input_problems", "blocks", "update", "files", "write_all"]
 
 LABELS = _methods.Attribute("label")     # every method's display label, from the registry
@@ -249,6 +249,7 @@ def schedule_summary(profile: str = "paper", data_root=None, cluster_path=None) 
                + ", ".join(f"{e} {n}" for e, n in missing.items()) + "): their time is in none of these numbers. "
                + _projection(table, schedule.projected(data_root, profile), sims)
                if missing else f"Every shard of the {profile} profile is computed."))
+    text += fast_projection()
     path = Path(cluster_path) if cluster_path is not None else ROOT / "benchmarks" / "results" / "bench_schedule.json"
     if not path.exists():
         return text + "\n\n_`benchmarks/bench_schedule.py` has not been run yet._"
@@ -264,6 +265,34 @@ def schedule_summary(profile: str = "paper", data_root=None, cluster_path=None) 
             f"it predicts the wall time, here it is a lower bound. {rec['machine']}, load average "
             f"{rec['load_average_before'][0]:.1f} -> {rec['load_average_after'][0]:.1f}, commit "
             f"{rec['git_commit'][:12]}, {rec['recorded_utc']}")
+
+
+def fast_projection(path=None) -> str:
+    """The paragraph on what a method's opt-in fast path would change (``benchmarks/
+    bench_l4v_paper.py``'s record: every unit of the method projected from measured unit costs
+    and its own counts, a few recomputed), labelled a projection; "" without the record."""
+    path = Path(path) if path is not None else ROOT / "benchmarks" / "results" / "bench_l4v_paper.json"
+    if not path.exists():
+        return ""
+    rec = json.loads(path.read_text())
+    p, cal = rec["projection"], rec["calibration"]
+    label = LABELS.get(rec["method"], rec["method"])
+    crit = p["critical_path"]
+    speed = [c["speedup"] for c in cal]
+    err = [abs(c["model_on_fast_counts_seconds"] / c["fast_seconds"] - 1) for c in cal]
+    return (f"\n\n**A projection, not a measurement: {label}'s opt-in fast path** (`--fast`; no shard of it is "
+            f"committed, and every number above is the committed path's). From its measured unit costs times each "
+            f"{label} unit's own scenario-slots and scenario-updates (counted from its committed training history; "
+            f"`benchmarks/bench_l4v_paper.py`), {label}'s units would take **{p['method_core_hours_projected']:.1f} "
+            f"core-hours** instead of the {p['method_core_hours_recorded']:.1f} recorded; {len(cal)} of them, "
+            f"recomputed with it at the paper budget, ran {min(speed):.0f}-{max(speed):.0f}x faster than recorded "
+            f"(the model within {100 * max(err):.0f} % of their measured times). With every other unit as recorded, "
+            f"the profile would be about **{p['core_hours']:.1f} core-hours**, its critical path "
+            f"{UNIT_LABELS.get(crit['method'], LABELS.get(crit['method'], crit['method']))} of `{crit['experiment']}` "
+            f"({crit['settings']}), {_hours(p['critical_path_seconds'])}, simulated at "
+            + ", ".join(f"{_hours(s)} on {w} cores" for w, s in p["simulated"].items())
+            + f". {rec['machine']}, load average {rec['load_average_before'][0]:.1f} -> "
+            f"{rec['load_average_after'][0]:.1f}, commit {rec['git_commit'][:12]}, {rec['recorded_utc']}.")
 
 
 def _projection(table: pd.DataFrame, proj: pd.DataFrame, sims: dict) -> str:

@@ -179,3 +179,21 @@ def test_the_fast_option_is_in_the_shard_key_only_when_asked_for(monkeypatch):
     for a, b in zip(plain, fast):
         assert b.budget == {**a.budget, "fast": True} and b.key != a.key
     assert get("l4v").fast_budget({"heading": "vector"}) == {"fast": True}
+
+
+def test_select_best_and_divergence_on_the_fast_path():
+    w = WorldConfig(num_users=3, area_size=5.0)
+    s = sample_scenarios(w, 3, seed=5, dtype=torch.float64)
+    eager = l4v.solve(s, w, seed=2, max_updates=10, train_slots=80, select="best")
+    fast = l4v.solve(s, w, seed=2, max_updates=10, train_slots=80, select="best", fast=True)
+    assert fast.metrics.selected_update.tolist() == eager.metrics.selected_update.tolist()
+    for a, b in zip(fast.policy.mlp.parameters(), eager.policy.mlp.parameters()):
+        assert torch.allclose(a, b, rtol=1e-9, atol=1e-12)
+    # a row whose rollout is not finite is stopped at that update and keeps its weights
+    init = BatchedMLP(3, obs_dim(3), 2, seed=2, dtype=torch.float64).state_dict()
+    init["biases.3"][1, 0] = float("nan")
+    sol = l4v.solve(s, w, seed=2, max_updates=5, train_slots=80, fast=True, init=init)
+    assert sol.metrics.diverged.tolist() == [False, True, False]
+    assert sol.metrics.diverged_at.tolist() == [-1, 0, -1]
+    assert torch.equal(sol.policy.mlp.biases[3][1].isnan(), torch.tensor([True, False]))
+    assert sol.metrics.updates.tolist() == [5, 0, 5]

@@ -259,9 +259,10 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
         return training_loss(policy, forward, scenarios[idx], world, cfg, train_xi(idx, e), compact=blocks is None,
                              weights={k: w[idx] for k, w in weights.items()})
 
-    def rollout_gradient(idx, Ws, bs, e):   # the fast path: loss, slots and gradients in one call
-        return l4v_fast.rollout_gradient(Ws, bs, scenarios[idx], world, cfg, train_xi(idx, e),
-                                         {k: w[idx] for k, w in weights.items()})
+    trainer = l4v_fast.Trainer(mlp, opt, scenarios, world, cfg, weights) if cfg.fast else None
+
+    def fast_step(idx, e):   # the fast path: the whole update of the rows idx in one call
+        return trainer.step(idx, train_xi(idx, e))
 
     fp = None if checkpoint is None else fingerprint(
         policy, scenarios, world, (cfg, loss, train_noise, init is not None, row_weights,
@@ -270,7 +271,7 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
                  "paper_artifact.world", "paper_artifact.energy", "paper_artifact.methods.l4v_fast"))
     updates, converged_at, history, train_seconds, marks = train(
         mlp, opt, rollout_loss, cfg, B, progress, checkpoint=checkpoint, fingerprint=fp, select=cfg.select,
-        blocks=blocks, gradient=rollout_gradient if cfg.fast else None)
+        blocks=blocks, step=fast_step if cfg.fast else None)
 
     R = 1 if eval_noise is None else eval_noise.shape[1]
     spans, lo = [], 0

@@ -45,7 +45,7 @@ import torch
 
 from ..energy import ROTARY_WING
 
-__all__ = ["rollout_gradient", "rollout_losses", "execute", "check", "supported", "available", "library"]
+__all__ = ["Trainer", "rollout_gradient", "rollout_losses", "execute", "check", "supported", "available", "library"]
 
 SOURCE = Path(__file__).with_name("l4v_kernel.cpp")
 FLAGS = ("-O3", "-std=c++17", "-shared", "-fPIC", "-ffp-contract=off", "-fno-math-errno")
@@ -137,6 +137,10 @@ def library():
             fn = getattr(lib, name)
             fn.restype = ctypes.c_int
             fn.argtypes = [P] * 16 + [ctypes.c_int]
+        for name in ("l4v_step_f32", "l4v_step_f64"):
+            fn = getattr(lib, name)
+            fn.restype = ctypes.c_int
+            fn.argtypes = [P] * 13 + [ctypes.c_int64] + [P] * 7
         for name in ("l4v_execute_f32", "l4v_execute_f64"):
             fn = getattr(lib, name)
             fn.restype = ctypes.c_int
@@ -202,9 +206,9 @@ def _call(Ws, bs, scenarios, world, cfg, xi, weights, grad: bool):
     B, N = scenarios.demand.shape
     slots = cfg.train_slots or world.horizon
     if xi is not None:
-        xi = xi.detach().to(dtype).contiguous()
-        if xi.shape != (B, slots, N):
+        if xi.dim() != 3 or xi.shape[0] != B or xi.shape[1] < slots or xi.shape[2] != N:
             raise ValueError(f"l4v: training fading of shape {tuple(xi.shape)}, expected {(B, slots, N)}")
+        xi = xi[:, :slots].detach().to(dtype).contiguous()
     weights = weights or {}
 
     def per_row(x):
@@ -226,6 +230,70 @@ def _call(Ws, bs, scenarios, world, cfg, xi, weights, grad: bool):
     if rc != 0:
         raise ValueError(f"l4v: the fast kernel takes at most 8 layers, got {len(Ws)}")
     return loss, terms, dWs, dbs
+
+
+class Trainer:
+    """The update of ``l4v_train.train`` on the fast path, in one call per update
+    (``train(step=trainer.step)``): for every still-training row its rollout and gradient
+    (``rollout_gradient``'s), then, where loss and gradient are finite, the gradient clipped
+    to the global norm ``grad_clip`` and one AdamW step of ``opt`` (a ``nets.MaskedAdam``
+    over the network's ``W1, b1, W2, b2, ...``), in place on the network, the moments and
+    the step counts, as ``clip_grad_norm_per_scenario`` and ``MaskedAdam.step`` do (up to
+    rounding).  Per update nothing is dispatched per slot or per parameter."""
+
+    def __init__(self, mlp, opt, scenarios, world, cfg, weights=None):
+        check(cfg, world)
+        self.lib = library()
+        self.params, self.m, self.v, self.steps = opt.params, opt.m, opt.v, opt.steps
+        for t in (*self.params, *self.m, *self.v, self.steps):
+            if not t.is_contiguous():
+                raise ValueError("l4v: the fast path updates contiguous parameters in place")
+        Ws, bs = list(mlp.weights), list(mlp.biases)
+        _, _, self.dims, self.users, self.start, self.demand = _tensors(Ws, bs, scenarios, cfg.heading,
+                                                                        cfg.learn_allocation)
+        self.dtype = Ws[0].dtype
+        B, N = scenarios.demand.shape
+        self.slots = cfg.train_slots or world.horizon
+        self.N = N
+        weights = weights or {}
+
+        def per_row(x):
+            return torch.as_tensor(x, dtype=torch.float64).expand(B).contiguous()
+        self.scale = (1.0 / self.demand.sum(-1)).double() if cfg.normalize_by_demand else per_row(1.0)
+        self.gamma = per_row(weights.get("energy_gamma", cfg.energy_gamma))
+        self.beta = per_row(weights.get("smooth_beta", cfg.smooth_beta))
+        self.ints = torch.tensor([B, N, self.slots, len(Ws), *_kinds(cfg.heading, cfg.learn_allocation,
+                                                                   cfg.heuristic_allocation)], dtype=torch.int64)
+        self.consts = _consts(world, cfg)
+        b1, b2 = opt.betas
+        self.adam = torch.tensor([opt.lr, b1, b2, opt.eps, opt.weight_decay, cfg.grad_clip], dtype=torch.float64)
+        # the parameters, moments: W1, b1, W2, b2, ... (the optimiser's order); the kernel reads
+        # the weights and biases as two lists
+        self.W_ptrs, self.b_ptrs = _ptrs(self.params[0::2]), _ptrs(self.params[1::2])
+        self.m_ptrs, self.v_ptrs = _ptrs(self.m), _ptrs(self.v)
+        self.fn = self.lib.l4v_step_f32 if self.dtype == torch.float32 else self.lib.l4v_step_f64
+
+    @torch.no_grad()
+    def step(self, idx: torch.Tensor, xi: torch.Tensor | None = None):
+        """One update of the rows ``idx`` (``xi``: their training fading ``[len(idx), slots, N]``):
+        returns their loss (float64, rounded to the weights' dtype as the eager loss is), their
+        executed slots and whether each was finite (a row that is not is left unchanged)."""
+        idx = idx.to(torch.int64).contiguous()
+        n = len(idx)
+        if xi is not None:
+            if xi.dim() != 3 or xi.shape[0] != n or xi.shape[1] < self.slots or xi.shape[2] != self.N:
+                raise ValueError(f"l4v: training fading of shape {tuple(xi.shape)}, expected {(n, self.slots, self.N)}")
+            xi = xi[:, :self.slots].detach().to(self.dtype).contiguous()
+        loss = torch.empty(n, dtype=torch.float64)
+        executed = torch.empty(n, dtype=torch.float64)
+        finite = torch.empty(n, dtype=torch.int64)
+        rc = self.fn(_ptr(self.ints), _ptr(self.dims), _ptr(self.consts), self.W_ptrs, self.b_ptrs, _ptr(self.users),
+                     _ptr(self.start), _ptr(self.demand), _ptr(xi), _ptr(self.scale), _ptr(self.gamma),
+                     _ptr(self.beta), _ptr(idx), n, _ptr(self.adam), self.m_ptrs, self.v_ptrs, _ptr(self.steps),
+                     _ptr(loss), _ptr(executed), _ptr(finite))
+        if rc != 0:
+            raise ValueError("l4v: the fast kernel takes at most 8 layers")
+        return loss.to(self.dtype).double(), executed.to(self.dtype), finite.bool()
 
 
 @torch.no_grad()

@@ -24,6 +24,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <algorithm>
 #include <vector>
 
 namespace {
@@ -197,14 +198,13 @@ inline T wrap(T x) {   // into [-pi, pi), as torch.remainder(x + pi, 2 pi) - pi
     return r - (T)M_PI;
 }
 
+// Row r's training rollout (its network net, its users, start q0, demand d0, fading xi
+// [slots, N] or null) and, with grad, the gradient of its loss added into dWr, dbr (the row's
+// own [in, out] and [out] blocks).  tr: the five loss-term sums; returns the loss.
 template <typename T>
-void train_row(const Params& p, int64_t r, const T* const* W, const T* const* b, const T* users_all,
-               const T* start, const T* demand, const T* xi_all, double scale, double gamma, double beta,
-               double* terms_out, double* loss_out, T* const* dW, T* const* db, bool grad) {
+double train_row(const Params& p, const Net<T>& net, const T* users, const T* q0, const T* d0, const T* xi,
+                 double scale, double gamma, double beta, double* tr, T* const* dWr, T* const* dbr, bool grad) {
     const int64_t N = p.N, L = p.layers, S = p.dims[0], O = p.dims[L], H = p.hw();
-    const Net<T> net(p, W, b, r);
-    const T* users = users_all + r * N * 2;
-    const T* xi = xi_all ? xi_all + r * p.slots * N : nullptr;
     const bool alloc = p.alloc != EQUAL;
 
     // per slot: the observation, the trunk's outputs, the head's outputs, the allocation,
@@ -219,8 +219,8 @@ void train_row(const Params& p, int64_t r, const T* const* W, const T* const* b,
     if (alloc) a_s.reserve(p.slots * N);
 
     std::vector<T> q(2), d(N), obs(S), out(O), a(N, 0), bufa(net.width), bufb(net.width);
-    q[0] = start[r * 2]; q[1] = start[r * 2 + 1];
-    for (int64_t i = 0; i < N; ++i) d[i] = demand[r * N + i];
+    q[0] = q0[0]; q[1] = q0[1];
+    for (int64_t i = 0; i < N; ++i) d[i] = d0[i];
     double executed = 0, stage = 0, preact = 0, smooth = 0, energy = 0;
     T hprev = 0;
     int64_t t = 0;
@@ -264,17 +264,9 @@ void train_row(const Params& p, int64_t r, const T* const* W, const T* const* b,
     const double c_smooth = beta != 0 ? beta / (executed - 1 > 1 ? executed - 1 : 1) : 0.0;
     double loss = scale * stage + preact_l2 * preact + c_smooth * smooth;
     if (gamma != 0) loss += gamma * energy;
-    double* tr = terms_out + r * 5;
     tr[0] = executed; tr[1] = stage; tr[2] = preact; tr[3] = smooth; tr[4] = energy;
-    loss_out[r] = loss;
-    if (!grad) return;
+    if (!grad) return loss;
 
-    T* dWr[MAXL];
-    T* dbr[MAXL];
-    for (int64_t k = 0; k < L; ++k) {
-        dWr[k] = dW[k] + r * p.dims[k] * p.dims[k + 1];
-        dbr[k] = db[k] + r * p.dims[k + 1];
-    }
     // the adjoint, last slot to first: lq, ld w.r.t. the state after the slot, lth w.r.t.
     // the slot's heading through the next slot's smoothness term
     std::vector<T> lq(2, 0), ld(N, 0), ldp(N), la(N), gx(net.width), g(net.width);
@@ -405,6 +397,107 @@ void train_row(const Params& p, int64_t r, const T* const* W, const T* const* b,
         lq[1] += gq1;
         for (int64_t i = 0; i < N; ++i) ld[i] = ldp[i] + g[2 + 2 * N + i];
     }
+    return loss;
+}
+
+// One update of row r, in place, as l4v_train.train does it on the eager path: the gradient
+// clipped to global norm clip (nets.clip_grad_norm_per_scenario), then one AdamW step
+// (nets.MaskedAdam: decoupled weight decay, bias corrections from the row's own step count).
+// params, m, v: the row's blocks of every parameter in the order W1, b1, W2, b2, ...
+template <typename T>
+void adam_row(const Params& p, T* const* params, T* const* m, T* const* v, T* const* g, const int64_t* sizes,
+              int64_t& steps, const double* a) {
+    const double lr = a[0], b1 = a[1], b2 = a[2], eps = a[3], wd = a[4], clip = a[5];
+    const int64_t np = 2 * p.layers;
+    T norm2 = 0;
+    for (int64_t k = 0; k < np; ++k) {
+        T s = 0;
+        for (int64_t i = 0; i < sizes[k]; ++i) s += g[k][i] * g[k][i];
+        norm2 += s;
+    }
+    T coef = (T)clip / (std::sqrt(norm2) + (T)1e-6);
+    if (coef > (T)1) coef = (T)1;
+    steps += 1;
+    const double t = (double)steps;
+    const T bc1 = (T)(1.0 - std::pow(b1, t));
+    const T bc2_sqrt = (T)std::sqrt(1.0 - std::pow(b2, t));
+    const T step = (T)lr / bc1;
+    for (int64_t k = 0; k < np; ++k) {
+        T* P = params[k];
+        T* M = m[k];
+        T* V = v[k];
+        for (int64_t i = 0; i < sizes[k]; ++i) {
+            const T gi = g[k][i] * coef;
+            M[i] = M[i] * (T)b1 + gi * (T)(1 - b1);
+            V[i] = V[i] * (T)b2 + (T)(1 - b2) * gi * gi;
+            T pi = P[i];
+            if (wd != 0) pi = pi * (T)(1 - lr * wd);
+            P[i] = pi - step * M[i] / (std::sqrt(V[i]) / bc2_sqrt + (T)eps);
+        }
+    }
+}
+
+template <typename T>
+bool all_finite(const T* const* g, const int64_t* sizes, int64_t np) {
+    for (int64_t k = 0; k < np; ++k)
+        for (int64_t i = 0; i < sizes[k]; ++i)
+            if (!std::isfinite(g[k][i])) return false;
+    return true;
+}
+
+// One training update of the rows idx (l4v_train.train with a fused step): each row's
+// rollout and gradient, then for a row whose loss and gradient are finite the clipped AdamW
+// step in place (a row that is not finite is left as it was, flagged in finite).  xi: the
+// fading of the rows idx in their order ([nidx, slots, N]) or null.
+template <typename T>
+void train_step(const Params& p, T* const* W, T* const* b, const T* users, const T* start, const T* demand,
+                const T* xi, const double* scale, const double* gamma, const double* beta, const int64_t* idx,
+                int64_t nidx, const double* adam, T* const* m, T* const* v, int64_t* steps, double* loss,
+                double* executed, int64_t* finite) {
+    const int64_t L = p.layers, np = 2 * L;
+    int64_t sizes[2 * MAXL];
+    for (int64_t k = 0; k < L; ++k) {
+        sizes[2 * k] = p.dims[k] * p.dims[k + 1];
+        sizes[2 * k + 1] = p.dims[k + 1];
+    }
+    std::vector<std::vector<T>> grads(np);
+    for (int64_t k = 0; k < np; ++k) grads[k].resize(sizes[k]);
+    const T* cW[MAXL];
+    const T* cb[MAXL];
+    for (int64_t k = 0; k < L; ++k) { cW[k] = W[k]; cb[k] = b[k]; }
+    for (int64_t j = 0; j < nidx; ++j) {
+        const int64_t r = idx[j];
+        const Net<T> net(p, cW, cb, r);
+        T* gptr[2 * MAXL];
+        T* dWr[MAXL];
+        T* dbr[MAXL];
+        for (int64_t k = 0; k < np; ++k) {
+            std::fill(grads[k].begin(), grads[k].end(), (T)0);
+            gptr[k] = grads[k].data();
+        }
+        for (int64_t k = 0; k < L; ++k) { dWr[k] = gptr[2 * k]; dbr[k] = gptr[2 * k + 1]; }
+        double tr[5];
+        const double l = train_row<T>(p, net, users + r * p.N * 2, start + r * 2, demand + r * p.N,
+                                      xi ? xi + j * p.slots * p.N : nullptr, scale[r], gamma[r], beta[r], tr, dWr,
+                                      dbr, true);
+        loss[j] = l;
+        executed[j] = tr[0];
+        const bool ok = std::isfinite((T)l) && all_finite<T>(gptr, sizes, np);
+        finite[j] = ok;
+        if (!ok) continue;
+        T* pr[2 * MAXL];
+        T* mr[2 * MAXL];
+        T* vr[2 * MAXL];
+        for (int64_t k = 0; k < L; ++k) {
+            pr[2 * k] = W[k] + r * sizes[2 * k];
+            pr[2 * k + 1] = b[k] + r * sizes[2 * k + 1];
+        }
+        for (int64_t k = 0; k < np; ++k) {
+            mr[k] = m[k] + r * sizes[k];
+            vr[k] = v[k] + r * sizes[k];
+        }
+        adam_row<T>(p, pr, mr, vr, gptr, sizes, steps[r], adam);
+    }
 }
 
 // The executed mission of a frozen policy, as world.closed_loop_rollout runs it: after its
@@ -502,13 +595,36 @@ extern "C" {
              T* const* db, int grad) {                                                                       \
         if (n[3] > MAXL) return 1;                                                                          \
         L4V_PARAMS(n, dims, c);                                                                              \
-        for (int64_t r = 0; r < p.B; ++r)                                                                    \
-            train_row<T>(p, r, W, b, users, start, demand, xi, scale[r], gamma[r], beta[r], terms, loss, dW, \
-                         db, grad != 0);                                                                     \
+        for (int64_t r = 0; r < p.B; ++r) {                                                                  \
+            const Net<T> net(p, W, b, r);                                                                    \
+            T* dWr[MAXL];                                                                                    \
+            T* dbr[MAXL];                                                                                    \
+            for (int64_t k = 0; k < p.layers && grad; ++k) {                                                 \
+                dWr[k] = dW[k] + r * p.dims[k] * p.dims[k + 1];                                              \
+                dbr[k] = db[k] + r * p.dims[k + 1];                                                          \
+            }                                                                                                \
+            loss[r] = train_row<T>(p, net, users + r * p.N * 2, start + r * 2, demand + r * p.N,             \
+                                   xi ? xi + r * p.slots * p.N : nullptr, scale[r], gamma[r], beta[r],       \
+                                   terms + r * 5, dWr, dbr, grad != 0);                                      \
+        }                                                                                                    \
         return 0;                                                                                            \
     }
 L4V_TRAIN(l4v_rollout_f32, float)
 L4V_TRAIN(l4v_rollout_f64, double)
+
+#define L4V_STEP(NAME, T)                                                                                    \
+    int NAME(const int64_t* n, const int64_t* dims, const double* c, T* const* W, T* const* b,              \
+             const T* users, const T* start, const T* demand, const T* xi, const double* scale,             \
+             const double* gamma, const double* beta, const int64_t* idx, int64_t nidx, const double* adam, \
+             T* const* m, T* const* v, int64_t* steps, double* loss, double* executed, int64_t* finite) {   \
+        if (n[3] > MAXL) return 1;                                                                          \
+        L4V_PARAMS(n, dims, c);                                                                              \
+        train_step<T>(p, W, b, users, start, demand, xi, scale, gamma, beta, idx, nidx, adam, m, v, steps,  \
+                      loss, executed, finite);                                                               \
+        return 0;                                                                                            \
+    }
+L4V_STEP(l4v_step_f32, float)
+L4V_STEP(l4v_step_f64, double)
 
 #define L4V_EXECUTE(NAME, T)                                                                                 \
     int NAME(const int64_t* n, const int64_t* dims, const double* c, const T* const* W, const T* const* b,  \

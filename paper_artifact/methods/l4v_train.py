@@ -37,7 +37,7 @@ def training_fading(world, train_noise, eval_noise, draw):
 
 
 def train(mlp: BatchedMLP, opt: MaskedAdam, rollout_loss, cfg, B: int, progress: bool = False, *,
-          checkpoint=None, fingerprint: str | None = None, select: str = "last", blocks=None, gradient=None):
+          checkpoint=None, fingerprint: str | None = None, select: str = "last", blocks=None, step=None):
     """The update loop shared by every per-scenario L4V (``solve``, ``l4v_fleet``): per update,
     every still-training scenario's rollout loss (``rollout_loss(idx, forward, update) ->
     (loss [len(idx)], executed slots)``, on its own rows of the weights through a ``Tape``),
@@ -99,10 +99,15 @@ def train(mlp: BatchedMLP, opt: MaskedAdam, rollout_loss, cfg, B: int, progress:
                              "state": [t.detach().clone() for t in state]})
         idx = active.nonzero().squeeze(1)
         # Only still-training scenarios are rolled out, on their own rows of the weights.
-        if gradient is not None:
-            Ws = [W.detach()[idx] for W in mlp.weights]
-            bs = [b.detach()[idx] for b in mlp.biases]
-            loss_i, executed, (dWs, dbs) = gradient(idx, Ws, bs, e)
+        if step is not None:    # rollout, gradient, clipping and the Adam step of every finite row, in one call
+            ran = [p.detach()[idx] for p in opt.params] if select == "best" else []
+            L, executed, finite = step(idx, e)
+            if select == "best":
+                _keep_best(best, best_key, best_at, ran, idx, L, executed, finite, e)
+            if not bool(finite.all()):    # diverged: stopped, with its last finite weights (not stepped)
+                diverged_at[idx[~finite]] = e
+                active[idx[~finite]] = False
+                idx, L, executed = idx[finite], L[finite], executed[finite]
         else:
             Ws = [W.detach()[idx].requires_grad_() for W in mlp.weights]
             bs = [b.detach()[idx].requires_grad_() for b in mlp.biases]
@@ -110,23 +115,18 @@ def train(mlp: BatchedMLP, opt: MaskedAdam, rollout_loss, cfg, B: int, progress:
             loss_i, executed = rollout_loss(idx, tape.forward, e)
             loss_i.sum().backward()
             dWs, dbs = tape.grads(None if blocks is None else _spans(block_of[idx], executed))
-        grads = [g for pair in zip(dWs, dbs) for g in pair]
-        clip_grad_norm_per_scenario(grads, cfg.grad_clip)
-        L = loss_i.detach().double()
-        finite = torch.isfinite(L) & torch.stack([g.reshape(len(idx), -1).isfinite().all(1) for g in grads]).all(0)
-        if select == "best":
-            slots = executed.detach().double()
-            improved = finite & ((slots < best_key[idx, 0]) | ((slots == best_key[idx, 0]) & (L < best_key[idx, 1])))
-            rows = idx[improved]
-            for keep, p in zip(best, [t for pair in zip(Ws, bs) for t in pair]):
-                keep[rows] = p.detach()[improved]
-            best_key[rows] = torch.stack((slots, L), 1)[improved]
-            best_at[rows] = e
-        if not bool(finite.all()):    # diverged: stop the scenario, keep its last finite weights
-            diverged_at[idx[~finite]] = e
-            active[idx[~finite]] = False
-            grads, idx, L, executed = [g[finite] for g in grads], idx[finite], L[finite], executed[finite]
-        opt.step(grads, idx)
+            grads = [g for pair in zip(dWs, dbs) for g in pair]
+            clip_grad_norm_per_scenario(grads, cfg.grad_clip)
+            L = loss_i.detach().double()
+            finite = torch.isfinite(L) & torch.stack([g.reshape(len(idx), -1).isfinite().all(1) for g in grads]).all(0)
+            if select == "best":
+                _keep_best(best, best_key, best_at, [t for pair in zip(Ws, bs) for t in pair], idx, L, executed,
+                           finite, e)
+            if not bool(finite.all()):    # diverged: stop the scenario, keep its last finite weights
+                diverged_at[idx[~finite]] = e
+                active[idx[~finite]] = False
+                grads, idx, L, executed = [g[finite] for g in grads], idx[finite], L[finite], executed[finite]
+            opt.step(grads, idx)
         updates[idx] += 1
 
         hist_loss[idx, e] = L
@@ -150,6 +150,19 @@ def train(mlp: BatchedMLP, opt: MaskedAdam, rollout_loss, cfg, B: int, progress:
     used = int(updates.max())
     return (updates, converged_at, {"loss": hist_loss[:, :used], "train_slots": hist_slots[:, :used]},
             seconds, {"diverged_at": diverged_at, "best_at": best_at})
+
+
+def _keep_best(best, best_key, best_at, ran, idx, L, executed, finite, e):
+    """Keep the weights ``ran`` (the rows ``idx`` of every parameter, as this update's rollouts
+    ran them) of the rows whose rollout is the best so far: fewest executed slots, then the
+    lowest loss (``train``'s ``select="best"``)."""
+    slots = executed.detach().double()
+    improved = finite & ((slots < best_key[idx, 0]) | ((slots == best_key[idx, 0]) & (L < best_key[idx, 1])))
+    rows = idx[improved]
+    for keep, p in zip(best, ran):
+        keep[rows] = p.detach()[improved]
+    best_key[rows] = torch.stack((slots, L), 1)[improved]
+    best_at[rows] = e
 
 
 def _spans(block_of, executed):

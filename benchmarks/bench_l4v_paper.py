@@ -1,0 +1,278 @@
+"""What L4V's fast path would do to the paper profile: a few committed L4V paper units
+recomputed with it (measured), and every L4V unit projected from measured unit costs and its
+own counts (a projection, labelled as one).
+
+    PYTHONPATH=. python benchmarks/bench_l4v_paper.py [--quick] [--out FILE]
+
+(a) unit costs of the fast path, measured on this machine: seconds per scenario-slot of the
+    training rollout and its gradient (``l4v_fast.rollout_gradient``, 10 untrained scenarios,
+    96 slots) for every user count and allocation kind of the paper's L4V shards; seconds per
+    scenario-update of everything else in an update (clipping, Adam, the loop; on a stochastic
+    channel also the fresh training draw), from solves of one slot per update.
+(b) calibration: ``CALIBRATION`` units of the committed paper profile (the longest L4V units
+    of their kinds, and the default setting) recomputed with ``fast=True`` at the paper
+    budget, exactly as the runner would (``shard.run_group``), in memory (nothing is
+    written): measured seconds beside the committed eager seconds, the model of (c) applied
+    to the fast run's own counts, and the paired completion slots against the committed rows
+    (``stats.paired_difference``, per trial; the mean over rollouts under fading).
+(c) projection: every L4V paper unit's seconds as its scenario-slots times the slot cost
+    plus its scenario-updates times the update cost, both counted from its committed
+    artifacts' training history; the schedule (core-hours, critical path, the simulated wall
+    time on 2 / 16 / 64 workers, ``schedule.simulate``) with those in place of the L4V units'
+    recorded times, every other unit as recorded.  The README's schedule block quotes it.
+
+Results: ``benchmarks/results/bench_l4v_paper.json``.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from paper_artifact import experiments as E  # noqa: E402
+from paper_artifact import schedule as S  # noqa: E402
+from paper_artifact import stats  # noqa: E402
+from paper_artifact.files import ROOT, write_json  # noqa: E402
+from paper_artifact.methods import l4v, l4v_fast  # noqa: E402
+from paper_artifact.nets import BatchedMLP  # noqa: E402
+from paper_artifact.shard import groups, run_group  # noqa: E402
+from paper_artifact.world import WorldConfig, fading, obs_dim, sample_channel_noise, sample_scenarios  # noqa: E402
+
+METHOD = "l4v"
+# (experiment, setting, options) of the recomputed units
+CALIBRATION = [
+    ("sweep_area", "area_size=10.0", {}),
+    ("sweep_density", "num_users=8", {}),
+    ("energy_gamma", "base", {}),
+    ("attribution", "setting=L=25", {"conv_tol": 0.0}),
+    ("attribution", "setting=eta=0.5", {"select": "best", "heading": "vector", "conv_tol": 0.0}),
+    ("alloc_paired", "num_users=4", {"train_noise": "fixed", "eval_rollouts": 5}),
+    ("alloc_paired", "num_users=8", {"train_noise": "resample", "eval_rollouts": 5, "learn_allocation": True}),
+    ("alloc_paired", "num_users=4", {"train_noise": "resample", "eval_rollouts": 5, "learn_allocation": True}),
+]
+QUICK_CALIBRATION = CALIBRATION[:1]
+
+
+def _alloc(options) -> str:
+    return "learned" if options.get("learn_allocation") else "rule" if options.get("heuristic_allocation") else "equal"
+
+
+def _cfg(options) -> l4v.L4VConfig:
+    fields = l4v.L4VConfig.__dataclass_fields__
+    return replace(l4v.L4VConfig(), **{k: v for k, v in options.items() if k in fields})
+
+
+# ---------------------------------------------------------------------------
+# (a) unit costs
+# ---------------------------------------------------------------------------
+
+def slot_cost(N: int, alloc: str, stochastic: bool, repeats: int, B: int = 10, slots: int = 96) -> float:
+    world = WorldConfig(num_users=N, **({"kappa": 1.0, "rician_k": 8.0} if stochastic else {}))
+    cfg = replace(l4v.L4VConfig(), train_slots=slots, learn_allocation=alloc == "learned",
+                  heuristic_allocation=alloc == "rule")
+    sc = sample_scenarios(world, B, seed=0)
+    mlp = BatchedMLP(B, obs_dim(N), cfg.head + (N if alloc == "learned" else 0), seed=0)
+    xi = None if not stochastic else fading(sample_channel_noise(world, B, slots, 0), world)
+    best, rows = float("inf"), 0
+    for _ in range(repeats + 1):
+        t = time.perf_counter()
+        _, executed, _ = l4v_fast.rollout_gradient(list(mlp.weights), list(mlp.biases), sc, world, cfg, xi)
+        best = min(best, time.perf_counter() - t)
+        rows = float(executed.sum())
+    return best / rows
+
+
+def update_cost(N: int, stochastic: bool, repeats: int, B: int = 10, updates: int = 30) -> float:
+    """Seconds per scenario-update beyond the rollout: solves of one slot per update."""
+    world = WorldConfig(num_users=N, **({"kappa": 1.0, "rician_k": 8.0} if stochastic else {}))
+    sc = sample_scenarios(world, B, seed=0)
+    kw = {"train_noise": "resample"} if stochastic else {}
+    best = float("inf")
+    for _ in range(repeats):
+        sol = l4v.solve(sc, world, seed=0, max_updates=updates, train_slots=1, conv_tol=0.0, fast=True, **kw)
+        best = min(best, float(sol.metrics.train_seconds.iloc[0]) * B / (B * updates))
+    return best
+
+
+# ---------------------------------------------------------------------------
+# counts, the model, the units
+# ---------------------------------------------------------------------------
+
+def _specs() -> dict:
+    out = {}
+    for exp in E.EXPERIMENTS.values():
+        for s in E.shards(exp, "paper"):
+            out.setdefault(s.key, s)
+    return out
+
+
+def counts(artifacts: dict) -> tuple[float, int]:
+    """(scenario-slots, scenario-updates) of a training history."""
+    slots = artifacts["history"]["train_slots"]
+    return float(slots.nansum()), int((~slots.isnan()).sum())
+
+
+class Model:
+    """Seconds of a shard on the fast path from its counts and measured unit costs."""
+
+    def __init__(self, slot: dict, update: dict):
+        self.slot, self.update = slot, update
+
+    def seconds(self, shard, slots: float, updates: int) -> float:
+        N, stoch = shard.world.num_users, not shard.world.deterministic_channel
+        # a stochastic channel's training draw is per update: train_noise="fixed" draws none
+        draws = stoch and shard.options.get("train_noise") == "resample"
+        return slots * self.slot[(N, _alloc(shard.options), stoch)] + updates * self.update[(N, draws)]
+
+
+def unit_members(manifest_entries: dict, specs: dict) -> dict:
+    """``{unit key: [(shard, artifact path)]}``: the committed shards of every unit of the method
+    (its group, or itself)."""
+    out = {}
+    for file, e in manifest_entries.items():
+        if e["method"] != METHOD:
+            continue
+        pt = ROOT / "data" / "paper" / "shards" / Path(file).with_suffix(".pt")
+        group = torch.load(pt, weights_only=True, mmap=True).get("group")
+        out.setdefault(group[0] if group else e["key"], []).append((specs[e["key"]], pt))
+    return out
+
+
+# ---------------------------------------------------------------------------
+# (b) calibration
+# ---------------------------------------------------------------------------
+
+def calibrate(units, model: Model, members_of: dict) -> list[dict]:
+    rows = []
+    for exp_name, setting, options in units:
+        pick = units_table[(units_table.method == METHOD) & (units_table.experiment == exp_name)]
+        found = None
+        for _, u in pick.iterrows():
+            members = members_of.get(u.unit, [])
+            if members and all(s.setting == setting and s.options == options for s, _ in members):
+                found = (u, members)
+                break
+        if found is None:
+            raise LookupError(f"no committed {METHOD} unit of {exp_name} at {setting} with {options}")
+        u, members = found
+        shards = [dataclasses.replace(s, budget={**s.budget, "fast": True}) for s, _ in members]
+        (group,) = groups(shards)
+        t = time.perf_counter()
+        results = run_group(group)
+        wall = time.perf_counter() - t
+        fast_slots = sum(counts(a)[0] for _, a in results)
+        fast_updates = sum(counts(a)[1] for _, a in results)
+        eager = [counts(torch.load(pt, weights_only=True)) for _, pt in members]
+        committed = [E._manifest.verified_table(s, ROOT / "data") for s, _ in members]
+        a = np.concatenate([t.groupby("scenario").completion_slots.mean().to_numpy() for t, _ in results])
+        b = np.concatenate([t.groupby("scenario").completion_slots.mean().to_numpy() for t in committed])
+        diff = stats.paired_difference(a, b)
+        row = dict(experiment=exp_name, setting=setting, options=options, shards=len(members),
+                   trials=int(sum(s.n for s, _ in members)), committed_eager_seconds=float(u.seconds),
+                   fast_seconds=wall, speedup=float(u.seconds) / wall,
+                   model_on_fast_counts_seconds=sum(model.seconds(s, *c) for s, c in
+                                                    zip(shards, [counts(a) for _, a in results])),
+                   model_on_eager_counts_seconds=sum(model.seconds(s, *c) for (s, _), c in zip(members, eager)),
+                   fast_scenario_slots=fast_slots, fast_scenario_updates=fast_updates,
+                   eager_scenario_slots=sum(c[0] for c in eager), eager_scenario_updates=sum(c[1] for c in eager),
+                   completion_fast=a.tolist(), completion_eager=b.tolist(), **diff,
+                   median_fast=float(np.median(a)), median_eager=float(np.median(b)))
+        rows.append(row)
+        print(f"{exp_name:14} {setting:18} {str(options)[:60]:60} eager {u.seconds:7.0f} s  fast {wall:6.1f} s "
+              f"(x{row['speedup']:.0f}; model {row['model_on_fast_counts_seconds']:.1f} s)  completion diff "
+              f"{diff['median_difference']:+.1f} [{diff['ci_low']:+.1f}, {diff['ci_high']:+.1f}]", flush=True)
+    return rows
+
+
+# ---------------------------------------------------------------------------
+# (c) projection
+# ---------------------------------------------------------------------------
+
+def project(model: Model, members_of: dict) -> dict:
+    """Each unit of the method at its modelled fast-path seconds; a unit that trains nothing
+    (a deployment of trained policies) at its recorded ones."""
+    table = units_table.copy()
+    projected = []
+    for i, u in table.iterrows():
+        if u.method != METHOD:
+            continue
+        arts = [(s, torch.load(pt, weights_only=True)) for s, pt in members_of[u.unit]]
+        if not all("history" in a for _, a in arts):
+            continue
+        sec = sum(model.seconds(s, *counts(a)) for s, a in arts)
+        projected.append(dict(unit=u.unit, experiment=u.experiment, settings=u.settings, eager_seconds=float(u.seconds),
+                              projected_fast_seconds=sec))
+        table.at[i, "seconds"] = sec
+    table = table.sort_values("seconds", ascending=False, ignore_index=True)
+    rep = S.report(table)
+    before = S.report(units_table)
+    l4v_before = float(units_table[units_table.method == METHOD].seconds.sum())
+    kept = float(units_table[(units_table.method == METHOD) & ~units_table.unit.isin([p["unit"] for p in projected])]
+                 .seconds.sum())          # units that train nothing, at their recorded seconds
+    l4v_after = sum(p["projected_fast_seconds"] for p in projected) + kept
+    out = dict(core_hours=rep["core_hours"], critical_path=rep["critical_path"],
+               critical_path_seconds=rep["critical_path_seconds"],
+               simulated={str(w): s["lpt_seconds"] for w, s in rep["simulated"].items()},
+               recorded=dict(core_hours=before["core_hours"], critical_path_seconds=before["critical_path_seconds"],
+                             critical_path=before["critical_path"],
+                             simulated={str(w): s["lpt_seconds"] for w, s in before["simulated"].items()}),
+               method_core_hours_recorded=l4v_before / 3600, method_core_hours_projected=l4v_after / 3600,
+               by_method_core_hours={m: float(v) / 3600 for m, v in table.groupby("method").seconds.sum().items()},
+               units=sorted(projected, key=lambda p: -p["eager_seconds"]))
+    print(f"projection: {METHOD} {out['method_core_hours_recorded']:.1f} -> {out['method_core_hours_projected']:.2f} "
+          f"core-hours; profile {before['core_hours']:.1f} -> {rep['core_hours']:.1f} core-hours; critical path "
+          f"{before['critical_path_seconds'] / 3600:.2f} -> {rep['critical_path_seconds'] / 3600:.2f} h "
+          f"({rep['critical_path']['method']} {rep['critical_path']['experiment']}); simulated "
+          + ", ".join(f"{w}: {s / 3600:.1f} h" for w, s in out["simulated"].items()), flush=True)
+    return out
+
+
+units_table = None
+
+
+def main(argv=None) -> int:
+    global units_table
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="one calibration unit, one repeat")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "bench_l4v_paper.json"))
+    args = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    repeats = 1 if args.quick else args.repeats
+    t0, load_before = time.perf_counter(), list(os.getloadavg())
+    units_table = S.units()
+    entries = E._manifest.entries(ROOT / "data", "paper")
+    specs = _specs()
+    kinds = {(s.world.num_users, _alloc(s.options), not s.world.deterministic_channel)
+             for e in entries.values() if e["method"] == METHOD for s in [specs[e["key"]]]}
+    slot = {k: slot_cost(*k, repeats) for k in sorted(kinds)}
+    update = {(N, d): update_cost(N, d, repeats) for N in sorted({k[0] for k in kinds}) for d in (False, True)}
+    for k, v in slot.items():
+        print(f"slot cost N={k[0]} {k[1]:7} {'stochastic' if k[2] else 'deterministic'}: {1e6 * v:.2f} us", flush=True)
+    for k, v in update.items():
+        print(f"update cost N={k[0]} {'with a training draw' if k[1] else 'no draw'}: {1e6 * v:.0f} us", flush=True)
+    model = Model(slot, update)
+    members_of = unit_members(entries, specs)
+    calibration = calibrate(QUICK_CALIBRATION if args.quick else CALIBRATION, model, members_of)
+    projection = project(model, members_of)
+    payload = dict(method=METHOD, quick=args.quick, slot_seconds={f"N={k[0]} {k[1]} {'stochastic' if k[2] else 'deterministic'}": v
+                                                     for k, v in slot.items()},
+                   update_seconds={f"N={k[0]} {'draw' if k[1] else 'no draw'}": v for k, v in update.items()},
+                   calibration=calibration, projection=projection, load_average_before=load_before,
+                   load_average_after=list(os.getloadavg()), bench_wall_s=time.perf_counter() - t0,
+                   recorded_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **E.provenance())
+    print(f"wrote {write_json(args.out, payload)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
