@@ -261,16 +261,16 @@ def mission(runs):
     times = {"eager": [], "fast": []}
     with torch.no_grad():
         ref, _ = closed_loop_rollout(policy, one, s.world, slots=slots)
-        got, _ = l4v_fast.execute(policy.mlp, one, s.world, slots=slots)
+        got, _ = l4v_fast.execute(policy, one, s.world, slots=slots)
         for _ in range(5):
             closed_loop_rollout(policy, one, s.world, slots=slots)
-            l4v_fast.execute(policy.mlp, one, s.world, slots=slots)
+            l4v_fast.execute(policy, one, s.world, slots=slots)
         for _ in range(runs):
             t = time.perf_counter()
             closed_loop_rollout(policy, one, s.world, slots=slots)
             times["eager"].append(time.perf_counter() - t)
             t = time.perf_counter()
-            l4v_fast.execute(policy.mlp, one, s.world, slots=slots)
+            l4v_fast.execute(policy, one, s.world, slots=slots)
             times["fast"].append(time.perf_counter() - t)
     out = dict(shard=path.name, scenario=i, mission_slots=slots, runs=runs,
                eager_median_ms=1e3 * statistics.median(times["eager"]), eager_min_ms=1e3 * min(times["eager"]),

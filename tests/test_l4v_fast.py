@@ -197,3 +197,35 @@ def test_select_best_and_divergence_on_the_fast_path():
     assert sol.metrics.diverged_at.tolist() == [-1, 0, -1]
     assert torch.equal(sol.policy.mlp.biases[3][1].isnan(), torch.tensor([True, False]))
     assert sol.metrics.updates.tolist() == [5, 0, 5]
+
+
+def test_an_interrupted_fast_run_resumes_with_identical_results(tmp_path):
+    from .resume import killed_then_resumed
+    world = WorldConfig(num_users=2, area_size=4.0, kappa=0.15, rician_k=6.0, horizon=60)
+    sc = sample_scenarios(world, 2, seed=0)
+    kw = dict(seed=0, train_noise="resample", eval_rollouts=2, max_updates=6, conv_tol=0.0, fast=True)
+    ref = l4v.solve(sc, world, **kw)
+    out, ckpt = killed_then_resumed(l4v_fast.Trainer, "step", 4, lambda **c: l4v.solve(sc, world, **kw, **c),
+                                    tmp_path / "run.ckpt")
+    assert ckpt.resumed == 1
+    timing = ["train_seconds", "exec_seconds"]
+    assert out.metrics.drop(columns=timing).equals(ref.metrics.drop(columns=timing))
+    assert torch.equal(out.trajectories["positions"], ref.trajectories["positions"])
+    for k in ref.history:
+        assert torch.equal(out.history[k].nan_to_num(-1), ref.history[k].nan_to_num(-1))
+
+
+def test_the_fast_paths_benchmarks_run_and_their_arms_agree(tmp_path):
+    import importlib.util
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1] / "benchmarks"
+    mods = {}
+    for name in ("bench_l4v_fast", "bench_l4v_equivalence"):
+        spec = importlib.util.spec_from_file_location(name, root / f"{name}.py")
+        mods[name] = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mods[name])
+    rows, _ = mods["bench_l4v_fast"].per_slot([2], 1, with_compile=False)
+    assert rows[0]["agreement_float32"]["fast"]["grad_rel"] < 1e-4
+    assert rows[0]["slot_rows"]["fast"] <= rows[0]["slot_rows"]["eager"]
+    res = mods["bench_l4v_equivalence"].run_setting("default", 2, 2, 2)
+    assert res["layouts"] == 2 and len(res["completion_fast"]) == 2

@@ -44,6 +44,12 @@ attribution study, ``paper_artifact.attribution``):
 - no early stop: ``conv_tol=0`` (no loss change is ever below 0), i.e. the full
   ``max_updates`` updates.
 
+The fast path (``fast=True``, ``--fast`` of the runners; off by default): the same training
+(objective, gradient, clipping, AdamW, stopping rules) and the same executed missions, each
+update and each evaluation one call into a compiled kernel that runs every scenario to its
+own completion (``l4v_fast``).  It rounds differently from the default path, so its shards are
+its own (the option is in their key); every committed shard is the default path's.
+
 Divergence: a scenario whose training loss or gradient is not finite (a NaN or inf from
 the rollout or its backward pass) is stopped at that update, which is not applied; its
 policy is its last finite one, executed and scored like any other, and its row says

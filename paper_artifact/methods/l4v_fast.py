@@ -1,22 +1,26 @@
-"""L4V's training rollout and its gradient in one compiled call per update (``fast=True``).
+"""L4V's training update and its executed missions in one compiled call each (``fast=True``).
 
-The eager path (``l4v_loss.training_loss``, differentiated by autograd through a ``Tape``)
-dispatches some 80 torch operations per lockstep slot, forward and backward, at 10 to 40
-microseconds each whatever the batch, and every rollout of a batch lasts as long as its
-slowest scenario.  At the batch sizes of a shard a slot costs its dispatch, not its
-arithmetic.  Here the whole rollout and its adjoint are one call into a small C++ kernel
-(``l4v_kernel.cpp``), scenario by scenario: each scenario's rollout runs exactly to its own
-completion (or the slot cap), its loss terms are summed in double, and the adjoint of its
-rollout is accumulated into its own weight gradient.  No slot-row is spent on a scenario
-that has finished, and nothing is dispatched per slot.
+The eager path (``l4v_loss.training_loss``, differentiated by autograd through a ``Tape``,
+then ``clip_grad_norm_per_scenario`` and ``MaskedAdam``) dispatches some 80 torch operations
+per lockstep slot, forward and backward, and some 200 per update, at 10 to 40 microseconds
+each whatever the batch, and every rollout of a batch lasts as long as its slowest
+scenario: at the batch sizes of a shard a slot costs its dispatch, not its arithmetic.
+Here one update of the still-training rows is one call into a small C++ kernel
+(``l4v_kernel.cpp``, ``Trainer.step``), scenario by scenario: each scenario's rollout runs
+exactly to its own completion (or the slot cap), its loss terms are summed in double, the
+adjoint of its rollout is accumulated into its own weight gradient, and the gradient is
+clipped and the AdamW step taken in place.  No slot-row is spent on a scenario that has
+finished, and nothing is dispatched per slot or per parameter.  ``execute`` runs a trained
+policy's closed loop the same way.
 
 It is the same objective as ``training_loss`` and the same gradient up to float rounding:
 a finished scenario's later slots carry zero weight in every loss term (``training_loss``'s
 mask), so they contribute nothing to the loss or the gradient, and stopping there is exact
 (``tests/test_l4v_fast.py`` compares loss and gradients with autograd's in float64).  It
 does not round like the eager path (another order of summation, double loss sums), so its
-rows are not the committed shards' bits: it is opt-in (``L4VConfig.fast``), and the shards
-computed with it carry the option in their key.
+rows are not the committed shards' bits: it is opt-in (``L4VConfig.fast``; ``--fast`` of the
+runners), and the shards computed with it carry the option in their key.  A scenario's
+numbers do not depend on the batch it is trained in.
 
 Supported: both headings (``tanh``, ``vector``), the equal split, the learned allocation
 head and the allocation rule, deterministic or stochastic channel (training draws ``xi``),
@@ -24,11 +28,11 @@ every loss weight (per-row ``weights`` too), ``WorldConfig`` worlds (not a ``Row
 ``check`` names what is not.
 
 The kernel is compiled once per machine with the system's C++ compiler (``$CXX``, else
-``c++``/``g++``; a couple of seconds) into a cache folder (``$L4V_KERNEL_CACHE``, else
+``c++``/``g++``; a few seconds) into a cache folder (``$L4V_KERNEL_CACHE``, else
 ``~/.cache/l4v-artifact``), named by a digest of its source, flags and compiler, and loaded
 with ``ctypes``.  Built without fused multiply-adds or reassociation (with AVX2 where the
 CPU has it, which changes no bit): its results depend on its inputs, IEEE arithmetic and
-the C library's ``exp``/``log1p``/``tanh``/``sin``/``cos``/``pow``.
+the C library's ``exp``/``log1p``/``tanh``/``atan2``/``sin``/``cos``/``pow``.
 """
 from __future__ import annotations
 
