@@ -154,16 +154,15 @@ def unit_members(manifest_entries: dict, specs: dict) -> dict:
 def calibrate(units, model: Model, members_of: dict) -> list[dict]:
     rows = []
     for exp_name, setting, options in units:
-        pick = units_table[(units_table.method == METHOD) & (units_table.experiment == exp_name)]
-        found = None
-        for _, u in pick.iterrows():
-            members = members_of.get(u.unit, [])
-            if members and all(s.setting == setting and s.options == options for s, _ in members):
-                found = (u, members)
-                break
-        if found is None:
+        # the unit that holds the experiment's shard(s) of this setting and options (a shard
+        # shared by several experiments is recorded under the first that computed it)
+        keys = {s.key for s in E.shards(E.get_experiment(exp_name), "paper")
+                if s.method == METHOD and s.setting == setting and s.options == options}
+        found = [(u, members_of[u.unit]) for _, u in units_table[units_table.method == METHOD].iterrows()
+                 if keys & {s.key for s, _ in members_of.get(u.unit, [])}]
+        if not found:
             raise LookupError(f"no committed {METHOD} unit of {exp_name} at {setting} with {options}")
-        u, members = found
+        u, members = found[0]
         shards = [dataclasses.replace(s, budget={**s.budget, "fast": True}) for s, _ in members]
         (group,) = groups(shards)
         t = time.perf_counter()
