@@ -36,6 +36,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from paper_artifact import experiments as E  # noqa: E402
+from paper_artifact import provenance  # noqa: E402
 from paper_artifact.files import ROOT, write_json  # noqa: E402
 from paper_artifact.methods import l4v, l4v_fast  # noqa: E402
 from paper_artifact.nets import BatchedMLP, Tape  # noqa: E402
@@ -307,7 +308,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "bench_l4v_fast.json"))
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
-    t0, load_before = time.perf_counter(), list(os.getloadavg())
+    t0, load_before, probe = time.perf_counter(), list(os.getloadavg()), provenance.speed_probe()
     out = {"quick": args.quick}
     t = time.perf_counter()
     l4v_fast.library()
@@ -320,7 +321,8 @@ def main(argv=None) -> int:
     out["mission"] = mission(5 if args.quick else 30)
     if args.job or args.job_eager:
         out["job"] = [job(True)] + ([job(False)] if args.job_eager else [])
-    out.update(load_average_before=load_before, load_average_after=list(os.getloadavg()),
+    out.update(speed_probe_before=probe, speed_probe_after=provenance.speed_probe(),
+               load_average_before=load_before, load_average_after=list(os.getloadavg()),
                bench_wall_s=time.perf_counter() - t0, recorded_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                **E.provenance())
     print(f"wrote {write_json(args.out, out)}")

@@ -7,17 +7,17 @@ own counts (a projection, labelled as one).
 (a) unit costs of the fast path, measured on this machine: seconds per scenario-slot of the
     training rollout and its gradient (``l4v_fast.rollout_gradient``, 10 untrained scenarios,
     96 slots) for every user count and allocation kind of the paper's L4V shards; seconds per
-    scenario-update of everything else in an update (clipping, Adam, the loop; on a stochastic
-    channel also the fresh training draw), from solves of one slot per update.
+    update and per scenario-update of everything else in an update (clipping, Adam, the loop;
+    on a stochastic channel also the fresh training draw), from solves of one slot per update
+    at 1 and 10 scenarios, and a solve's seconds beyond its updates (set-up, evaluation).
 (b) calibration: ``CALIBRATION`` units of the committed paper profile (the longest L4V units
     of their kinds, and the default setting) recomputed with ``fast=True`` at the paper
     budget, exactly as the runner would (``shard.run_group``), in memory (nothing is
     written): measured seconds beside the committed eager seconds, the model of (c) applied
     to the fast run's own counts, and the paired completion slots against the committed rows
     (``stats.paired_difference``, per trial; the mean over rollouts under fading).
-(c) projection: every L4V paper unit's seconds as its scenario-slots times the slot cost
-    plus its scenario-updates times the update cost, both counted from its committed
-    artifacts' training history; the schedule (core-hours, critical path, the simulated wall
+(c) projection: every L4V paper unit's seconds from those costs and its scenario-slots,
+    updates and scenario-updates, counted from its committed artifacts' training history; the schedule (core-hours, critical path, the simulated wall
     time on 2 / 16 / 64 workers, ``schedule.simulate``) with those in place of the L4V units'
     recorded times, every other unit as recorded.  The README's schedule block quotes it.
 
@@ -39,6 +39,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from paper_artifact import experiments as E  # noqa: E402
+from paper_artifact import provenance  # noqa: E402
 from paper_artifact import schedule as S  # noqa: E402
 from paper_artifact import stats  # noqa: E402
 from paper_artifact.files import ROOT, write_json  # noqa: E402
@@ -66,11 +67,6 @@ def _alloc(options) -> str:
     return "learned" if options.get("learn_allocation") else "rule" if options.get("heuristic_allocation") else "equal"
 
 
-def _cfg(options) -> l4v.L4VConfig:
-    fields = l4v.L4VConfig.__dataclass_fields__
-    return replace(l4v.L4VConfig(), **{k: v for k, v in options.items() if k in fields})
-
-
 # ---------------------------------------------------------------------------
 # (a) unit costs
 # ---------------------------------------------------------------------------
@@ -91,16 +87,25 @@ def slot_cost(N: int, alloc: str, stochastic: bool, repeats: int, B: int = 10, s
     return best / rows
 
 
-def update_cost(N: int, stochastic: bool, repeats: int, B: int = 10, updates: int = 30) -> float:
-    """Seconds per scenario-update beyond the rollout: solves of one slot per update."""
+def update_costs(N: int, stochastic: bool, repeats: int, updates: int = 30) -> tuple[float, float, float]:
+    """Seconds of an update beyond the rollout: ``(per update, per scenario-update)`` from solves
+    of one slot per update at 1 and 10 scenarios, and the solve's own seconds beyond its updates
+    (set-up, the evaluation rollouts) at 10 scenarios."""
     world = WorldConfig(num_users=N, **({"kappa": 1.0, "rician_k": 8.0} if stochastic else {}))
-    sc = sample_scenarios(world, B, seed=0)
-    kw = {"train_noise": "resample"} if stochastic else {}
-    best = float("inf")
-    for _ in range(repeats):
-        sol = l4v.solve(sc, world, seed=0, max_updates=updates, train_slots=1, conv_tol=0.0, fast=True, **kw)
-        best = min(best, float(sol.metrics.train_seconds.iloc[0]) * B / (B * updates))
-    return best
+    kw = {"train_noise": "resample", "eval_rollouts": 5} if stochastic else {}
+    per, fixed = {}, {}
+    for B in (1, 10):
+        sc = sample_scenarios(world, B, seed=0)
+        best = (float("inf"), 0.0)
+        for _ in range(repeats):
+            t = time.perf_counter()
+            sol = l4v.solve(sc, world, seed=0, max_updates=updates, train_slots=1, conv_tol=0.0, fast=True, **kw)
+            wall = time.perf_counter() - t
+            train = float(sol.metrics.train_seconds.iloc[0]) * B
+            best = min(best, (train / updates, wall - train))
+        per[B], fixed[B] = best
+    row = (per[10] - per[1]) / 9
+    return per[1] - row, row, fixed[10]
 
 
 # ---------------------------------------------------------------------------
@@ -115,23 +120,29 @@ def _specs() -> dict:
     return out
 
 
-def counts(artifacts: dict) -> tuple[float, int]:
-    """(scenario-slots, scenario-updates) of a training history."""
-    slots = artifacts["history"]["train_slots"]
-    return float(slots.nansum()), int((~slots.isnan()).sum())
+def counts(artifacts: dict) -> tuple[float, int, int] | None:
+    """(scenario-slots, scenario-updates, updates) of a training history (None: it trains nothing)."""
+    slots = artifacts.get("history", {}).get("train_slots")
+    if slots is None:
+        return None
+    ran = ~slots.isnan()
+    return float(slots.nansum()), int(ran.sum()), int(ran.any(0).sum())
 
 
 class Model:
-    """Seconds of a shard on the fast path from its counts and measured unit costs."""
+    """Seconds of a shard on the fast path from its counts and measured unit costs: its
+    scenario-slots times the slot cost, its updates times the cost of an update, its
+    scenario-updates times the cost of a row in an update, plus a solve's fixed seconds."""
 
     def __init__(self, slot: dict, update: dict):
         self.slot, self.update = slot, update
 
-    def seconds(self, shard, slots: float, updates: int) -> float:
+    def seconds(self, shard, slots: float, row_updates: int, updates: int) -> float:
         N, stoch = shard.world.num_users, not shard.world.deterministic_channel
         # a stochastic channel's training draw is per update: train_noise="fixed" draws none
         draws = stoch and shard.options.get("train_noise") == "resample"
-        return slots * self.slot[(N, _alloc(shard.options), stoch)] + updates * self.update[(N, draws)]
+        per_update, per_row, fixed = self.update[(N, draws)]
+        return slots * self.slot[(N, _alloc(shard.options), stoch)] + updates * per_update + row_updates * per_row + fixed
 
 
 def unit_members(manifest_entries: dict, specs: dict) -> dict:
@@ -169,7 +180,7 @@ def calibrate(units, model: Model, members_of: dict) -> list[dict]:
         results = run_group(group)
         wall = time.perf_counter() - t
         fast_slots = sum(counts(a)[0] for _, a in results)
-        fast_updates = sum(counts(a)[1] for _, a in results)
+        fast_updates = sum(counts(a)[1] for _, a in results)     # scenario-updates
         eager = [counts(torch.load(pt, weights_only=True)) for _, pt in members]
         committed = [E._manifest.verified_table(s, ROOT / "data") for s, _ in members]
         a = np.concatenate([t.groupby("scenario").completion_slots.mean().to_numpy() for t, _ in results])
@@ -177,7 +188,7 @@ def calibrate(units, model: Model, members_of: dict) -> list[dict]:
         diff = stats.paired_difference(a, b)
         row = dict(experiment=exp_name, setting=setting, options=options, shards=len(members),
                    trials=int(sum(s.n for s, _ in members)), committed_eager_seconds=float(u.seconds),
-                   fast_seconds=wall, speedup=float(u.seconds) / wall,
+                   fast_seconds=wall, speedup_vs_recorded=float(u.seconds) / wall,
                    model_on_fast_counts_seconds=sum(model.seconds(s, *c) for s, c in
                                                     zip(shards, [counts(a) for _, a in results])),
                    model_on_eager_counts_seconds=sum(model.seconds(s, *c) for (s, _), c in zip(members, eager)),
@@ -187,7 +198,8 @@ def calibrate(units, model: Model, members_of: dict) -> list[dict]:
                    median_fast=float(np.median(a)), median_eager=float(np.median(b)))
         rows.append(row)
         print(f"{exp_name:14} {setting:18} {str(options)[:60]:60} eager {u.seconds:7.0f} s  fast {wall:6.1f} s "
-              f"(x{row['speedup']:.0f}; model {row['model_on_fast_counts_seconds']:.1f} s)  completion diff "
+              f"(x{row['speedup_vs_recorded']:.0f} the recorded; model {row['model_on_fast_counts_seconds']:.1f} s)  "
+              f"completion diff "
               f"{diff['median_difference']:+.1f} [{diff['ci_low']:+.1f}, {diff['ci_high']:+.1f}]", flush=True)
     return rows
 
@@ -204,10 +216,10 @@ def project(model: Model, members_of: dict) -> dict:
     for i, u in table.iterrows():
         if u.method != METHOD:
             continue
-        arts = [(s, torch.load(pt, weights_only=True)) for s, pt in members_of[u.unit]]
-        if not all("history" in a for _, a in arts):
+        arts = [(s, counts(torch.load(pt, weights_only=True))) for s, pt in members_of[u.unit]]
+        if any(c is None for _, c in arts):
             continue
-        sec = sum(model.seconds(s, *counts(a)) for s, a in arts)
+        sec = sum(model.seconds(s, *c) for s, c in arts)
         projected.append(dict(unit=u.unit, experiment=u.experiment, settings=u.settings, eager_seconds=float(u.seconds),
                               projected_fast_seconds=sec))
         table.at[i, "seconds"] = sec
@@ -247,26 +259,30 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     repeats = 1 if args.quick else args.repeats
-    t0, load_before = time.perf_counter(), list(os.getloadavg())
+    t0, load_before, probe = time.perf_counter(), list(os.getloadavg()), provenance.speed_probe()
     units_table = S.units()
     entries = E._manifest.entries(ROOT / "data", "paper")
     specs = _specs()
     kinds = {(s.world.num_users, _alloc(s.options), not s.world.deterministic_channel)
              for e in entries.values() if e["method"] == METHOD for s in [specs[e["key"]]]}
     slot = {k: slot_cost(*k, repeats) for k in sorted(kinds)}
-    update = {(N, d): update_cost(N, d, repeats) for N in sorted({k[0] for k in kinds}) for d in (False, True)}
+    update = {(N, d): update_costs(N, d, repeats) for N in sorted({k[0] for k in kinds}) for d in (False, True)}
     for k, v in slot.items():
         print(f"slot cost N={k[0]} {k[1]:7} {'stochastic' if k[2] else 'deterministic'}: {1e6 * v:.2f} us", flush=True)
     for k, v in update.items():
-        print(f"update cost N={k[0]} {'with a training draw' if k[1] else 'no draw'}: {1e6 * v:.0f} us", flush=True)
+        print(f"update cost N={k[0]} {'with a training draw' if k[1] else 'no draw'}: {1e6 * v[0]:.0f} us per update, "
+              f"{1e6 * v[1]:.0f} us per scenario, solve {v[2]:.2f} s beyond its updates", flush=True)
     model = Model(slot, update)
     members_of = unit_members(entries, specs)
     calibration = calibrate(QUICK_CALIBRATION if args.quick else CALIBRATION, model, members_of)
     projection = project(model, members_of)
     payload = dict(method=METHOD, quick=args.quick, slot_seconds={f"N={k[0]} {k[1]} {'stochastic' if k[2] else 'deterministic'}": v
                                                      for k, v in slot.items()},
-                   update_seconds={f"N={k[0]} {'draw' if k[1] else 'no draw'}": v for k, v in update.items()},
-                   calibration=calibration, projection=projection, load_average_before=load_before,
+                   update_seconds={f"N={k[0]} {'draw' if k[1] else 'no draw'}": dict(zip(("per_update", "per_scenario",
+                                                                                         "solve_fixed"), v))
+                                   for k, v in update.items()},
+                   calibration=calibration, projection=projection, speed_probe_before=probe,
+                   speed_probe_after=provenance.speed_probe(), load_average_before=load_before,
                    load_average_after=list(os.getloadavg()), bench_wall_s=time.perf_counter() - t0,
                    recorded_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **E.provenance())
     print(f"wrote {write_json(args.out, payload)}")

@@ -278,7 +278,7 @@ def fast_projection(path=None) -> str:
     p, cal = rec["projection"], rec["calibration"]
     label = LABELS.get(rec["method"], rec["method"])
     crit = p["critical_path"]
-    speed = [c["speedup"] for c in cal]
+    speed = [c["speedup_vs_recorded"] for c in cal]
     err = [abs(c["model_on_fast_counts_seconds"] / c["fast_seconds"] - 1) for c in cal]
     return (f"\n\n**A projection, not a measurement: {label}'s opt-in fast path** (`--fast`; no shard of it is "
             f"committed, and every number above is the committed path's). From its measured unit costs times each "

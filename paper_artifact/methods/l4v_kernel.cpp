@@ -58,7 +58,8 @@ inline void power_and_slope(const Params& p, double v, double& P, double& dP) {
 
 // y[o] = b[o] + sum_i x[i] W[i, o]  (W row-major [in, out]); zero inputs are skipped
 template <typename T>
-inline void affine(const T* x, const T* W, const T* b, T* y, int64_t in, int64_t out) {
+inline void affine(const T* __restrict__ x, const T* __restrict__ W, const T* __restrict__ b, T* __restrict__ y,
+                   int64_t in, int64_t out) {
     for (int64_t o = 0; o < out; ++o) y[o] = 0;
     for (int64_t i = 0; i < in; ++i) {
         const T xi = x[i];
@@ -71,7 +72,7 @@ inline void affine(const T* x, const T* W, const T* b, T* y, int64_t in, int64_t
 
 // gx[i] = sum_o g[o] W[i, o], in eight interleaved partial sums (vectorisable, fixed order)
 template <typename T>
-inline void affine_t(const T* g, const T* W, T* gx, int64_t in, int64_t out) {
+inline void affine_t(const T* __restrict__ g, const T* __restrict__ W, T* __restrict__ gx, int64_t in, int64_t out) {
     const int64_t o8 = out - out % 8;
     for (int64_t i = 0; i < in; ++i) {
         const T* w = W + i * out;
@@ -82,6 +83,19 @@ inline void affine_t(const T* g, const T* W, T* gx, int64_t in, int64_t out) {
         for (int64_t o = o8; o < out; ++o) sum += g[o] * w[o];
         gx[i] = sum;
     }
+}
+
+// dW[i, o] += x[i] g[o] (zero inputs skipped), db[o] += g[o]
+template <typename T>
+inline void outer_add(const T* __restrict__ x, const T* __restrict__ g, T* __restrict__ dW, T* __restrict__ db,
+                      int64_t in, int64_t out) {
+    for (int64_t i = 0; i < in; ++i) {
+        const T xv = x[i];
+        if (xv == 0) continue;
+        T* row = dW + i * out;
+        for (int64_t o = 0; o < out; ++o) row[o] += xv * g[o];
+    }
+    for (int64_t o = 0; o < out; ++o) db[o] += g[o];
 }
 
 // the network of row r: its layers' weights and biases (and their gradients)
@@ -201,22 +215,24 @@ inline T wrap(T x) {   // into [-pi, pi), as torch.remainder(x + pi, 2 pi) - pi
 // Row r's training rollout (its network net, its users, start q0, demand d0, fading xi
 // [slots, N] or null) and, with grad, the gradient of its loss added into dWr, dbr (the row's
 // own [in, out] and [out] blocks).  tr: the five loss-term sums; returns the loss.
+// The per-slot records of a rollout, reused from row to row (their memory is allocated once).
+template <typename T>
+struct Scratch {
+    std::vector<T> obs_s, hid_s, out_s, a_s, th_s, q_s, d_s;
+};
+
 template <typename T>
 double train_row(const Params& p, const Net<T>& net, const T* users, const T* q0, const T* d0, const T* xi,
-                 double scale, double gamma, double beta, double* tr, T* const* dWr, T* const* dbr, bool grad) {
+                 double scale, double gamma, double beta, double* tr, T* const* dWr, T* const* dbr, bool grad,
+                 Scratch<T>& sc) {
     const int64_t N = p.N, L = p.layers, S = p.dims[0], O = p.dims[L], H = p.hw();
     const bool alloc = p.alloc != EQUAL;
 
     // per slot: the observation, the trunk's outputs, the head's outputs, the allocation,
     // the heading, the position and backlog before the slot
-    std::vector<T> obs_s, hid_s, out_s, a_s, th_s, q_s, d_s;
-    obs_s.reserve(p.slots * S);
-    hid_s.reserve(p.slots * net.hidden);
-    out_s.reserve(p.slots * O);
-    th_s.reserve(p.slots);
-    q_s.reserve(p.slots * 2);
-    d_s.reserve(p.slots * N);
-    if (alloc) a_s.reserve(p.slots * N);
+    std::vector<T>&obs_s = sc.obs_s, &hid_s = sc.hid_s, &out_s = sc.out_s, &a_s = sc.a_s, &th_s = sc.th_s,
+                  &q_s = sc.q_s, &d_s = sc.d_s;
+    for (auto* v : {&obs_s, &hid_s, &out_s, &a_s, &th_s, &q_s, &d_s}) v->clear();   // capacity kept
 
     std::vector<T> q(2), d(N), obs(S), out(O), a(N, 0), bufa(net.width), bufb(net.width);
     q[0] = q0[0]; q[1] = q0[1];
@@ -354,14 +370,7 @@ double train_row(const Params& p, const Net<T>& net, const T* users, const T* q0
                 off -= in;
                 xin = &hid_s[s * net.hidden + off];
             }
-            T* dw = dWr[k];
-            for (int64_t i = 0; i < in; ++i) {
-                const T xv = xin[i];
-                if (xv == 0) continue;
-                T* row = dw + i * out_k;
-                for (int64_t o = 0; o < out_k; ++o) row[o] += xv * g[o];
-            }
-            for (int64_t o = 0; o < out_k; ++o) dbr[k][o] += g[o];
+            outer_add(xin, g.data(), dWr[k], dbr[k], in, out_k);
             affine_t(g.data(), net.W[k], gx.data(), in, out_k);
             if (k > 0)
                 for (int64_t i = 0; i < in; ++i) g[i] = xin[i] > 0 ? gx[i] : (T)0;
@@ -460,6 +469,7 @@ void train_step(const Params& p, T* const* W, T* const* b, const T* users, const
         sizes[2 * k] = p.dims[k] * p.dims[k + 1];
         sizes[2 * k + 1] = p.dims[k + 1];
     }
+    Scratch<T> sc;
     std::vector<std::vector<T>> grads(np);
     for (int64_t k = 0; k < np; ++k) grads[k].resize(sizes[k]);
     const T* cW[MAXL];
@@ -479,7 +489,7 @@ void train_step(const Params& p, T* const* W, T* const* b, const T* users, const
         double tr[5];
         const double l = train_row<T>(p, net, users + r * p.N * 2, start + r * 2, demand + r * p.N,
                                       xi ? xi + j * p.slots * p.N : nullptr, scale[r], gamma[r], beta[r], tr, dWr,
-                                      dbr, true);
+                                      dbr, true, sc);
         loss[j] = l;
         executed[j] = tr[0];
         const bool ok = std::isfinite((T)l) && all_finite<T>(gptr, sizes, np);
@@ -595,6 +605,7 @@ extern "C" {
              T* const* db, int grad) {                                                                       \
         if (n[3] > MAXL) return 1;                                                                          \
         L4V_PARAMS(n, dims, c);                                                                              \
+        Scratch<T> sc;                                                                                       \
         for (int64_t r = 0; r < p.B; ++r) {                                                                  \
             const Net<T> net(p, W, b, r);                                                                    \
             T* dWr[MAXL];                                                                                    \
@@ -605,7 +616,7 @@ extern "C" {
             }                                                                                                \
             loss[r] = train_row<T>(p, net, users + r * p.N * 2, start + r * 2, demand + r * p.N,             \
                                    xi ? xi + r * p.slots * p.N : nullptr, scale[r], gamma[r], beta[r],       \
-                                   terms + r * 5, dWr, dbr, grad != 0);                                      \
+                                   terms + r * 5, dWr, dbr, grad != 0, sc);                                  \
         }                                                                                                    \
         return 0;                                                                                            \
     }
