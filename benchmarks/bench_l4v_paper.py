@@ -17,7 +17,9 @@ own counts (a projection, labelled as one).
     to the fast run's own counts, and the paired completion slots against the committed rows
     (``stats.paired_difference``, per trial; the mean over rollouts under fading).
 (c) projection: every L4V paper unit's seconds from those costs and its scenario-slots,
-    updates and scenario-updates, counted from its committed artifacts' training history; the schedule (core-hours, critical path, the simulated wall
+    updates and scenario-updates, counted from its committed artifacts' training history,
+    scaled up to the worst ratio of measured to modelled seconds of (b) (the recomputed units
+    at their measured seconds); the schedule (core-hours, critical path, the simulated wall
     time on 2 / 16 / 64 workers, ``schedule.simulate``) with those in place of the L4V units'
     recorded times, every other unit as recorded.  The README's schedule block quotes it.
 
@@ -186,7 +188,7 @@ def calibrate(units, model: Model, members_of: dict) -> list[dict]:
         a = np.concatenate([t.groupby("scenario").completion_slots.mean().to_numpy() for t, _ in results])
         b = np.concatenate([t.groupby("scenario").completion_slots.mean().to_numpy() for t in committed])
         diff = stats.paired_difference(a, b)
-        row = dict(experiment=exp_name, setting=setting, options=options, shards=len(members),
+        row = dict(unit=u.unit, experiment=exp_name, setting=setting, options=options, shards=len(members),
                    trials=int(sum(s.n for s, _ in members)), committed_eager_seconds=float(u.seconds),
                    fast_seconds=wall, speedup_vs_recorded=float(u.seconds) / wall,
                    model_on_fast_counts_seconds=sum(model.seconds(s, *c) for s, c in
@@ -208,9 +210,14 @@ def calibrate(units, model: Model, members_of: dict) -> list[dict]:
 # (c) projection
 # ---------------------------------------------------------------------------
 
-def project(model: Model, members_of: dict) -> dict:
-    """Each unit of the method at its modelled fast-path seconds; a unit that trains nothing
-    (a deployment of trained policies) at its recorded ones."""
+def project(model: Model, members_of: dict, calibration: list[dict]) -> dict:
+    """Each unit of the method at its fast-path seconds: measured for the recomputed units, and
+    for the others the model on its committed counts times the largest ratio of measured to
+    modelled seconds among the recomputed units (the model leaves out some per-row work, so
+    it is scaled up to the worst case seen); a unit that trains nothing (a deployment of
+    trained policies) at its recorded seconds."""
+    factor = max(c["fast_seconds"] / c["model_on_fast_counts_seconds"] for c in calibration)
+    measured = {c["unit"]: c["fast_seconds"] for c in calibration}
     table = units_table.copy()
     projected = []
     for i, u in table.iterrows():
@@ -219,9 +226,10 @@ def project(model: Model, members_of: dict) -> dict:
         arts = [(s, counts(torch.load(pt, weights_only=True))) for s, pt in members_of[u.unit]]
         if any(c is None for _, c in arts):
             continue
-        sec = sum(model.seconds(s, *c) for s, c in arts)
+        modelled = sum(model.seconds(s, *c) for s, c in arts)
+        sec = measured.get(u.unit, modelled * factor)
         projected.append(dict(unit=u.unit, experiment=u.experiment, settings=u.settings, eager_seconds=float(u.seconds),
-                              projected_fast_seconds=sec))
+                              modelled_seconds=modelled, projected_fast_seconds=sec, measured=u.unit in measured))
         table.at[i, "seconds"] = sec
     table = table.sort_values("seconds", ascending=False, ignore_index=True)
     rep = S.report(table)
@@ -230,7 +238,7 @@ def project(model: Model, members_of: dict) -> dict:
     kept = float(units_table[(units_table.method == METHOD) & ~units_table.unit.isin([p["unit"] for p in projected])]
                  .seconds.sum())          # units that train nothing, at their recorded seconds
     l4v_after = sum(p["projected_fast_seconds"] for p in projected) + kept
-    out = dict(core_hours=rep["core_hours"], critical_path=rep["critical_path"],
+    out = dict(model_scale=factor, core_hours=rep["core_hours"], critical_path=rep["critical_path"],
                critical_path_seconds=rep["critical_path_seconds"],
                simulated={str(w): s["lpt_seconds"] for w, s in rep["simulated"].items()},
                recorded=dict(core_hours=before["core_hours"], critical_path_seconds=before["critical_path_seconds"],
@@ -275,7 +283,7 @@ def main(argv=None) -> int:
     model = Model(slot, update)
     members_of = unit_members(entries, specs)
     calibration = calibrate(QUICK_CALIBRATION if args.quick else CALIBRATION, model, members_of)
-    projection = project(model, members_of)
+    projection = project(model, members_of, calibration)
     payload = dict(method=METHOD, quick=args.quick, slot_seconds={f"N={k[0]} {k[1]} {'stochastic' if k[2] else 'deterministic'}": v
                                                      for k, v in slot.items()},
                    update_seconds={f"N={k[0]} {'draw' if k[1] else 'no draw'}": dict(zip(("per_update", "per_scenario",

@@ -279,14 +279,16 @@ def fast_projection(path=None) -> str:
     label = LABELS.get(rec["method"], rec["method"])
     crit = p["critical_path"]
     speed = [c["speedup_vs_recorded"] for c in cal]
-    err = [abs(c["model_on_fast_counts_seconds"] / c["fast_seconds"] - 1) for c in cal]
+    ratio = [c["fast_seconds"] / c["model_on_fast_counts_seconds"] for c in cal]
     return (f"\n\n**A projection, not a measurement: {label}'s opt-in fast path** (`--fast`; no shard of it is "
             f"committed, and every number above is the committed path's). From its measured unit costs times each "
             f"{label} unit's own scenario-slots and scenario-updates (counted from its committed training history; "
             f"`benchmarks/bench_l4v_paper.py`), {label}'s units would take **{p['method_core_hours_projected']:.1f} "
-            f"core-hours** instead of the {p['method_core_hours_recorded']:.1f} recorded; {len(cal)} of them, "
-            f"recomputed with it at the paper budget, ran {min(speed):.0f}-{max(speed):.0f}x faster than recorded "
-            f"(the model within {100 * max(err):.0f} % of their measured times). With every other unit as recorded, "
+            f"core-hours** instead of the {p['method_core_hours_recorded']:.1f} recorded ({len(cal)} of them recomputed "
+            f"with it at the paper budget, in {min(c['fast_seconds'] for c in cal):.0f}-"
+            f"{max(c['fast_seconds'] for c in cal):.0f} s each, {min(speed):.0f}-{max(speed):.0f}x less than their "
+            f"recorded times, which were taken on other days and loads; the model, {min(ratio):.1f}-{max(ratio):.1f}x "
+            f"below their measured times, is scaled up by {max(ratio):.1f} for the others). With every other unit as recorded, "
             f"the profile would be about **{p['core_hours']:.1f} core-hours**, its critical path "
             f"{UNIT_LABELS.get(crit['method'], LABELS.get(crit['method'], crit['method']))} of `{crit['experiment']}` "
             f"({crit['settings']}), {_hours(p['critical_path_seconds'])}, simulated at "
