@@ -44,6 +44,12 @@ attribution study, ``paper_artifact.areas.attribution.attribution``):
 - no early stop: ``conv_tol=0`` (no loss change is ever below 0), i.e. the full
   ``max_updates`` updates.
 
+The fast path (``fast=True``, ``--fast`` of the runners; off by default): the same training
+(objective, gradient, clipping, AdamW, stopping rules) and the same executed missions, each
+update and each evaluation one call into a compiled kernel that runs every scenario to its
+own completion (``l4v_fast``).  It rounds differently from the default path, so its shards are
+its own (the option is in their key); every committed shard is the default path's.
+
 Divergence: a scenario whose training loss or gradient is not finite (a NaN or inf from
 the rollout or its backward pass) is stopped at that update, which is not applied; its
 policy is its last finite one, executed and scored like any other, and its row says
@@ -63,6 +69,7 @@ from paper_artifact.methods.nets import BatchedMLP
 from paper_artifact.world.solution import Solution, check_budget, mission_metrics
 from paper_artifact.world.model import (Scenarios, WorldConfig, closed_loop_rollout, evaluation_draws,
                                         obs_dim, sample_channel_noise, service_rate, step, trial_indices)
+from paper_artifact.methods import l4v_fast
 from paper_artifact.methods.l4v_loss import MIN_DROP, ROW_WEIGHTS, training_loss   # solve looks training_loss up here (tests replace it)
 from paper_artifact.methods.l4v_train import optimizer, train, training_fading
 from paper_artifact.methods.rl.checkpoint import fingerprint
@@ -93,6 +100,8 @@ class L4VConfig:
     c_v: float = 1.0                  # speed conversion of the energy model
     heading: str = "tanh"             # released: pi tanh(z); "vector": the angle of a 2-vector
     select: str = "last"              # released: the last policy; "best": the best training rollout's
+    fast: bool = False                # the compiled rollout and gradient (``l4v_fast``): same objective,
+                                      # other rounding; off: the eager path every committed shard used
 
     def __post_init__(self):
         validate_config(self, positive=("lr", "grad_clip", "max_updates", "conv_patience", "train_slots"),
@@ -242,6 +251,8 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
     if init is not None:
         mlp.load_state_dict({k: v.to(dtype).expand_as(t).clone() for (k, t), v in
                              zip(mlp.state_dict().items(), (init[k] for k in mlp.state_dict()))})
+    if cfg.fast:
+        l4v_fast.check(cfg, world)
     policy = L4VPolicy(mlp, world, cfg.learn_allocation, cfg.heuristic_allocation, cfg.heading)
     # (W1, b1, W2, b2, ...): the order in which ``grads`` is assembled below
     opt = optimizer(mlp, cfg)
@@ -254,13 +265,19 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
         return training_loss(policy, forward, scenarios[idx], world, cfg, train_xi(idx, e), compact=blocks is None,
                              weights={k: w[idx] for k, w in weights.items()})
 
+    trainer = l4v_fast.Trainer(mlp, opt, scenarios, world, cfg, weights) if cfg.fast else None
+
+    def fast_step(idx, e):   # the fast path: the whole update of the rows idx in one call
+        return trainer.step(idx, train_xi(idx, e))
+
     fp = None if checkpoint is None else fingerprint(
-        policy, scenarios, world, (cfg, loss, train_noise, init is not None, row_weights), seed, first,
+        policy, scenarios, world, (cfg, loss, train_noise, init is not None, row_weights,
+                                   l4v_fast.SOURCE.read_text() if cfg.fast else None), seed, first,
         modules=("paper_artifact.methods.l4v_loss", "paper_artifact.methods.l4v_train", "paper_artifact.methods.nets",
-                 "paper_artifact.world.model", "paper_artifact.world.energy"))
+                 "paper_artifact.world.model", "paper_artifact.world.energy", "paper_artifact.methods.l4v_fast"))
     updates, converged_at, history, train_seconds, marks = train(
         mlp, opt, rollout_loss, cfg, B, progress, checkpoint=checkpoint, fingerprint=fp, select=cfg.select,
-        blocks=blocks)
+        blocks=blocks, step=fast_step if cfg.fast else None)
 
     R = 1 if eval_noise is None else eval_noise.shape[1]
     spans, lo = [], 0
@@ -277,7 +294,8 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
             eps = None if eval_noise is None else eval_noise[rows, r]
             t1 = time.perf_counter()
             with torch.no_grad():
-                roll, acts = closed_loop_rollout(pol, sc, world, noise=eps)
+                roll, acts = (l4v_fast.execute(pol, sc, world, noise=eps) if cfg.fast else
+                              closed_loop_rollout(pol, sc, world, noise=eps))
             exec_seconds = (time.perf_counter() - t1) / len(rows)
             m = mission_metrics(sc, world, roll, train_seconds=train_seconds, exec_seconds=exec_seconds,
                                 updates=updates[rows], noise=eps, first=first if blocks is None else
@@ -423,6 +441,13 @@ def policy_from_state(state: dict, world: WorldConfig, *, learn_allocation: bool
     return L4VPolicy(mlp, world, learn_allocation, heading=heading)
 
 
+def _fast_budget(options: dict) -> dict:
+    """``{"fast": True}`` for a shard whose options the fast path supports, else ``{}``."""
+    fields = {f for f in L4VConfig.__dataclass_fields__}
+    cfg = L4VConfig(**{k: v for k, v in options.items() if k in fields})
+    return {} if l4v_fast.supported(cfg) else {"fast": True}
+
+
 def _execute(artifacts, scenarios, world, rows, budget=None, **_):
     heading = (budget or {}).get("heading", "tanh")
     net = BatchedMLP.from_state(artifacts["policy_state"], rows)
@@ -434,4 +459,5 @@ METHOD = Method(
     solve_settings=solve_blocks, group_over="trials", group_rows=MIN_DROP, row_options=ROW_WEIGHTS,
     trained=True, color="tab:blue", marker="o", fast=True, released_name="dso",
     columns=("converged_at", "diverged", "diverged_at", "selected_update"),
-    budgets={"smoke": {"max_updates": 10, "train_slots": 100}, "quick": {"max_updates": 80}}, paper_times=(293.0, 0.053))
+    budgets={"smoke": {"max_updates": 10, "train_slots": 100}, "quick": {"max_updates": 80}}, paper_times=(293.0, 0.053),
+    fast_budget=_fast_budget)

@@ -44,7 +44,9 @@ class Method:
     ``paper_times``: the paper's compute table, (solve, execution) seconds per scenario
     (None where the paper gives none).  ``columns``: the metric columns its rows carry beyond
     ``solution.METRIC_COLUMNS`` (a shard's table may hold no other).  ``released_name``: its name in the paper's
-    released results."""
+    released results.  ``fast_budget(options) -> dict``: the budget overrides of the method's
+    opt-in fast path for a shard with these options (``{}``: none for them), added to every
+    shard's budget, and so to its key, when the fast path is asked for (``shard.FAST_ENV``)."""
 
     name: str
     label: str
@@ -64,6 +66,7 @@ class Method:
     paper_times: tuple | None = None
     released_name: str | None = None
     columns: tuple = ()
+    fast_budget: Callable | None = None
 
     def __post_init__(self):
         if not (isinstance(self.name, str) and self.name.isidentifier() and self.name.islower()):

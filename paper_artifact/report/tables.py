@@ -29,7 +29,7 @@ from paper_artifact.areas.sweeps import results as sweeps
 from paper_artifact.files import ROOT, atomic_write, data_folder
 from paper_artifact.world.model import WorldConfig
 
-__all__ = ["BLOCKS", "markdown", "default_table", "sweep_tables", "compute_table", "budget_table", "overhead_table",
+__all__ = ["BLOCKS", "fast_projection", "markdown", "default_table", "sweep_tables", "compute_table", "budget_table", "overhead_table",
            "schedule_summary", "pages_table", "input_problems", "blocks", "update", "files", "write_all"]
 
 LABELS = _methods.Attribute("label")     # every method's display label, from the registry
@@ -250,6 +250,7 @@ def schedule_summary(profile: str = "paper", data_root=None, cluster_path=None) 
                + ", ".join(f"{e} {n}" for e, n in missing.items()) + "): their time is in none of these numbers. "
                + _projection(table, schedule.projected(data_root, profile), sims)
                if missing else f"Every shard of the {profile} profile is computed."))
+    text += fast_projection()
     path = Path(cluster_path) if cluster_path is not None else ROOT / "benchmarks" / "results" / "bench_schedule.json"
     if not path.exists():
         return text + "\n\n_`benchmarks/bench_schedule.py` has not been run yet._"
@@ -265,6 +266,36 @@ def schedule_summary(profile: str = "paper", data_root=None, cluster_path=None) 
             f"it predicts the wall time, here it is a lower bound. {rec['machine']}, load average "
             f"{rec['load_average_before'][0]:.1f} -> {rec['load_average_after'][0]:.1f}, commit "
             f"{rec['git_commit'][:12]}, {rec['recorded_utc']}")
+
+
+def fast_projection(path=None) -> str:
+    """The paragraph on what a method's opt-in fast path would change (``benchmarks/
+    bench_l4v_paper.py``'s record: every unit of the method projected from measured unit costs
+    and its own counts, a few recomputed), labelled a projection; "" without the record."""
+    path = Path(path) if path is not None else ROOT / "benchmarks" / "results" / "bench_l4v_paper.json"
+    if not path.exists():
+        return ""
+    rec = json.loads(path.read_text())
+    p, cal = rec["projection"], rec["calibration"]
+    label = LABELS.get(rec["method"], rec["method"])
+    crit = p["critical_path"]
+    speed = [c["speedup_vs_recorded"] for c in cal]
+    ratio = [c["fast_seconds"] / c["model_on_fast_counts_seconds"] for c in cal]
+    return (f"\n\n**A projection, not a measurement: {label}'s opt-in fast path** (`--fast`; no shard of it is "
+            f"committed, and every number above is the committed path's). From its measured unit costs times each "
+            f"{label} unit's own scenario-slots and scenario-updates (counted from its committed training history; "
+            f"`benchmarks/bench_l4v_paper.py`), {label}'s units would take **{p['method_core_hours_projected']:.1f} "
+            f"core-hours** instead of the {p['method_core_hours_recorded']:.1f} recorded ({len(cal)} of them recomputed "
+            f"with it at the paper budget, in {min(c['fast_seconds'] for c in cal):.0f}-"
+            f"{max(c['fast_seconds'] for c in cal):.0f} s each, {min(speed):.0f}-{max(speed):.0f}x less than their "
+            f"recorded times, which were taken on other days and loads; the model, {min(ratio):.1f}-{max(ratio):.1f}x "
+            f"below their measured times, is scaled up by {max(ratio):.1f} for the others). With every other unit as recorded, "
+            f"the profile would be about **{p['core_hours']:.1f} core-hours**, its critical path "
+            f"{UNIT_LABELS.get(crit['method'], LABELS.get(crit['method'], crit['method']))} of `{crit['experiment']}` "
+            f"({crit['settings']}), {_hours(p['critical_path_seconds'])}, simulated at "
+            + ", ".join(f"{_hours(s)} on {w} cores" for w, s in p["simulated"].items())
+            + f". {rec['machine']}, load average {rec['load_average_before'][0]:.1f} -> "
+            f"{rec['load_average_after'][0]:.1f}, commit {rec['git_commit'][:12]}, {rec['recorded_utc']}.")
 
 
 def _projection(table: pd.DataFrame, proj: pd.DataFrame, sims: dict) -> str:
