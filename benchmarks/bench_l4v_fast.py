@@ -289,7 +289,8 @@ def job(fast: bool):
     sol = l4v.solve(sc, world, seed=0, fast=fast)
     wall = time.perf_counter() - t
     m, slots = sol.metrics, sol.history["train_slots"]
-    out = dict(path="fast" if fast else "eager", scenarios=200, budget=2000, seconds=float(m.train_seconds.iloc[0]) * 200,
+    out = dict(path="fast" if fast else "eager", scenarios=200, budget=2000,
+               seconds=float(m.train_seconds.iloc[0]) * 200,
                solve_wall_s=wall, updates_run=int(m.updates.max()), scenario_updates=int(m.updates.sum()),
                scenario_slots=float(slots.nansum()), median_completion_slots=float(m.completion_slots.median()),
                success_rate=float(m.success.mean()), converged=int((m.converged_at >= 0).sum()))

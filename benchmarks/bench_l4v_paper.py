@@ -144,7 +144,8 @@ class Model:
         # a stochastic channel's training draw is per update: train_noise="fixed" draws none
         draws = stoch and shard.options.get("train_noise") == "resample"
         per_update, per_row, fixed = self.update[(N, draws)]
-        return slots * self.slot[(N, _alloc(shard.options), stoch)] + updates * per_update + row_updates * per_row + fixed
+        return (slots * self.slot[(N, _alloc(shard.options), stoch)] + updates * per_update + row_updates * per_row
+                + fixed)
 
 
 def unit_members(manifest_entries: dict, specs: dict) -> dict:
@@ -284,10 +285,10 @@ def main(argv=None) -> int:
     members_of = unit_members(entries, specs)
     calibration = calibrate(QUICK_CALIBRATION if args.quick else CALIBRATION, model, members_of)
     projection = project(model, members_of, calibration)
-    payload = dict(method=METHOD, quick=args.quick, slot_seconds={f"N={k[0]} {k[1]} {'stochastic' if k[2] else 'deterministic'}": v
-                                                     for k, v in slot.items()},
-                   update_seconds={f"N={k[0]} {'draw' if k[1] else 'no draw'}": dict(zip(("per_update", "per_scenario",
-                                                                                         "solve_fixed"), v))
+    kind = lambda k: f"N={k[0]} {k[1]} {'stochastic' if k[2] else 'deterministic'}"  # noqa: E731
+    payload = dict(method=METHOD, quick=args.quick, slot_seconds={kind(k): v for k, v in slot.items()},
+                   update_seconds={f"N={k[0]} {'draw' if k[1] else 'no draw'}":
+                                   dict(zip(("per_update", "per_scenario", "solve_fixed"), v))
                                    for k, v in update.items()},
                    calibration=calibration, projection=projection, speed_probe_before=probe,
                    speed_probe_after=provenance.speed_probe(), load_average_before=load_before,

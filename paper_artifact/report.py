@@ -29,8 +29,9 @@ from . import sweeps
 from .files import ROOT, atomic_write
 from .world import WorldConfig
 
-__all__ = ["BLOCKS", "fast_projection", "markdown", "default_table", "sweep_tables", "compute_table", "budget_table", "overhead_table",
-           "schedule_summary", "pages_table", "input_problems", "blocks", "update", "files", "write_all"]
+__all__ = ["BLOCKS", "fast_projection", "markdown", "default_table", "sweep_tables", "compute_table", "budget_table",
+           "overhead_table", "schedule_summary", "pages_table", "input_problems", "blocks", "update", "files",
+           "write_all"]
 
 LABELS = _methods.Attribute("label")     # every method's display label, from the registry
 METHODS = _methods.METHODS               # every registered method, in display order
@@ -284,11 +285,12 @@ def fast_projection(path=None) -> str:
             f"committed, and every number above is the committed path's). From its measured unit costs times each "
             f"{label} unit's own scenario-slots and scenario-updates (counted from its committed training history; "
             f"`benchmarks/bench_l4v_paper.py`), {label}'s units would take **{p['method_core_hours_projected']:.1f} "
-            f"core-hours** instead of the {p['method_core_hours_recorded']:.1f} recorded ({len(cal)} of them recomputed "
-            f"with it at the paper budget, in {min(c['fast_seconds'] for c in cal):.0f}-"
+            f"core-hours** instead of the {p['method_core_hours_recorded']:.1f} recorded ({len(cal)} of them "
+            f"recomputed with it at the paper budget, in {min(c['fast_seconds'] for c in cal):.0f}-"
             f"{max(c['fast_seconds'] for c in cal):.0f} s each, {min(speed):.0f}-{max(speed):.0f}x less than their "
             f"recorded times, which were taken on other days and loads; the model, {min(ratio):.1f}-{max(ratio):.1f}x "
-            f"below their measured times, is scaled up by {max(ratio):.1f} for the others). With every other unit as recorded, "
+            f"below their measured times, is scaled up by {max(ratio):.1f} for the others). With every other unit as "
+            f"recorded, "
             f"the profile would be about **{p['core_hours']:.1f} core-hours**, its critical path "
             f"{UNIT_LABELS.get(crit['method'], LABELS.get(crit['method'], crit['method']))} of `{crit['experiment']}` "
             f"({crit['settings']}), {_hours(p['critical_path_seconds'])}, simulated at "

@@ -100,7 +100,7 @@ class L4VConfig:
     c_v: float = 1.0                  # speed conversion of the energy model
     heading: str = "tanh"             # released: pi tanh(z); "vector": the angle of a 2-vector
     select: str = "last"              # released: the last policy; "best": the best training rollout's
-    fast: bool = False                # the compiled rollout and gradient (``l4v_fast``): same objective,
+    fast: bool = False                # the compiled update and executor (``l4v_fast``): same training,
                                       # other rounding; off: the eager path every committed shard used
 
     def __post_init__(self):
@@ -443,8 +443,7 @@ def policy_from_state(state: dict, world: WorldConfig, *, learn_allocation: bool
 
 def _fast_budget(options: dict) -> dict:
     """``{"fast": True}`` for a shard whose options the fast path supports, else ``{}``."""
-    fields = {f for f in L4VConfig.__dataclass_fields__}
-    cfg = L4VConfig(**{k: v for k, v in options.items() if k in fields})
+    cfg = L4VConfig(**{k: v for k, v in options.items() if k in L4VConfig.__dataclass_fields__})
     return {} if l4v_fast.supported(cfg) else {"fast": True}
 
 

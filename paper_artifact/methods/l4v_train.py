@@ -54,9 +54,10 @@ def train(mlp: BatchedMLP, opt: MaskedAdam, rollout_loss, cfg, B: int, progress:
     function of): the whole training state is saved there now and then, and a restarted run
     resumes from it with exactly the results of an uninterrupted one.
 
-    ``gradient`` (``(idx, Ws, bs, update) -> (loss [len(idx)], executed slots,
-    (dWs, dbs))``, e.g. ``l4v_fast.rollout_gradient``): the rollout loss and its weight
-    gradients in one call, in place of ``rollout_loss`` and a ``Tape``.
+    ``step`` (``(idx, update) -> (loss [len(idx)] float64, executed slots, finite)``, e.g.
+    ``l4v_fast.Trainer.step``): the rollouts, their gradients, the clipping and the Adam step
+    of every row whose loss and gradient are finite, in place, in one call, in place of
+    ``rollout_loss``, a ``Tape``, ``clip_grad_norm_per_scenario`` and ``opt.step``.
 
     ``blocks`` (row counts summing to ``B``; ``rollout_loss`` must then keep every row):
     the rows are several blocks of trials trained together (``l4v.solve_blocks``); each
