@@ -56,8 +56,7 @@ def context(profile: str = "paper", *, data_root=None) -> dict:
 
 
 def _context(profile: str, *, data_root=None) -> dict:
-    data = evidence.load(profile, data_root=data_root)
-    readings = evidence.reading_tables(data)
+    data, readings = evidence.loaded(profile, data_root=data_root)
     st = {r: {n: evidence.setting_stats(t) for n, (t, _) in tabs.items()} for r, tabs in readings.items()}
     attr = data["attribution"]
     return {"profile": profile, "data_root": data_root,

@@ -79,21 +79,23 @@ def _rows(fn):
 
 
 def _x3(inputs) -> dict:
-    readings = inputs.memo("readings", lambda: evidence.reading_tables(
-        evidence.load(inputs.profile, data_root=inputs.data_root)))
+    _, readings = evidence.loaded(inputs.profile, data_root=inputs.data_root)
     return lowest_where_decided(readings)
 
 
-RELEASED_GA = Claim("X1", "own", "GA with the released fitness channel and elitism, scored by the released GA's own "
-          "evaluation formula: default (K=4, L=10) median within +-30 % of the released GA's 76.5 slots",
-          "76.5 slots", Near(76.5), "attribution",   # two-sided: no side favours a conclusion
-          measure=_rows(released_ga_as_released), reads=("attribution",))
-AGAINST_RELEASED_GA = Claim("X2", "own", "Against that released-faithful GA, L4V's default reduction lies within 35 % +-15 pp",
-          "35 %", Percent(35.0), "attribution", favours="higher", measure=_rows(l4v_against_released_ga),
-          reads=("attribution",))
-LOWEST_WHERE_DECIDED = Claim("X3", "own", "Against the released-faithful GA over the broad sweep, \"L4V lowest\" holds at every "
-          "setting where L4V's paired difference to every other paper comparator is not within noise (95 % "
-          "bootstrap interval of the paired median difference excludes 0)", "every such setting",
-          Holds("holds at every setting decided beyond noise"), "attribution", measure=_x3,
-          reads=("sweep_area", "sweep_noise", "sweep_density", "sweep_gain", "attribution"))
+RELEASED_GA = Claim(
+    "X1", "own", "GA with the released fitness channel and elitism, scored by the released GA's own evaluation "
+    "formula: default (K=4, L=10) median within +-30 % of the released GA's 76.5 slots",
+    "76.5 slots", Near(76.5), "attribution",   # two-sided: no side favours a conclusion
+    measure=_rows(released_ga_as_released), reads=("attribution",))
+AGAINST_RELEASED_GA = Claim(
+    "X2", "own", "Against that released-faithful GA, L4V's default reduction lies within 35 % +-15 pp",
+    "35 %", Percent(35.0), "attribution", favours="higher", measure=_rows(l4v_against_released_ga),
+    reads=("attribution",))
+LOWEST_WHERE_DECIDED = Claim(
+    "X3", "own", "Against the released-faithful GA over the broad sweep, \"L4V lowest\" holds at every setting where "
+    "L4V's paired difference to every other paper comparator is not within noise (95 % bootstrap interval of the "
+    "paired median difference excludes 0)", "every such setting",
+    Holds("holds at every setting decided beyond noise"), "attribution", measure=_x3,
+    reads=("sweep_area", "sweep_noise", "sweep_density", "sweep_gain", "attribution"))
 CLAIMS = register(RELEASED_GA, AGAINST_RELEASED_GA, LOWEST_WHERE_DECIDED)

@@ -27,8 +27,9 @@ import pandas as pd
 from paper_artifact.areas.sweeps import claims as area_sweeps, results as sweeps
 from paper_artifact.areas.attribution import attribution
 from paper_artifact.claims import stats
+from paper_artifact.claims.judge import cache_key
 
-__all__ = ["LOWEST", "REDUCTION", "READINGS", "load", "reading_tables", "common_layouts", "setting_stats",
+__all__ = ["LOWEST", "REDUCTION", "READINGS", "load", "loaded", "reading_tables", "common_layouts", "setting_stats",
            "lowest", "second_measurements", "x3", "same_setting", "power_table", "PAPER_REDUCTIONS",
            "ATTRIBUTION_IN_SWEEP", "REPAIRED_READINGS", "repaired_table"]
 
@@ -55,6 +56,20 @@ def load(profile: str = "paper", *, data_root=None) -> dict:
             "released": {n: get(r) for n, r in zip(ex.SWEEPS, ex.RELEASED_GA_SWEEPS)},
             "power": {n: get(p) for n, p in zip(ex.SWEEPS, ex.POWER)},
             "attribution": get("attribution")[0]}
+
+
+_LOADED: dict = {}
+
+
+def loaded(profile: str = "paper", *, data_root=None) -> tuple[dict, dict]:
+    """``(load(...), reading_tables(...))``, once per profile and state of the data (keyed like
+    ``judge.measure_all``): X3's measure and the claims report's statistics read the same."""
+    key = cache_key(profile, data_root)
+    if key not in _LOADED:
+        _LOADED.clear()
+        data = load(profile, data_root=data_root)
+        _LOADED[key] = (data, reading_tables(data))
+    return _LOADED[key]
 
 
 def reading_tables(data: dict) -> dict:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from paper_artifact.claims.judge import measured
 from paper_artifact.runs import experiments as ex
 from paper_artifact.world.model import WorldConfig
 
@@ -29,10 +30,6 @@ def load(names, profile: str, **kw) -> dict:
 def missing_text(missing) -> str:
     return ", ".join(sorted({f"{s.method} {s.arm or s.setting} trials {s.first}-{s.first + s.n - 1}"
                              for s in missing}))
-
-
-def _claim(value, text, missing):
-    return {"value": value, "summary": text, "complete": not missing, "missing": missing}
 
 
 def _stats(g: pd.DataFrame) -> dict:
@@ -98,7 +95,7 @@ def measure_R3(rows: pd.DataFrame, missing) -> dict:
     text = ("; ".join(f"{k} {v:.3g}" for k, v in value.items()) or "no rollouts") + \
         f" (K = 4, L = 10, {n} rollouts per arm; the paper's one-AAV setting is undisclosed)"
     gone = [f"{s.arm} {s.setting}" for s in missing if s.value == NOMINAL_AREA]
-    return _claim(value, text, gone)
+    return measured(value, text, gone)
 
 
 # ---------------------------------------------------------------------------
@@ -125,7 +122,7 @@ def measure_R4(table: pd.DataFrame, missing) -> dict:
             value.update({f"median {arm}": r["median"], f"safe {arm}": r["safe completion %"],
                           f"collision {arm}": r["collision %"], f"clearance {arm}": r["median min clearance"]})
     text = "; ".join(f"{k} {v:.3g}" for k, v in value.items()) or "no rollouts"
-    return _claim(value, text, [f"{s.arm}" for s in missing if s.arm in ("unaware", "aware")])
+    return measured(value, text, [f"{s.arm}" for s in missing if s.arm in ("unaware", "aware")])
 
 
 # ---------------------------------------------------------------------------
@@ -238,7 +235,7 @@ def measure_R5(zeroshot: pd.DataFrame, missing, timing: dict | None = None) -> d
     where given, else the one the shard recorded."""
     z = zeroshot[zeroshot.arm == "zero-shot"] if len(zeroshot) else zeroshot
     if not len(z):
-        return _claim({}, "no rollouts", [s.arm for s in missing if s.arm == "zero-shot"] or ["zero-shot"])
+        return measured({}, "no rollouts", [s.arm for s in missing if s.arm == "zero-shot"] or ["zero-shot"])
     st = _stats(z)
     done = int(z.success.astype(bool).sum())
     recorded = float(z.pretrain_seconds.iloc[0])
@@ -254,7 +251,7 @@ def measure_R5(zeroshot: pd.DataFrame, missing, timing: dict | None = None) -> d
         value["pretrain seconds timed alone"] = timing["seconds"]
     text = (f"{done}/{len(z)} complete; median {st['median']:g} (IQR {st['q25']:g}-{st['q75']:g}); median rollout "
             f"{1e3 * value['rollout seconds']:.3g} ms (batch 1, warmed); {where}")
-    return _claim(value, text, [s.arm for s in missing if s.arm == "zero-shot"])
+    return measured(value, text, [s.arm for s in missing if s.arm == "zero-shot"])
 
 
 def measure_H3(zeroshot: pd.DataFrame, missing) -> dict:
@@ -263,5 +260,5 @@ def measure_H3(zeroshot: pd.DataFrame, missing) -> dict:
         return r5
     z = zeroshot[zeroshot.arm == "zero-shot"]
     done = int(z.success.astype(bool).sum())
-    return _claim({"complete %": r5["value"]["complete %"]}, f"{done}/{len(z)} frozen-policy rollouts complete",
+    return measured({"complete %": r5["value"]["complete %"]}, f"{done}/{len(z)} frozen-policy rollouts complete",
                   r5["missing"])

@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from paper_artifact import methods as _methods
+from paper_artifact.claims.judge import measured
 from paper_artifact.files import ROOT
 
 __all__ = ["PAPER_METHODS", "COMPARATORS", "EXTRA_METHODS", "SWEEP_PARAM", "PARAM_LABELS",
@@ -149,10 +150,6 @@ def _missing(summary: pd.DataFrame, values, methods) -> list[str]:
     return out
 
 
-def _claim(value, text, missing):
-    return {"value": value, "summary": text, "complete": not missing, "missing": missing}
-
-
 def measure_claims(sweep: str, table: pd.DataFrame, values) -> dict:
     """The measured value of each claim of ``sweep``, by what it states: ``lowest`` (L4V
     lowest at every setting), ``reduction`` (against the strongest comparator), ``growth``
@@ -177,40 +174,40 @@ def measure_claims(sweep: str, table: pd.DataFrame, values) -> dict:
     out = {}
     if sweep == "sweep_area":
         low = lowest_everywhere(s)
-        out["lowest"] = _claim(low, holds_text(low, "L4V lowest"), missing)
+        out["lowest"] = measured(low, holds_text(low, "L4V lowest"), missing)
         ends = red_at([values[0], values[-1]])
-        out["reduction"] = _claim(ends, "reduction vs strongest comparator " + red_text(ends), missing)
+        out["reduction"] = measured(ends, "reduction vs strongest comparator " + red_text(ends), missing)
         piv = pivot(s)
         ends = piv.reindex([values[0], values[-1]])
         ratios = {m: float(ends[m].iloc[1] / ends[m].iloc[0]) for m in ("a2c", "ddpg")
                   if m in ends.columns and ends[m].notna().all()}
-        out["growth"] = _claim(ratios, ", ".join(f"{m} x{r:.1f}" for m, r in ratios.items()),
+        out["growth"] = measured(ratios, ", ".join(f"{m} x{r:.1f}" for m, r in ratios.items()),
                            _missing(s, [values[0], values[-1]], ("a2c", "ddpg")))
         order = same_ordering(s)
-        out["ordering"] = _claim(order, holds_text(order, "same ordering"), missing)
+        out["ordering"] = measured(order, holds_text(order, "same ordering"), missing)
     elif sweep == "sweep_noise":
         low = lowest_everywhere(s)
-        out["lowest"] = _claim(low, holds_text(low, "L4V lowest"), missing)
+        out["lowest"] = measured(low, holds_text(low, "L4V lowest"), missing)
         every = red_at(values)
-        out["reduction"] = _claim(every, red_text(every), missing)
+        out["reduction"] = measured(every, red_text(every), missing)
         mono = monotone(s, "completion_median", increasing=True)
-        out["monotone"] = _claim(mono, holds_text(mono, "longer with noise"), missing)
+        out["monotone"] = measured(mono, holds_text(mono, "longer with noise"), missing)
     elif sweep == "sweep_density":
         low = lowest_everywhere(s)
-        out["lowest"] = _claim(low, holds_text(low, "L4V lowest"), missing)
+        out["lowest"] = measured(low, holds_text(low, "L4V lowest"), missing)
         every = red_at(values)
-        out["reduction"] = _claim(every, red_text(every), missing)
+        out["reduction"] = measured(every, red_text(every), missing)
         mono = monotone(s, "rate_median", increasing=True)
-        out["rate"] = _claim(mono, holds_text(mono, "rate rises"), missing)
+        out["rate"] = measured(mono, holds_text(mono, "rate rises"), missing)
     elif sweep == "sweep_gain":
         mono = monotone(s, "completion_median", increasing=False)
-        out["monotone"] = _claim(mono, holds_text(mono, "shorter with gain"), missing)
+        out["monotone"] = measured(mono, holds_text(mono, "shorter with gain"), missing)
         low = lowest_everywhere(s)
-        out["lowest"] = _claim(low, holds_text(low, "L4V lowest"), missing)
+        out["lowest"] = measured(low, holds_text(low, "L4V lowest"), missing)
         ends = red_at([values[0], values[-1]])
-        out["reduction"] = _claim(ends, "reduction vs strongest comparator " + red_text(ends), missing)
+        out["reduction"] = measured(ends, "reduction vs strongest comparator " + red_text(ends), missing)
         mono = monotone(s, "rate_median", increasing=True)
-        out["rate"] = _claim(mono, holds_text(mono, "rate rises"), missing)
+        out["rate"] = measured(mono, holds_text(mono, "rate rises"), missing)
     else:
         raise ValueError(f"unknown sweep {sweep!r}; valid: {', '.join(SWEEP_PARAM)}")
     return out
