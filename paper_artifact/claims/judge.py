@@ -21,7 +21,7 @@ from paper_artifact.files import data_folder, sha256_file
 from paper_artifact.runs.pages import experiments_of
 from paper_artifact.claims.records import RECORDS, read_record
 
-__all__ = ["Inputs", "measured", "missing_record", "measure_all", "measurement", "page", "page_of"]
+__all__ = ["Inputs", "measured", "missing_record", "measure_all", "measurement", "page"]
 
 
 def measured(value, summary: str, missing=()) -> dict:
@@ -128,8 +128,3 @@ def measurement(claim, profile: str = "paper", *, data_root=None) -> dict | None
     if m is None or (nothing and not m.get("complete", True)):      # nothing it needs exists yet
         return None
     return m
-
-
-def page_of(claim_id: str) -> str:
-    """The page that shows ``claim_id``."""
-    return registry.get(claim_id).notebook
