@@ -100,8 +100,8 @@ def time_execution(method: str, artifacts: dict, scenarios: Scenarios, world: Wo
 
 
 # warmed rollouts per execution timing: the paper's 30, except the smoke profile's CI-time
-# plumbing check (T4 then says the protocol was not followed)
-REPEATS = {"smoke": 3}
+# plumbing check and the quick profile's first look (T4 then says the protocol was not followed)
+REPEATS = {"smoke": 3, "quick": 3}
 
 
 def repeats_of(profile: str) -> int:

@@ -13,8 +13,8 @@ experiments is the 5-trial experiment's own shard (same key) and is computed onc
 FADING = dict(kappa=0.15, rician_k=6.0)
 EVAL_ROLLOUTS = 5               # r = 0 is the paper's one point per trial; r = 0-4 supplementary
 STOCHASTIC = {"l4v": {"train_noise": "resample", "eval_rollouts": EVAL_ROLLOUTS}}
-PAIRED5 = {"smoke": 2, "quick": 5, "paper": 5}        # the paper's five paired trials (smoke: 2, for CI time)
-PAIRED25 = {"smoke": 2, "quick": 5, "paper": 25}      # beyond the paper: 25 layouts per K
+PAIRED5 = {"smoke": 2, "quick": 3, "paper": 5}        # the paper's five paired trials (smoke: 2, for CI time)
+PAIRED25 = {"smoke": 2, "quick": 3, "paper": 25}      # beyond the paper: 25 layouts per K
 
 ALLOC_ARMS = {
     "learned": {"l4v": {"learn_allocation": True}},

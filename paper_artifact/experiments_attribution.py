@@ -64,6 +64,9 @@ SETTINGS = {"default": {}, "eta=0.5": {"eta": 0.5}, "L=25": {"area_size": 25.0}}
 # on the loaded 2-core machine); quick and paper: the profile's trials and budgets
 TRIALS = {"smoke": 2}
 BUDGETS = {"smoke": {"l4v": {"max_updates": 3}, "ga": {"max_generations": 3}}}
+# quick: the default setting only (where X1 and X2 are judged): each further setting adds 6
+# L4V and 7 GA arms, about a minute of one core at the quick budgets
+VALUES = {"quick": ("default",)}
 
 
 def specs(Experiment):
@@ -72,4 +75,4 @@ def specs(Experiment):
     return {"attribution": Experiment(
         "attribution", methods=methods, param="setting", values=tuple(SETTINGS), worlds=SETTINGS,
         arms={name: {m: dict(o)} for name, (m, o) in ALL_ARMS.items()}, arms_only_named=True, trials=TRIALS,
-        budgets=BUDGETS)}
+        budgets=BUDGETS, profile_values=VALUES)}

@@ -45,7 +45,7 @@ OBSERVATION = ("nominal", "location bias", "masking", "both", "AAV-position bias
 BETAS = (0.0, 0.0025, 0.01, 0.04)
 NOMINAL_BETA = 0.01                     # L4VConfig's default: no option, the nominal set's key
 # MPC re-solves every slot (seconds a mission): smoke runs one layout, for CI time
-PLANNER5, PLANNER25 = {"smoke": 1, "quick": 5, "paper": 5}, {"smoke": 1, "quick": 5, "paper": 25}
+PLANNER5, PLANNER25 = {"smoke": 1, "quick": 3, "paper": 5}, {"smoke": 1, "quick": 3, "paper": 25}
 
 
 def _beta(b):

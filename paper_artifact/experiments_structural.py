@@ -29,7 +29,7 @@ NOFLY_ARMS = {"unaware": {}, "aware": {"l4v_nofly": {"aware": True}},
               # sensitivity: the linear hinge instead of the squared one
               "aware, linear hinge": {"l4v_nofly": {"aware": True, "barrier_hinge": "linear"}}}
 
-TEST20 = {"smoke": 1, "quick": 5, "paper": 20}      # the paper's 20 disjoint test layouts
+TEST20 = {"smoke": 1, "quick": 3, "paper": 20}      # the paper's 20 disjoint test layouts
 ZS_ROLLOUTS = 3                                      # x 3 channel rollouts = 60
 ZEROSHOT = {"train_noise": "resample", "eval_rollouts": ZS_ROLLOUTS}
 ZS_ARMS = {"zero-shot": {},

@@ -85,7 +85,7 @@ def shards(exp: Experiment, profile: Profile | str) -> list[Shard]:
     out = []
     for arm, arm_options in arms.items():
         for m in [m for m in exp.methods if not exp.arms_only_named or m in arm_options]:
-            for value, world in exp.settings():
+            for value, world in exp.settings(profile.name):
                 for first in range(0, n, block):
                     out.append(Shard(exp.name, profile.name, m, exp.param, value, world, exp.seed, first,
                                      min(block, n - first),

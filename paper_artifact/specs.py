@@ -41,16 +41,21 @@ class Profile:
 # budgets (each method's ``budgets``) only shorten the search; they never change what is
 # optimised.  smoke is a plumbing check sized for CI: it also shortens L4V's training
 # rollouts to 100 slots (``train_slots``; evaluation keeps the 500-slot horizon), as the
-# smoke budgets of its structural variants do.  quick: every panel of every figure, 5 trials per setting, in 11 minutes
-# on the 2-core machine with --workers 2 (652 s measured end to end, target at most 20); the
-# curves are noisier and the learners shorter-trained than in the paper profile.  Sized from
-# a timed quick run: per setting about l4v 74 s at 150 updates, ddpg 42 s and dqn 28 s at 15
-# episodes, a2c 21 s at 100 episodes, ga 13 s at 200 generations (one core each).  L4V's
-# median training rollout at 80 updates is 58 slots on the paper's default layouts (53 at
-# 150, 48 at the paper's 2000; its training traces).
+# smoke budgets of its structural variants do.  quick: every panel of every page from scratch
+# in at most 10 minutes on 2 cores with --workers 2: 8 min 36 s measured end to end in a fresh
+# clone (set-up excluded; load average 0.5 before, 1.0 after): 6 min 1 s for its 214
+# shards (688 core-seconds), 2 min 35 s for the pages and reports.  3 trials per setting
+# (the experiments' own quick counts too), the attribution study at its default setting only
+# (``Experiment.profile_values``), execution timed on 3 rollouts (``compute.REPEATS``), and
+# the budgets in the methods' files: L4V and its variants 20 updates, the zero-shot policy 32
+# pretraining layouts, GA 30 generations, DQN and DDPG 2 episodes, A2C 10, MPC 3 inner steps,
+# SCA 3 iterations.  L4V's trainings are most of it (about 10 CPU-seconds each, whatever the
+# number of trials: its scenarios run in lockstep).  20 updates is where L4V starts to learn:
+# its median mission on the first 3 default layouts is 139 slots there, 66 at 30 and 45 at 80;
+# at 15 and fewer it stays at the 500-slot horizon.
 PROFILES = {
     "smoke": Profile("smoke", trials=3, budgets=_methods.budgets_of("smoke")),
-    "quick": Profile("quick", trials=5, budgets=_methods.budgets_of("quick")),
+    "quick": Profile("quick", trials=3, budgets=_methods.budgets_of("quick")),
     "paper": Profile("paper", trials=10, budgets={}),
 }
 
@@ -86,6 +91,8 @@ class Experiment:
     arms_only_named: bool = False                    # True: an arm runs only the methods it names
     budgets: dict = field(default_factory=dict)      # profile -> method -> budget overrides of this
                                                      # experiment only (e.g. a tinier smoke run)
+    profile_values: dict = field(default_factory=dict)  # profile -> the values it runs, of ``values``
+                                                        # (a profile not named runs them all)
 
     def __post_init__(self):
         # 0 or None would fall back to the profile's trials; a count must be given as one
@@ -97,14 +104,21 @@ class Experiment:
             _check_count(f"Experiment {self.name!r}: block", self.block)
         _check_count(f"Experiment {self.name!r}: trials_factor", self.trials_factor)
 
-    def settings(self):
+    def values_in(self, profile: str | None = None) -> tuple:
+        """The values ``profile`` runs, in the order of ``values``: those ``profile_values``
+        names for it, else all of them (``profile=None``: all of them)."""
+        runs = self.profile_values.get(profile)
+        return tuple(v for v in self.values if runs is None or v in runs)
+
+    def settings(self, profile: str | None = None):
+        """``[(value, world)]`` of the values ``profile`` runs (``values_in``)."""
         base = WorldConfig().replace(**self.world)
         if self.worlds:
             # named worlds, in the order of ``values`` (which --values may narrow)
-            return [(name, base.replace(**self.worlds[name])) for name in self.values]
+            return [(name, base.replace(**self.worlds[name])) for name in self.values_in(profile)]
         if self.param is None:
             return [(None, base)]
-        return [(v, base.replace(**{self.param: v})) for v in self.values]
+        return [(v, base.replace(**{self.param: v})) for v in self.values_in(profile)]
 
 
 # read from the method registry when used, so a registered method is in every experiment

@@ -32,6 +32,16 @@ def test_shards_are_paired_and_keyed():
     assert other[0].key != sh[0].key
 
 
+def test_a_profile_may_run_fewer_settings_with_the_same_keys():
+    narrow = ex.Experiment("tiny", methods=("l4v",), param="area_size", values=(3.0, 4.0),
+                           world={"num_users": 2}, block=1, profile_values={"test": (4.0,)})
+    assert narrow.values_in("test") == (4.0,) and narrow.values_in("paper") == (3.0, 4.0)
+    sh = ex.shards(narrow, TINY)
+    assert {s.value for s in sh} == {4.0}
+    assert {s.key for s in sh} == {s.key for s in ex.shards(EXP, TINY) if s.value == 4.0}
+    assert [v for v, _ in narrow.settings()] == [3.0, 4.0]
+
+
 def test_run_writes_tidy_rows_with_provenance_and_resumes(tmp_path, monkeypatch):
     table = ex.run(EXP, TINY, data_root=tmp_path, progress=False)
     assert len(table) == 4 and set(table.value) == {3.0, 4.0}

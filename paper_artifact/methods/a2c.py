@@ -283,4 +283,4 @@ def _execute(artifacts, scenarios, world, rows, *, budget=None, seed=0, first=0)
 METHOD = Method(
     name="a2c", label="A2C", config=A2CConfig, solve=solve, execute=_execute, role="comparator",
     trained=True, color="tab:red", marker="v", fast=False, released_name="a2c",
-    budgets={"smoke": {"max_episodes": 3}, "quick": {"max_episodes": 60}}, paper_times=(2475.0, 0.131))
+    budgets={"smoke": {"max_episodes": 3}, "quick": {"max_episodes": 10}}, paper_times=(2475.0, 0.131))

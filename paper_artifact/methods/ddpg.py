@@ -248,4 +248,4 @@ def _execute(artifacts, scenarios, world, rows, **_):
 METHOD = Method(
     name="ddpg", label="DDPG", config=DDPGConfig, solve=solve, solve_settings=solve_settings, execute=_execute,
     role="comparator", trained=True, color="tab:purple", marker="D", fast=False, released_name="ddpg",
-    budgets={"smoke": {"max_episodes": 2}, "quick": {"max_episodes": 8}}, paper_times=(3506.0, 0.111))
+    budgets={"smoke": {"max_episodes": 2}, "quick": {"max_episodes": 2}}, paper_times=(3506.0, 0.111))

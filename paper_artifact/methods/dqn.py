@@ -213,4 +213,4 @@ def _execute(artifacts, scenarios, world, rows, *, budget=None, **_):
 METHOD = Method(
     name="dqn", label="DQN", config=DQNConfig, solve=solve, solve_settings=solve_settings, execute=_execute,
     role="comparator", trained=True, color="tab:green", marker="^", fast=False, released_name="dqn",
-    budgets={"smoke": {"max_episodes": 2}, "quick": {"max_episodes": 8}}, paper_times=(887.0, 0.118))
+    budgets={"smoke": {"max_episodes": 2}, "quick": {"max_episodes": 2}}, paper_times=(887.0, 0.118))

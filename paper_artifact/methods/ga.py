@@ -387,4 +387,4 @@ def _progress(total, enabled):
 METHOD = Method(
     name="ga", label="GA", config=GAConfig, solve=solve, execute=replay_executor, role="comparator",
     trained=True, color="tab:orange", marker="s", fast=True, released_name="ga",
-    budgets={"smoke": {"max_generations": 20}, "quick": {"max_generations": 150}}, paper_times=(2369.0, None))
+    budgets={"smoke": {"max_generations": 20}, "quick": {"max_generations": 30}}, paper_times=(2369.0, None))

@@ -433,4 +433,4 @@ METHOD = Method(
     name="l4v", label="L4V", config=L4VConfig, solve=solve, execute=_execute, role="proposed",
     solve_settings=solve_blocks, group_over="trials", group_rows=MIN_DROP, row_options=ROW_WEIGHTS,
     trained=True, color="tab:blue", marker="o", fast=True, released_name="dso",
-    budgets={"smoke": {"max_updates": 10, "train_slots": 100}, "quick": {"max_updates": 80}}, paper_times=(293.0, 0.053))
+    budgets={"smoke": {"max_updates": 10, "train_slots": 100}, "quick": {"max_updates": 20}}, paper_times=(293.0, 0.053))

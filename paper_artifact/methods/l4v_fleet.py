@@ -226,5 +226,5 @@ METHOD = Method(
     name="l4v_fleet", label="L4V, M AAVs", config=L4VConfig, solve=solve,
     execute=variant_execute("l4v_fleet"), role="variant",
     trained=True, color="tab:cyan", marker="v", fast=False,
-    budgets={"smoke": {"max_updates": 10, "train_slots": 100}, "quick": {"max_updates": 80}})
+    budgets={"smoke": {"max_updates": 10, "train_slots": 100}, "quick": {"max_updates": 20}})
 

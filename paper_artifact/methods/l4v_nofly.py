@@ -35,5 +35,5 @@ METHOD = Method(
     name="l4v_nofly", label="L4V, no-fly region", config=L4VConfig, solve=solve,
     execute=variant_execute("l4v_nofly"), role="variant",
     trained=True, color="tab:olive", marker="X", fast=False,
-    budgets={"smoke": {"max_updates": 10, "train_slots": 100}, "quick": {"max_updates": 80}})
+    budgets={"smoke": {"max_updates": 10, "train_slots": 100}, "quick": {"max_updates": 20}})
 

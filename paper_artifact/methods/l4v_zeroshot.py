@@ -207,5 +207,5 @@ METHOD = Method(
     name="l4v_zeroshot", label="L4V, zero-shot", config=ZeroShotConfig, solve=solve,
     execute=variant_execute("l4v_zeroshot"), role="variant",
     trained=True, color="tab:pink", marker="*", fast=False,
-    budgets={"smoke": {"pretrain_layouts": 32, "train_slots": 100}, "quick": {"pretrain_layouts": 320}})
+    budgets={"smoke": {"pretrain_layouts": 32, "train_slots": 100}, "quick": {"pretrain_layouts": 32}})
 

@@ -196,4 +196,4 @@ def _execute(artifacts, scenarios, world, rows, *, budget=None, **_):
 METHOD = Method(
     name="mpc", label="MPC", config=MPCConfig, solve=solve, execute=_execute, role="comparator",
     trained=False, color="tab:brown", marker="P", fast=True,
-    budgets={"smoke": {"inner_steps": 2}, "quick": {"inner_steps": 10}}, paper_times=(64.0, None))
+    budgets={"smoke": {"inner_steps": 2}, "quick": {"inner_steps": 3}}, paper_times=(64.0, None))

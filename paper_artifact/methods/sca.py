@@ -273,4 +273,4 @@ def _progress(total, enabled):
 METHOD = Method(
     name="sca", label="SCA", config=SCAConfig, solve=solve, execute=replay_executor, role="extra",
     trained=False, color="tab:olive", marker="*", fast=True,
-    budgets={"smoke": {"max_iters": 3}, "quick": {"max_iters": 5}})
+    budgets={"smoke": {"max_iters": 3}, "quick": {"max_iters": 3}})
