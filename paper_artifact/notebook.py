@@ -2,7 +2,8 @@
 that read well.
 
 * ``provenance(notebook, profile, compute)``: the opening block of a notebook (commit,
-  date, profile, machine, and whether it computed or only rendered committed results).
+  date, profile, machine, and whether it computed or only rendered committed results),
+  and, for a profile other than the paper's, what its pages can show (``profile_note``).
 * ``table(df, formats=..., labels=...)``: a table with a format per column, display labels
   (L4V, sigma^2 as σ²) instead of code names, no index column and no truncated text;
   floats to 3 significant digits (``sig``) unless a column says otherwise.
@@ -25,8 +26,8 @@ import pandas as pd
 from .plots import METHOD_LABELS
 from .provenance import source_commit
 
-__all__ = ["source_commit", "made_by", "provenance", "provenance_text", "LABELS", "sig", "formatted", "table", "facts",
-           "abbreviate", "claims_table"]
+__all__ = ["source_commit", "made_by", "profile_note", "provenance", "provenance_text", "LABELS", "sig", "formatted",
+           "table", "facts", "abbreviate", "claims_table"]
 
 # Display labels for code names: swept parameters, sweeps, and methods (their labels read
 # from the method registry on use).
@@ -43,8 +44,50 @@ def made_by(page: str, quote: str = "") -> str:
     return src if source(page) == f"{page}.ipynb" else f"{src} as {quote}{page}{quote}"
 
 
+# budget fields as a reader names them
+_BUDGET_WORDS = {"max_updates": "updates", "max_episodes": "episodes", "max_generations": "generations",
+                 "inner_steps": "inner steps a slot", "max_iters": "iterations",
+                 "pretrain_layouts": "pretraining layouts"}
+
+
+def profile_note(profile: str) -> str | None:
+    """What a page of ``profile`` can and cannot show, one plain-text paragraph whose first
+    sentence is its headline (None for the paper profile or a name not in ``PROFILES``): its
+    trials per setting, the experiments it runs at fewer settings (``Experiment.profile_values``)
+    and each method's budget beside the paper's, read from ``specs.PROFILES`` and the methods'
+    own defaults (the paper's values).  A variant with the
+    proposed method's budget is not listed again."""
+    from . import methods
+    from .specs import EXPERIMENTS, PROFILES
+    if profile == "paper" or profile not in PROFILES:
+        return None
+    prof, paper = PROFILES[profile], PROFILES["paper"]
+    proposed = [b for n, b in prof.budgets.items() if methods.get(n).role == "proposed"]
+    budgets = []
+    for name, budget in prof.budgets.items():
+        m = methods.get(name)
+        if m.role == "variant" and budget in proposed:
+            continue
+        default = m.config()
+        words = [f"{v:g} / {getattr(default, k):g} {_BUDGET_WORDS[k]}"
+                 for k, v in budget.items() if k in _BUDGET_WORDS]
+        if budget.get("train_slots"):
+            words.append(f"training rollouts cut to {budget['train_slots']} slots")
+        budgets.append(f"{m.label}: {', '.join(words)}")
+    fewer = [f"{e.name} at {', '.join(map(str, e.values_in(profile)))} only (of {len(e.values)} settings)"
+             for e in EXPERIMENTS.values() if profile in e.profile_values]
+    return (f"{profile} profile: not the paper's numbers. {prof.trials} trials per setting (the paper's "
+            f"{paper.trials}; a few experiments set their own), "
+            + (f"{'; '.join(fewer)}, " if fewer else "")
+            + f"and every method's search cut short (here / the paper's): {'; '.join(budgets)}. The figures and tables show the shapes of the "
+            "results and run the whole comparison machinery (pairing, statistics, bands, verdicts) on these "
+            "short runs, not the paper's numbers: a verdict here is that machinery's output on them; the "
+            "claims are judged on the paper profile only (CLAIMS.md).")
+
+
 def provenance_text(notebook: str, profile: str, compute: bool) -> str:
-    """The provenance block as Markdown (``provenance`` displays it)."""
+    """The provenance block as Markdown (``provenance`` displays it), followed by what the
+    profile can show (``profile_note``) unless it is the paper's."""
     from .experiments import provenance as machine_provenance
     p = machine_provenance()
     mode = ("computed: shards missing under data/{0}/ were computed in this run" if compute else
@@ -56,7 +99,12 @@ def provenance_text(notebook: str, profile: str, compute: bool) -> str:
             ("machine", f"{p['machine']}; Python {p['python']}, torch {p['torch']} "
                         f"({p['torch_threads']} thread(s)), pandas {p['pandas']}"),
             ("mode", mode)]
-    return "| provenance | |\n|---|---|\n" + "\n".join(f"| {k} | {v} |" for k, v in rows)
+    text = "| provenance | |\n|---|---|\n" + "\n".join(f"| {k} | {v} |" for k, v in rows)
+    note = profile_note(profile)
+    if note:
+        headline, rest = note.split(". ", 1)
+        text += f"\n\n**{headline}.** {rest}"
+    return text
 
 
 def provenance(notebook: str, profile: str, compute: bool) -> None:

@@ -34,6 +34,7 @@ def rows(profile: str, *, data_root=None) -> dict:
 
 def write_index(profile: str, *, out_root: Path | None = None, root: Path = ROOT, data_root=None) -> Path:
     from . import provenance
+    from .notebook import profile_note
     from .run import saved_figures
     out_dir = Path(out_root or root / "notebooks" / "executed") / profile
     report = root / "CLAIMS.md" if profile == "paper" else root / "data" / profile / "CLAIMS.md"
@@ -51,9 +52,10 @@ def write_index(profile: str, *, out_root: Path | None = None, root: Path = ROOT
              "regenerated, its claims with their readings (computed from the committed shards, as in "
              f"<a href='{rel(report)}'>{esc(report.name)}</a>), and the rendered page that shows how each "
              "number was made.</p>"]
-    if profile != "paper":
-        parts.append("<p><b>Not the paper's numbers:</b> this profile runs fewer trials with shorter budgets; "
-                     "its pages show the shapes of the results, not the paper's values.</p>")
+    note = profile_note(profile)
+    if note:
+        headline, rest = note.split(". ", 1)
+        parts.append(f"<p><b>{esc(headline)}.</b> {esc(rest)}</p>")
     for name in pages.NOTEBOOKS:
         nb = out_dir / f"{name}.ipynb"
         src = pages.source(name)

@@ -42,6 +42,17 @@ def test_a_profile_may_run_fewer_settings_with_the_same_keys():
     assert [v for v, _ in narrow.settings()] == [3.0, 4.0]
 
 
+def test_quick_pages_say_what_they_can_show():
+    from paper_artifact import notebook
+    assert notebook.profile_note("paper") is None
+    note = notebook.profile_note("quick")
+    prof, l4v = ex.PROFILES["quick"], ex.PROFILES["quick"].budgets["l4v"]["max_updates"]
+    assert note.startswith("quick profile: not the paper's numbers.") and f"{prof.trials} trials per setting" in note
+    assert f"L4V: {l4v} / 2000 updates" in note and "attribution at default only" in note
+    assert "judged on the paper profile only" in note
+    assert note.split(". ", 1)[0] in notebook.provenance_text("l4v_default", "quick", True)
+
+
 def test_run_writes_tidy_rows_with_provenance_and_resumes(tmp_path, monkeypatch):
     table = ex.run(EXP, TINY, data_root=tmp_path, progress=False)
     assert len(table) == 4 and set(table.value) == {3.0, 4.0}
