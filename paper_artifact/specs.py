@@ -42,9 +42,10 @@ class Profile:
 # optimised.  smoke is a plumbing check sized for CI: it also shortens L4V's training
 # rollouts to 100 slots (``train_slots``; evaluation keeps the 500-slot horizon), as the
 # smoke budgets of its structural variants do.  quick: every panel of every page from scratch
-# in at most 10 minutes on 2 cores with --workers 2: 8 min 36 s measured end to end in a fresh
-# clone (set-up excluded; load average 0.5 before, 1.0 after): 6 min 1 s for its 214
-# shards (688 core-seconds), 2 min 35 s for the pages and reports.  3 trials per setting
+# in at most 10 minutes on 2 cores with --workers 2: 7 min 41 s and 8 min 36 s measured end to
+# end in two fresh clones (set-up excluded; load average at most 1.1 before and after): 5 min
+# 9 s and 6 min 1 s for its 214 shards (587 and 688 core-seconds), 2 min 32 s and 2 min 35 s
+# for the pages and reports.  3 trials per setting
 # (the experiments' own quick counts too), the attribution study at its default setting only
 # (``Experiment.profile_values``), execution timed on 3 rollouts (``compute.REPEATS``), and
 # the budgets in the methods' files: L4V and its variants 20 updates, the zero-shot policy 32
