@@ -227,5 +227,5 @@ METHOD = Method(
     execute=variant_execute("l4v_fleet"), role="variant",
     trained=True, color="tab:cyan", marker="v", fast=False,
     columns=("converged_at", "diverged", "diverged_at", *FLEET_COLUMNS),
-    budgets={"smoke": {"max_updates": 10, "train_slots": 100}, "quick": {"max_updates": 80}})
+    budgets={"smoke": {"max_updates": 10, "train_slots": 100}, "quick": {"max_updates": 20}})
 

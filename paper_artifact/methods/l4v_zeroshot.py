@@ -210,5 +210,5 @@ METHOD = Method(
     trained=True, color="tab:pink", marker="*", fast=False,
     columns=("converged_at", "diverged", "diverged_at", "finetune", "pretrain_batch", "pretrain_layouts",
              "pretrain_seconds", "pretrain_updates"),
-    budgets={"smoke": {"pretrain_layouts": 32, "train_slots": 100}, "quick": {"pretrain_layouts": 320}})
+    budgets={"smoke": {"pretrain_layouts": 32, "train_slots": 100}, "quick": {"pretrain_layouts": 32}})
 

@@ -100,7 +100,7 @@ def shards(exp: Experiment, profile: Profile | str) -> list[Shard]:
     for arm, arm_options in arms.items():
         for m in [m for m in exp.methods if not exp.arms_only_named or m in arm_options]:
             fast_budget = _methods.get(m).fast_budget if fast else None
-            for value, world in exp.settings():
+            for value, world in exp.settings(profile.name):
                 for first in range(0, n, block):
                     options = {**exp.options.get(m, {}), **arm_options.get(m, {})}
                     budget = {**profile.budgets.get(m, {}), **exp.budgets.get(profile.name, {}).get(m, {})}
