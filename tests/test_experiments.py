@@ -45,7 +45,7 @@ def test_a_profile_may_run_fewer_settings_with_the_same_keys():
 
 
 def test_quick_pages_say_what_they_can_show():
-    from paper_artifact import notebook
+    from paper_artifact.areas import notebook
     assert notebook.profile_note("paper") is None
     note = notebook.profile_note("quick")
     prof, l4v = ex.PROFILES["quick"], ex.PROFILES["quick"].budgets["l4v"]["max_updates"]
@@ -53,6 +53,20 @@ def test_quick_pages_say_what_they_can_show():
     assert f"L4V: {l4v} / 2000 updates" in note and "attribution at default only" in note
     assert "judged on the paper profile only" in note
     assert note.split(". ", 1)[0] in notebook.provenance_text("l4v_default", "quick", True)
+
+
+def test_the_quick_profile_takes_l4vs_fast_path_and_the_paper_keeps_the_committed_one(monkeypatch):
+    from paper_artifact.methods import l4v_fast
+    from paper_artifact.runs.shard import FAST_ENV
+    monkeypatch.delenv(FAST_ENV, raising=False)
+    exp = ex.get_experiment("l4v_default")
+    assert {s.budget.get("fast") for s in ex.shards(exp, "paper") if s.method == "l4v"} == {None}
+    quick = {s.budget.get("fast") for s in ex.shards(exp, "quick") if s.method == "l4v"}
+    assert quick == ({True} if l4v_fast.available() else {None})
+    monkeypatch.setattr(l4v_fast, "available", lambda: False)     # no compiler: the default path
+    assert {s.budget.get("fast") for s in ex.shards(exp, "quick") if s.method == "l4v"} == {None}
+    from paper_artifact.areas.notebook import profile_note
+    assert "L4V takes its fast path" in profile_note("quick")
 
 
 def test_run_writes_tidy_rows_with_provenance_and_resumes(tmp_path, monkeypatch):

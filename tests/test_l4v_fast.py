@@ -171,10 +171,10 @@ def test_the_fast_option_is_in_the_shard_key_only_when_asked_for(monkeypatch):
     from paper_artifact.runs import experiments as E
     exp = E.get_experiment("attribution")
     monkeypatch.delenv(shard.FAST_ENV, raising=False)
-    plain = [s for s in E.shards(exp, "quick") if s.method == "l4v"]
+    plain = [s for s in E.shards(exp, "paper") if s.method == "l4v"]
     assert all("fast" not in s.budget for s in plain)
     monkeypatch.setenv(shard.FAST_ENV, "1")
-    fast = [s for s in E.shards(exp, "quick") if s.method == "l4v"]
+    fast = [s for s in E.shards(exp, "paper") if s.method == "l4v"]
     assert len(plain) == len(fast)
     for a, b in zip(plain, fast):
         assert b.budget == {**a.budget, "fast": True} and b.key != a.key

@@ -48,8 +48,8 @@ def profile_note(profile: str) -> str | None:
     sentence is its headline (None for the paper profile or a name not in ``PROFILES``): its
     trials per setting, the experiments it runs at fewer settings (``Experiment.profile_values``)
     and each method's budget beside the paper's, read from ``specs.PROFILES`` and the methods'
-    own defaults (the paper's values).  A variant with the
-    proposed method's budget is not listed again."""
+    own defaults (the paper's values), and the methods that take their fast path
+    (``Profile.fast``).  A variant with the proposed method's budget is not listed again."""
     from paper_artifact import methods
     from paper_artifact.runs.specs import EXPERIMENTS, PROFILES
     if profile == "paper" or profile not in PROFILES:
@@ -69,10 +69,14 @@ def profile_note(profile: str) -> str | None:
         budgets.append(f"{m.label}: {', '.join(words)}")
     fewer = [f"{e.name} at {', '.join(map(str, e.values_in(profile)))} only (of {len(e.values)} settings)"
              for e in EXPERIMENTS.values() if profile in e.profile_values]
+    fast = [methods.get(n).label for n in prof.budgets if prof.fast and methods.get(n).fast_budget]
     return (f"{profile} profile: not the paper's numbers. {prof.trials} trials per setting (the paper's "
             f"{paper.trials}; a few experiments set their own), "
             + (f"{'; '.join(fewer)}, " if fewer else "")
-            + f"and every method's search cut short (here / the paper's): {'; '.join(budgets)}. The figures and tables show the shapes of the "
+            + f"and every method's search cut short (here / the paper's): {'; '.join(budgets)}. "
+            + (f"{' and '.join(fast)} {'takes its' if len(fast) == 1 else 'take their'} fast path wherever a C++ compiler is present (the same "
+               "objective, other rounding than the committed paper shards). " if fast else "")
+            + "The figures and tables show the shapes of the "
             "results and run the whole comparison machinery (pairing, statistics, bands, verdicts) on these "
             "short runs, not the paper's numbers: a verdict here is that machinery's output on them; the "
             "claims are judged on the paper profile only (CLAIMS.md).")

@@ -441,10 +441,13 @@ def policy_from_state(state: dict, world: WorldConfig, *, learn_allocation: bool
     return L4VPolicy(mlp, world, learn_allocation, heading=heading)
 
 
-def _fast_budget(options: dict) -> dict:
-    """``{"fast": True}`` for a shard whose options the fast path supports, else ``{}``."""
+def _fast_budget(options: dict, optional: bool = False) -> dict:
+    """``{"fast": True}`` for a shard whose options the fast path supports, else ``{}``; with
+    ``optional``, ``{}`` also where the kernel cannot be built here (no C++ compiler)."""
     cfg = L4VConfig(**{k: v for k, v in options.items() if k in L4VConfig.__dataclass_fields__})
-    return {} if l4v_fast.supported(cfg) else {"fast": True}
+    if l4v_fast.supported(cfg) or (optional and not l4v_fast.available()):
+        return {}
+    return {"fast": True}
 
 
 def _execute(artifacts, scenarios, world, rows, budget=None, **_):

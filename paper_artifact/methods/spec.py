@@ -44,9 +44,11 @@ class Method:
     ``paper_times``: the paper's compute table, (solve, execution) seconds per scenario
     (None where the paper gives none).  ``columns``: the metric columns its rows carry beyond
     ``solution.METRIC_COLUMNS`` (a shard's table may hold no other).  ``released_name``: its name in the paper's
-    released results.  ``fast_budget(options) -> dict``: the budget overrides of the method's
-    opt-in fast path for a shard with these options (``{}``: none for them), added to every
-    shard's budget, and so to its key, when the fast path is asked for (``shard.FAST_ENV``)."""
+    released results.  ``fast_budget(options, optional=False) -> dict``: the budget overrides of
+    the method's opt-in fast path for a shard with these options (``{}``: none for them), added
+    to every shard's budget, and so to its key, when the fast path is asked for
+    (``shard.FAST_ENV``) or preferred by the profile (``Profile.fast``; ``optional``: ``{}`` too
+    where this machine cannot run the fast path)."""
 
     name: str
     label: str

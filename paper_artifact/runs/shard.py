@@ -95,7 +95,7 @@ def shards(exp: Experiment, profile: Profile | str) -> list[Shard]:
     n = n or profile.trials * exp.trials_factor
     block = exp.block or min(n, profile.trials)
     arms = exp.arms or {"": {}}
-    fast = fast_enabled()
+    fast = fast_enabled() or profile.fast
     out = []
     for arm, arm_options in arms.items():
         for m in [m for m in exp.methods if not exp.arms_only_named or m in arm_options]:
@@ -105,7 +105,7 @@ def shards(exp: Experiment, profile: Profile | str) -> list[Shard]:
                     options = {**exp.options.get(m, {}), **arm_options.get(m, {})}
                     budget = {**profile.budgets.get(m, {}), **exp.budgets.get(profile.name, {}).get(m, {})}
                     if fast_budget is not None:
-                        budget.update(fast_budget(options))
+                        budget.update(fast_budget(options, optional=not fast_enabled()))
                     out.append(Shard(exp.name, profile.name, m, exp.param, value, world, exp.seed, first,
                                      min(block, n - first), budget, options, arm))
     return out

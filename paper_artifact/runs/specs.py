@@ -28,6 +28,10 @@ class Profile:
     name: str
     trials: int                                     # trials per setting
     budgets: dict = field(default_factory=dict)     # method -> budget overrides
+    # Methods with an opt-in fast path (``Method.fast_budget``: L4V) take it wherever this
+    # machine can run it.  Only for profiles whose shards are never committed: the fast path
+    # rounds otherwise, and the paper's committed shards are the default path's.
+    fast: bool = False
 
     def __post_init__(self):
         _check_count(f"Profile {self.name!r}: trials", self.trials)
@@ -51,7 +55,7 @@ class Profile:
 # 139 slots there, 66 at 30 and 45 at 80; at 15 and fewer it stays at the 500-slot horizon.
 PROFILES = {
     "smoke": Profile("smoke", trials=3, budgets=_methods.budgets_of("smoke")),
-    "quick": Profile("quick", trials=3, budgets=_methods.budgets_of("quick")),
+    "quick": Profile("quick", trials=3, budgets=_methods.budgets_of("quick"), fast=True),
     "paper": Profile("paper", trials=10, budgets={}),
 }
 
