@@ -222,7 +222,7 @@ def largest_batch(method: str) -> int:
     one observation size, one budget and options, one world apart from the per-row fields."""
     seen, size = set(), {}
     for exp in E.EXPERIMENTS.values():
-        if method not in exp.methods:
+        if method not in exp.method_names:
             continue
         for s in E.shards(exp, "paper"):
             if s.method != method or s.key in seen:

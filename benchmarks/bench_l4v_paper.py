@@ -39,10 +39,11 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))      # benchmarks/schedule.py
 
 from paper_artifact.runs import experiments as E  # noqa: E402
 from paper_artifact.runs import provenance  # noqa: E402
-from paper_artifact.runs import schedule as S  # noqa: E402
+import schedule as S  # noqa: E402
 from paper_artifact.claims import stats  # noqa: E402
 from paper_artifact.files import ROOT, write_json  # noqa: E402
 from paper_artifact.methods import l4v, l4v_fast  # noqa: E402

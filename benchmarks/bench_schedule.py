@@ -30,9 +30,10 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))      # benchmarks/schedule.py
 
 from paper_artifact.runs import experiments as E  # noqa: E402
-from paper_artifact.runs import schedule  # noqa: E402
+import schedule  # noqa: E402
 from paper_artifact.files import write_json  # noqa: E402
 
 
@@ -67,7 +68,7 @@ def main(argv=None) -> int:
     sim = dict(lpt_seconds=schedule.simulate(serial.seconds, args.workers),
                given_order_seconds=schedule.simulate(given, args.workers, "given"),
                lower_bound_seconds=max(serial.seconds.sum() / args.workers, serial.seconds.max()))
-    payload = dict(experiment=exp.name, profile="quick", methods=list(exp.methods), values=list(exp.values),
+    payload = dict(experiment=exp.name, profile="quick", methods=list(exp.method_names), values=list(exp.values),
                    workers=args.workers, units=len(serial), serial_wall_seconds=serial_wall,
                    serial_shard_seconds_sum=float(serial.seconds.sum()),
                    parallel_wall_seconds=parallel_wall,
@@ -77,7 +78,7 @@ def main(argv=None) -> int:
                    serial_units=serial[["unit", "method", "settings", "seconds"]].to_dict("records"),
                    load_average_before=load_before, load_average_after=list(os.getloadavg()),
                    recorded_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **E.provenance())
-    print(f"{len(serial)} quick shards of {exp.name} ({', '.join(exp.methods)}): serial {serial_wall:.1f} s "
+    print(f"{len(serial)} quick shards of {exp.name} ({', '.join(exp.method_names)}): serial {serial_wall:.1f} s "
           f"(shards {serial.seconds.sum():.1f} s); {args.workers} workers measured {parallel_wall:.1f} s, "
           f"simulated {sim['given_order_seconds']:.1f} s (runner's order), {sim['lpt_seconds']:.1f} s (LPT), "
           f"lower bound {sim['lower_bound_seconds']:.1f} s; shards {payload['shard_slowdown_in_parallel']:.2f}x "

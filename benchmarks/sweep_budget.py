@@ -25,6 +25,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from paper_artifact import methods  # noqa: E402
 from paper_artifact.runs import experiments as ex  # noqa: E402
 from paper_artifact.runs import manifest  # noqa: E402
 from paper_artifact.files import atomic_write  # noqa: E402
@@ -37,9 +38,9 @@ def budget_table(profile: str = "paper", data_root=None, budget_hours: float = 2
     for name in ex.SWEEPS:
         for s in ex.shards(ex.get_experiment(name), profile):
             seen.setdefault((s.method, s.key), s)
-    distinct = len({k for _, k in seen}) // len(ex.ALL_METHODS)
+    distinct = len({k for _, k in seen}) // len(methods.names("all"))
     rows = []
-    for m in ex.ALL_METHODS:
+    for m in methods.names("all"):
         mine = [s for (mm, _), s in seen.items() if mm == m]
         finished = [s for s in mine if manifest.check(s, data_root) == "finished"]   # verified
         done = [manifest.verified_table(s, data_root).shard_wall_seconds.iloc[0] for s in finished]

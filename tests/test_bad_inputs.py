@@ -15,15 +15,21 @@ import torch
 
 from paper_artifact.claims import registry as claims
 from paper_artifact.report import claims as claims_md, tables as report, run, verify
-from paper_artifact.runs import cli, manifest, schedule
+from paper_artifact.runs import cli, manifest
 from paper_artifact import files
 from paper_artifact.runs import experiments as ex
 from paper_artifact.methods import BUILTIN
 from paper_artifact.methods import get as method
 from paper_artifact.methods.rl.checkpoint import Checkpoint
 from paper_artifact.world.model import WorldConfig, sample_scenarios
+from ._benchmarks import load as _load
 
 ROOT = Path(__file__).resolve().parent.parent
+
+
+
+
+schedule = _load("schedule")
 
 
 def _server(reply):

@@ -1,6 +1,5 @@
 """The benchmarks keep working, and their checks that every arm computes the same thing can
 fail (their timings are not tested: they belong to benchmarks/results)."""
-import importlib.util
 import json
 from pathlib import Path
 from types import SimpleNamespace
@@ -9,15 +8,11 @@ import pytest
 import torch
 
 from paper_artifact.methods.rl import loop, replay
+from ._benchmarks import load as _load
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _load(name):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 bench_rl = _load("bench_rl")

@@ -18,7 +18,7 @@ EASY = WorldConfig(num_users=2, area_size=4.0)
 def _shard(method, n=2):
     # a two-scenario shard on the easy world with the smoke budget: what run_shard saves
     return ex.Shard("test", "smoke", method, None, None, EASY, 0, 0, n,
-                    dict(ex.PROFILES["smoke"].budgets.get(method, {})), {})
+                    ex.PROFILES["smoke"].budget_of(method), {})
 
 
 @pytest.fixture(scope="module")

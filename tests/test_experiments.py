@@ -48,7 +48,7 @@ def test_quick_pages_say_what_they_can_show():
     from paper_artifact.areas import notebook
     assert notebook.profile_note("paper") is None
     note = notebook.profile_note("quick")
-    prof, l4v = ex.PROFILES["quick"], ex.PROFILES["quick"].budgets["l4v"]["max_updates"]
+    prof, l4v = ex.PROFILES["quick"], ex.PROFILES["quick"].budget_of("l4v")["max_updates"]
     assert note.startswith("quick profile: not the paper's numbers.") and f"{prof.trials} trials per setting" in note
     assert f"L4V: {l4v} / 2000 updates" in note and "attribution at default only" in note
     assert "judged on the paper profile only" in note

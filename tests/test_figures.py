@@ -13,6 +13,7 @@ import pytest
 from PIL import Image
 
 from tests._markdown import squeeze
+from paper_artifact import methods
 from paper_artifact.claims import bands, registry
 from paper_artifact.runs import experiments as ex, pages
 from paper_artifact.areas import notebook, plots
@@ -135,9 +136,9 @@ def test_every_committed_figure_records_the_notebook_and_commit_that_made_it():
 
 
 def test_every_method_has_its_own_marker_and_colour():
-    methods = sweeps.PAPER_METHODS + sweeps.EXTRA_METHODS
-    styles = [plots.method_style(m) for m in methods]
-    assert len({s["marker"] for s in styles}) == len({s["color"] for s in styles}) == len(methods)
+    shown = methods.names("paper") + methods.names("extra")
+    styles = [plots.method_style(m) for m in shown]
+    assert len({s["marker"] for s in styles}) == len({s["color"] for s in styles}) == len(shown)
     assert "x" not in {s["marker"] for s in styles}        # kept for the released results' overlay
 
 
@@ -175,8 +176,8 @@ def test_displayed_table_has_no_index_and_no_truncation(monkeypatch):
 def _sweep_table(name, l4v_factor):
     values = ex.get_experiment(name).values
     rows = []
-    for m, v, i in itertools.product(sweeps.PAPER_METHODS, values, range(3)):
-        t = 100.0 * (l4v_factor if m == "l4v" else 1 + 0.1 * sweeps.PAPER_METHODS.index(m))
+    for m, v, i in itertools.product(methods.names("paper"), values, range(3)):
+        t = 100.0 * (l4v_factor if m == "l4v" else 1 + 0.1 * methods.names("paper").index(m))
         rows.append({"method": m, "param": sweeps.SWEEP_PARAM[name], "value": v, "scenario": i,
                      "completion_slots": t, "avg_rate": 1 / t, "success": True, "lower_bound": 10.0})
     return pd.DataFrame(rows)
@@ -264,7 +265,7 @@ def test_fig2_has_the_papers_four_panels_and_each_method_keeps_its_marker_in_the
                             "(c) noise: collection rate", "(d) noise: completion time"]
     ax_time = fig.axes[1]
     hollow = [line for line in ax_time.get_lines() if line.get_markerfacecolor() == "none" and len(line.get_xdata())]
-    assert sorted(line.get_marker() for line in hollow) == sorted(plots.METHOD_MARKERS[m] for m in ("l4v", "ga", "a2c"))
+    assert sorted(line.get_marker() for line in hollow) == sorted(plots.method_marker(m) for m in ("l4v", "ga", "a2c"))
     assert ax_time.get_ylim()[1] > 700                      # released medians above the cap stay in the frame
     assert all(not t.get_text().startswith("claim") for t in fig.texts)
     plt.close(fig)
@@ -330,7 +331,7 @@ def test_fig5_labels_each_path_with_the_papers_length():
                          sample_scenarios(world, table.scenario.nunique(), exp.seed), world, paper=paper)
     labels = fig.axes[0].get_legend_handles_labels()[1]
     for m, p in paper.items():
-        assert any(lab.startswith(plots.METHOD_LABELS[m] + ":") and f"(paper {p:.0f})" in lab for lab in labels), m
+        assert any(lab.startswith(plots.method_label(m) + ":") and f"(paper {p:.0f})" in lab for lab in labels), m
     assert fig.get_size_inches()[0] == plots.COLUMN
     plt.close(fig)
 

@@ -217,7 +217,7 @@ def test_fig5_labels_each_path_with_its_mission_length(default_rows):
     world = ex.shards(exp, "paper")[0].world
     fig = trajfig.figure(7, default_rows, ex.load_artifacts(exp, "paper"), sample_scenarios(world, 10, exp.seed), world)
     labels = fig.axes[0].get_legend_handles_labels()[1]
-    assert labels[0].startswith("L4V: 51 slots") and len(labels) == len(trajfig.METHODS) + 1
+    assert labels[0].startswith("L4V: 51 slots") and len(labels) == len(trajfig.drawn_methods()) + 1
     assert all("not in the paper" in lab for lab in labels if lab.startswith(("TSP", "SCA")))
     plt.close(fig)
     assert trajfig.path_label("a2c", 500, 500) == "A2C: 500 slots (cap)"

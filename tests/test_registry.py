@@ -60,7 +60,7 @@ def registered():
 
 def test_a_ninth_method_is_in_the_sweep_the_compute_table_and_the_report(registered, tmp_path):
     assert methods.names()[-1] == "straight" and "straight" in ex.get_experiment("sweep_area").methods
-    assert "straight" in sweeps.EXTRA_METHODS and "straight" not in sweeps.COMPARATORS
+    assert "straight" in methods.names("extra") and "straight" not in methods.names("comparators")
 
     area = ex.run("sweep_area", "smoke", data_root=tmp_path, methods=["straight"], progress=False)
     assert set(area.method) == {"straight"} and len(area) == 5 * ex.PROFILES["smoke"].trials
@@ -89,7 +89,7 @@ def test_a_ninth_method_is_in_the_sweep_the_compute_table_and_the_report(registe
     sweep_page.plot_sweep(a, b, sweeps.summarize(area), "area_size")
     drawn = [ln for ln in a.lines if ln.get_label() == "Straight"]
     assert drawn and drawn[0].get_color() == "tab:cyan" and drawn[0].get_marker() == "X"
-    assert plots.METHOD_LABELS["straight"] == "Straight"
+    assert plots.method_label("straight") == "Straight"
     plt.close(fig)
 
 

@@ -10,6 +10,7 @@ import pandas as pd
 import pytest
 import torch
 
+from paper_artifact import methods
 from paper_artifact.runs import experiments as ex
 from paper_artifact.report.verify import ADDED, EXCLUDED, RECORDED
 
@@ -38,7 +39,7 @@ def one_thread():
 
 
 @pytest.mark.parametrize("method", [m if m in FAST else pytest.param(m, marks=pytest.mark.slow)
-                                    for m in ex.ALL_METHODS])
+                                    for m in methods.names("all")])
 def test_committed_default_shard_is_reproduced(method, one_thread):
     shard = SHARDS[method]
     path = shard.path(ex.ROOT / "data")

@@ -1,7 +1,7 @@
-"""The schedule simulation of measured shard times (paper_artifact.runs.schedule) and the floor
-benchmark's arithmetic counts (benchmarks/bench_floor.py), on hand-checkable inputs."""
+"""The schedule simulation of measured shard times (benchmarks/schedule.py), the README's
+schedule block made from its record, and the floor benchmark's arithmetic counts
+(benchmarks/bench_floor.py), on hand-checkable inputs."""
 import csv
-import importlib.util
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -9,17 +9,16 @@ import pandas as pd
 import pytest
 import torch
 
-from paper_artifact.runs import manifest, runlog, schedule
+from paper_artifact.runs import experiments as ex, manifest, runlog
 from paper_artifact.world.model import WorldConfig
+from ._benchmarks import load as _load
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _load(name):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+
+
+schedule = _load("schedule")
 
 
 def test_lpt_and_given_order_schedules_by_hand():
@@ -76,9 +75,10 @@ def test_units_from_the_manifest_join_a_group_and_sum_its_shares(tmp_path):
     assert [r["unit"] for r in rep["longer_than_split"]] == ["b"]
 
 
-def test_schedule_block_states_the_manifests_numbers(tmp_path, monkeypatch):
-    """The README's schedule block is generated from the manifest (and the cluster record),
-    so its core-hours, critical path, long units and simulated wall times move with them."""
+def test_schedule_block_states_the_records_numbers(tmp_path, monkeypatch):
+    """The README's schedule block is generated from ``benchmarks/schedule.py``'s record of
+    the manifest (and the cluster record), so its core-hours, critical path, long units and
+    simulated wall times move with them."""
     import json
 
     from paper_artifact.report import tables as report
@@ -88,8 +88,11 @@ def test_schedule_block_states_the_manifests_numbers(tmp_path, monkeypatch):
     monkeypatch.setattr(schedule, "projected", lambda root, profile: pd.DataFrame(dict(
         unit=["x", "x", "y"], basis=[schedule.BASES[0][0]] * 2 + ["none"], seconds=[1800.0, 1800.0, float("nan")],
         unit_seconds=[3600.0, 3600.0, float("nan")])))
+    monkeypatch.setattr(schedule._exp, "inputs_digest", lambda profile, root: {"manifest_sha256": "m"})
+    rec = tmp_path / "schedule.json"
+    rec.write_text(json.dumps(schedule.record(tmp_path, "test")))
     cluster = tmp_path / "cluster.json"
-    text = report.schedule_summary("test", tmp_path, cluster)
+    text = report.schedule_summary("test", rec, cluster)
     assert "2 shards in 2 units" in text and "**2.0 core-hours**" in text
     assert "DQN of `exp` (base), **2.0 h**; 1 units exceed 30 minutes on one core (DQN 1)" in text
     assert "**2.0 h on 2 cores**, **2.0 h on 16 cores**" in text and "from 2 workers on, the critical path" in text
@@ -98,12 +101,42 @@ def test_schedule_block_states_the_manifests_numbers(tmp_path, monkeypatch):
     assert "the whole profile about **3.0 core-hours**, simulated at 2.0 h on 2 cores" in text
     assert "1 shards have no committed shard of their method" in text
     assert text.endswith("_`benchmarks/bench_schedule.py` has not been run yet._")
+    assert report.schedule_summary("paper", rec, cluster).startswith("_`schedule.json` is of the test profile")
     cluster.write_text(json.dumps(dict(
         simulated={"given_order_seconds": 30.0}, shard_slowdown_in_parallel=1.5, workers=2, units=8,
         profile="quick", experiment="sweep_gain", parallel_wall_seconds=50.0, serial_wall_seconds=60.0,
         machine="m", load_average_before=[1.0], load_average_after=[2.0], git_commit="abc", recorded_utc="t")))
-    text = report.schedule_summary("test", tmp_path, cluster)
+    text = report.schedule_summary("test", rec, cluster)
     assert "took **50.0 s** against 30.0 s simulated" in text and "which accounts for 45.0 s" in text
+
+
+def test_the_committed_schedule_record_is_of_the_committed_shards_and_experiments(tmp_path):
+    """The README's schedule block is as current as ``benchmarks/results/schedule.json``: its
+    digests are those of the committed manifest and of the paper profile's shard keys, and
+    they change with either (a new shard, another experiment)."""
+    import json
+
+    from paper_artifact.report import tables as report
+    rec = json.loads((ROOT / "benchmarks" / "results" / "schedule.json").read_text())
+    now = ex.inputs_digest("paper")
+    assert {k: rec[k] for k in now} == now, "benchmarks/results/schedule.json is stale: run python benchmarks/schedule.py"
+    assert rec["profile"] == "paper" and rec["shards"] == len(manifest.entries(ROOT / "data", "paper"))
+    (tmp_path / "paper").mkdir()
+    lines = (ROOT / "data" / "paper" / "manifest.csv").read_text().splitlines(keepends=True)
+    (tmp_path / "paper" / "manifest.csv").write_text("".join(lines[:-1]))     # one shard fewer
+    assert ex.inputs_digest("paper", tmp_path)["manifest_sha256"] != now["manifest_sha256"]
+    narrow = {"l4v_default": ex.EXPERIMENTS["l4v_default"]}
+    assert ex.inputs_digest.__globals__["EXPERIMENTS"] is ex.EXPERIMENTS
+    saved = dict(ex.EXPERIMENTS)
+    try:
+        ex.EXPERIMENTS.clear()
+        ex.EXPERIMENTS.update(narrow)
+        assert ex.inputs_digest("paper")["shard_keys_digest"] != now["shard_keys_digest"]
+    finally:
+        ex.EXPERIMENTS.clear()
+        ex.EXPERIMENTS.update(saved)
+    assert any("schedule.json: made from other shards" in p
+               for p in report.input_problems("paper", data_root=tmp_path, root=ROOT))
 
 
 def test_a_bad_manifest_time_names_the_field_and_value(tmp_path):

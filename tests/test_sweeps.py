@@ -4,6 +4,7 @@ import itertools
 import pandas as pd
 import pytest
 
+from paper_artifact import methods
 from paper_artifact.areas.sweeps import results as sweeps
 
 
@@ -22,10 +23,10 @@ def _table(medians: dict, param="area_size", rates=None):
 VALUES = (5.0, 10.0, 15.0, 20.0, 25.0)
 
 
-def _full(l4v=lambda v: 2 * v, others=lambda m, v: 4 * v + 10 * (1 + sweeps.PAPER_METHODS.index(m))):
+def _full(l4v=lambda v: 2 * v, others=lambda m, v: 4 * v + 10 * (1 + methods.names("paper").index(m))):
     med = {}
-    for m, v in itertools.product(sweeps.PAPER_METHODS + sweeps.EXTRA_METHODS, VALUES):
-        med[(m, v)] = l4v(v) if m == "l4v" else others(m, v) if m in sweeps.PAPER_METHODS else v
+    for m, v in itertools.product(methods.names("paper") + methods.names("extra"), VALUES):
+        med[(m, v)] = l4v(v) if m == "l4v" else others(m, v) if m in methods.names("paper") else v
     return med
 
 

@@ -19,22 +19,25 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
-from collections import ChainMap
 
 import pandas as pd
 
-from paper_artifact.areas.plots import METHOD_LABELS
+from paper_artifact import methods as _methods
 from paper_artifact.runs.provenance import source_commit
-from paper_artifact.areas.plots import made_by
+from paper_artifact.areas.plots import made_by, method_label
 
-__all__ = ["source_commit", "made_by", "profile_note", "provenance", "provenance_text", "LABELS", "sig", "formatted",
+__all__ = ["source_commit", "made_by", "profile_note", "provenance", "provenance_text", "WORDS", "display_labels", "sig", "formatted",
            "table", "facts", "abbreviate", "claims_table"]
 
-# Display labels for code names: swept parameters, sweeps, and methods (their labels read
-# from the method registry on use).
-LABELS = ChainMap({"area_size": "L", "sigma2": "σ²", "num_users": "K", "eta": "η",
-                   "sweep_area": "service area L", "sweep_noise": "noise power σ²",
-                   "sweep_density": "users K", "sweep_gain": "unit-distance gain η"}, METHOD_LABELS)
+# Display labels of the code names that are not methods: swept parameters and sweeps.
+WORDS = {"area_size": "L", "sigma2": "σ²", "num_users": "K", "eta": "η",
+         "sweep_area": "service area L", "sweep_noise": "noise power σ²",
+         "sweep_density": "users K", "sweep_gain": "unit-distance gain η"}
+
+
+def display_labels() -> dict:
+    """Display labels of code names: ``WORDS`` and every registered method's (read now)."""
+    return {**WORDS, **_methods.attribute("label"), "lower_bound": method_label("lower_bound")}
 
 
 # budget fields as a reader names them
@@ -55,9 +58,9 @@ def profile_note(profile: str) -> str | None:
     if profile == "paper" or profile not in PROFILES:
         return None
     prof, paper = PROFILES[profile], PROFILES["paper"]
-    proposed = [b for n, b in prof.budgets.items() if methods.get(n).role == "proposed"]
+    proposed = [b for n, b in prof.method_budgets().items() if methods.get(n).role == "proposed"]
     budgets = []
-    for name, budget in prof.budgets.items():
+    for name, budget in prof.method_budgets().items():
         m = methods.get(name)
         if m.role == "variant" and budget in proposed:
             continue
@@ -69,7 +72,7 @@ def profile_note(profile: str) -> str | None:
         budgets.append(f"{m.label}: {', '.join(words)}")
     fewer = [f"{e.name} at {', '.join(map(str, e.values_in(profile)))} only (of {len(e.values)} settings)"
              for e in EXPERIMENTS.values() if profile in e.profile_values]
-    fast = [methods.get(n).label for n in prof.budgets if prof.fast and methods.get(n).fast_budget]
+    fast = [methods.get(n).label for n in prof.method_budgets() if prof.fast and methods.get(n).fast_budget]
     return (f"{profile} profile: not the paper's numbers. {prof.trials} trials per setting (the paper's "
             f"{paper.trials}; a few experiments set their own), "
             + (f"{'; '.join(fewer)}, " if fewer else "")
@@ -141,9 +144,9 @@ def formatted(df: pd.DataFrame, formats: dict | None = None, labels: dict | None
               index: bool = False) -> pd.DataFrame:
     """``df`` as strings: each column by ``formats[column]`` (a ``str.format`` pattern or a
     function; by default ``sig`` for floats, ``{:d}`` for integers), code names replaced by
-    ``LABELS`` updated with ``labels`` (in the header and in text cells), NaN as "–".
+    ``display_labels()`` updated with ``labels`` (in the header and in text cells), NaN as "–".
     ``index=True`` keeps the index as the first column."""
-    formats, names = formats or {}, {**LABELS, **(labels or {})}
+    formats, names = formats or {}, {**display_labels(), **(labels or {})}
     df = df.reset_index() if index else df
     unknown = set(formats) - set(df.columns)
     if unknown:

@@ -30,8 +30,8 @@ import seaborn as sns  # noqa: E402
 from paper_artifact import methods as _methods  # noqa: E402
 from paper_artifact.files import ROOT  # noqa: E402
 
-__all__ = ["style", "save", "figure_metadata", "method_style", "METHOD_COLORS", "METHOD_LABELS",
-           "METHOD_MARKERS", "COLUMN", "TEXT", "MAX_WIDTH", "MIN_FONT", "PAPER_STYLE", "PAPER_LABEL",
+__all__ = ["style", "save", "figure_metadata", "method_style", "method_label", "method_color",
+           "method_marker", "COLUMN", "TEXT", "MAX_WIDTH", "MIN_FONT", "PAPER_STYLE", "PAPER_LABEL",
            "released_style", "paper_mark", "figure_legend", "pdf_layout", "plain_log_axis", "draw_mission",
            "median_iqr", "DISTANCE", "ENERGY", "made_by"]
 
@@ -50,19 +50,33 @@ PAPER_STYLE = {"marker": "x", "color": "black", "ms": 5.0, "mew": 1.4, "ls": "no
 # released plotting colours for the paper's five methods, then distinct extra hues; one
 # filled marker per method, "x" kept free for the released results' overlay.
 _LOWER_BOUND = {"label": "lower bound", "color": "black", "marker": "_"}
-METHOD_LABELS = _methods.Attribute("label", {"lower_bound": _LOWER_BOUND["label"]})
-METHOD_COLORS = _methods.Attribute("color", {"lower_bound": _LOWER_BOUND["color"]})
-METHOD_MARKERS = _methods.Attribute("marker", {"lower_bound": _LOWER_BOUND["marker"]})
+
+
+def _style(method: str, attr: str) -> str:
+    """One attribute of a registered method's description, or of the lower bound's look."""
+    return _LOWER_BOUND[attr] if method == "lower_bound" else getattr(_methods.get(method), attr)
+
+
+def method_label(method: str) -> str:
+    return _style(method, "label")
+
+
+def method_color(method: str) -> str:
+    return _style(method, "color")
+
+
+def method_marker(method: str) -> str:
+    return _style(method, "marker")
 
 
 def method_style(method: str) -> dict:
     """``color``, ``marker`` and ``label`` of a method, for ``ax.plot(..., **method_style(m))``."""
-    return {"color": METHOD_COLORS[method], "marker": METHOD_MARKERS[method], "label": METHOD_LABELS[method]}
+    return {"color": method_color(method), "marker": method_marker(method), "label": method_label(method)}
 
 
 def released_style(method: str) -> dict:
     """The released results of ``method``: its own marker, hollow, in its colour."""
-    return {"marker": METHOD_MARKERS[method], "mfc": "none", "mec": METHOD_COLORS[method], "mew": 0.9,
+    return {"marker": method_marker(method), "mfc": "none", "mec": method_color(method), "mew": 0.9,
             "ms": 4.5, "ls": "none", "clip_on": False, "zorder": 6}
 
 

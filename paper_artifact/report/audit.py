@@ -64,6 +64,7 @@ from paper_artifact.runs import pages
 from paper_artifact.report.tables import markdown
 from paper_artifact.report import verify
 from paper_artifact.runs.cli import Parser, positive_int
+from paper_artifact.runs.shard import FAST_ENV
 from paper_artifact.files import ROOT, atomic_write, data_folder
 from paper_artifact.runs.provenance import COMMIT, DIRTY, kernels, kernels_available, machine
 
@@ -418,6 +419,19 @@ def _seed(text: str) -> int:
     return value
 
 
+def _fast_saving(path: Path = ROOT / "benchmarks" / "results" / "bench_l4v_paper.json") -> str:
+    """What L4V's fast path saves on the paper units ``benchmarks/bench_l4v_paper.py``
+    recomputed with it, as a clause ("" without the record)."""
+    import json
+    try:
+        cal = json.loads(path.read_text())["calibration"]
+    except (OSError, ValueError, KeyError):
+        return ""
+    speed = [c["speedup_vs_recorded"] for c in cal]
+    return (f"; {min(speed):.0f}-{max(speed):.0f}x less time than recorded on the {len(cal)} paper units "
+            f"of `benchmarks/results/{path.name}`")
+
+
 def main(argv=None) -> int:
     ap = Parser(prog="run_all.sh --audit", description="Re-compute a seeded random sample of the committed "
                 "paper-profile shards that fits a time budget, and compare each with its committed result.")
@@ -430,6 +444,10 @@ def main(argv=None) -> int:
     ap.add_argument("--scratch", default=None, help="keep the recomputed shards here (default: a temporary folder)")
     ap.add_argument("--data", default=None, help="the committed data folder (default: the repository's data/)")
     args = ap.parse_args(argv)
+    # The committed shards are the default path's: with L4V's opt-in fast path asked for, their
+    # keys would not be found (the option is in a shard's key), and its rounding would make
+    # every L4V shard another sample.
+    os.environ.pop(FAST_ENV, None)
     t_start = time.perf_counter()
     seed = secrets.randbelow(1_000_000) if args.seed is None else args.seed
     data_root = data_folder(args.data)
@@ -470,6 +488,10 @@ def main(argv=None) -> int:
                    "the kernels (and BLAS) are the recorded ones, and for an unrecorded Xeon shard re-run with "
                    "AVX-512 (measured bit for bit there); a shard made with kernels this CPU lacks cannot have "
                    "its bits promised here, and a difference beyond rounding is another sample",
+        "fast path": "not used: every committed L4V shard was made on L4V's default path, and the audit re-runs "
+                     f"each shard on the path that made it. L4V's opt-in fast path (`--fast`{_fast_saving()}) "
+                     "rounds otherwise, so with it every L4V shard would be another sample, not a check of its "
+                     "committed bits",
         "scale": (f"--scale {args.scale:g} for every machine" if args.scale is not None else
                   "calibrated: " + "; ".join(f"{m}: {f:.2f}" for m, f in sorted(factor.items()))
                   + " seconds here per committed second"),

@@ -7,8 +7,9 @@ the file ``BLOCKS`` names (``default`` in ``README.md``, ``sweeps`` and ``comput
 ``docs/results.md``, ``budget`` and ``overhead`` in ``docs/performance.md``, ``schedule`` and ``pages`` in ``README.md``), so no
 number in them is typed by hand: the default-layout comparison and the four sweep tables
 come from the finished shards, the compute table from what ``tab_compute`` recorded, the
-budget table from ``benchmarks/results/sweep_budget.json``, the schedule from the manifest's
-recorded wall times and ``benchmarks/results/bench_schedule.json``, each page's cost from
+budget table from ``benchmarks/results/sweep_budget.json``, the schedule from
+``benchmarks/results/schedule.json`` (``benchmarks/schedule.py``: the manifest's recorded wall
+times) and ``benchmarks/results/bench_schedule.json``, each page's cost from
 papermill's record of its last render and the manifest.  ``run_all.sh --profile paper`` calls it after
 rendering; ``tests/test_claims.py`` checks that the committed files are current.
 """
@@ -33,8 +34,12 @@ __all__ = ["BLOCKS", "fast_projection", "markdown", "default_table", "sweep_tabl
            "overhead_table", "schedule_summary", "pages_table", "input_problems", "blocks", "update", "files",
            "write_all"]
 
-LABELS = _methods.Attribute("label")     # every method's display label, from the registry
-METHODS = _methods.METHODS               # every registered method, in display order
+
+
+def _label(method: str) -> str:
+    """A method's display label, from the registry (a name it does not hold as it is)."""
+    return _methods.attribute("label").get(method, method)
+
 SWEEP_TITLES = {"sweep_area": ("L", "Service-area side L (Fig. area/noise a, b)"),
                 "sweep_noise": ("sigma^2", "Noise power sigma^2 (Fig. area/noise c, d)"),
                 "sweep_density": ("K", "Users K (Fig. density/gain a, b)"),
@@ -73,13 +78,13 @@ def default_table(profile: str = "paper", data_root=None) -> str:
         at_default = at_default.assign(order=at_default.param.map(order)).sort_values("order")
         rel = at_default.groupby("method", sort=False).completion_median.agg(list).to_dict()
     rows = []
-    for m in [m for m in METHODS if m in s.index]:
+    for m in [m for m in _methods.names() if m in s.index]:
         r = s.loc[m]
         runs = rel.get(m)
-        rows.append([LABELS[m], f"{_g(r.completion_median)} ({_g(r.completion_q25)}-{_g(r.completion_q75)})",
+        rows.append([_label(m), f"{_g(r.completion_median)} ({_g(r.completion_q25)}-{_g(r.completion_q75)})",
                      f"{round(r.success * r.n)}/{r.n}",
                      " / ".join(_g(v) for v in runs) if runs else
-                     ("(not released)" if m in sweeps.PAPER_METHODS else "(not in the paper)")])
+                     ("(not released)" if m in _methods.names("paper") else "(not in the paper)")])
     return markdown(rows, ["method", "median (IQR)", "success",
                            "released medians of the default setting (its area / noise / density / gain sweep runs)"])
 
@@ -98,13 +103,13 @@ def sweep_tables(profile: str = "paper", data_root=None) -> str:
         s = sweeps.summarize(table)
         piv = sweeps.pivot(s)
         values = list(exp.values)
-        rows = [[LABELS[m]] + [_g(piv.at[v, m]) if m in piv and v in piv.index else "-" for v in values]
-                for m in METHODS]
+        rows = [[_label(m)] + [_g(piv.at[v, m]) if m in piv and v in piv.index else "-" for v in values]
+                for m in _methods.names()]
         lb = s.drop_duplicates("value").set_index("value").lower_bound_median
         rows.append(["certified lower bound"] + [_g(lb.get(v)) for v in values])
         red = sweeps.reduction(s).set_index("value")
         rows.append(["L4V vs strongest paper comparator"] +
-                     [f"{red.at[v, 'reduction_pct']:+.0f} % ({LABELS[red.at[v, 'strongest']]})"
+                     [f"{red.at[v, 'reduction_pct']:+.0f} % ({_label(red.at[v, 'strongest'])})"
                       if v in red.index and not math.isnan(red.at[v, "reduction_pct"]) else "-" for v in values])
         out.append(markdown(rows, [symbol] + [_g(v) for v in values]) + "\n")
     return "\n".join(out).rstrip()
@@ -120,7 +125,7 @@ def compute_table(profile: str = "paper", data_root=None) -> str:
     rows = [ex.run(n, profile, data_root=data_root, compute=False, progress=False)
             for n in ("baselines_default", "compute_single")]
     t = cp.formatted(cp.compute_table(*rows, pd.DataFrame(rec["values"]["execution"])))
-    t["method"] = t.method.map(LABELS)
+    t["method"] = t.method.map(_label)
     body = markdown(t.values.tolist(), list(t.columns))
     # Two machines can be behind one table: solve times are the shards' (computed once,
     # committed), execution times the record's (re-measured by whoever renders tab_compute).
@@ -137,7 +142,7 @@ def budget_table(path=None) -> str:
         return "_`benchmarks/sweep_budget.py` has not been run yet._"
     rec = json.loads(path.read_text())
     budget_s = rec["budget_hours"] * 3600 * rec["cores"]
-    rows = [[LABELS[r["method"]], r["finished"], r.get("grouped", 0), f"{r['measured_s']:.0f}",
+    rows = [[_label(r["method"]), r["finished"], r.get("grouped", 0), f"{r['measured_s']:.0f}",
              f"{r['mean_per_setting_s']:.0f}", f"{r['estimated_sweep_s'] / 3600:.2f}",
              f"{r['share_of_budget']:.0%}"] for r in rec["rows"]]
     total = rec["total_one_core_s"]
@@ -149,11 +154,11 @@ def budget_table(path=None) -> str:
     # The verdict is derived here so the prose never carries a copied total that goes stale.
     slow = sorted(rec["rows"], key=lambda r: r["estimated_sweep_s"])[-2:]
     slow_s = sum(r["estimated_sweep_s"] for r in slow)
-    extrapolated = [LABELS[r["method"]] for r in rec["rows"] if r["estimate"] != "measured"]
+    extrapolated = [_label(r["method"]) for r in rec["rows"] if r["estimate"] != "measured"]
     return (f"{body}\n\nWhole sweep: {total / 3600:.1f} core-hours, {total / rec['cores'] / 3600:.1f} h on "
             f"{rec['cores']} cores, against the {rec['budget_hours']:g}-hour target: "
             f"**{'met' if total <= budget_s else 'not met'}**. "
-            f"{' and '.join(LABELS[r['method']] for r in reversed(slow))}, the two slowest, take "
+            f"{' and '.join(_label(r['method']) for r in reversed(slow))}, the two slowest, take "
             f"{slow_s / 3600:.1f} core-hours ({slow_s / total:.0%}). "
             + (f"Extrapolated from finished settings: {', '.join(extrapolated)}." if extrapolated
                else "Every setting of every method is measured."))
@@ -175,7 +180,7 @@ def overhead_table(path=None) -> str:
     if not path.exists():
         return "_`benchmarks/bench_overhead.py` has not been run yet._"
     rec = json.loads(path.read_text())
-    rows = [[OVERHEAD_LABELS[r["method"]], r["batch"], f"{r['mean_batch']:.1f}", r["unit"],
+    rows = [[OVERHEAD__label(r["method"]), r["batch"], f"{r['mean_batch']:.1f}", r["unit"],
              f"{r['steady_ms_per_unit']:.3f}", f"{r['floor_ms_per_unit']:.3f}", f"{r['steady_floor_ratio']:.2f}",
              f"{r['ops_per_slot']:.0f}", f"{r['excess_us_per_op']:.1f}", f"{r['small_op_dispatch_us']:.1f}",
              f"{r['ops_per_slot_within_1_5x']:.0f}"] for r in rec["results"]]
@@ -191,7 +196,7 @@ def overhead_table(path=None) -> str:
                         f"({x['steady_slot_ms'] / x['mean_active_agents'] / x['floor_ms_per_agent_update']:.2f}x)"
                         for x in g["measured"])
         lines.append(
-            f"* **{OVERHEAD_LABELS[m]}**: one steady lockstep slot takes {pts}. Applied to the "
+            f"* **{OVERHEAD__label(m)}**: one steady lockstep slot takes {pts}. Applied to the "
             f"{len(g['groups'])} committed lockstep groups at their mean active agents: "
             f"**{g['model_floor_ratio']:.2f}x** the floor in all; "
             + (f"the groups of {'-'.join(str(n) for n in sorted({min(x['agents'] for x in big), max(x['agents'] for x in big)}))} agents "
@@ -215,24 +220,31 @@ def _hours(seconds: float) -> str:
     return f"{seconds / 3600:.1f} h"
 
 
-def schedule_summary(profile: str = "paper", data_root=None, cluster_path=None) -> str:
-    """The cost of the committed paper-profile shards beyond one machine (``schedule.report``
-    of the manifest: core-hours, critical path, units over 30 minutes, the simulated wall time
-    on 2/16/64 workers, what is not computed yet) and the real ``LocalCluster`` measurement
-    of ``benchmarks/bench_schedule.py`` against its simulation."""
-    from paper_artifact.runs import schedule
-    table = schedule.units(data_root, profile)
-    if not len(table):
+SCHEDULE = ROOT / "benchmarks" / "results" / "schedule.json"
+
+
+def schedule_summary(profile: str = "paper", path=None, cluster_path=None) -> str:
+    """The cost of the committed shards beyond one machine, from ``benchmarks/schedule.py``'s
+    record (core-hours, critical path, units over 30 minutes, the simulated wall time on
+    2/16/64 workers, what is not computed yet and its projection), and the real
+    ``LocalCluster`` measurement of ``benchmarks/bench_schedule.py`` against its simulation."""
+    path = Path(path) if path is not None else SCHEDULE
+    if not path.exists():
+        return "_`benchmarks/schedule.py` has not been run yet._"
+    rep = json.loads(path.read_text())
+    if rep.get("profile") != profile:
+        return f"_`{path.name}` is of the {rep.get('profile')} profile, not {profile}._"
+    if not rep["units"]:
         return f"_No finished shard of the {profile} profile yet._"
-    rep = schedule.report(table)
-    label = lambda m: UNIT_LABELS.get(m, LABELS.get(m, m))     # noqa: E731
+    label = lambda m: UNIT_LABELS.get(m, _label(m))     # noqa: E731
     crit, sims = rep["critical_path"], rep["simulated"]
     long = pd.DataFrame(rep["longer_than_split"])
     by_method = ", ".join(f"{label(m)} {n}" for m, n in long.method.value_counts().items()) if len(long) else ""
     decided = [w for w, s in sims.items() if math.isclose(s["lpt_seconds"], rep["critical_path_seconds"])]
-    missing = schedule.unmeasured(data_root, profile)
-    text = (f"The committed {profile}-profile shards (`python -m paper_artifact.runs.schedule --profile {profile}`, "
-            f"from the manifest's recorded wall times): {rep['shards']} shards in {rep['units']} units of work "
+    missing = rep["unmeasured_shards"]
+    text = (f"The committed {profile}-profile shards (`python benchmarks/schedule.py --profile {profile}`, "
+            f"from the manifest's recorded wall times; {rep['recorded_utc']}): {rep['shards']} shards in "
+            f"{rep['units']} units of work "
             f"(a DQN/DDPG group, or L4V blocks trained as one batch, is one unit), "
             f"**{rep['core_hours']:.1f} core-hours**. The critical path is the longest unit, {label(crit['method'])} "
             f"of `{crit['experiment']}` ({crit['settings']}), **{_hours(rep['critical_path_seconds'])}**; "
@@ -249,8 +261,7 @@ def schedule_summary(profile: str = "paper", data_root=None, cluster_path=None) 
                if all("one_experiment_at_a_time_seconds" in s for s in sims.values()) else "")
             + (f"{sum(missing.values())} shards of the {profile} profile are not computed yet ("
                + ", ".join(f"{e} {n}" for e, n in missing.items()) + "): their time is in none of these numbers. "
-               + _projection(table, schedule.projected(data_root, profile), sims)
-               if missing else f"Every shard of the {profile} profile is computed."))
+               + _projection(rep) if missing else f"Every shard of the {profile} profile is computed."))
     text += fast_projection()
     path = Path(cluster_path) if cluster_path is not None else ROOT / "benchmarks" / "results" / "bench_schedule.json"
     if not path.exists():
@@ -278,7 +289,7 @@ def fast_projection(path=None) -> str:
         return ""
     rec = json.loads(path.read_text())
     p, cal = rec["projection"], rec["calibration"]
-    label = LABELS.get(rec["method"], rec["method"])
+    label = _label(rec["method"])
     crit = p["critical_path"]
     speed = [c["speedup_vs_recorded"] for c in cal]
     ratio = [c["fast_seconds"] / c["model_on_fast_counts_seconds"] for c in cal]
@@ -293,33 +304,29 @@ def fast_projection(path=None) -> str:
             f"below their measured times, is scaled up by {max(ratio):.1f} for the others). With every other unit as "
             f"recorded, "
             f"the profile would be about **{p['core_hours']:.1f} core-hours**, its critical path "
-            f"{UNIT_LABELS.get(crit['method'], LABELS.get(crit['method'], crit['method']))} of `{crit['experiment']}` "
+            f"{UNIT_LABELS.get(crit['method'], _label(crit['method']))} of `{crit['experiment']}` "
             f"({crit['settings']}), {_hours(p['critical_path_seconds'])}, simulated at "
             + ", ".join(f"{_hours(s)} on {w} cores" for w, s in p["simulated"].items())
             + f". {rec['machine']}, load average {rec['load_average_before'][0]:.1f} -> "
             f"{rec['load_average_after'][0]:.1f}, commit {rec['git_commit'][:12]}, {rec['recorded_utc']}.")
 
 
-def _projection(table: pd.DataFrame, proj: pd.DataFrame, sims: dict) -> str:
-    """The sentence on the shards not computed yet: their projected core-hours by basis
-    (``schedule.projected``) and the whole profile's simulated wall time with them."""
-    from paper_artifact.runs import schedule
-    known = proj[proj.seconds.notna()]
-    units = known.drop_duplicates("unit").unit_seconds.tolist()
-    total = table.seconds.sum() + known.seconds.sum()
-    by_basis = known.groupby("basis", sort=False).seconds.agg(["size", "sum"])
+def _projection(rep: dict) -> str:
+    """The sentence on the shards not computed yet, from a schedule record's ``projected``:
+    their projected core-hours by basis and the whole profile's simulated wall time with them."""
+    p = rep["projected"]
     text = ("Projected as the median seconds per trial of the committed shards nearest in spec, times their "
-            "trials (`schedule.projected`; " + "; ".join(f"{int(r['size'])} from {b}, {r['sum'] / 3600:.1f} core-hours"
-                                                      for b, r in by_basis.iterrows())
-            + f"), they would add about {known.seconds.sum() / 3600:.1f} core-hours: the whole profile about "
-            f"**{total / 3600:.1f} core-hours**, simulated at "
-            + ", ".join(f"{_hours(schedule.simulate(table.seconds.tolist() + units, int(w)))} on {w} cores"
-                        for w in sims) + ". These are projections, not measurements.")
-    if schedule.PLAIN_BASIS in by_basis.index:
-        text += (f" Those from {schedule.PLAIN_BASIS} are likely low: an option that makes the missions longer (a "
+            "trials (`schedule.projected`; " + "; ".join(f"{r['shards']} from {r['basis']}, {r['core_hours']:.1f} "
+                                                      f"core-hours" for r in p["by_basis"])
+            + f"), they would add about {p['core_hours']:.1f} core-hours: the whole profile about "
+            f"**{p['profile_core_hours']:.1f} core-hours**, simulated at "
+            + ", ".join(f"{_hours(s)} on {w} cores" for w, s in p["simulated"].items())
+            + ". These are projections, not measurements.")
+    if any(r["basis"] == rep["plain_basis"] for r in p["by_basis"]):
+        text += (f" Those from {rep['plain_basis']} are likely low: an option that makes the missions longer (a "
                  "harsher fitness channel, no early stop) makes every simulated rollout longer.")
-    if len(known) < len(proj):
-        text += f" {len(proj) - len(known)} shards have no committed shard of their method to project from."
+    if p["without_basis"]:
+        text += f" {p['without_basis']} shards have no committed shard of their method to project from."
     return text
 
 
@@ -366,7 +373,7 @@ def pages_table(profile: str = "paper", data_root=None, executed=None) -> str:
 
 
 # what the tables read besides the shards: the benchmarks' result files and the execution record
-BENCHMARKS = ("sweep_budget.json", "bench_overhead.json", "bench_schedule.json")
+BENCHMARKS = ("sweep_budget.json", "bench_overhead.json", "bench_schedule.json", "schedule.json")
 TABLE_EXPERIMENTS = ("baselines_default", *SWEEP_TITLES, "compute_single")
 
 
@@ -397,6 +404,15 @@ def input_problems(profile: str = "paper", data_root=None, root=None) -> list[st
             out.append(f"benchmarks/results/{name}: missing (run benchmarks/{name[:-5]}.py)")
         except (ValueError, UnicodeDecodeError) as err:
             out.append(f"benchmarks/results/{name}: not valid JSON ({' '.join(str(err).split())[:80]})")
+    if profile == "paper" and (root / "benchmarks" / "results" / "schedule.json").exists():
+        try:
+            rec = json.loads((root / "benchmarks" / "results" / "schedule.json").read_text())
+        except (ValueError, UnicodeDecodeError):
+            rec = None                                   # said above
+        now = ex.inputs_digest(profile, data_root)
+        if rec is not None and any(rec.get(k) != v for k, v in now.items()):
+            out.append("benchmarks/results/schedule.json: made from other shards or experiments than these "
+                       "(run python benchmarks/schedule.py)")
     from paper_artifact.claims.records import read_record
     if read_record("execution", profile, data_root) is None:      # a damaged record raises
         out.append(f"data/{profile}/records/execution.json: missing (./run_all.sh --profile {profile} "
@@ -412,7 +428,7 @@ def input_problems(profile: str = "paper", data_root=None, root=None) -> list[st
 def blocks(profile: str = "paper", data_root=None) -> dict:
     return {"default": default_table(profile, data_root), "sweeps": sweep_tables(profile, data_root),
             "compute": compute_table(profile, data_root), "budget": budget_table(),
-            "overhead": overhead_table(), "schedule": schedule_summary(profile, data_root),
+            "overhead": overhead_table(), "schedule": schedule_summary(profile),
             "pages": pages_table(profile, data_root)}
 
 

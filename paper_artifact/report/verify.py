@@ -66,9 +66,9 @@ def select(exp: ex.Experiment, methods=None, values=None) -> ex.Experiment:
     """``exp`` restricted to ``methods`` and to ``values`` of its varied parameter
     (compared as numbers: ``"5"`` picks ``5.0``); a name or value not in it is an error."""
     if methods:
-        bad = [m for m in methods if m not in exp.methods]
+        bad = [m for m in methods if m not in exp.method_names]
         if bad:
-            raise ValueError(f"--method {' '.join(bad)}: not in {exp.name} (methods: {', '.join(exp.methods)})")
+            raise ValueError(f"--method {' '.join(bad)}: not in {exp.name} (methods: {', '.join(exp.method_names)})")
         exp = dataclasses.replace(exp, methods=tuple(methods))
     if values:
         if exp.param is None:

@@ -30,20 +30,19 @@ from paper_artifact.runs import provenance as _prov
 from paper_artifact.runs import runlog
 from paper_artifact.runs.cli import check_scheduler, check_workers
 from paper_artifact.files import (ROOT, atomic_write, canonical_json, check_writable, clean_stale, data_folder,
-                                  json_digest, lock_holder, try_lock)
+                                  json_digest, lock_holder, sha256_file, try_lock)
 # ``run`` looks up ``get_experiment``, ``groups`` and ``run_group`` here: tests replace them here
 from paper_artifact.runs.shard import (CHECKPOINT_SECONDS, FAST_ENV, GROUP, Shard, checkpoint_path, groups, run_group,
                                        run_shard, shards)
-from paper_artifact.runs.specs import (ALL_METHODS, EXPERIMENTS, POWER, POWER_METHODS, PROFILES, RELEASED_GA,
-                                       RELEASED_GA_SWEEPS, SWEEPS, Experiment, Profile, get_experiment,
-                                       get_profile)
+from paper_artifact.runs.specs import (EXPERIMENTS, POWER, PROFILES, RELEASED_GA, RELEASED_GA_SWEEPS, SWEEPS,
+                                       Experiment, Profile, get_experiment, get_profile)
 from paper_artifact.runs.deployment import deploys, TRAINED, training_shard
 
 __all__ = ["Profile", "PROFILES", "Experiment", "EXPERIMENTS", "Shard", "shards", "run", "run_many",
            "with_needs", "run_shard", "run_group", "groups", "GROUP", "missing_shards", "load_artifacts",
            "provenance", "record_measurements", "checkpoint_path", "check_run_args", "check_scheduler",
            "CHECKPOINT_SECONDS", "ROOT", "cpu_model", "get_profile", "get_experiment", "SWEEPS", "POWER",
-           "RELEASED_GA", "RELEASED_GA_SWEEPS", "ALL_METHODS", "POWER_METHODS", "pretrained"]
+           "RELEASED_GA", "RELEASED_GA_SWEEPS", "pretrained", "inputs_digest"]
 
 
 # ---------------------------------------------------------------------------
@@ -88,14 +87,25 @@ def missing_shards(exp: Experiment | str, profile: Profile | str, *, data_root=N
     return [s for s in shards(exp, profile) if _manifest.check(s, data_root) != "finished"]
 
 
+def inputs_digest(profile: Profile | str = "paper", data_root=None) -> dict:
+    """What a report of ``profile``'s committed shards is made from: the sha256 of its
+    manifest and a digest of every shard key the experiments expand to, so that a report
+    stored with them is found stale once a shard is added or an experiment changes."""
+    profile = get_profile(profile) if isinstance(profile, str) else profile
+    data_root = data_folder(data_root)
+    keys = sorted({s.key for exp in EXPERIMENTS.values() for s in shards(exp, profile)})
+    path = data_root / profile.name / "manifest.csv"
+    return {"manifest_sha256": sha256_file(path) if path.exists() else None, "shard_keys_digest": json_digest(keys)}
+
+
 def check_run_args(exp: Experiment, methods=None, workers=1, group=GROUP, scheduler=None) -> Experiment:
     """Validate ``run``'s arguments before any work; returns ``exp`` limited to ``methods``."""
     if methods is not None:
-        unknown = set(methods) - set(exp.methods)
+        unknown = set(methods) - set(exp.method_names)
         if unknown:
             raise ValueError(f"methods {sorted(unknown)} are not in experiment {exp.name!r}; "
-                             f"valid: {', '.join(exp.methods)}")
-        exp = dataclasses.replace(exp, methods=tuple(m for m in exp.methods if m in methods))
+                             f"valid: {', '.join(exp.method_names)}")
+        exp = dataclasses.replace(exp, methods=tuple(m for m in exp.method_names if m in methods))
     if scheduler is None:               # local processes: as many as this machine holds
         check_workers(workers)
     elif isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:

@@ -85,7 +85,7 @@ class Shard:
 
 def shards(exp: Experiment, profile: Profile | str) -> list[Shard]:
     profile = get_profile(profile) if isinstance(profile, str) else profile
-    for m in exp.methods:
+    for m in exp.method_names:
         _methods.get(m)                                     # unknown method: fail before any work
     if isinstance(exp.trials_factor, bool) or not isinstance(exp.trials_factor, int) or exp.trials_factor < 1:
         raise ValueError(f"trials_factor must be a positive integer, got {exp.trials_factor!r}")
@@ -98,12 +98,12 @@ def shards(exp: Experiment, profile: Profile | str) -> list[Shard]:
     fast = fast_enabled() or profile.fast
     out = []
     for arm, arm_options in arms.items():
-        for m in [m for m in exp.methods if not exp.arms_only_named or m in arm_options]:
+        for m in [m for m in exp.method_names if not exp.arms_only_named or m in arm_options]:
             fast_budget = _methods.get(m).fast_budget if fast else None
             for value, world in exp.settings(profile.name):
                 for first in range(0, n, block):
                     options = {**exp.options.get(m, {}), **arm_options.get(m, {})}
-                    budget = {**profile.budgets.get(m, {}), **exp.budgets.get(profile.name, {}).get(m, {})}
+                    budget = {**profile.budget_of(m), **exp.budgets.get(profile.name, {}).get(m, {})}
                     if fast_budget is not None:
                         budget.update(fast_budget(options, optional=not fast_enabled()))
                     out.append(Shard(exp.name, profile.name, m, exp.param, value, world, exp.seed, first,

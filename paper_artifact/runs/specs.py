@@ -15,7 +15,7 @@ from paper_artifact import methods as _methods
 from paper_artifact.world.model import WorldConfig
 
 __all__ = ["Profile", "PROFILES", "get_profile", "Experiment", "EXPERIMENTS", "get_experiment", "SWEEPS", "POWER",
-           "RELEASED_GA", "RELEASED_GA_SWEEPS", "ALL_METHODS", "POWER_METHODS"]
+           "RELEASED_GA", "RELEASED_GA_SWEEPS"]
 
 
 def _check_count(what: str, value) -> None:
@@ -27,7 +27,9 @@ def _check_count(what: str, value) -> None:
 class Profile:
     name: str
     trials: int                                     # trials per setting
-    budgets: dict = field(default_factory=dict)     # method -> budget overrides
+    # method -> budget overrides; None: each registered method's own ``budgets`` of this
+    # profile, read when used (``budget_of``), so a method registered later has its budget
+    budgets: dict | None = None
     # Methods with an opt-in fast path (``Method.fast_budget``: L4V) take it wherever this
     # machine can run it.  Only for profiles whose shards are never committed: the fast path
     # rounds otherwise, and the paper's committed shards are the default path's.
@@ -35,6 +37,14 @@ class Profile:
 
     def __post_init__(self):
         _check_count(f"Profile {self.name!r}: trials", self.trials)
+
+    def method_budgets(self) -> dict:
+        """``{method: budget overrides}`` of this profile."""
+        return dict(self.budgets) if self.budgets is not None else _methods.budgets_of(self.name)
+
+    def budget_of(self, method: str) -> dict:
+        """The budget overrides of ``method`` in this profile (``{}``: the paper's budget)."""
+        return dict(self.method_budgets().get(method, {}))
 
 
 # Budgets left out mean the method's own defaults, which are the paper's.  The quick budgets
@@ -54,8 +64,8 @@ class Profile:
 # updates is where L4V starts to learn: its median mission on the first 3 default layouts is
 # 139 slots there, 66 at 30 and 45 at 80; at 15 and fewer it stays at the 500-slot horizon.
 PROFILES = {
-    "smoke": Profile("smoke", trials=3, budgets=_methods.budgets_of("smoke")),
-    "quick": Profile("quick", trials=3, budgets=_methods.budgets_of("quick"), fast=True),
+    "smoke": Profile("smoke", trials=3),
+    "quick": Profile("quick", trials=3, fast=True),
     "paper": Profile("paper", trials=10, budgets={}),
 }
 
@@ -69,10 +79,13 @@ def get_profile(name: str) -> Profile:
 @dataclass(frozen=True)
 class Experiment:
     """``methods`` on ``world`` (overrides of the default ``WorldConfig``), with ``param``
-    set to each of ``values`` in turn (``param=None``: the base world only)."""
+    set to each of ``values`` in turn (``param=None``: the base world only).  ``methods``
+    is a tuple of method names or the name of a selection of ``methods.names`` ("all",
+    "fast", ...), read from the registry when used (``method_names``), so a method
+    registered later is in it."""
 
     name: str
-    methods: tuple
+    methods: tuple | str
     param: str | None = None
     values: tuple = ()
     world: dict = field(default_factory=dict)
@@ -103,6 +116,14 @@ class Experiment:
         if self.block is not None:
             _check_count(f"Experiment {self.name!r}: block", self.block)
         _check_count(f"Experiment {self.name!r}: trials_factor", self.trials_factor)
+        if isinstance(self.methods, str) and self.methods not in _methods.SELECTIONS:
+            raise ValueError(f"Experiment {self.name!r}: methods {self.methods!r} is no selection; "
+                             f"valid: {', '.join(_methods.SELECTIONS)}, or a tuple of method names")
+
+    @property
+    def method_names(self) -> tuple[str, ...]:
+        """The names of the methods this experiment runs."""
+        return _methods.names(self.methods) if isinstance(self.methods, str) else tuple(self.methods)
 
     def values_in(self, profile: str | None = None) -> tuple:
         """The values ``profile`` runs, in the order of ``values``: those ``profile_values``
@@ -121,34 +142,30 @@ class Experiment:
         return [(v, base.replace(**{self.param: v})) for v in self.values_in(profile)]
 
 
-# read from the method registry when used, so a registered method is in every experiment
-ALL_METHODS = _methods.selection("all")
-POWER_METHODS = _methods.selection("fast")      # minutes per setting, not hours
-
 EXPERIMENTS = {
     "l4v_default": Experiment("l4v_default", methods=("l4v",)),
     # every method on the same 10 default-configuration layouts
-    "baselines_default": Experiment("baselines_default", methods=ALL_METHODS),
+    "baselines_default": Experiment("baselines_default", methods="all"),
     # The broad sweeps (Figs. area/noise and density/gain): one parameter varied at a time
     # around the default.  Values are written with the field's own type (10.0, not 10) so
     # the default setting's shard key is the same in every sweep and it is computed once.
-    "sweep_area": Experiment("sweep_area", methods=ALL_METHODS, param="area_size",
+    "sweep_area": Experiment("sweep_area", methods="all", param="area_size",
                              values=(5.0, 10.0, 15.0, 20.0, 25.0)),
-    "sweep_noise": Experiment("sweep_noise", methods=ALL_METHODS, param="sigma2",
+    "sweep_noise": Experiment("sweep_noise", methods="all", param="sigma2",
                               values=(0.05, 0.1, 0.15, 0.2, 0.25)),
-    "sweep_density": Experiment("sweep_density", methods=ALL_METHODS, param="num_users",
+    "sweep_density": Experiment("sweep_density", methods="all", param="num_users",
                                 values=(2, 4, 6, 8, 10)),
-    "sweep_gain": Experiment("sweep_gain", methods=ALL_METHODS, param="eta",
+    "sweep_gain": Experiment("sweep_gain", methods="all", param="eta",
                              values=(0.5, 1.0, 1.5, 2.0, 2.5)),
     # The compute table's "single scenario alone" solve times: every method on the first
     # default layout by itself (the batch-of-10 times come from baselines_default).
-    "compute_single": Experiment("compute_single", methods=ALL_METHODS, trials=1),
+    "compute_single": Experiment("compute_single", methods="all", trials=1),
     # More power where it is cheap: at the default and both ends of each sweep, 40 further
     # paired layouts (trials 10-49) for the methods that take minutes, not hours.  Shards are
     # blocks of the profile's trials, so the first block of each is the broad sweep's own
     # shard (same key) and only the new layouts are computed.  The claims keep their
     # paper-protocol (10-layout) verdicts; these say whether they would stand with more data.
-    **{f"power_{name}": Experiment(f"power_{name}", methods=POWER_METHODS, param=param,
+    **{f"power_{name}": Experiment(f"power_{name}", methods="fast", param=param,   # minutes a setting
                                    values=values, trials_factor=5)
        for name, param, values in (("area", "area_size", (5.0, 10.0, 25.0)),
                                    ("noise", "sigma2", (0.05, 0.25)),

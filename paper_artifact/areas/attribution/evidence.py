@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from paper_artifact import methods as _methods
 from paper_artifact.areas.sweeps import claims as area_sweeps, results as sweeps
 from paper_artifact.areas.attribution import attribution
 from paper_artifact.claims import stats
@@ -107,10 +108,12 @@ def lowest(strongest: pd.Series, each: pd.DataFrame) -> str:
     return "not lowest, within noise"
 
 
-def setting_stats(table: pd.DataFrame, against=sweeps.COMPARATORS) -> pd.DataFrame:
-    """Per setting of a sweep table: L4V against the strongest of ``against`` present
+def setting_stats(table: pd.DataFrame, against=None) -> pd.DataFrame:
+    """Per setting of a sweep table: L4V against the strongest of ``against`` (None: the
+    paper's comparators) present
     (reduction, interval, counts, p, verdict), the reading of "L4V lowest" there, and which
     of ``against`` have no row yet."""
+    against = _methods.names("comparators") if against is None else against
     if not len(table) or "l4v" not in set(table.method):
         return pd.DataFrame()
     c = stats.comparisons(common_layouts(table, ("l4v", *against)), against=against)
@@ -138,15 +141,15 @@ def x3_difference(readings: dict) -> dict:
     difference (L4V minus each other paper comparator, in slots) excludes 0 for every one of them."""
     decided, failing, ties, missing, where = 0, [], 0, [], []
     for name, (table, absent) in readings["released"].items():
-        missing += sorted({f"{s.method} {s.setting}" for s in absent if s.method in sweeps.PAPER_METHODS})
+        missing += sorted({f"{s.method} {s.setting}" for s in absent if s.method in _methods.names("paper")})
         if not len(table) or "l4v" not in set(table.method):
             continue
-        t = common_layouts(table, ("l4v", *sweeps.COMPARATORS))
+        t = common_layouts(table, ("l4v", *_methods.names("comparators")))
         for value, g in t.groupby("value", sort=True):
             wide = g.pivot_table(index="scenario", columns="method", values="completion_slots", aggfunc="first")
-            if any(m not in wide for m in sweeps.COMPARATORS):
+            if any(m not in wide for m in _methods.names("comparators")):
                 continue        # judged only with every comparator, as the ratio reading is
-            d = [stats.paired_difference(wide["l4v"], wide[m]) for m in sweeps.COMPARATORS]
+            d = [stats.paired_difference(wide["l4v"], wide[m]) for m in _methods.names("comparators")]
             if not all(x["ci_high"] < 0 or x["ci_low"] > 0 for x in d):
                 ties += 1
                 continue
@@ -154,7 +157,7 @@ def x3_difference(readings: dict) -> dict:
             label = f"{sweeps.SWEEP_PARAM[name]}={value:g}"
             where.append(label)
             if not all(x["ci_high"] < 0 for x in d):
-                failing.append(label + ": " + ", ".join(m.upper() for m, x in zip(sweeps.COMPARATORS, d)
+                failing.append(label + ": " + ", ".join(m.upper() for m, x in zip(_methods.names("comparators"), d)
                                                         if x["ci_low"] > 0) + " lower")
     value = {"holds": decided - len(failing), "of": decided, "ties": ties, "failing": failing, "decided": where}
     text = (f"L4V lowest at {value['holds']} of the {decided} settings decided beyond noise by the paired median "
@@ -169,7 +172,7 @@ def x3(readings: dict) -> dict:
     interval excludes 0).  ``holds`` of ``of`` such settings, and the settings that are ties."""
     decided, failing, ties, missing = 0, [], 0, []
     for name, (table, absent) in readings["released"].items():
-        missing += sorted({f"{s.method} {s.setting}" for s in absent if s.method in sweeps.PAPER_METHODS})
+        missing += sorted({f"{s.method} {s.setting}" for s in absent if s.method in _methods.names("paper")})
         st = setting_stats(table)
         for r in st.itertuples() if len(st) else ():
             if r.missing:   # judged only with every comparator: one more may turn it into a tie
@@ -198,7 +201,7 @@ def same_setting(data: dict) -> pd.DataFrame:
         if not len(a) or not len(b):
             continue
         a, b = a[a.value == 0.5], b[b.value == 0.2]
-        for m in [m for m in sweeps.PAPER_METHODS + sweeps.EXTRA_METHODS if m in set(a.method) & set(b.method)]:
+        for m in [m for m in _methods.names("paper") + _methods.names("extra") if m in set(a.method) & set(b.method)]:
             if reading == "released GA" and m != "ga":
                 continue
             x = a[a.method == m].set_index("scenario").sort_index()
@@ -219,9 +222,9 @@ ATTRIBUTION_IN_SWEEP = {"default": ("sweep_density", 4, "35 % (X2's target; S9: 
 _COLS = ["method", "value", "scenario", "completion_slots"]
 # repaired_table's readings: name -> (the reading its tables come from, the comparators, label);
 # the last is what the released code itself contains (it has no MPC)
-REPAIRED_READINGS = {"here": ("here", sweeps.COMPARATORS, READINGS["here"]),
-                     "released": ("released", sweeps.COMPARATORS, READINGS["released"]),
-                     "released, no MPC": ("released", tuple(m for m in sweeps.COMPARATORS if m != "mpc"),
+REPAIRED_READINGS = {"here": ("here", _methods.names("comparators"), READINGS["here"]),
+                     "released": ("released", _methods.names("comparators"), READINGS["released"]),
+                     "released, no MPC": ("released", tuple(m for m in _methods.names("comparators") if m != "mpc"),
                                           "against the released code's comparators (no MPC)")}
 
 
@@ -287,7 +290,7 @@ def paper_reduction_released(released: pd.DataFrame | None, param: str, value: f
     if released is None:
         return None
     r = released[(released.param == param) & np.isclose(released.value, value)].set_index("method")
-    others = [m for m in sweeps.COMPARATORS if m in r.index]
+    others = [m for m in _methods.names("comparators") if m in r.index]
     if "l4v" not in r.index or not others:
         return None
     return float(100 * (1 - r.at["l4v", "completion_median"] / r.loc[others, "completion_median"].min()))

@@ -14,7 +14,7 @@ import pandas as pd
 
 from paper_artifact.areas.fig_stress.claims import FLEET, NOFLY, PANEL_CLAIM, ZEROSHOT
 from paper_artifact.areas import plots
-from paper_artifact.areas.plots import METHOD_COLORS, METHOD_LABELS, METHOD_MARKERS, plain_log_axis
+from paper_artifact.areas.plots import method_color, method_label, method_marker, plain_log_axis
 from paper_artifact.areas.fig_stress.stress import (HORIZON, PAPER, PAPER_CONDITIONS, beta_panel, panel,
                                                     seed_intervals)
 from paper_artifact.areas.fig_stress.structural import NOMINAL_AREA, fleet_summary, nofly_summary
@@ -282,9 +282,9 @@ def figure_extra(deploy25: pd.DataFrame, planners: pd.DataFrame):
         if not len(s):
             continue
         x = np.arange(len(s)) + (k - (len(rows) - 1) / 2) * width
-        ax.bar(x, s["median"], width, color=METHOD_COLORS[m], alpha=0.8,
-               label=f"{METHOD_LABELS[m]} ({s.seeds.iloc[0]} seeds)")
-        ax.plot(x, s["median"], METHOD_MARKERS[m], color="k", ms=3, ls="none")
+        ax.bar(x, s["median"], width, color=method_color(m), alpha=0.8,
+               label=f"{method_label(m)} ({s.seeds.iloc[0]} seeds)")
+        ax.plot(x, s["median"], method_marker(m), color="k", ms=3, ls="none")
         for xi, (_, r) in zip(x, s.iterrows()):
             ax.text(xi, r["median"], f"{r['success %']:.0f}", ha="center", va="bottom", fontsize=6)
     ax.set_xticks(range(3), PAPER_CONDITIONS["mismatch"])

@@ -12,7 +12,7 @@ import pandas as pd
 from paper_artifact.claims.bands import NearEach
 from paper_artifact.claims.registry import Claim, register
 from paper_artifact.claims.judge import measured
-from paper_artifact.areas.sweeps.results import COMPARATORS, PAPER_METHODS
+from paper_artifact import methods as _methods
 
 __all__ = ["CLAIMS", "FIG5_ORDER", "v1_instance", "largest_gap_instance", "mission_lengths", "per_layout",
            "shared_instance"]
@@ -41,13 +41,15 @@ def largest_gap_instance(table: pd.DataFrame) -> int:
     comparator's slots minus L4V's; lowest trial index on ties): the supplement's second
     instance, which by construction is the most favourable one."""
     piv = per_layout(table)
-    others = [m for m in COMPARATORS if m in piv.columns]
+    others = [m for m in _methods.names("comparators") if m in piv.columns]
     gap = piv[others].min(axis=1) - piv["l4v"]
     return int(gap.index[gap == gap.max()].min())
 
 
-def mission_lengths(table: pd.DataFrame, trial: int, methods=PAPER_METHODS) -> dict:
-    """``{method: completion slots}`` on layout ``trial`` (methods with a result)."""
+def mission_lengths(table: pd.DataFrame, trial: int, methods=None) -> dict:
+    """``{method: completion slots}`` on layout ``trial`` (of ``methods``, None: the paper's;
+    those with a result)."""
+    methods = _methods.names("paper") if methods is None else methods
     piv = per_layout(table)
     return {m: float(piv.at[trial, m]) for m in methods if m in piv.columns and trial in piv.index}
 
@@ -58,7 +60,7 @@ def shared_instance(table: pd.DataFrame) -> dict:
     trial = v1_instance(table)
     v = mission_lengths(table, trial, FIG5_ORDER)
     text = ", ".join(f"{m.upper()} {x:.0f}" + (" (cap)" if x >= 500 else "") for m, x in v.items())
-    return measured(v, f"layout {trial}: {text} slots", [m for m in PAPER_METHODS if m not in v])
+    return measured(v, f"layout {trial}: {text} slots", [m for m in _methods.names("paper") if m not in v])
 
 
 def _v1(inputs) -> dict:

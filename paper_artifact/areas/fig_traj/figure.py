@@ -14,11 +14,15 @@ import pandas as pd
 
 from paper_artifact.areas import plots
 from paper_artifact.areas.fig_traj.claims import FIG5_ORDER, per_layout
-from paper_artifact.areas.sweeps.results import COMPARATORS, EXTRA_METHODS
+from paper_artifact import methods as _methods
 
-__all__ = ["METHODS", "path_label", "draw_instance", "figure", "small_multiples"]
+__all__ = ["drawn_methods", "path_label", "draw_instance", "figure", "small_multiples"]
 
-METHODS = FIG5_ORDER + EXTRA_METHODS
+
+def drawn_methods() -> tuple[str, ...]:
+    """The methods a trajectory panel draws, in legend order: the paper's (Sec. VI-I's
+    order), then those run here only."""
+    return FIG5_ORDER + _methods.names("extra")
 
 
 def path_label(method: str, slots: float, horizon: int, distance: float | None = None,
@@ -26,13 +30,13 @@ def path_label(method: str, slots: float, horizon: int, distance: float | None =
     """Legend text: the method, its mission length (the cap said as such), the paper's
     stated length if given and, if given, the distance flown (a method that hovers at the
     start has no visible path)."""
-    lab = plots.METHOD_LABELS[method]
+    lab = plots.method_label(method)
     lab += f": {slots:.0f} slots (cap)" if slots >= horizon else f": {slots:.0f} slots"
     if paper is not None:
         lab += f" (paper {paper:.0f})"
     if distance is not None:
         lab += f", flies {distance:.1f}"
-    return lab + (" [not in the paper]" if method in EXTRA_METHODS else "")
+    return lab + (" [not in the paper]" if method in _methods.names("extra") else "")
 
 
 def _arrows(ax, path: np.ndarray, color, at=(0.2, 0.5, 0.8)):
@@ -49,14 +53,16 @@ def _arrows(ax, path: np.ndarray, color, at=(0.2, 0.5, 0.8)):
 
 
 def draw_instance(ax, trial: int, table: pd.DataFrame, artifacts: dict, scenarios, world, *,
-                  methods=METHODS, arrows: bool = True, demand_text: bool = True, scale: float = 40.0,
+                  methods=None, arrows: bool = True, demand_text: bool = True, scale: float = 40.0,
                   paper: dict | None = None):
     """Every ``methods`` path on layout ``trial``: users sized by demand, start and end
     marked, direction arrows; returns ``{method: completion slots}`` of what was drawn.
     ``paper``: the paper's stated length per method, named in each path's label.
 
     ``table``: the ``baselines_default`` rows; ``artifacts``: ``experiments.load_artifacts``
-    of the same experiment; ``scenarios``: its layouts (row ``trial`` is the layout)."""
+    of the same experiment; ``scenarios``: its layouts (row ``trial`` is the layout);
+    ``methods``: None, ``drawn_methods()``."""
+    methods = drawn_methods() if methods is None else methods
     piv = per_layout(table)
     drawn = [m for m in methods if m in piv.columns and (m, None) in artifacts]
     users, demand = scenarios.users[trial], scenarios.demand[trial]
@@ -64,15 +70,15 @@ def draw_instance(ax, trial: int, table: pd.DataFrame, artifacts: dict, scenario
     for k, m in enumerate(drawn):       # the legend in the paper's order; L4V drawn on top (zorder)
         T = int(piv.at[trial, m])
         pos = artifacts[(m, None)]["trajectories"]["positions"][trial].numpy()
-        extra = m in EXTRA_METHODS
+        extra = m in _methods.names("extra")
         flown = float(np.linalg.norm(np.diff(pos[:T + 1], axis=0), axis=1).sum())
-        plots.draw_mission(ax, users, demand, pos, T, world.area_size, color=plots.METHOD_COLORS[m],
+        plots.draw_mission(ax, users, demand, pos, T, world.area_size, color=plots.method_color(m),
                            label=path_label(m, T, world.horizon, flown, (paper or {}).get(m)), scale=scale,
                            users_too=k == 0,
                            ls="--" if extra else "-", lw=1.0 if extra else 1.5, zorder=4 if m == "l4v" else 2,
-                           end_marker=plots.METHOD_MARKERS[m], end_ms=6.0 if scale >= 20 else 4.0)
+                           end_marker=plots.method_marker(m), end_ms=6.0 if scale >= 20 else 4.0)
         if arrows:
-            _arrows(ax, pos[:T + 1], plots.METHOD_COLORS[m])
+            _arrows(ax, pos[:T + 1], plots.method_color(m))
         lengths[m] = T
     start = scenarios.start[trial].numpy()
     ax.plot(*start, marker="s", ms=10 if scale >= 20 else 6, mfc="none", mec="black", mew=1.2, zorder=7, ls="none",
@@ -116,12 +122,12 @@ def small_multiples(table: pd.DataFrame, artifacts: dict, scenarios, world, *, h
     side = plots.TEXT / ncol
     fig, axes = plt.subplots(nrow, ncol, figsize=(plots.TEXT, side * nrow + 0.8), squeeze=False,
                              layout="constrained", sharex=True, sharey=True)
-    others = [m for m in COMPARATORS if m in piv.columns]
+    others = [m for m in _methods.names("comparators") if m in piv.columns]
     for k, (ax, trial) in enumerate(zip(axes.flat, trials)):
         draw_instance(ax, trial, table, artifacts, scenarios, world, arrows=False, demand_text=False, scale=8.0)
         best = piv.loc[trial, others].idxmin()
         ax.set_title(f"#{trial}{' *' if trial in highlight else ''}: L4V {piv.at[trial, 'l4v']:.0f},\n"
-                     f"best {plots.METHOD_LABELS[best]} {piv.at[trial, best]:.0f}", fontsize=6.5,
+                     f"best {plots.method_label(best)} {piv.at[trial, best]:.0f}", fontsize=6.5,
                      fontweight="bold" if trial in highlight else "normal")
         ax.tick_params(labelsize=6)
         _units(ax, x=k // ncol == nrow - 1, y=k % ncol == 0)
@@ -129,10 +135,10 @@ def small_multiples(table: pd.DataFrame, artifacts: dict, scenarios, world, *, h
         ax.yaxis.label.set_size(6.5)
     for ax in list(axes.flat)[len(trials):]:
         ax.axis("off")
-    handles = [plt.Line2D([], [], color=plots.METHOD_COLORS[m], ls="--" if m in EXTRA_METHODS else "-",
-                          marker=plots.METHOD_MARKERS[m], ms=4,
-                          label=plots.METHOD_LABELS[m] + (" (not in the paper)" if m in EXTRA_METHODS else ""))
-               for m in METHODS if m in piv.columns]
+    handles = [plt.Line2D([], [], color=plots.method_color(m), ls="--" if m in _methods.names("extra") else "-",
+                          marker=plots.method_marker(m), ms=4,
+                          label=plots.method_label(m) + (" (not in the paper)" if m in _methods.names("extra") else ""))
+               for m in drawn_methods() if m in piv.columns]
     handles.append(plt.Line2D([], [], marker="s", mfc="none", mec="black", ls="none", label="start (a path ends at its marker)"))
     fig.legend(handles=handles, loc="outside lower center", ncol=min(5, len(handles)), fontsize=6.5)
     fig.suptitle("Companion to Fig. 5: every default layout (slots)", fontsize=7.5)

@@ -14,7 +14,8 @@ from paper_artifact.runs import experiments as ex
 from paper_artifact.claims.bands import AllWithin, Holds, Percent, Points, Ratio
 from paper_artifact.claims.registry import Claim, register
 from paper_artifact.claims.judge import measured
-from paper_artifact.areas.sweeps.results import (PAPER_METHODS, SWEEP_PARAM, measure_claims, reduction,
+from paper_artifact import methods as _methods
+from paper_artifact.areas.sweeps.results import (SWEEP_PARAM, measure_claims, reduction,
                                                  summarize)
 
 __all__ = ["CLAIMS", "LOWEST", "REDUCTION", "SWEEP_OF", "NO_GA", "RATE", "HEADLINE", "measure_on",
@@ -33,7 +34,7 @@ def largest_reduction(results: dict) -> dict:
         if absent is None:
             missing.append(f"{name} (not loaded)")
             continue
-        missing += sorted({f"{s.method} {s.setting}" for s in absent if s.method in PAPER_METHODS})
+        missing += sorted({f"{s.method} {s.setting}" for s in absent if s.method in _methods.names("paper")})
         if len(table):
             r = reduction(summarize(table)).dropna(subset=["reduction_pct"])
             rows += [{"param": SWEEP_PARAM[name], **rec} for rec in r.to_dict("records")]

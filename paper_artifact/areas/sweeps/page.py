@@ -45,7 +45,7 @@ def plot_sweep(ax_rate, ax_time, summary: pd.DataFrame, param: str, released: pd
     for m in [m for m in (methods or _methods.names()) if m in set(summary.method)]:
         d = summary[summary.method == m].sort_values("value")
         st = plots.method_style(m)
-        ls = "--" if m in sweeps.EXTRA_METHODS else "-"
+        ls = "--" if m in _methods.names("extra") else "-"
         for ax, k in ((ax_rate, "rate"), (ax_time, "completion")):
             ax.plot(d.value, d[f"{k}_median"], ls=ls, ms=3.5, **st)
             ax.fill_between(d.value, d[f"{k}_q25"], d[f"{k}_q75"], color=st["color"], alpha=0.12, lw=0)
@@ -104,7 +104,7 @@ def plot_agreement(ax, name: str, table: pd.DataFrame) -> str:
     st["label"] = "L4V vs strongest paper comparator"
     ax.plot(red.value, red.reduction_pct, **st)
     for v, r, who in zip(red.value, red.reduction_pct, red.strongest):
-        ax.annotate(plots.METHOD_LABELS[who], (v, r), textcoords="offset points", xytext=(0, 4),
+        ax.annotate(plots.method_label(who), (v, r), textcoords="offset points", xytext=(0, 4),
                     ha="center", fontsize=6, color="0.25")
     measured = sweeps.measure_claims(name, table, ex.get_experiment(name).values)["reduction"]
     verdict = judged(claim, measured)
@@ -157,7 +157,7 @@ def figure_claims(results: dict, profile: str):
 
 
 def _symbol(name: str) -> str:
-    return notebook.LABELS[sweeps.SWEEP_PARAM[name]]
+    return notebook.WORDS[sweeps.SWEEP_PARAM[name]]
 
 
 def show_medians(results: dict) -> None:
@@ -167,10 +167,10 @@ def show_medians(results: dict) -> None:
             continue
         for metric, what in (("completion", "completion time (slots)"), ("rate", "average collection rate")):
             t = sweeps.median_table(table, metric)
-            t.index = t.index.map(plots.METHOD_LABELS)
+            t.index = t.index.map(plots.method_label)
             t.columns = [f"{_symbol(name)} = {v:g}" for v in t.columns]
             notebook.table(t.rename_axis("method"), index=True,
-                           caption=f"{notebook.LABELS[name]}: {what}, median [IQR]")
+                           caption=f"{notebook.WORDS[name]}: {what}, median [IQR]")
 
 
 def show_reductions(results: dict) -> None:
@@ -183,7 +183,7 @@ def show_reductions(results: dict) -> None:
                        labels={"value": _symbol(name), "strongest": "strongest comparator",
                                "strongest_median": "its median (slots)", "l4v_median": "L4V median (slots)",
                                "reduction_pct": "L4V reduction"},
-                       caption=notebook.LABELS[name])
+                       caption=notebook.WORDS[name])
 
 
 def show_extra(extra: pd.DataFrame) -> None:
@@ -196,14 +196,14 @@ def show_extra(extra: pd.DataFrame) -> None:
                        labels={"value": _symbol(name), "median": "its median (slots)",
                                "l4v_median": "L4V median (slots)", "l4v_reduction_pct": "L4V reduction",
                                "l4v_lower": "L4V faster"},
-                       caption=notebook.LABELS[name])
+                       caption=notebook.WORDS[name])
 
 
 def show_title(title: str, names) -> None:
     """The page's heading: what it shows and its sweeps' values (the template is rendered
     once per figure, so its own first cell cannot say which)."""
     from IPython.display import Markdown, display
-    values = "; ".join(f"{notebook.LABELS[name]}: {', '.join(f'{v:g}' for v in ex.get_experiment(name).values)}"
+    values = "; ".join(f"{notebook.WORDS[name]}: {', '.join(f'{v:g}' for v in ex.get_experiment(name).values)}"
                        for name in names)
     display(Markdown(f"## Broad sweeps: {title}\n\n{values}"))
 

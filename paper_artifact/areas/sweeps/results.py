@@ -6,7 +6,8 @@ method sees the same 10 paired layouts per setting.  Everything here works from 
 tidy per-trial tables of ``experiments.run``, so a figure or a claim verdict is always a
 function of committed result rows.
 
-Claims about "the strongest comparator" use the paper's comparators (``COMPARATORS``);
+Claims about "the strongest comparator" use the paper's comparators (``methods.names("comparators")``,
+read when used, so a registered comparator is among them);
 TSP and SCA are not in the paper, and how L4V stands against them is reported separately
 (``extra_evidence``).  A claim measured on an incomplete sweep (a method or a setting has
 no finished shard) is marked ``complete: False`` with what is missing, and its value is
@@ -23,15 +24,11 @@ from paper_artifact import methods as _methods
 from paper_artifact.claims.judge import measured
 from paper_artifact.files import ROOT
 
-__all__ = ["PAPER_METHODS", "COMPARATORS", "EXTRA_METHODS", "SWEEP_PARAM", "PARAM_LABELS",
+__all__ = ["SWEEP_PARAM", "PARAM_LABELS",
            "summarize", "pivot", "reduction", "lowest_everywhere", "monotone", "same_ordering",
            "measure_claims", "extra_evidence", "released_summary", "reference_dir",
            "load", "median_table", "extra_table"]
 
-# from the method registry, read when used (a registered method is in them)
-PAPER_METHODS = _methods.selection("paper")
-COMPARATORS = _methods.selection("comparators")
-EXTRA_METHODS = _methods.selection("extra")
 SWEEP_PARAM = {"sweep_area": "area_size", "sweep_noise": "sigma2", "sweep_density": "num_users",
                "sweep_gain": "eta"}
 PARAM_LABELS = {"area_size": "service-area side $L$", "sigma2": r"noise power $\sigma^2$",
@@ -74,9 +71,11 @@ def _key(v) -> str:
     return f"{v:g}"
 
 
-def reduction(summary: pd.DataFrame, against=COMPARATORS, method: str = "l4v") -> pd.DataFrame:
-    """Per setting: the strongest of ``against`` (lowest median completion time), its
-    median, ``method``'s median, and the reduction ``100 (1 - method / strongest)`` in %."""
+def reduction(summary: pd.DataFrame, against=None, method: str = "l4v") -> pd.DataFrame:
+    """Per setting: the strongest of ``against`` (lowest median completion time; None: the
+    paper's comparators), its median, ``method``'s median, and the reduction
+    ``100 (1 - method / strongest)`` in %."""
+    against = _methods.names("comparators") if against is None else against
     piv = pivot(summary)
     others = [m for m in against if m in piv.columns]
     if method not in piv.columns or not others:
@@ -89,9 +88,11 @@ def reduction(summary: pd.DataFrame, against=COMPARATORS, method: str = "l4v") -
                          "reduction_pct": (100 * (1 - piv[method] / best_med)).values})
 
 
-def lowest_everywhere(summary: pd.DataFrame, method: str = "l4v", others=COMPARATORS) -> dict:
+def lowest_everywhere(summary: pd.DataFrame, method: str = "l4v", others=None) -> dict:
     """Does ``method`` have a strictly lower median completion time than every one of
-    ``others`` at each setting?  ``holds`` of ``of`` settings, and where it fails."""
+    ``others`` (None: the paper's comparators) at each setting?  ``holds`` of ``of``
+    settings, and where it fails."""
+    others = _methods.names("comparators") if others is None else others
     piv = pivot(summary)
     others = [m for m in others if m in piv.columns]
     if not others or method not in piv:
@@ -106,10 +107,12 @@ def lowest_everywhere(summary: pd.DataFrame, method: str = "l4v", others=COMPARA
                         for v in ok.index[~ok.values]]}
 
 
-def monotone(summary: pd.DataFrame, metric: str, increasing: bool, methods=PAPER_METHODS) -> dict:
+def monotone(summary: pd.DataFrame, metric: str, increasing: bool, methods=None) -> dict:
     """Strict monotonicity of each method's median ``metric`` between every pair of
-    neighbouring settings (the pre-registered reading of "rises"/"decreases").  Ties
+    neighbouring settings (of ``methods``, None: the paper's; the pre-registered reading of
+    "rises"/"decreases").  Ties
     count as failures: the paper's wording claims a change at every step."""
+    methods = _methods.names("paper") if methods is None else methods
     piv = pivot(summary, metric)
     pairs, failing = 0, []
     for m in [m for m in methods if m in piv.columns]:
@@ -121,9 +124,10 @@ def monotone(summary: pd.DataFrame, metric: str, increasing: bool, methods=PAPER
     return {"holds": pairs - len(failing), "of": pairs, "failing": failing}
 
 
-def same_ordering(summary: pd.DataFrame, methods=PAPER_METHODS) -> dict:
-    """At each setting, is the ranking of methods by median collection rate (high to
-    low) the same as by median completion time (low to high)?"""
+def same_ordering(summary: pd.DataFrame, methods=None) -> dict:
+    """At each setting, is the ranking of methods (None: the paper's) by median collection
+    rate (high to low) the same as by median completion time (low to high)?"""
+    methods = _methods.names("paper") if methods is None else methods
     t, r = pivot(summary), pivot(summary, "rate_median")
     ms = [m for m in methods if m in t.columns]
     failing = []
@@ -158,7 +162,7 @@ def measure_claims(sweep: str, table: pd.DataFrame, values) -> dict:
     ``values``: the sweep's settings (to detect absent shards)."""
     s = summarize(table)
     values = list(values)
-    missing = _missing(s, values, PAPER_METHODS)
+    missing = _missing(s, values, _methods.names("paper"))
     red = reduction(s).set_index("value")
 
     def red_at(vs):
@@ -219,7 +223,7 @@ def extra_evidence(table: pd.DataFrame) -> pd.DataFrame:
     s = summarize(table)
     piv = pivot(s)
     rows = []
-    for m in [m for m in EXTRA_METHODS if m in piv.columns]:
+    for m in [m for m in _methods.names("extra") if m in piv.columns]:
         if "l4v" not in piv.columns:
             break
         for v in piv.index:

@@ -26,7 +26,7 @@ def default_execution(table: pd.DataFrame) -> dict:
     if "l4v" not in t.index or math.isnan(t.at["l4v", "exec_single_s"]):
         return measured({}, "L4V execution not timed", ["l4v exec (alone)"])
     s = float(t.at["l4v", "exec_single_s"])
-    paper = compute.PAPER_TIMES["l4v"][1]
+    paper = compute.paper_times()["l4v"][1]
     return measured({"l4v exec": s}, f"{s * 1e3:.3g} ms ({s / paper:.2g}x paper), a median-length mission "
                                      f"({t.at['l4v', 'median_slots']:.0f} slots) alone")
 

@@ -33,7 +33,7 @@ from paper_artifact import methods as _methods
 from paper_artifact.files import data_folder
 from paper_artifact.world.model import Scenarios, WorldConfig, closed_loop_rollout, sample_scenarios
 
-__all__ = ["executor", "time_execution", "execution_table", "repeats_of", "REPEATS", "recorded_execution", "PAPER_TIMES",
+__all__ = ["executor", "time_execution", "execution_table", "repeats_of", "REPEATS", "recorded_execution", "paper_times",
            "compute_table", "formatted", "measure_claims"]
 
 
@@ -172,9 +172,10 @@ def write_execution_record(execution: pd.DataFrame, profile: str, *, repeats: in
 # the compute table and its claims (what tab_compute.ipynb shows)
 # ---------------------------------------------------------------------------
 
-# The paper's compute table (seconds per scenario; its own GPU machine): solve, execution,
-# from each method's description (``paper_times``).
-PAPER_TIMES = _methods.Attribute("paper_times")
+def paper_times() -> dict:
+    """The paper's compute table, ``{method: (solve, execution)}`` seconds per scenario on its
+    own GPU machine, from each registered method's description (``paper_times``)."""
+    return _methods.attribute("paper_times")
 
 
 def _solve(rows: pd.DataFrame) -> pd.Series:
@@ -197,7 +198,7 @@ def compute_table(default: pd.DataFrame, single: pd.DataFrame, execution: pd.Dat
     for m in _methods.names():
         if m not in batch.index and m not in solo.index:
             continue
-        paper_solve, paper_exec = PAPER_TIMES.get(m, (None, None))
+        paper_solve, paper_exec = paper_times().get(m, (None, None))
         get = (lambda c: float(ex_.at[m, c]) if m in ex_.index else math.nan)
         rows.append({"method": m, "median_slots": get("median_slots"),
                      "solve_single_s": float(solo.get(m, math.nan)), "solve_batch_s": float(batch.get(m, math.nan)),
@@ -251,7 +252,7 @@ def measure_claims(table: pd.DataFrame, *, repeats: int) -> dict:
     for what, keys in (("l4v", ("l4v solve", "l4v exec")),
                        ("baselines", ("ga solve", "dqn solve", "dqn exec", "a2c solve", "a2c exec", "ddpg solve",
                                      "ddpg exec", "mpc solve"))):
-        paper = {f"{m} {w}": PAPER_TIMES[m][0 if w == "solve" else 1] for m, w in (k.split(" ") for k in keys)}
+        paper = {f"{m} {w}": paper_times()[m][0 if w == "solve" else 1] for m, w in (k.split(" ") for k in keys)}
         value, missing = measured(keys)
         out[what] = {"value": value, "summary": text(value, paper), "complete": not missing, "missing": missing}
     l4v_exec, ratios, missing = val("l4v", "exec_single_s"), {}, []

@@ -1,7 +1,13 @@
 """The measured cost of a profile beyond one machine: core-hours, the critical path, and a
 list-schedule simulation of the measured shard times on W workers.
 
-    python -m paper_artifact.runs.schedule --profile paper [--workers 2 16 64] [--source manifest|runlog]
+    python benchmarks/schedule.py [--profile paper] [--workers 2 16 64] [--source manifest|runlog]
+                                  [--out benchmarks/results/schedule.json]
+
+It writes its report to ``--out`` (``benchmarks/results/schedule.json`` by default), with the
+digests of the manifest and of the profile's shard keys it was made from: the README's
+schedule block is generated from that record (``report.tables.schedule_summary``), and the
+tables' input check calls it stale once the committed shards or the experiments change.
 
 A *unit* is what one worker computes in one go: a shard, or a group of DQN/DDPG shards
 trained together (``experiments.groups``).  Its seconds are measured ones: the manifest's
@@ -36,18 +42,23 @@ import heapq
 import json
 import math
 import sys
+import time
 from pathlib import Path
 
 import pandas as pd
 
-from paper_artifact.runs import experiments as _exp
-from paper_artifact.runs import manifest as _manifest
-from paper_artifact import methods as _methods
-from paper_artifact.runs import runlog
-from paper_artifact.files import atomic_write, data_folder
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from paper_artifact import methods as _methods  # noqa: E402
+from paper_artifact.files import ROOT, data_folder, write_json  # noqa: E402
+from paper_artifact.runs import experiments as _exp  # noqa: E402
+from paper_artifact.runs import manifest as _manifest  # noqa: E402
+from paper_artifact.runs import runlog  # noqa: E402
 
 __all__ = ["SPLIT_SECONDS", "BASES", "PLAIN_BASIS", "simulate", "units", "units_from_runlog", "unmeasured",
-           "projected", "report", "main"]
+           "projected", "report", "record", "main"]
+
+OUT = ROOT / "benchmarks" / "results" / "schedule.json"
 
 SPLIT_SECONDS = 1800.0
 WORKERS = (2, 16, 64)
@@ -224,14 +235,38 @@ def report(table: pd.DataFrame, workers=WORKERS, split_seconds: float = SPLIT_SE
                                    for r in long.to_dict("records")])
 
 
+def record(data_root: Path | str | None = None, profile: str = "paper", workers=WORKERS) -> dict:
+    """The whole report of a profile from its manifest: ``report`` of its units, the shards
+    not computed yet (``unmeasured_shards``) and, when there are any, their projection
+    (``projected``: shards, core-hours and median basis counts per basis, and the whole
+    profile's simulated wall time with the projected units added), plus ``inputs_digest``."""
+    root = data_folder(data_root)
+    table = units(root, profile)
+    rep = report(table, workers)
+    rep.update(profile=profile, recorded_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+               plain_basis=PLAIN_BASIS, unmeasured_shards=unmeasured(root, profile),
+               **_exp.inputs_digest(profile, root))
+    if rep["unmeasured_shards"]:
+        proj = projected(root, profile)
+        known = proj[proj.seconds.notna()]
+        extra = known.drop_duplicates("unit").unit_seconds.tolist()
+        rep["projected"] = dict(
+            by_basis=[dict(basis=b, shards=int(len(g)), core_hours=float(g.seconds.sum() / 3600))
+                      for b, g in known.groupby("basis", sort=False)],
+            core_hours=float(known.seconds.sum() / 3600), without_basis=int(len(proj) - len(known)),
+            profile_core_hours=float((table.seconds.sum() + known.seconds.sum()) / 3600),
+            simulated={str(w): simulate(table.seconds.tolist() + extra, w) for w in workers})
+    return rep
+
+
 def main(argv=None) -> int:
     from paper_artifact.runs.cli import Parser, positive_int
-    ap = Parser(prog="python -m paper_artifact.runs.schedule", description=__doc__.splitlines()[0])
+    ap = Parser(prog="python benchmarks/schedule.py", description=__doc__.splitlines()[0])
     ap.add_argument("--profile", default="paper", choices=list(_exp.PROFILES))
     ap.add_argument("--data-root", default=None, help="the data folder (default: the repository's data/)")
     ap.add_argument("--source", default="manifest", choices=("manifest", "runlog"))
     ap.add_argument("--workers", nargs="+", type=positive_int, default=list(WORKERS))
-    ap.add_argument("--json", default=None, help="also write the report here")
+    ap.add_argument("--out", default=str(OUT), help="where the report is written (JSON)")
     args = ap.parse_args(argv)
     root = data_folder(args.data_root or None)
     if not root.is_dir():
@@ -241,11 +276,14 @@ def main(argv=None) -> int:
         ap.error(f"no data for the {args.profile} profile: {source} does not exist (--source {args.source}; "
                  f"compute some: ./run_all.sh --profile {args.profile})")
     try:
-        table = units(root, args.profile) if args.source == "manifest" else units_from_runlog(source)
-        rep = report(table, args.workers)
+        if args.source == "manifest":
+            rep = record(root, args.profile, args.workers)
+        else:
+            rep = report(units_from_runlog(source), args.workers)
+            rep.update(profile=args.profile, source="runlog",
+                       recorded_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
     except (ValueError, KeyError, OSError) as err:     # a damaged manifest or run log
         ap.exit(1, f"{ap.prog}: error: {source}: {' '.join(str(err).split())}\n")
-    rep["unmeasured_shards"] = unmeasured(root, args.profile)
     print(f"{rep['shards']} measured shards in {rep['units']} units: {rep['core_hours']:.1f} core-hours; "
           f"critical path {rep['critical_path_seconds'] / 3600:.2f} h ({rep['critical_path']}); longest "
           f"group as it ran {rep['longest_unit_as_run_seconds'] / 3600:.2f} h")
@@ -255,17 +293,15 @@ def main(argv=None) -> int:
     print(f"units over {SPLIT_SECONDS / 60:.0f} min on one core: {len(rep['longer_than_split'])}")
     for r in rep["longer_than_split"]:
         print(f"  {r['seconds'] / 3600:5.2f} h  {r['method']:5} {r['experiment']:18} {r['settings']}")
-    if rep["unmeasured_shards"]:
+    if rep.get("unmeasured_shards"):
         print(f"not measured (no finished shard): {sum(rep['unmeasured_shards'].values())} shards, "
               f"{json.dumps(rep['unmeasured_shards'])}")
-        proj = projected(root, args.profile)
-        rep["projected_unmeasured"] = {b: dict(shards=len(g), core_hours=g.seconds.sum() / 3600)
-                                       for b, g in proj.groupby("basis")}
-        print(f"  projected from measured shards (not a measurement): {proj.seconds.sum() / 3600:.1f} core-hours")
-        for b, r in rep["projected_unmeasured"].items():
-            print(f"    {r['shards']:4} shards {r['core_hours']:6.2f} core-hours  basis: {b}")
-    if args.json:
-        atomic_write(Path(args.json), lambda tmp: Path(tmp).write_text(json.dumps(rep, indent=1, default=str)))
+        p = rep["projected"]
+        print(f"  projected from measured shards (not a measurement): {p['core_hours']:.1f} core-hours")
+        for r in p["by_basis"]:
+            print(f"    {r['shards']:4} shards {r['core_hours']:6.2f} core-hours  basis: {r['basis']}")
+    rep.update(**_exp.provenance())
+    print(f"wrote {write_json(args.out, rep)}")
     return 0
 
 
