@@ -180,7 +180,7 @@ def overhead_table(path=None) -> str:
     if not path.exists():
         return "_`benchmarks/bench_overhead.py` has not been run yet._"
     rec = json.loads(path.read_text())
-    rows = [[OVERHEAD__label(r["method"]), r["batch"], f"{r['mean_batch']:.1f}", r["unit"],
+    rows = [[OVERHEAD_LABELS[r["method"]], r["batch"], f"{r['mean_batch']:.1f}", r["unit"],
              f"{r['steady_ms_per_unit']:.3f}", f"{r['floor_ms_per_unit']:.3f}", f"{r['steady_floor_ratio']:.2f}",
              f"{r['ops_per_slot']:.0f}", f"{r['excess_us_per_op']:.1f}", f"{r['small_op_dispatch_us']:.1f}",
              f"{r['ops_per_slot_within_1_5x']:.0f}"] for r in rec["results"]]
@@ -196,7 +196,7 @@ def overhead_table(path=None) -> str:
                         f"({x['steady_slot_ms'] / x['mean_active_agents'] / x['floor_ms_per_agent_update']:.2f}x)"
                         for x in g["measured"])
         lines.append(
-            f"* **{OVERHEAD__label(m)}**: one steady lockstep slot takes {pts}. Applied to the "
+            f"* **{OVERHEAD_LABELS[m]}**: one steady lockstep slot takes {pts}. Applied to the "
             f"{len(g['groups'])} committed lockstep groups at their mean active agents: "
             f"**{g['model_floor_ratio']:.2f}x** the floor in all; "
             + (f"the groups of {'-'.join(str(n) for n in sorted({min(x['agents'] for x in big), max(x['agents'] for x in big)}))} agents "

@@ -52,15 +52,18 @@ class Profile:
 # optimised.  smoke is a plumbing check sized for CI: it also shortens L4V's training rollouts
 # to 100 slots (``train_slots``; evaluation keeps the 500-slot horizon), as the smoke budgets
 # of its structural variants do.  quick: every panel of every page from scratch in at most 10
-# minutes on 2 cores with --workers 2: 7 min 41 s and 8 min 36 s measured end to end in two
-# fresh clones (set-up excluded; load average at most 1.1 before and after): 5 min 9 s and 6
-# min 1 s for its 214 shards (587 and 688 core-seconds), 2 min 32 s and 2 min 35 s for the
-# pages and reports.  3 trials per setting (the experiments' own quick counts too), the
+# minutes on 2 cores with --workers 2.  Measured end to end in fresh clones on one 2-core AMD
+# EPYC, one after the other (set-up excluded): 5 min 49 s with L4V's fast path (``fast``; its
+# kernel built into an empty cache in the run), 214 shards in 3 min 20 s; 7 min 54 s on L4V's
+# default path, shards 5 min 37 s; the pages and reports about 2 min 20 s either way.
+# 3 trials per setting (the experiments' own quick counts too), the
 # attribution study at its default setting only (``Experiment.profile_values``), execution
 # timed on 3 rollouts (``compute.REPEATS``), and the budgets in the methods' files: L4V and its
 # variants 20 updates, the zero-shot policy 32 pretraining layouts, GA 30 generations, DQN and
-# DDPG 2 episodes, A2C 10, MPC 3 inner steps, SCA 3 iterations.  L4V's trainings are most of it
-# (about 10 CPU-seconds each, whatever the number of trials: its scenarios run in lockstep).  20
+# DDPG 2 episodes, A2C 10, MPC 3 inner steps, SCA 3 iterations.  On L4V's default path its
+# trainings are most of it (about 10 CPU-seconds each, whatever the number of trials: its
+# scenarios run in lockstep); on the fast path about 0.1 s (l4v_default's 3 trials: 7.5 s
+# against 0.1 s, the same medians).  20
 # updates is where L4V starts to learn: its median mission on the first 3 default layouts is
 # 139 slots there, 66 at 30 and 45 at 80; at 15 and fewer it stays at the 500-slot horizon.
 PROFILES = {
