@@ -59,7 +59,7 @@ def registered():
 
 
 def test_a_ninth_method_is_in_the_sweep_the_compute_table_and_the_report(registered, tmp_path):
-    assert methods.names()[-1] == "straight" and "straight" in ex.get_experiment("sweep_area").methods
+    assert methods.names()[-1] == "straight" and "straight" in ex.get_experiment("sweep_area").method_names
     assert "straight" in methods.names("extra") and "straight" not in methods.names("comparators")
 
     area = ex.run("sweep_area", "smoke", data_root=tmp_path, methods=["straight"], progress=False)

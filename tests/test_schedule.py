@@ -294,11 +294,14 @@ def test_projected_borrows_the_nearest_measured_spec(tmp_path):
         assert (p.loc[key, "basis"], p.loc[key, "seconds"]) == (basis, pytest.approx(seconds))
     sca = p[p.method == "sca"]
     assert len(sca) and (sca.basis == "none").all() and sca.seconds.isna().all()
-    text = report._projection(pd.DataFrame({"seconds": [100.0, 1000.0]}), p.reset_index(), {"2": None})
+    rec = schedule.record(tmp_path, "paper")
+    assert rec["projected"]["without_basis"] == int((p.basis == "none").sum()) >= len(sca)
+    text = report._projection(rec)
     assert f"{int((p.basis == BASIS[0]).sum())} from {BASIS[0]}" in text
     assert "have no committed shard of their method" in text and "projections, not measurements" in text
-    plain_basis = p.reset_index().assign(basis=schedule.PLAIN_BASIS)
-    assert "are likely low" in report._projection(pd.DataFrame({"seconds": [1.0]}), plain_basis, {"2": None})
+    assert "are likely low" not in text
+    rec["projected"]["by_basis"][0]["basis"] = schedule.PLAIN_BASIS
+    assert "are likely low" in report._projection(rec)
 
 
 BASIS = [b for b, _ in schedule.BASES]
