@@ -85,9 +85,9 @@ def _rows(name: str, scratch: Path, fast: bool) -> pd.DataFrame:
     finally:
         os.environ.pop(FAST_ENV, None)
     t = t[t.method == METHOD].copy()
-    t["value"] = t["value"].astype(str)
-    if "arm" in t:
-        t["arm"] = t["arm"].fillna("")
+    for k in ("arm", "value"):         # a base world has no value, an experiment without arms no arm
+        if k in t:
+            t[k] = [("" if pd.isna(v) else str(v)) for v in t[k]]
     return t
 
 
