@@ -10,7 +10,8 @@ default (nothing committed changes).
     (``shard.FAST_ENV``: the option is in the shard's key, so they are new shards beside the
     committed ones), its deployments of the trained policies included, one experiment after
     another on one worker, with the kernels pinned as ``run_all.sh`` pins them.  Wall seconds
-    per experiment, and the shards' recorded seconds against the committed L4V shards'.
+    per experiment, and the fast shards' recorded core-hours against the committed L4V
+    shards' (each shard once).
 (b) Per experiment, arm and setting: the committed and the fast shards' median completion slots
     and their paired per-layout difference (every rollout paired with its own), with how many
     layouts are equal and the Wilcoxon signed-rank p-value (``scipy.stats.wilcoxon``).
@@ -106,11 +107,19 @@ def paired(scratch: Path) -> list[dict]:
                             fast_median=float(g.completion_slots_fast.median()),
                             paired_median_difference=float(d.median()), equal=int((d == 0).sum()),
                             committed_successes=int(g.success_committed.sum()), fast_successes=int(g.success_fast.sum()),
-                            wilcoxon_p=float(stats.wilcoxon(d).pvalue) if (d != 0).any() else 1.0,
-                            committed_shard_seconds=float(g.drop_duplicates("shard_key_committed")
-                                                          .shard_wall_seconds_committed.sum()),
-                            fast_shard_seconds=float(g.drop_duplicates("shard_key_fast").shard_wall_seconds_fast.sum())))
+                            wilcoxon_p=float(stats.wilcoxon(d).pvalue) if (d != 0).any() else 1.0))
     return out
+
+
+def core_hours(scratch: Path) -> dict:
+    """The recorded core-hours of the committed L4V shards and of the fast ones (the scratch
+    manifest's new entries), each shard counted once however many experiments read it."""
+    committed = manifest.entries(ROOT / "data", PROFILE)
+    new = {f: e for f, e in manifest.entries(scratch, PROFILE).items() if f not in committed}
+    hours = lambda es: sum(float(e["wall_seconds"]) for e in es if e["method"] == METHOD) / 3600   # noqa: E731
+    return dict(committed_core_hours=hours(committed.values()), fast_core_hours=hours(new.values()),
+                fast_shards=sum(e["method"] == METHOD for e in new.values()),
+                committed_shards=sum(e["method"] == METHOD for e in committed.values()))
 
 
 def judged(scratch: Path, fast: bool) -> dict:
@@ -150,14 +159,13 @@ def main(argv=None) -> int:
         t = time.perf_counter()
         runs = regenerate(scratch)
         wall = time.perf_counter() - t
-        pairs = paired(scratch)
+        pairs, hours = paired(scratch), core_hours(scratch)
         before, after = judged(scratch, False), judged(scratch, True)
     moved = moves(before, after)
     tally = {k: pd.Series([c["verdict"] for c in d.values()]).value_counts().to_dict()
              for k, d in (("committed", before), ("fast", after))}
     payload = dict(method=METHOD, profile=PROFILE, experiments=runs, regeneration_wall_seconds=wall,
-                   committed_shard_core_hours=sum(p["committed_shard_seconds"] for p in pairs) / 3600,
-                   fast_shard_core_hours=sum(p["fast_shard_seconds"] for p in pairs) / 3600,
+                   **hours,
                    paired=pairs, verdicts=tally, moved=moved, pinned=PINNED,
                    load_average_before=load_before, load_average_after=list(os.getloadavg()),
                    recorded_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **E.provenance())
