@@ -77,14 +77,14 @@ def default_table(profile: str = "paper", data_root=None) -> str:
         order = {sweeps.SWEEP_PARAM[n]: i for i, n in enumerate(ex.SWEEPS)}
         at_default = at_default.assign(order=at_default.param.map(order)).sort_values("order")
         rel = at_default.groupby("method", sort=False).completion_median.agg(list).to_dict()
-    rows = []
+    rows, paper = [], _methods.names("paper")
     for m in [m for m in _methods.names() if m in s.index]:
         r = s.loc[m]
         runs = rel.get(m)
         rows.append([_label(m), f"{_g(r.completion_median)} ({_g(r.completion_q25)}-{_g(r.completion_q75)})",
                      f"{round(r.success * r.n)}/{r.n}",
                      " / ".join(_g(v) for v in runs) if runs else
-                     ("(not released)" if m in _methods.names("paper") else "(not in the paper)")])
+                     ("(not released)" if m in paper else "(not in the paper)")])
     return markdown(rows, ["method", "median (IQR)", "success",
                            "released medians of the default setting (its area / noise / density / gain sweep runs)"])
 

@@ -140,16 +140,17 @@ def x3_difference(readings: dict) -> dict:
     "L4V lowest" at every setting where the 95 % bootstrap interval of the paired median
     difference (L4V minus each other paper comparator, in slots) excludes 0 for every one of them."""
     decided, failing, ties, missing, where = 0, [], 0, [], []
+    paper, comparators = _methods.names("paper"), _methods.names("comparators")
     for name, (table, absent) in readings["released"].items():
-        missing += sorted({f"{s.method} {s.setting}" for s in absent if s.method in _methods.names("paper")})
+        missing += sorted({f"{s.method} {s.setting}" for s in absent if s.method in paper})
         if not len(table) or "l4v" not in set(table.method):
             continue
-        t = common_layouts(table, ("l4v", *_methods.names("comparators")))
+        t = common_layouts(table, ("l4v", *comparators))
         for value, g in t.groupby("value", sort=True):
             wide = g.pivot_table(index="scenario", columns="method", values="completion_slots", aggfunc="first")
-            if any(m not in wide for m in _methods.names("comparators")):
+            if any(m not in wide for m in comparators):
                 continue        # judged only with every comparator, as the ratio reading is
-            d = [stats.paired_difference(wide["l4v"], wide[m]) for m in _methods.names("comparators")]
+            d = [stats.paired_difference(wide["l4v"], wide[m]) for m in comparators]
             if not all(x["ci_high"] < 0 or x["ci_low"] > 0 for x in d):
                 ties += 1
                 continue
@@ -157,7 +158,7 @@ def x3_difference(readings: dict) -> dict:
             label = f"{sweeps.SWEEP_PARAM[name]}={value:g}"
             where.append(label)
             if not all(x["ci_high"] < 0 for x in d):
-                failing.append(label + ": " + ", ".join(m.upper() for m, x in zip(_methods.names("comparators"), d)
+                failing.append(label + ": " + ", ".join(m.upper() for m, x in zip(comparators, d)
                                                         if x["ci_low"] > 0) + " lower")
     value = {"holds": decided - len(failing), "of": decided, "ties": ties, "failing": failing, "decided": where}
     text = (f"L4V lowest at {value['holds']} of the {decided} settings decided beyond noise by the paired median "
@@ -171,8 +172,9 @@ def x3(readings: dict) -> dict:
     setting where L4V's paired difference to every paper comparator is beyond noise (each
     interval excludes 0).  ``holds`` of ``of`` such settings, and the settings that are ties."""
     decided, failing, ties, missing = 0, [], 0, []
+    paper = _methods.names("paper")
     for name, (table, absent) in readings["released"].items():
-        missing += sorted({f"{s.method} {s.setting}" for s in absent if s.method in _methods.names("paper")})
+        missing += sorted({f"{s.method} {s.setting}" for s in absent if s.method in paper})
         st = setting_stats(table)
         for r in st.itertuples() if len(st) else ():
             if r.missing:   # judged only with every comparator: one more may turn it into a tie
@@ -220,12 +222,12 @@ ATTRIBUTION_IN_SWEEP = {"default": ("sweep_density", 4, "35 % (X2's target; S9: 
                         "eta=0.5": ("sweep_gain", 0.5, "64 % (S13)"),
                         "L=25": ("sweep_area", 25.0, "65 % (S2)")}
 _COLS = ["method", "value", "scenario", "completion_slots"]
-# repaired_table's readings: name -> (the reading its tables come from, the comparators, label);
-# the last is what the released code itself contains (it has no MPC)
-REPAIRED_READINGS = {"here": ("here", _methods.names("comparators"), READINGS["here"]),
-                     "released": ("released", _methods.names("comparators"), READINGS["released"]),
-                     "released, no MPC": ("released", tuple(m for m in _methods.names("comparators") if m != "mpc"),
-                                          "against the released code's comparators (no MPC)")}
+# repaired_table's readings: name -> (the reading its tables come from, the comparators left
+# out of the paper's (read from the registry when used), label); the last is what the released
+# code itself contains (it has no MPC)
+REPAIRED_READINGS = {"here": ("here", (), READINGS["here"]),
+                     "released": ("released", (), READINGS["released"]),
+                     "released, no MPC": ("released", ("mpc",), "against the released code's comparators (no MPC)")}
 
 
 def repaired_table(data: dict, readings: dict) -> pd.DataFrame:
@@ -246,7 +248,8 @@ def repaired_table(data: dict, readings: dict) -> pd.DataFrame:
             raise ValueError(f"attribution setting {setting!r} is not {sweep} at {value:g} (world or seed "
                              "differ): its layouts are not the sweep's, so no paired comparison")
         arms = attr[attr.value == setting] if len(attr) else attr
-        for reading, (source, against, _) in REPAIRED_READINGS.items():
+        for reading, (source, left_out, _) in REPAIRED_READINGS.items():
+            against = tuple(m for m in _methods.names("comparators") if m not in left_out)
             table = readings[source][sweep][0]
             if not len(table):
                 continue

@@ -66,11 +66,11 @@ def draw_instance(ax, trial: int, table: pd.DataFrame, artifacts: dict, scenario
     piv = per_layout(table)
     drawn = [m for m in methods if m in piv.columns and (m, None) in artifacts]
     users, demand = scenarios.users[trial], scenarios.demand[trial]
-    lengths = {}
+    lengths, extras = {}, _methods.names("extra")
     for k, m in enumerate(drawn):       # the legend in the paper's order; L4V drawn on top (zorder)
         T = int(piv.at[trial, m])
         pos = artifacts[(m, None)]["trajectories"]["positions"][trial].numpy()
-        extra = m in _methods.names("extra")
+        extra = m in extras
         flown = float(np.linalg.norm(np.diff(pos[:T + 1], axis=0), axis=1).sum())
         plots.draw_mission(ax, users, demand, pos, T, world.area_size, color=plots.method_color(m),
                            label=path_label(m, T, world.horizon, flown, (paper or {}).get(m)), scale=scale,
@@ -135,9 +135,10 @@ def small_multiples(table: pd.DataFrame, artifacts: dict, scenarios, world, *, h
         ax.yaxis.label.set_size(6.5)
     for ax in list(axes.flat)[len(trials):]:
         ax.axis("off")
-    handles = [plt.Line2D([], [], color=plots.method_color(m), ls="--" if m in _methods.names("extra") else "-",
+    extras = _methods.names("extra")
+    handles = [plt.Line2D([], [], color=plots.method_color(m), ls="--" if m in extras else "-",
                           marker=plots.method_marker(m), ms=4,
-                          label=plots.method_label(m) + (" (not in the paper)" if m in _methods.names("extra") else ""))
+                          label=plots.method_label(m) + (" (not in the paper)" if m in extras else ""))
                for m in drawn_methods() if m in piv.columns]
     handles.append(plt.Line2D([], [], marker="s", mfc="none", mec="black", ls="none", label="start (a path ends at its marker)"))
     fig.legend(handles=handles, loc="outside lower center", ncol=min(5, len(handles)), fontsize=6.5)

@@ -28,13 +28,13 @@ def largest_reduction(results: dict) -> dict:
     """H1 ("up to 65 %") from the four broad sweeps, ``{sweep: (table, missing shards)}``:
     the largest reduction of L4V's median against the strongest paper comparator over every
     setting of every sweep."""
-    rows, missing = [], []
+    rows, missing, paper = [], [], _methods.names("paper")
     for name in SWEEP_PARAM:
         table, absent = results.get(name, (pd.DataFrame(), None))
         if absent is None:
             missing.append(f"{name} (not loaded)")
             continue
-        missing += sorted({f"{s.method} {s.setting}" for s in absent if s.method in _methods.names("paper")})
+        missing += sorted({f"{s.method} {s.setting}" for s in absent if s.method in paper})
         if len(table):
             r = reduction(summarize(table)).dropna(subset=["reduction_pct"])
             rows += [{"param": SWEEP_PARAM[name], **rec} for rec in r.to_dict("records")]

@@ -41,11 +41,11 @@ def plot_sweep(ax_rate, ax_time, summary: pd.DataFrame, param: str, released: pd
     medians with inter-quartile bands (each method its colour and marker), the certified
     lower bound as its own band, the ``cap`` (the horizon: a failed mission counts as
     ``cap`` slots) as a line, and the released medians as the method's marker, hollow."""
-    top = cap or 0
+    top, extra = cap or 0, _methods.names("extra")
     for m in [m for m in (methods or _methods.names()) if m in set(summary.method)]:
         d = summary[summary.method == m].sort_values("value")
         st = plots.method_style(m)
-        ls = "--" if m in _methods.names("extra") else "-"
+        ls = "--" if m in extra else "-"
         for ax, k in ((ax_rate, "rate"), (ax_time, "completion")):
             ax.plot(d.value, d[f"{k}_median"], ls=ls, ms=3.5, **st)
             ax.fill_between(d.value, d[f"{k}_q25"], d[f"{k}_q75"], color=st["color"], alpha=0.12, lw=0)
