@@ -95,19 +95,19 @@ def shards(exp: Experiment, profile: Profile | str) -> list[Shard]:
     n = n or profile.trials * exp.trials_factor
     block = exp.block or min(n, profile.trials)
     arms = exp.arms or {"": {}}
-    fast = fast_enabled() or profile.fast
+    asked = fast_enabled()
     out = []
     for arm, arm_options in arms.items():
         for m in [m for m in exp.method_names if not exp.arms_only_named or m in arm_options]:
-            fast_budget = _methods.get(m).fast_budget if fast else None
+            options = {**exp.options.get(m, {}), **arm_options.get(m, {})}
+            budget = {**profile.budget_of(m), **exp.budgets.get(profile.name, {}).get(m, {})}
+            fast_budget = _methods.get(m).fast_budget
+            if fast_budget is not None and (asked or profile.fast):
+                budget.update(fast_budget(options, optional=not asked))
             for value, world in exp.settings(profile.name):
                 for first in range(0, n, block):
-                    options = {**exp.options.get(m, {}), **arm_options.get(m, {})}
-                    budget = {**profile.budget_of(m), **exp.budgets.get(profile.name, {}).get(m, {})}
-                    if fast_budget is not None:
-                        budget.update(fast_budget(options, optional=not fast_enabled()))
                     out.append(Shard(exp.name, profile.name, m, exp.param, value, world, exp.seed, first,
-                                     min(block, n - first), budget, options, arm))
+                                     min(block, n - first), dict(budget), dict(options), arm))
     return out
 
 
