@@ -101,14 +101,9 @@ def train(mlp: BatchedMLP, opt: MaskedAdam, rollout_loss, cfg, B: int, progress:
         idx = active.nonzero().squeeze(1)
         # Only still-training scenarios are rolled out, on their own rows of the weights.
         if step is not None:    # rollout, gradient, clipping and the Adam step of every finite row, in one call
-            ran = [p.detach()[idx] for p in opt.params] if select == "best" else []
+            ran = [p.detach()[idx] for p in opt.params] if select == "best" else []    # before the step
             L, executed, finite = step(idx, e)
-            if select == "best":
-                _keep_best(best, best_key, best_at, ran, idx, L, executed, finite, e)
-            if not bool(finite.all()):    # diverged: stopped, with its last finite weights (not stepped)
-                diverged_at[idx[~finite]] = e
-                active[idx[~finite]] = False
-                idx, L, executed = idx[finite], L[finite], executed[finite]
+            grads = None
         else:
             Ws = [W.detach()[idx].requires_grad_() for W in mlp.weights]
             bs = [b.detach()[idx].requires_grad_() for b in mlp.biases]
@@ -120,13 +115,15 @@ def train(mlp: BatchedMLP, opt: MaskedAdam, rollout_loss, cfg, B: int, progress:
             clip_grad_norm_per_scenario(grads, cfg.grad_clip)
             L = loss_i.detach().double()
             finite = torch.isfinite(L) & torch.stack([g.reshape(len(idx), -1).isfinite().all(1) for g in grads]).all(0)
-            if select == "best":
-                _keep_best(best, best_key, best_at, [t for pair in zip(Ws, bs) for t in pair], idx, L, executed,
-                           finite, e)
-            if not bool(finite.all()):    # diverged: stop the scenario, keep its last finite weights
-                diverged_at[idx[~finite]] = e
-                active[idx[~finite]] = False
-                grads, idx, L, executed = [g[finite] for g in grads], idx[finite], L[finite], executed[finite]
+            ran = [t for pair in zip(Ws, bs) for t in pair]
+        if select == "best":
+            _keep_best(best, best_key, best_at, ran, idx, L, executed, finite, e)
+        if not bool(finite.all()):    # diverged: stop the scenario, keep its last finite weights (not stepped)
+            diverged_at[idx[~finite]] = e
+            active[idx[~finite]] = False
+            idx, L, executed = idx[finite], L[finite], executed[finite]
+            grads = None if grads is None else [g[finite] for g in grads]
+        if grads is not None:         # the fast path's step has updated its finite rows already
             opt.step(grads, idx)
         updates[idx] += 1
 
