@@ -24,11 +24,10 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from paper_artifact.runs import experiments as E  # noqa: E402
 from paper_artifact.areas.fig_alloc_energy.experiments import FADING  # noqa: E402
 from paper_artifact.files import write_json  # noqa: E402
 from paper_artifact.methods import l4v  # noqa: E402
-from paper_artifact.runs.provenance import speed_probe  # noqa: E402
+from paper_artifact.runs.provenance import benchmark_record, speed_probe  # noqa: E402
 from paper_artifact.world.model import WorldConfig, sample_scenarios  # noqa: E402
 
 TIMING = ("train_seconds", "exec_seconds")
@@ -62,8 +61,7 @@ def main(argv=None) -> int:
     payload = dict(world=dict(num_users=args.users, **FADING), blocks=args.blocks, trials_per_block=args.trials,
                    updates=args.updates, alone_seconds=alone_s, together_seconds=together_s,
                    speedup=alone_s / together_s, bit_identical=exact, mean_training_rollout_slots_per_block=slots,
-                   load_average_before=load_before, load_average_after=list(os.getloadavg()), machine_speed=speed,
-                   recorded_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **E.provenance())
+                   machine_speed=speed, **benchmark_record(load_before))
     print(f"{args.blocks} blocks x {args.trials} trials, K={args.users}, {args.updates} updates: alone {alone_s:.1f} s, "
           f"together {together_s:.1f} s, x{alone_s / together_s:.2f}; bit-identical: {exact}; "
           f"load {load_before} -> {payload['load_average_after']}")

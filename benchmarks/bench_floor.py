@@ -52,6 +52,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from paper_artifact.runs import experiments as E  # noqa: E402
+from paper_artifact.runs.provenance import benchmark_record  # noqa: E402
 from paper_artifact.files import ROOT, write_json  # noqa: E402
 from paper_artifact.methods import a2c, ddpg, dqn, ga_fitness, get, l4v  # noqa: E402
 from paper_artifact.methods.nets import HIDDEN  # noqa: E402
@@ -440,9 +441,7 @@ def main(argv=None) -> int:
         f = lambda x: "-" if x is None else f"{x:.3g}"  # noqa: E731
         print(f"{name:6} {batch:5d} {largest:7d} {f(floor):>9} {f(floor_l):>9} {got['achieved_seconds']:10.3g} "
               f"{f(row['floor_ratio']):>7} {committed:11.1f}", flush=True)
-    payload = {"rows": rows, "quick": args.quick, "repeats": repeats, "load_average_before": load_before,
-               "load_average_after": list(os.getloadavg()), "bench_wall_s": time.perf_counter() - t0,
-               "recorded_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **E.provenance()}
+    payload = {"rows": rows, "quick": args.quick, "repeats": repeats, **benchmark_record(load_before, t0)}
     out = write_json(args.out, payload)
     print(f"wrote {out}")
     if args.docs is not None:

@@ -29,7 +29,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from paper_artifact.runs import experiments as E  # noqa: E402
+from paper_artifact.runs.provenance import benchmark_record  # noqa: E402
 from paper_artifact.claims import stats  # noqa: E402
 from paper_artifact.files import write_json  # noqa: E402
 from paper_artifact.methods import l4v  # noqa: E402
@@ -87,9 +87,7 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     t0, load_before = time.perf_counter(), list(os.getloadavg())
     rows = [run_setting(s, args.layouts, args.updates, args.block) for s in args.settings]
-    payload = dict(rows=rows, first_trial=FIRST, seed=SEED, load_average_before=load_before,
-                   load_average_after=list(os.getloadavg()), bench_wall_s=time.perf_counter() - t0,
-                   recorded_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **E.provenance())
+    payload = dict(rows=rows, first_trial=FIRST, seed=SEED, **benchmark_record(load_before, t0))
     print(f"wrote {write_json(args.out, payload)}")
     return 0
 

@@ -322,9 +322,7 @@ def main(argv=None) -> int:
     if args.job or args.job_eager:
         out["job"] = [job(True)] + ([job(False)] if args.job_eager else [])
     out.update(speed_probe_before=probe, speed_probe_after=provenance.speed_probe(),
-               load_average_before=load_before, load_average_after=list(os.getloadavg()),
-               bench_wall_s=time.perf_counter() - t0, recorded_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-               **E.provenance())
+               **provenance.benchmark_record(load_before, t0))
     print(f"wrote {write_json(args.out, out)}")
     return 0
 

@@ -292,9 +292,7 @@ def main(argv=None) -> int:
                                    dict(zip(("per_update", "per_scenario", "solve_fixed"), v))
                                    for k, v in update.items()},
                    calibration=calibration, projection=projection, speed_probe_before=probe,
-                   speed_probe_after=provenance.speed_probe(), load_average_before=load_before,
-                   load_average_after=list(os.getloadavg()), bench_wall_s=time.perf_counter() - t0,
-                   recorded_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **E.provenance())
+                   speed_probe_after=provenance.speed_probe(), **provenance.benchmark_record(load_before, t0))
     print(f"wrote {write_json(args.out, payload)}")
     return 0
 

@@ -40,6 +40,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from paper_artifact.files import ROOT, write_json  # noqa: E402
 from paper_artifact.runs import experiments as E  # noqa: E402
+from paper_artifact.runs.provenance import benchmark_record  # noqa: E402
 from paper_artifact.runs import manifest  # noqa: E402
 from paper_artifact.runs.shard import FAST_ENV  # noqa: E402
 
@@ -167,8 +168,7 @@ def main(argv=None) -> int:
     payload = dict(method=METHOD, profile=PROFILE, experiments=runs, regeneration_wall_seconds=wall,
                    **hours,
                    paired=pairs, verdicts=tally, moved=moved, pinned=PINNED,
-                   load_average_before=load_before, load_average_after=list(os.getloadavg()),
-                   recorded_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **E.provenance())
+                   **benchmark_record(load_before))
     print(f"{len(runs)} experiments regenerated in {wall:.0f} s; verdicts {tally}; {len(moved)} claims move")
     for c in moved:
         print(f"  {c['id']}: {c['verdict_committed']} -> {c['verdict_fast']}")

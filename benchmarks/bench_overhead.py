@@ -55,7 +55,7 @@ from paper_artifact.files import ROOT, write_json  # noqa: E402
 from paper_artifact.methods import ddpg, dqn, get, l4v  # noqa: E402
 from paper_artifact.methods.rl import loop, replay  # noqa: E402
 from paper_artifact.methods.nets import HIDDEN, RowAdam  # noqa: E402
-from paper_artifact.runs.provenance import speed_probe  # noqa: E402
+from paper_artifact.runs.provenance import benchmark_record, speed_probe  # noqa: E402
 
 EPISODES = {"full": 2, "quick": 1}      # DQN/DDPG training episodes per agent
 MISSION_RUNS = {"full": 30, "quick": 5}
@@ -406,10 +406,8 @@ def main(argv=None) -> int:
             for x in g["one_group_per_observation_size"]:
                 print(f"    all K = {x['num_users']} shards in one group: {x['agents']} agents, mean active "
                       f"{x['mean_active_agents']:.1f}: model / floor {x['model_floor_ratio']:.2f}x")
-    payload = {"results": results, "group_models": models, "quick": args.quick, "load_average_before": load_before,
-               "load_average_after": list(os.getloadavg()), "machine_speed": speed,
-               "bench_wall_s": time.perf_counter() - t0,
-               "recorded_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **E.provenance()}
+    payload = {"results": results, "group_models": models, "quick": args.quick, "machine_speed": speed,
+               **benchmark_record(load_before, t0)}
     print(f"wrote {write_json(args.out, payload)}")
     return 0
 

@@ -26,7 +26,7 @@ from paper_artifact.runs import experiments as E  # noqa: E402
 from paper_artifact.runs import shard as S  # noqa: E402
 from paper_artifact.files import ROOT, write_json  # noqa: E402
 from paper_artifact.methods import l4v_zeroshot  # noqa: E402
-from paper_artifact.runs.provenance import speed_probe  # noqa: E402
+from paper_artifact.runs.provenance import benchmark_record, speed_probe  # noqa: E402
 
 NOT_BUDGET = ("train_noise", "eval_rollouts")   # solve's own arguments, not the pretraining's
 
@@ -55,9 +55,7 @@ def main(argv=None) -> int:
                    updates=zc.pretrain_updates, seconds=seconds, paper_seconds=453.0,
                    committed_shard_pretrain_seconds=float(rows.pretrain_seconds.iloc[0]),
                    mean_training_rollout_slots=float(pre["train_slots"].nanmean()),
-                   bit_identical_to_committed=exact, load_average_before=load_before,
-                   load_average_after=list(os.getloadavg()), machine_speed=speed,
-                   recorded_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **E.provenance())
+                   bit_identical_to_committed=exact, machine_speed=speed, **benchmark_record(load_before))
     print(f"zeroshot {args.arm}: pretraining {zc.pretrain_updates} updates of {zc.pretrain_batch} layout(s) in "
           f"{seconds:.1f} s (paper 453 s on a GPU; the committed shard recorded "
           f"{payload['committed_shard_pretrain_seconds']:.0f} s); bit-identical to the committed policy: {exact}; "

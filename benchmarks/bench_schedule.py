@@ -33,6 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))      # benchmarks/schedule.py
 
 from paper_artifact.runs import experiments as E  # noqa: E402
+from paper_artifact.runs.provenance import benchmark_record  # noqa: E402
 import schedule  # noqa: E402
 from paper_artifact.files import write_json  # noqa: E402
 
@@ -76,8 +77,7 @@ def main(argv=None) -> int:
                    simulated=sim, measured_over_predicted=parallel_wall / sim["given_order_seconds"],
                    shard_slowdown_in_parallel=float(parallel.seconds.sum() / serial.seconds.sum()),
                    serial_units=serial[["unit", "method", "settings", "seconds"]].to_dict("records"),
-                   load_average_before=load_before, load_average_after=list(os.getloadavg()),
-                   recorded_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **E.provenance())
+                   **benchmark_record(load_before))
     print(f"{len(serial)} quick shards of {exp.name} ({', '.join(exp.method_names)}): serial {serial_wall:.1f} s "
           f"(shards {serial.seconds.sum():.1f} s); {args.workers} workers measured {parallel_wall:.1f} s, "
           f"simulated {sim['given_order_seconds']:.1f} s (runner's order), {sim['lpt_seconds']:.1f} s (LPT), "

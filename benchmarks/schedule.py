@@ -42,7 +42,6 @@ import heapq
 import json
 import math
 import sys
-import time
 from pathlib import Path
 
 import pandas as pd
@@ -54,6 +53,7 @@ from paper_artifact.files import ROOT, data_folder, write_json  # noqa: E402
 from paper_artifact.runs import experiments as _exp  # noqa: E402
 from paper_artifact.runs import manifest as _manifest  # noqa: E402
 from paper_artifact.runs import runlog  # noqa: E402
+from paper_artifact.runs.provenance import utc_now  # noqa: E402
 
 __all__ = ["SPLIT_SECONDS", "BASES", "PLAIN_BASIS", "simulate", "units", "units_from_runlog", "unmeasured",
            "projected", "report", "record", "main"]
@@ -243,7 +243,7 @@ def record(data_root: Path | str | None = None, profile: str = "paper", workers=
     root = data_folder(data_root)
     table = units(root, profile)
     rep = report(table, workers)
-    rep.update(profile=profile, recorded_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    rep.update(profile=profile, recorded_utc=utc_now(),
                plain_basis=PLAIN_BASIS, unmeasured_shards=unmeasured(root, profile),
                **_exp.inputs_digest(profile, root))
     if rep["unmeasured_shards"]:
@@ -281,7 +281,7 @@ def main(argv=None) -> int:
         else:
             rep = report(units_from_runlog(source), args.workers)
             rep.update(profile=args.profile, source="runlog",
-                       recorded_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
+                       recorded_utc=utc_now())
     except (ValueError, KeyError, OSError) as err:     # a damaged manifest or run log
         ap.exit(1, f"{ap.prog}: error: {source}: {' '.join(str(err).split())}\n")
     print(f"{rep['shards']} measured shards in {rep['units']} units: {rep['core_hours']:.1f} core-hours; "

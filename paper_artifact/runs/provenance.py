@@ -12,12 +12,13 @@ from __future__ import annotations
 import os
 import platform
 import subprocess
+import time
 from pathlib import Path
 
 from paper_artifact.files import ROOT
 
 __all__ = ["RECORD_KEYS", "ROOT", "SOURCES", "COMMIT", "DIRTY", "git_commit", "source_commit", "sources_dirty", "cpu_model", "machine", "machines", "record",
-           "kernels", "kernels_available", "blas", "speed_probe"]
+           "kernels", "kernels_available", "blas", "speed_probe", "utc_now", "benchmark_record"]
 
 SOURCES = ("paper_artifact", ":(glob)notebooks/*.ipynb", "environment.lock", "pyproject.toml")
 
@@ -137,6 +138,22 @@ def record() -> dict:
         "torch_kernels": kernels(),
         "blas": blas(),
     }
+
+
+def utc_now() -> str:
+    """Now, as a record's ``recorded_utc``."""
+    return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+
+
+def benchmark_record(load_before: list | None = None, started: float | None = None) -> dict:
+    """What a benchmark's result file ends with: the load average before the run (when given)
+    and now, the seconds since ``started`` (a ``time.perf_counter()`` reading, when given) as
+    ``bench_wall_s``, ``recorded_utc`` and ``record()``."""
+    out = {} if load_before is None else {"load_average_before": load_before}
+    out["load_average_after"] = list(os.getloadavg())
+    if started is not None:
+        out["bench_wall_s"] = time.perf_counter() - started
+    return {**out, "recorded_utc": utc_now(), **record()}
 
 
 def speed_probe() -> dict:
