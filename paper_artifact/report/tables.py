@@ -216,6 +216,11 @@ def overhead_table(path=None) -> str:
 UNIT_LABELS = {"l4v_fleet": "L4V fleet", "l4v_zeroshot": "L4V zero-shot"}
 
 
+def _unit_label(method: str) -> str:
+    """A unit of work's method as the schedule names it (a structural variant by its short name)."""
+    return UNIT_LABELS.get(method, _label(method))
+
+
 def _hours(seconds: float) -> str:
     return f"{seconds / 3600:.1f} h"
 
@@ -236,17 +241,16 @@ def schedule_summary(profile: str = "paper", path=None, cluster_path=None) -> st
         return f"_`{path.name}` is of the {rep.get('profile')} profile, not {profile}._"
     if not rep["units"]:
         return f"_No finished shard of the {profile} profile yet._"
-    label = lambda m: UNIT_LABELS.get(m, _label(m))     # noqa: E731
     crit, sims = rep["critical_path"], rep["simulated"]
     long = pd.DataFrame(rep["longer_than_split"])
-    by_method = ", ".join(f"{label(m)} {n}" for m, n in long.method.value_counts().items()) if len(long) else ""
+    by_method = ", ".join(f"{_unit_label(m)} {n}" for m, n in long.method.value_counts().items()) if len(long) else ""
     decided = [w for w, s in sims.items() if math.isclose(s["lpt_seconds"], rep["critical_path_seconds"])]
     missing = rep["unmeasured_shards"]
     text = (f"The committed {profile}-profile shards (`python benchmarks/schedule.py --profile {profile}`, "
             f"from the manifest's recorded wall times; {rep['recorded_utc']}): {rep['shards']} shards in "
             f"{rep['units']} units of work "
             f"(a DQN/DDPG group, or L4V blocks trained as one batch, is one unit), "
-            f"**{rep['core_hours']:.1f} core-hours**. The critical path is the longest unit, {label(crit['method'])} "
+            f"**{rep['core_hours']:.1f} core-hours**. The critical path is the longest unit, {_unit_label(crit['method'])} "
             f"of `{crit['experiment']}` ({crit['settings']}), **{_hours(rep['critical_path_seconds'])}**; "
             f"{len(long)} units exceed {rep['split_seconds'] / 60:.0f} minutes on one core"
             + (f" ({by_method})" if by_method else "") + ". A greedy longest-first schedule of these measured "
@@ -304,7 +308,7 @@ def fast_projection(path=None) -> str:
             f"below their measured times, is scaled up by {max(ratio):.1f} for the others). With every other unit as "
             f"recorded, "
             f"the profile would be about **{p['core_hours']:.1f} core-hours**, its critical path "
-            f"{UNIT_LABELS.get(crit['method'], _label(crit['method']))} of `{crit['experiment']}` "
+            f"{_unit_label(crit['method'])} of `{crit['experiment']}` "
             f"({crit['settings']}), {_hours(p['critical_path_seconds'])}, simulated at "
             + ", ".join(f"{_hours(s)} on {w} cores" for w, s in p["simulated"].items())
             + f". {rec['machine']}, load average {rec['load_average_before'][0]:.1f} -> "
@@ -396,21 +400,19 @@ def input_problems(profile: str = "paper", data_root=None, root=None) -> list[st
         if missing:
             out.append(f"{name}: {len(missing)} shard(s) not computed, e.g. "
                        f"{missing[0].path(data_root).relative_to(data_root)} (./run_all.sh --profile {profile})")
+    records = {}
     for name in BENCHMARKS:
         path = root / "benchmarks" / "results" / name
         try:
-            json.loads(path.read_text())
+            records[name] = json.loads(path.read_text())
         except FileNotFoundError:
             out.append(f"benchmarks/results/{name}: missing (run benchmarks/{name[:-5]}.py)")
         except (ValueError, UnicodeDecodeError) as err:
             out.append(f"benchmarks/results/{name}: not valid JSON ({' '.join(str(err).split())[:80]})")
-    if profile == "paper" and (root / "benchmarks" / "results" / "schedule.json").exists():
-        try:
-            rec = json.loads((root / "benchmarks" / "results" / "schedule.json").read_text())
-        except (ValueError, UnicodeDecodeError):
-            rec = None                                   # said above
+    rec = records.get("schedule.json")
+    if profile == "paper" and rec is not None:
         now = ex.inputs_digest(profile, data_root)
-        if rec is not None and any(rec.get(k) != v for k, v in now.items()):
+        if any(rec.get(k) != v for k, v in now.items()):
             out.append("benchmarks/results/schedule.json: made from other shards or experiments than these "
                        "(run python benchmarks/schedule.py)")
     from paper_artifact.claims.records import read_record
