@@ -58,9 +58,10 @@ def profile_note(profile: str) -> str | None:
     if profile == "paper" or profile not in PROFILES:
         return None
     prof, paper = PROFILES[profile], PROFILES["paper"]
-    proposed = [b for n, b in prof.method_budgets().items() if methods.get(n).role == "proposed"]
+    by_method = prof.method_budgets()
+    proposed = [b for n, b in by_method.items() if methods.get(n).role == "proposed"]
     budgets = []
-    for name, budget in prof.method_budgets().items():
+    for name, budget in by_method.items():
         m = methods.get(name)
         if m.role == "variant" and budget in proposed:
             continue
@@ -72,7 +73,7 @@ def profile_note(profile: str) -> str | None:
         budgets.append(f"{m.label}: {', '.join(words)}")
     fewer = [f"{e.name} at {', '.join(map(str, e.values_in(profile)))} only (of {len(e.values)} settings)"
              for e in EXPERIMENTS.values() if profile in e.profile_values]
-    fast = [methods.get(n).label for n in prof.method_budgets() if prof.fast and methods.get(n).fast_budget]
+    fast = [methods.get(n).label for n in by_method if prof.fast and methods.get(n).fast_budget]
     return (f"{profile} profile: not the paper's numbers. {prof.trials} trials per setting (the paper's "
             f"{paper.trials}; a few experiments set their own), "
             + (f"{'; '.join(fewer)}, " if fewer else "")
