@@ -80,6 +80,7 @@ def check(cfg, world) -> None:
 # ---------------------------------------------------------------------------
 
 _lib = None
+_failed: str | None = None    # why the kernel could not be had, once that is known: not retried
 _lock = threading.Lock()
 
 
@@ -107,50 +108,64 @@ def available() -> bool:
 
 
 def library():
-    """The loaded kernel, built first if this machine's cache does not hold it."""
-    global _lib
+    """The loaded kernel, built first if this machine's cache does not hold it.  A process that
+    could not get it (no compiler, a failed build) raises the same error again without trying
+    again: ``available`` is asked for every shard expansion of a profile that prefers the fast
+    path."""
+    global _lib, _failed
     with _lock:
         if _lib is not None:
             return _lib
-        cxx = _compiler()
-        if cxx is None:
-            raise RuntimeError("l4v: fast=True needs a C++ compiler (set CXX, or install g++)")
+        if _failed is not None:
+            raise RuntimeError(_failed)
         try:
-            version = subprocess.run([cxx, "--version"], capture_output=True, text=True, check=True).stdout
-        except (OSError, subprocess.CalledProcessError) as err:
-            raise RuntimeError(f"l4v: the C++ compiler {cxx!r} does not run: {err}") from None
-        flags = FLAGS + isa_flags()
-        digest = hashlib.sha256(SOURCE.read_bytes() + repr(flags).encode() + version.encode()).hexdigest()[:16]
-        folder = cache_dir()
-        path = folder / f"l4v_kernel-{digest}.so"
-        if not path.exists():
-            folder.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(suffix=".so", dir=folder)
-            os.close(fd)
-            try:
-                res = subprocess.run([cxx, *flags, str(SOURCE), "-o", tmp], capture_output=True, text=True)
-                if res.returncode != 0:
-                    raise RuntimeError(f"l4v: building the fast kernel failed:\n{res.stderr[-2000:]}")
-                os.replace(tmp, path)
-            finally:
-                if os.path.exists(tmp):
-                    os.unlink(tmp)
-        lib = ctypes.CDLL(str(path))
-        P = ctypes.c_void_p
-        for name in ("l4v_rollout_f32", "l4v_rollout_f64"):
-            fn = getattr(lib, name)
-            fn.restype = ctypes.c_int
-            fn.argtypes = [P] * 16 + [ctypes.c_int]
-        for name in ("l4v_step_f32", "l4v_step_f64"):
-            fn = getattr(lib, name)
-            fn.restype = ctypes.c_int
-            fn.argtypes = [P] * 13 + [ctypes.c_int64] + [P] * 7
-        for name in ("l4v_execute_f32", "l4v_execute_f64"):
-            fn = getattr(lib, name)
-            fn.restype = ctypes.c_int
-            fn.argtypes = [P] * 9 + [ctypes.c_int] + [P] * 7
-        _lib = lib
-        return lib
+            _lib = _build()
+        except RuntimeError as err:
+            _failed = str(err)
+            raise
+        return _lib
+
+
+def _build():
+    """Compile the kernel into the cache unless it is there, and load it."""
+    cxx = _compiler()
+    if cxx is None:
+        raise RuntimeError("l4v: fast=True needs a C++ compiler (set CXX, or install g++)")
+    try:
+        version = subprocess.run([cxx, "--version"], capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError) as err:
+        raise RuntimeError(f"l4v: the C++ compiler {cxx!r} does not run: {err}") from None
+    flags = FLAGS + isa_flags()
+    digest = hashlib.sha256(SOURCE.read_bytes() + repr(flags).encode() + version.encode()).hexdigest()[:16]
+    folder = cache_dir()
+    path = folder / f"l4v_kernel-{digest}.so"
+    if not path.exists():
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(suffix=".so", dir=folder)
+        os.close(fd)
+        try:
+            res = subprocess.run([cxx, *flags, str(SOURCE), "-o", tmp], capture_output=True, text=True)
+            if res.returncode != 0:
+                raise RuntimeError(f"l4v: building the fast kernel failed:\n{res.stderr[-2000:]}")
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+    lib = ctypes.CDLL(str(path))
+    P = ctypes.c_void_p
+    for name in ("l4v_rollout_f32", "l4v_rollout_f64"):
+        fn = getattr(lib, name)
+        fn.restype = ctypes.c_int
+        fn.argtypes = [P] * 16 + [ctypes.c_int]
+    for name in ("l4v_step_f32", "l4v_step_f64"):
+        fn = getattr(lib, name)
+        fn.restype = ctypes.c_int
+        fn.argtypes = [P] * 13 + [ctypes.c_int64] + [P] * 7
+    for name in ("l4v_execute_f32", "l4v_execute_f64"):
+        fn = getattr(lib, name)
+        fn.restype = ctypes.c_int
+        fn.argtypes = [P] * 9 + [ctypes.c_int] + [P] * 7
+    return lib
 
 
 # ---------------------------------------------------------------------------
