@@ -133,6 +133,32 @@ def test_crossover_preserves_genes_per_pair_position():
     assert r.do_cx.any() and not r.do_cx.all()
 
 
+def test_offspring_are_the_selected_parents_genes_moved_as_a_gene_index_says():
+    # reference: each child's gene t is parent source[a, j, t]'s gene t, the source being the
+    # tournament winner or, inside a crossing pair's segment, its mate's winner
+    gen = torch.Generator().manual_seed(4)
+    B, P, G = 4, 11, 30
+    pop = random_plans(B * P, G, 0.2, gen, torch.float32).view(B, P, G, 2)
+    rows = torch.tensor([3, 0, 2])
+    winner = torch.randint(0, P, (len(rows), P), generator=gen)
+    cfg = ga.GAConfig(population=P, crossover_prob=0.7)
+    r = ga.draw([torch.Generator().manual_seed(s) for s in range(len(rows))], P, G, 0.3, cfg, torch.float32)
+    C = P // 2
+    t = torch.arange(G)
+    seg = torch.zeros(len(rows), P, G, dtype=torch.bool)
+    seg[:, :2 * C] = (r.do_cx[..., None] & (t >= r.cx1[..., None]) & (t < r.cx2[..., None])).repeat_interleave(2, 1)
+    mate = torch.arange(P)
+    mate[0:2 * C:2] += 1
+    mate[1:2 * C:2] -= 1
+    source = torch.where(seg, winner[:, mate, None], winner[..., None])              # [A,P,G]
+    expected = pop[rows[:, None, None], source, t]
+    got = ga.offspring(pop, rows, winner, r.do_cx, r.cx1, r.cx2)
+    assert torch.equal(got, expected)
+    assert seg.any() and not seg.all()
+    assert torch.equal(pop, random_plans(B * P, G, 0.2, torch.Generator().manual_seed(4), torch.float32)
+                       .view(B, P, G, 2))                   # the population is not written
+
+
 def test_mutation_and_init_never_exceed_v_max():
     world = WorldConfig()
     cfg = ga.GAConfig()

@@ -4,11 +4,12 @@ import math
 import pytest
 import torch
 
+from paper_artifact.world import model
 from paper_artifact.world.bounds import completion_lower_bound
 from paper_artifact.world.energy import energy_per_slot, propulsion_power
 from paper_artifact.world.model import (RowWorld, Scenarios, WorldConfig, closed_loop_rollout,
                                         completion_slots, fading, freeze_after_completion, observe, rollout,
-                                        sample_channel_noise, sample_scenarios, service_rate, step)
+                                        sample_channel_noise, sample_scenarios, service_rate, squared_norm, step)
 
 torch.set_num_threads(1)
 W = WorldConfig()
@@ -113,6 +114,29 @@ def test_an_open_loop_plan_frozen_after_completion_is_its_closed_loop_execution(
     for a, b in ((roll.positions, ref.positions), (roll.backlog, ref.backlog), (roll.rates, ref.rates),
                  (flown, acts["speed"])):
         assert torch.equal(a, b)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_squared_norm_has_the_reduction_bits_on_both_sides_of_its_switch(dtype):
+    # large batches add the two squares, small ones reduce the last dimension: the same
+    # bits, forward and backward, including zeros, huge/tiny pairs and infinities
+    gen = torch.Generator().manual_seed(3)
+    rel = torch.randn(3000, 4, 2, generator=gen, dtype=dtype) * torch.logspace(-20, 20, 8, dtype=dtype).repeat(375)[:, None, None]
+    rel[0] = 0.0
+    rel[1, :, 0] = 1e30
+    rel[2, 0] = math.inf
+    assert rel.numel() >= model._TWO_TERM_SUM > rel[:10].numel()
+    for x in (rel, rel[:10]):
+        a = x.clone().requires_grad_()
+        b = x.clone().requires_grad_()
+        ref = (a * a).sum(-1)
+        got = squared_norm(b)
+        assert torch.equal(ref, got)
+        g = torch.randn(ref.shape, generator=gen, dtype=dtype)
+        ref.backward(g)
+        got.backward(g)
+        assert torch.equal(a.grad, b.grad)
+    assert not torch.equal(squared_norm(rel[3:]), squared_norm(rel[3:] * 1.5))
 
 
 def test_row_world_rounds_as_each_rows_own_world():

@@ -92,8 +92,8 @@ from paper_artifact.methods.rl.checkpoint import fingerprint
 from paper_artifact.methods.spec import Method, replay_executor, validate_config
 
 __all__ = ["GAConfig", "FitnessChannel", "RELEASED", "RELEASED_EVALUATION", "solve", "fitness",
-           "fitness_reference", "fitness_reference_released", "smart_init", "crossover",
-           "crossover_sources", "mutate", "Draws", "draw"]
+           "fitness_reference", "fitness_reference_released", "smart_init", "offspring", "crossover",
+           "mutate", "Draws", "draw"]
 
 
 @dataclass(frozen=True)
@@ -160,35 +160,33 @@ def smart_init(scenarios: Scenarios, world: WorldConfig, population: int, noise:
     return torch.where(norm > world.v_max, genes * (world.v_max / norm), genes)
 
 
-def crossover_sources(parent: torch.Tensor, do: torch.Tensor, cx1: torch.Tensor, cx2: torch.Tensor,
-                      G: int) -> torch.Tensor:
-    """DEAP two-point crossover of adjacent pairs ``(2j, 2j+1)`` as an index: the parent
-    individual ``[A,P,G]`` that each child's gene ``t`` is copied from.  ``parent [A,P]``
-    are the selected individuals; where ``do[..., j]`` the genes ``cx1 <= t < cx2`` of
-    the pair are swapped (``do``, ``cx1``, ``cx2``: ``[A,P//2]``).  Selection and
-    crossover then cost one gather of the population."""
-    A, P = parent.shape
-    C = do.shape[-1]
-    t = torch.arange(G)
-    seg = torch.zeros(A, P, G, dtype=torch.bool)
-    seg[:, :2 * C] = (do[..., None] & (t >= cx1[..., None]) & (t < cx2[..., None])).repeat_interleave(2, 1)
-    mate = torch.arange(P)
-    mate[0:2 * C:2] += 1
-    mate[1:2 * C:2] -= 1
-    return torch.where(seg, parent[:, mate, None], parent[..., None])
+def offspring(pop: torch.Tensor, rows: torch.Tensor, winner: torch.Tensor, do: torch.Tensor,
+              cx1: torch.Tensor, cx2: torch.Tensor) -> torch.Tensor:
+    """Selection and DEAP two-point crossover: the children ``[A,P,G,2]`` of the trials
+    ``rows [A]`` of ``pop [B,P,G,2]``.  Child ``j`` starts as a copy of individual
+    ``winner[a, j]``; where ``do[a, c]``, the adjacent pair ``(2c, 2c+1)`` swaps its genes
+    ``cx1 <= t < cx2`` (``do``, ``cx1``, ``cx2``: ``[A,P//2]``).  Only data moves (whole plans
+    are copied, then the pairs' genes exchanged), so the children are the parents' bits."""
+    A, P = winner.shape
+    C, G = do.shape[-1], pop.shape[2]
+    # whole plans are copied row by row (index_select: a memory copy per row, where a 2-D
+    # advanced index would address each gene); a gene (dx, dy) then moves as one complex number
+    child = pop.flatten(0, 1).index_select(0, (rows[:, None] * pop.shape[1] + winner).flatten())
+    child = torch.view_as_complex(child.view(A, P, G, 2))                                # [A,P,G]
+    # the segment, empty where the pair does not cross (small integers: the comparisons are the cost)
+    small = torch.int16 if G < torch.iinfo(torch.int16).max else torch.int32
+    t = torch.arange(G, dtype=small)
+    seg = (t >= cx1.to(small)[..., None]) & (t < torch.where(do, cx2, cx1).to(small)[..., None])
+    even, odd = child[:, 0:2 * C:2], child[:, 1:2 * C:2]
+    child[:, 0:2 * C:2], child[:, 1:2 * C:2] = torch.where(seg, odd, even), torch.where(seg, even, odd)
+    return torch.view_as_real(child)
 
 
 def crossover(genes: torch.Tensor, do: torch.Tensor, cx1: torch.Tensor, cx2: torch.Tensor) -> torch.Tensor:
-    """Two-point crossover of the adjacent pairs of ``genes [A,P,G,2]`` (see
-    ``crossover_sources``); returns the children."""
-    A, P, G, _ = genes.shape
-    src = crossover_sources(torch.arange(P).expand(A, P), do, cx1, cx2, G)
-    return _gather_genes(genes, src)
-
-
-def _gather_genes(genes: torch.Tensor, src: torch.Tensor) -> torch.Tensor:
-    # A gene (dx, dy) is handled as one complex number so that a gather moves whole genes.
-    return torch.view_as_real(torch.gather(torch.view_as_complex(genes), 1, src))
+    """Two-point crossover of the adjacent pairs of ``genes [A,P,G,2]`` (``offspring`` with
+    every individual selected once, in place); returns the children."""
+    A, P = genes.shape[:2]
+    return offspring(genes, torch.arange(A), torch.arange(P).expand(A, P), do, cx1, cx2)
 
 
 def mutate(genes: torch.Tensor, u: torch.Tensor, world: WorldConfig, cfg: GAConfig) -> torch.Tensor:
@@ -312,13 +310,11 @@ def solve(scenarios: Scenarios, world: WorldConfig, *, seed: int, first: int = 0
         mutpb = cfg.mutation_prob * ((1 - gen / cfg.max_generations) if cfg.mutation_decay else 1.0)
         r = draw([gens[i] for i in idx.tolist()], P, G, mutpb, cfg, dtype)
 
-        # tournament: the first of the fittest entrants wins (DEAP's max over aspirants);
-        # selection and crossover together are one gather of the population
+        # tournament: the first of the fittest entrants wins (DEAP's max over aspirants)
         f = fit[idx]
         winner = r.aspirants.gather(-1, f.gather(1, r.aspirants.flatten(1)).view_as(r.aspirants)
                                     .argmin(-1, keepdim=True)).squeeze(-1)             # [A,P]
-        src = crossover_sources(winner, r.do_cx, r.cx1, r.cx2, G)
-        off = _gather_genes(pop if A == B else pop[idx], src)                          # [A,P,G,2]
+        off = offspring(pop, idx, winner, r.do_cx, r.cx1, r.cx2)                       # [A,P,G,2]
         f_off, s_off = f.gather(1, winner), slots[idx].gather(1, winner)
 
         k = r.where

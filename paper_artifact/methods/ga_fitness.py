@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import torch
 
-from paper_artifact.world.model import WorldConfig, service_rate
+from paper_artifact.world.model import WorldConfig, service_rate, squared_norm
 
 __all__ = ["PENALTY", "FitnessChannel", "RELEASED_EVALUATION", "fitness", "fitness_reference",
            "fitness_reference_released"]
@@ -33,7 +33,7 @@ class FitnessChannel:
     def rate(self, rel: torch.Tensor, world: WorldConfig) -> torch.Tensor:
         if self.shared:   # exactly the world model's rate (same rounding)
             return service_rate(None, None, None, None, world, rel=rel)
-        dist2 = (rel * rel).sum(-1)
+        dist2 = squared_norm(rel)
         dist2 = dist2.clamp(min=world.delta) if self.distance_clamp is None \
             else dist2.sqrt().clamp(min=self.distance_clamp) ** 2
         path = dist2 if world.nu == 2.0 else dist2 ** (world.nu / 2.0)

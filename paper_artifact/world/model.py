@@ -35,7 +35,7 @@ from paper_artifact.world.scenarios import (Scenarios, evaluation_draws, sample_
 __all__ = [
     "WorldConfig", "RowWorld", "Scenarios", "sample_scenarios", "sample_channel_noise", "evaluation_draws",
     "trial_indices", "trial_generator",
-    "fading", "service_rate", "step", "observe", "obs_dim", "Rollout", "rollout",
+    "fading", "squared_norm", "service_rate", "step", "observe", "obs_dim", "Rollout", "rollout",
     "closed_loop_rollout", "feedback_loop", "freeze_after_completion", "completion_slots",
 ]
 
@@ -197,6 +197,23 @@ def fading(eps: torch.Tensor | None, world: WorldConfig) -> torch.Tensor | None:
     return xi
 
 
+# From this many elements on, ``squared_norm`` adds the two squares as one elementwise sum
+# instead of reducing the last dimension: a reduction over a dimension of 2 runs about 10x
+# slower than the sum at GA's sizes ([rows, 32 slots, N, 2]) and is faster only while dispatch
+# dominates (one op fewer; L4V's, DQN's and DDPG's small batches stay on it).
+_TWO_TERM_SUM = 4096
+
+
+def squared_norm(rel: torch.Tensor) -> torch.Tensor:
+    """``(rel * rel).sum(-1)`` of 2-vectors ``rel [..., 2]``, with the same bits either way:
+    each square is one rounding, and the sum of two floats is one correctly rounded addition
+    whatever the order or the accumulator (``tests/test_world.py``)."""
+    sq = rel * rel
+    if rel.numel() < _TWO_TERM_SUM:
+        return sq.sum(-1)
+    return sq[..., 0] + sq[..., 1]
+
+
 def service_rate(q: torch.Tensor, users: torch.Tensor, alloc: torch.Tensor | None,
                  xi: torch.Tensor | None, world: WorldConfig, *,
                  rel: torch.Tensor | None = None) -> torch.Tensor:
@@ -208,7 +225,7 @@ def service_rate(q: torch.Tensor, users: torch.Tensor, alloc: torch.Tensor | Non
     """
     if rel is None:
         rel = users - q.unsqueeze(-2)
-    dist2 = (rel * rel).sum(-1).clamp(min=world.delta)
+    dist2 = squared_norm(rel).clamp(min=world.delta)
     path = dist2 if world.nu == 2.0 else dist2 ** (world.nu / 2.0)
     # ``eta / (sigma2 path)`` written as torch evaluates it for a Python-number eta
     # (``Tensor.__rdiv__``: reciprocal, then multiply), so that eta and sigma2 may also be
