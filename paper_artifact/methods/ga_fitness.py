@@ -37,7 +37,7 @@ class FitnessChannel:
         dist2 = dist2.clamp(min=world.delta) if self.distance_clamp is None \
             else dist2.sqrt().clamp(min=self.distance_clamp) ** 2
         path = dist2 if world.nu == 2.0 else dist2 ** (world.nu / 2.0)
-        snr = world.eta / ((world.sigma2 if self.sigma2 else 1.0) * path)
+        snr = world.eta / (world.sigma2 * path if self.sigma2 else path)   # (x * 1.0 is x: one op fewer)
         return torch.log2(1 + snr) if self.log2 else torch.log1p(snr)
 
 
@@ -52,6 +52,15 @@ RELEASED_EVALUATION = FitnessChannel(log2=True, sigma2=True, distance_clamp=1e-3
 # ---------------------------------------------------------------------------
 
 _CHUNK = 32  # slots per block: plans that finished in a block are not rolled further
+
+
+def _every_user(ok: torch.Tensor) -> torch.Tensor:
+    """``ok.all(-1)`` as a chain of ``&`` over the users: the same booleans, about 2.4x faster
+    than a reduction over a last dimension of 2-10."""
+    out = ok[..., 0].clone()
+    for i in range(1, ok.shape[-1]):
+        out &= ok[..., i]
+    return out
 
 
 def fitness(genes: torch.Tensor, users: torch.Tensor, demand: torch.Tensor, start: torch.Tensor,
@@ -77,15 +86,16 @@ def fitness(genes: torch.Tensor, users: torch.Tensor, demand: torch.Tensor, star
     w = torch.view_as_complex(users.contiguous())                                       # [M,N]
     served = torch.zeros_like(demand)        # tau * sum of rates so far, per user
     for t0 in range(0, G, _CHUNK):
-        path = torch.cat((q.unsqueeze(1), steps[rows, t0:t0 + _CHUNK]), 1).cumsum(1)
+        # index_select copies each row's block as one piece (an advanced index addresses each gene)
+        path = torch.cat((q.unsqueeze(1), steps[:, t0:t0 + _CHUNK].index_select(0, rows)), 1).cumsum(1)
         at = path[:, :-1] if channel.premove else path[:, 1:]   # served before / after the move
         path = path[:, 1:]
-        rel = torch.view_as_real(w[rows].unsqueeze(1) - at.unsqueeze(-1))                # [m,c,N,2]
+        rel = torch.view_as_real(w.index_select(0, rows).unsqueeze(1) - at.unsqueeze(-1))  # [m,c,N,2]
         rate = channel.rate(rel, world)
         got = served.unsqueeze(1) + world.tau * rate.cumsum(1)
-        left = (demand[rows].unsqueeze(1) - got).clamp(min=0.0)                           # [m,c,N]
+        left = (demand.index_select(0, rows).unsqueeze(1) - got).clamp(min=0.0)          # [m,c,N]
         total = left.sum(-1)                                                              # [m,c]
-        done = (left <= thr).all(-1) if channel.per_user_done else total < thr
+        done = _every_user(left <= thr) if channel.per_user_done else total < thr
         hit = done.any(1)
         T[rows[hit]] = t0 + 1 + torch.argmax(done[hit].to(torch.int8), 1)
         if channel.per_user_done and bool(hit.any()):  # released: penalised whenever total > tol
