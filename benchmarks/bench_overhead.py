@@ -295,11 +295,19 @@ def committed_groups(method: str) -> list[dict]:
         tables = [_rows(method, k) for k in group]
         t = pd.concat(tables)
         out.append(dict(shards=list(group), num_users=int(t["world.num_users"].iloc[0]), agents=len(t),
-                        lockstep_slots=int(t.env_steps.max()), agent_slots=int(t.env_steps.sum()),
-                        agent_updates=int(t.updates.sum()),
+                        **_counts(t),
                         # each shard records its share of the group's wall time
-                        as_run_seconds=float(sum(x.shard_wall_seconds.iloc[0] for x in tables))))
+                        as_run_seconds=float(sum(x.shard_wall_seconds.iloc[0] for x in tables)),
+                        members=[dict(shard=k, **_counts(x), as_run_seconds=float(x.shard_wall_seconds.iloc[0]))
+                                 for k, x in zip(group, tables)]))
     return out
+
+
+def _counts(t: pd.DataFrame) -> dict:
+    """Lockstep slots (the largest ``env_steps``: a row that stops at slot e stepped e slots),
+    agent-slots and agent-updates of the rows ``t`` trained as one lockstep group."""
+    return dict(lockstep_slots=int(t.env_steps.max()), agent_slots=int(t.env_steps.sum()),
+                agent_updates=int(t.updates.sum()))
 
 
 def interpolate(points, x: float) -> float:
@@ -325,6 +333,13 @@ def group_model(runs: list[dict]) -> dict:
                     model_floor_ratio=S * interpolate(T, B) / (U * interpolate(F, B)))
     groups = [dict(g, **model(g["lockstep_slots"], g["agent_slots"], g["agent_updates"]))
               for g in committed_groups(runs[0]["method"])]
+    # The group split into its shards (``--group 1``; exact, tested): each shard alone at the
+    # model's seconds for its own counts, scaled by the group's recorded over modelled seconds
+    # (the model was measured on one day; the ratio carries the group's own day and machine).
+    for g in groups:
+        for m in g["members"]:
+            m["model_seconds_alone"] = model(m["lockstep_slots"], m["agent_slots"], m["agent_updates"])["model_seconds"]
+            m["projected_seconds_alone"] = g["as_run_seconds"] * m["model_seconds_alone"] / g["model_seconds"]
     total = sum(g["model_seconds"] for g in groups)
     floor = sum(g["floor_seconds"] for g in groups)
     # A lockstep group of every committed shard with one observation size (as the runner's

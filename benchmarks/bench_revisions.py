@@ -70,7 +70,10 @@ def _pairs(items: list[str], field: str) -> dict:
         key, sep, value = item.partition("=")
         if not sep or not key:
             raise SystemExit(f"bench_revisions: {field} {item!r} is not key=value")
-        out[key] = json.loads(value) if value[:1] in "0123456789-[{tfn\"" else value
+        try:                 # numbers, true/false, lists as JSON; anything else is a string
+            out[key] = json.loads(value)
+        except ValueError:
+            out[key] = value
     return out
 
 

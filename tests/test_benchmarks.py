@@ -89,3 +89,22 @@ def test_bench_overhead_times_every_phase_of_a_mission_and_restores_what_it_patc
     assert phases["policy"]["top_ops_per_slot"]["aten::baddbmm"] == 4       # the 4 layers' products
     assert r["ops_per_slot"] == sum(p["ops_per_slot"] for p in r["phases"] if p["steady"]) > 0
     assert r["steady_slot_ms"] > r["floor_slot_ms"] > 0
+
+
+bench_revisions = _load("bench_revisions")
+
+
+def test_bench_revisions_digest_tells_results_apart_and_its_arguments_are_checked(tmp_path):
+    # two runs of one spec on this tree give one digest; another seed gives another
+    spec = dict(method="ga", budget={"max_generations": 2}, options={"population": 6}, world={}, trials=2, seed=0)
+    a, b = bench_revisions._run(ROOT, spec), bench_revisions._run(ROOT, spec)
+    assert a["digest"] == b["digest"] and len(a["completion_slots"]) == 2 and a["seconds"] > 0
+    assert bench_revisions._run(ROOT, dict(spec, seed=1))["digest"] != a["digest"]
+    assert bench_revisions._pairs(["max_generations=3", "fidelity=released", "flag=true", "x=1.5"], "--budget") == \
+        {"max_generations": 3, "fidelity": "released", "flag": True, "x": 1.5}
+    with pytest.raises(SystemExit, match="--budget 'generations' is not key=value"):
+        bench_revisions._pairs(["generations"], "--budget")
+    with pytest.raises(SystemExit, match="--baseline 'no-such-rev' is not a revision"):
+        bench_revisions.main(["--baseline", "no-such-rev", "--out", str(tmp_path / "x.json")])
+    with pytest.raises(SystemExit, match="the run in .* failed"):
+        bench_revisions._run(ROOT, dict(spec, budget={"no_such_field": 1}))

@@ -243,8 +243,11 @@ def test_group_model_by_hand(monkeypatch):
     # steady slot 1.5 ms at 10 active agents and 3.5 ms at 30; floor 0.05 and 0.07 ms per agent-update
     runs = [dict(method="dqn", mean_batch=10.0, steady_slot_ms=1.5, floor_ms_per_unit=0.05),
             dict(method="dqn", mean_batch=30.0, steady_slot_ms=3.5, floor_ms_per_unit=0.07)]
-    group = dict(shards=["k"], num_users=4, agents=40, lockstep_slots=1000, agent_slots=20_000, agent_updates=19_000,
-                 as_run_seconds=1.0)
+    # two shards: 1000 and 600 lockstep slots alone, 12 000 and 8 000 agent-slots
+    members = [dict(shard="k", lockstep_slots=1000, agent_slots=12_000, agent_updates=11_400, as_run_seconds=1.2),
+               dict(shard="j", lockstep_slots=600, agent_slots=8_000, agent_updates=7_600, as_run_seconds=0.8)]
+    group = dict(shards=["k", "j"], num_users=4, agents=40, lockstep_slots=1000, agent_slots=20_000, agent_updates=19_000,
+                 as_run_seconds=2.0, members=members)
     monkeypatch.setattr(bench_overhead, "committed_groups", lambda method: [group])
     # the same shard's rows, as the regrouping reads them: two agents stopping at slots 1000, 500
     monkeypatch.setattr(bench_overhead, "_rows", lambda method, key: pd.DataFrame(
@@ -255,10 +258,14 @@ def test_group_model_by_hand(monkeypatch):
     assert g["model_seconds"] == pytest.approx(1000 * 2.5e-3)                 # T(20) = 2.5 ms
     assert g["floor_seconds"] == pytest.approx(19_000 * 6e-5)                 # f(20) = 0.06 ms
     assert m["model_floor_ratio"] == pytest.approx(2.5 / 1.14)
+    # alone: 12 active agents, T(12) = 1.7 ms; 13.33 active, T = 1.8333 ms; scaled by as run / model = 2.0 / 2.5
+    a, b = g["members"]
+    assert a["model_seconds_alone"] == pytest.approx(1.7) and b["model_seconds_alone"] == pytest.approx(1.1)
+    assert a["projected_seconds_alone"] == pytest.approx(1.36) and b["projected_seconds_alone"] == pytest.approx(0.88)
     (r,) = m["one_group_per_observation_size"]
-    assert (r["lockstep_slots"], r["agent_slots"], r["agent_updates"]) == (1000, 1500, 1480)
-    # 1.5 active agents: T = 1.5 - 0.1 * 8.5 ms, f = 0.05 - 0.001 * 8.5 ms (the first segment, extended)
-    assert r["model_floor_ratio"] == pytest.approx(1000 * 0.65e-3 / (1480 * 0.0415e-3))
+    assert (r["lockstep_slots"], r["agent_slots"], r["agent_updates"]) == (1000, 3000, 2960)   # both shards' rows
+    # 3 active agents: T = 1.5 - 0.1 * 7 ms, f = 0.05 - 0.001 * 7 ms (the first segment, extended)
+    assert r["model_floor_ratio"] == pytest.approx(1000 * 0.8e-3 / (2960 * 0.043e-3))
 
 
 def test_projected_borrows_the_nearest_measured_spec(tmp_path):
@@ -305,3 +312,66 @@ def test_projected_borrows_the_nearest_measured_spec(tmp_path):
 
 
 BASIS = [b for b, _ in schedule.BASES]
+
+
+projection = _load("projection")
+
+
+def test_projection_steps_by_hand():
+    # units: GA in a sweep (2 h) and in a released-GA sweep (4 h), an L4V unit (3 h), and a
+    # DDPG group of two shards (5 h as run), recorded seconds
+    h = 3600.0
+    table = pd.DataFrame([
+        dict(unit="g1", method="ga", experiment="sweep_area", settings="a", shards=1, seconds=2 * h, as_run_seconds=2 * h),
+        dict(unit="g2", method="ga", experiment="released_ga_area", settings="b", shards=1, seconds=4 * h,
+             as_run_seconds=4 * h),
+        dict(unit="l1", method="l4v", experiment="sweep_area", settings="c", shards=1, seconds=3 * h, as_run_seconds=3 * h),
+        dict(unit="d1", method="ddpg", experiment="sweep_noise", settings="d e", shards=2, seconds=5 * h,
+             as_run_seconds=5 * h)]).sort_values("seconds", ascending=False, ignore_index=True)
+    entry = lambda fidelity, speedup: dict(method="ga", bit_identical=True, budget={"max_generations": 9},  # noqa: E731
+                                           options={"fidelity": fidelity} if fidelity else {}, speedup=speedup)
+    revisions = {"entries": [entry(None, 2.0), entry("released", 4.0),
+                             dict(entry(None, 100.0), bit_identical=False)]}   # not the same bits: never used
+    l4v_paper = {"projection": {"units": [dict(unit="l1", projected_fast_seconds=60.0)]}}
+    members = [dict(shard="d1", projected_seconds_alone=3 * h, as_run_seconds=2 * h),
+               dict(shard="d2", projected_seconds_alone=0.5 * h, as_run_seconds=3 * h)]
+    overhead = {"group_models": {"ddpg": {"groups": [dict(shards=["d1", "d2"], as_run_seconds=5 * h, members=members)]}}}
+    steps, split, ratios = projection.project(table, revisions, l4v_paper, overhead)
+    got = {s["step"]: s for s in steps}
+    assert [s["step"] for s in steps] == ["committed", "GA exact", "L4V fast path", "groups split"]
+    assert got["committed"]["core_hours"] == pytest.approx(14.0)
+    assert got["committed"]["longest_unit_hours"] == pytest.approx(5.0) and got["committed"]["units_over_split"] == 4
+    # GA: 2 h / 2 and 4 h / 4
+    assert got["GA exact"]["core_hours"] == pytest.approx(1 + 1 + 3 + 5)
+    assert got["GA exact"]["core_hours_by_method"]["ga"] == pytest.approx(2.0)
+    assert got["L4V fast path"]["core_hours"] == pytest.approx(1 + 1 + 60 / h + 5)
+    # the group becomes its two shards: 3 h and 0.5 h; the longest unit is now the 3 h shard
+    split_step = got["groups split"]
+    assert split_step["core_hours"] == pytest.approx(1 + 1 + 60 / h + 3.5)
+    assert split_step["longest_unit_hours"] == pytest.approx(3.0)
+    assert split_step["longest_unit"]["unit"] == "d1" and split_step["units_over_split"] == 1
+    assert split == [dict(method="ddpg", experiment="sweep_noise", settings="d e", group_seconds=5 * h,
+                          shard_seconds=[3 * h, 0.5 * h])]
+    assert split_step["wall_hours"]["2"] == pytest.approx(3.0)      # 3 h | 1 + 1 + 0.5 + 60 s
+    with pytest.raises(SystemExit, match="fidelity=released"):
+        projection.project(table, {"entries": [entry(None, 2.0)]}, l4v_paper, overhead)
+
+
+def test_the_committed_projection_starts_from_the_committed_schedule():
+    """``benchmarks/results/projection.json`` (the README's targets table) is of the committed
+    shards, its first step is the schedule record's numbers, and every later step only
+    lowers GA's and L4V's core-hours."""
+    import json
+    res = ROOT / "benchmarks" / "results"
+    proj, sched = (json.loads((res / n).read_text()) for n in ("projection.json", "schedule.json"))
+    now = ex.inputs_digest("paper")
+    assert {k: proj[k] for k in now} == now, "benchmarks/results/projection.json is stale: run python benchmarks/projection.py"
+    first, ga, fast, split = proj["steps"]
+    assert first["core_hours"] == pytest.approx(sched["core_hours"])
+    assert first["longest_unit_hours"] * 3600 == pytest.approx(sched["critical_path_seconds"])
+    assert first["wall_hours"]["16"] * 3600 == pytest.approx(sched["simulated"]["16"]["lpt_seconds"])
+    assert ga["core_hours_by_method"]["ga"] < first["core_hours_by_method"]["ga"]
+    assert fast["core_hours_by_method"]["l4v"] < ga["core_hours_by_method"]["l4v"]
+    for m in set(first["core_hours_by_method"]) - {"ga", "l4v", "dqn", "ddpg"}:
+        assert split["core_hours_by_method"][m] == pytest.approx(first["core_hours_by_method"][m])
+    assert all(proj["ga_speedup"][k]["speedup"] > 1 for k in ("artifact", "released"))

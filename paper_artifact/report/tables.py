@@ -30,9 +30,9 @@ from paper_artifact.areas.sweeps import results as sweeps
 from paper_artifact.files import ROOT, atomic_write, data_folder
 from paper_artifact.world.model import WorldConfig
 
-__all__ = ["BLOCKS", "fast_projection", "markdown", "default_table", "sweep_tables", "compute_table", "budget_table",
-           "overhead_table", "schedule_summary", "pages_table", "input_problems", "blocks", "update", "files",
-           "write_all"]
+__all__ = ["BLOCKS", "fast_projection", "targets_table", "revisions_table", "floor_summary", "markdown",
+           "default_table", "sweep_tables", "compute_table", "budget_table", "overhead_table", "schedule_summary",
+           "pages_table", "input_problems", "blocks", "update", "files", "write_all"]
 
 
 
@@ -46,7 +46,9 @@ SWEEP_TITLES = {"sweep_area": ("L", "Service-area side L (Fig. area/noise a, b)"
                 "sweep_gain": ("eta", "Unit-distance gain eta (Fig. density/gain c, d)")}
 # each generated block and the file (relative to the repository) it lives in
 BLOCKS = {"default": "README.md", "sweeps": "docs/results.md", "compute": "docs/results.md",
-          "budget": "docs/performance.md", "overhead": "docs/performance.md", "schedule": "README.md", "pages": "README.md"}
+          "budget": "docs/performance.md", "overhead": "docs/performance.md", "schedule": "README.md", "pages": "README.md",
+          "targets": "README.md", "revisions": "README.md",
+          "floor_summary": "README.md"}
 
 
 def markdown(rows: list[list], header: list) -> str:
@@ -284,6 +286,133 @@ def schedule_summary(profile: str = "paper", path=None, cluster_path=None) -> st
             f"{rec['git_commit'][:12]}, {rec['recorded_utc']}")
 
 
+RESULTS = ROOT / "benchmarks" / "results"
+
+
+def _met(value: float, target: float) -> str:
+    return "met" if value <= target else "**not met**"
+
+
+def targets_table(root=None) -> str:
+    """The performance targets, each beside what is measured on the default path (the committed
+    shards), what the measured speed-ups give, and why a target is missed and what it would
+    take: from ``bench_floor.json``, ``bench_l4v_fast.json``, ``bench_overhead.json`` and
+    ``projection.json`` (``benchmarks/projection.py``), nothing restated by hand."""
+    res = Path(root) / "benchmarks" / "results" if root is not None else RESULTS
+    try:
+        floor = {r["method"]: r for r in json.loads((res / "bench_floor.json").read_text())["rows"]}
+        fast = json.loads((res / "bench_l4v_fast.json").read_text())
+        overhead = json.loads((res / "bench_overhead.json").read_text())
+        moved = len(json.loads((res / "bench_l4v_regenerate.json").read_text())["moved"])
+        proj = json.loads((res / "projection.json").read_text())
+    except FileNotFoundError as err:
+        return f"_{Path(err.filename).name} is missing: run benchmarks/{Path(err.filename).stem}.py._"
+    steps = {st["step"]: st for st in proj["steps"]}
+    done, ga, l4v, split = (steps[k] for k in ("committed", "GA exact", "L4V fast path", "groups split"))
+    by = done["core_hours_by_method"]
+    job = {j["path"]: j for j in fast["job"]}
+    mission = fast["mission"]
+    t = proj["targets"]
+    over = overhead["group_models"]
+    # ops per slot at the runner's group of 40 agents (DQN, DDPG) and of the L4V mission
+    ops = {r["method"]: r["ops_per_slot"] for r in overhead["results"] if r["batch"] in (1, 40)}
+    k4 = {m: next(x for x in over[m]["one_group_per_observation_size"] if x["num_users"] == 4) for m in ("dqn", "ddpg")}
+    longest = split["longest_unit"]
+    alone = next((x for g in over.get(longest["method"], {}).get("groups", []) for x in g["members"]
+                  if x["shard"] == longest["unit"]), None)
+    rows = [
+        ["L4V training within 10x of its floor", f"{floor['l4v']['floor_ratio']:.0f}x: **not met**",
+         f"fast path {floor['l4v-fast']['floor_ratio']:.2f}x: met (opt-in)",
+         "dispatch: every op of a lockstep slot costs microseconds whatever the batch; the fast path is another "
+         f"sample of every L4V shard, so it stays opt-in (all of them regenerated: {moved} claims change a value)"],
+        ["one default mission <= 5 ms", f"{mission['eager_median_ms']:.1f} ms: **not met**",
+         f"fast path {mission['fast_median_ms']:.2f} ms: met (opt-in)",
+         f"{ops['l4v_mission']:.0f} dispatched ops per slot, at microseconds each, for little arithmetic"],
+        ["200 scenarios x 2000 updates <= 300 s", f"{job['eager']['seconds']:.0f} s: **not met**",
+         f"fast path {job['fast']['seconds']:.0f} s: met (opt-in)",
+         "each rollout lasts as long as its slowest scenario; cutting it there changes the rounding"],
+        *[[f"{_label(m)} within 1.5x of its floor", f"{over[m]['model_floor_ratio']:.2f}x in the committed groups "
+           f"(the overhead model), {floor[m]['floor_ratio']:.2f}x as benchmarked: **not met**", "-",
+           f"about {ops[m]:.0f} ops per lockstep slot whatever the agents active (few: agents stop "
+           f"at different episodes). One group of every K = 4 shard would be {k4[m]['model_floor_ratio']:.2f}x, "
+           f"a {k4[m]['model_seconds'] / 3600:.1f} h unit against the 1 h target; a fused update rounds differently: "
+           f"every {_label(m)} shard regenerated ({by[m]:.1f} core-hours)"] for m in ("dqn", "ddpg")],
+        ["A2C within 5x of its floor", f"{floor['a2c']['floor_ratio']:.0f}x as benchmarked: **not met**", "-",
+         f"the update runs over episodes padded to {WorldConfig().horizon} slots (mean "
+         f"{floor['a2c']['counts']['mean_episode_slots']:.0f}), so that a trial's bits do not depend "
+         f"on its batch, and acting is one input per step; unpadded: every A2C shard regenerated ({by['a2c']:.1f} "
+         "core-hours)"],
+        [f"paper profile <= {t['core_hours']:g} core-hours", f"{done['core_hours']:.1f}: **not met**",
+         f"GA exact {ga['core_hours']:.1f}; with L4V's fast path {l4v['core_hours']:.1f}: "
+         f"{_met(l4v['core_hours'], t['core_hours'])}",
+         "beyond L4V: " + ", ".join(f"{_unit_label(m)} {v:.1f}" for m, v in l4v["core_hours_by_method"].items()
+                                    if v >= 1.0) + " core-hours; splitting the long groups adds "
+         f"{split['core_hours'] - l4v['core_hours']:.1f}"],
+        [f"<= {t['wall_16_cores_hours']:g} h on 16 cores (simulated)", f"{done['wall_hours']['16']:.1f} h: **not met**",
+         f"GA exact {ga['wall_hours']['16']:.1f} h; with L4V's fast path {l4v['wall_hours']['16']:.1f} h; groups split "
+         f"{split['wall_hours']['16']:.1f} h: {_met(min(l4v['wall_hours']['16'], split['wall_hours']['16']), t['wall_16_cores_hours'])}",
+         f"16 cores take at least the core-hours / 16 and at least the longest unit: with L4V's fast path "
+         f"{l4v['core_hours'] / 16:.1f} h and {l4v['longest_unit_hours']:.1f} h ({_unit_label(l4v['longest_unit']['method'])} "
+         f"of `{l4v['longest_unit']['experiment']}`); splitting the groups shortens the longest unit but adds "
+         f"core-hours. {t['wall_16_cores_hours']:g} h needs at most {16 * t['wall_16_cores_hours']:.0f} core-hours"],
+        [f"no unit over {t['longest_unit_hours']:g} h", f"{done['units_over_split']} units, the longest "
+         f"{done['longest_unit_hours']:.1f} h: **not met**",
+         f"{l4v['units_over_split']} with L4V's fast path; groups split: {split['units_over_split']}, the longest "
+         f"{split['longest_unit_hours']:.1f} h: {_met(split['longest_unit_hours'], t['longest_unit_hours'])}",
+         f"{_unit_label(longest['method'])} of `{longest['experiment']}` ({longest['settings']}), one shard alone: "
+         + (f"{alone['lockstep_slots'] / 1e6:.1f} M lockstep slots (an agent that never meets the stop rule runs all "
+            f"its episodes to the slot cap), {alone['agent_slots'] / alone['lockstep_slots']:.1f} of its agents "
+            "active on average; " if alone else "")
+         + "its trials would have to be split (each part as long as its slowest agent, more core-hours) or its "
+         "slot made faster"],
+    ]
+    body = markdown(rows, ["target", "default path, as committed", "with the measured speed-ups (a projection)",
+                           "why, and what it would take"])
+    inputs = ", ".join(f"`{k}` {v['git_commit'][:12]}" for k, v in proj["inputs"].items())
+    gs = proj["ga_speedup"]
+    return (f"{body}\n\nProjection steps (`python benchmarks/projection.py`, cumulative; nothing recomputed): GA's exact "
+            f"speed-ups, measured x{gs['artifact']['speedup']:.2f} on the world model's channel and "
+            f"x{gs['released']['speedup']:.2f} on the released one against {gs['artifact']['baseline'][:12]}, the "
+            f"revision before them (`benchmarks/bench_revisions.py`, bit-identical); L4V's fast path at "
+            f"its projected unit seconds ({inputs}); DQN/DDPG groups over {proj['split_seconds'] / 3600:.0f} h split "
+            f"into shards by the overhead model. {proj['machine']}, commit {proj['git_commit'][:12]}, "
+            f"{proj['recorded_utc']}.")
+
+
+def floor_summary(path=None) -> str:
+    """The README's floor table: ``benchmarks/bench_floor.py``'s record, one row per method."""
+    path = Path(path) if path is not None else RESULTS / "bench_floor.json"
+    if not path.exists():
+        return "_`benchmarks/bench_floor.py` has not been run yet._"
+    rec = json.loads(path.read_text())
+    f = lambda x, fmt: "-" if x is None else f"{x:{fmt}}"  # noqa: E731
+    rows = [["L4V, fast path (opt-in `--fast`)" if r["method"] == "l4v-fast" else _label(r["method"]),
+             f(r["floor_seconds"], ".1f"), f(r["achieved_seconds"], ".1f"), f(r["floor_ratio"], ".2f"),
+             "- (no fast shard committed)" if r["method"] == "l4v-fast" else f(r["committed_floor_ratio"], ".2f")]
+            for r in rec["rows"]]
+    body = markdown(rows, ["method", "floor s", "achieved s", "floor_ratio", "committed shard s / floor"])
+    return (f"{body}\n\n{rec['machine']}, load average {rec['load_average_before'][0]:.1f} -> "
+            f"{rec['load_average_after'][0]:.1f}, commit {rec['git_commit'][:12]}, {rec['recorded_utc']}")
+
+
+def revisions_table(path=None) -> str:
+    """``benchmarks/bench_revisions.py``'s comparisons (a method on this tree against an earlier
+    revision, alternately, with the digests of their results), as lines of a README list item."""
+    path = Path(path) if path is not None else RESULTS / "bench_revisions.json"
+    if not path.exists():
+        return "  _`benchmarks/bench_revisions.py` has not been run yet._"
+    rows = []
+    for e in json.loads(path.read_text())["entries"]:
+        what = ", ".join(f"{k}={v}" for k, v in {**e["options"], **e["world"]}.items()) or "defaults"
+        rows.append([_label(e["method"]), what, e["trials"], ", ".join(f"{k} {v}" for k, v in e["budget"].items()),
+                     e["baseline"][:12], f"{e['median_seconds']['baseline']:.1f}",
+                     f"{e['median_seconds']['this tree']:.1f}", f"x{e['speedup']:.2f}",
+                     "yes" if e["bit_identical"] else "**no**", f"{e['git_commit'][:12]}, {e['machine']}"])
+    body = markdown(rows, ["method", "options, world", "trials", "budget", "baseline", "baseline s", "now s",
+                           "speed-up", "same bits", "measured at"])
+    return "\n".join("  " + line for line in body.splitlines())
+
+
 def fast_projection(path=None) -> str:
     """The paragraph on what a method's opt-in fast path would change (``benchmarks/
     bench_l4v_paper.py``'s record: every unit of the method projected from measured unit costs
@@ -377,7 +506,7 @@ def pages_table(profile: str = "paper", data_root=None, executed=None) -> str:
 
 
 # what the tables read besides the shards: the benchmarks' result files and the execution record
-BENCHMARKS = ("sweep_budget.json", "bench_overhead.json", "bench_schedule.json", "schedule.json")
+BENCHMARKS = ("sweep_budget.json", "bench_overhead.json", "bench_schedule.json", "schedule.json", "projection.json")
 TABLE_EXPERIMENTS = ("baselines_default", *SWEEP_TITLES, "compute_single")
 
 
@@ -409,12 +538,12 @@ def input_problems(profile: str = "paper", data_root=None, root=None) -> list[st
             out.append(f"benchmarks/results/{name}: missing (run benchmarks/{name[:-5]}.py)")
         except (ValueError, UnicodeDecodeError) as err:
             out.append(f"benchmarks/results/{name}: not valid JSON ({' '.join(str(err).split())[:80]})")
-    rec = records.get("schedule.json")
-    if profile == "paper" and rec is not None:
-        now = ex.inputs_digest(profile, data_root)
-        if any(rec.get(k) != v for k, v in now.items()):
-            out.append("benchmarks/results/schedule.json: made from other shards or experiments than these "
-                       "(run python benchmarks/schedule.py)")
+    now = ex.inputs_digest(profile, data_root) if profile == "paper" else {}
+    for name in ("schedule.json", "projection.json"):
+        rec = records.get(name)
+        if now and rec is not None and any(rec.get(k) != v for k, v in now.items()):
+            out.append(f"benchmarks/results/{name}: made from other shards or experiments than these "
+                       f"(run python benchmarks/{name[:-5]}.py)")
     from paper_artifact.claims.records import read_record
     if read_record("execution", profile, data_root) is None:      # a damaged record raises
         out.append(f"data/{profile}/records/execution.json: missing (./run_all.sh --profile {profile} "
@@ -430,7 +559,8 @@ def input_problems(profile: str = "paper", data_root=None, root=None) -> list[st
 def blocks(profile: str = "paper", data_root=None) -> dict:
     return {"default": default_table(profile, data_root), "sweeps": sweep_tables(profile, data_root),
             "compute": compute_table(profile, data_root), "budget": budget_table(),
-            "overhead": overhead_table(), "schedule": schedule_summary(profile),
+            "overhead": overhead_table(), "schedule": schedule_summary(profile), "targets": targets_table(),
+            "revisions": revisions_table(), "floor_summary": floor_summary(),
             "pages": pages_table(profile, data_root)}
 
 
