@@ -353,10 +353,27 @@ def group_model(runs: list[dict]) -> dict:
         S, A, U = int(t.env_steps.max()), int(t.env_steps.sum()), int(t.updates.sum())
         regrouped.append(dict(num_users=k, shards=len(keys), agents=len(t), lockstep_slots=S, agent_slots=A,
                               agent_updates=U, **model(S, A, U)))
+    # Two committed groups of one observation size merged into one lockstep group (across
+    # experiments; exact, tested): their agents' own stop slots, the model's seconds, scaled by the
+    # pair's recorded over modelled seconds; beside the two as they ran.
+    pairs = []
+    multi = [g for g in groups if g["agents"] > 1]
+    for i, a in enumerate(multi):
+        for b in multi[i + 1:]:
+            if a["num_users"] != b["num_users"] or set(a["shards"]) & set(b["shards"]):
+                continue
+            S, A, U = (max(a["lockstep_slots"], b["lockstep_slots"]), a["agent_slots"] + b["agent_slots"],
+                       a["agent_updates"] + b["agent_updates"])
+            merged = model(S, A, U)["model_seconds"]
+            scale = (a["as_run_seconds"] + b["as_run_seconds"]) / (a["model_seconds"] + b["model_seconds"])
+            pairs.append(dict(shards=[a["shards"], b["shards"]], num_users=a["num_users"],
+                              as_run_seconds=[a["as_run_seconds"], b["as_run_seconds"]],
+                              merged_projected_seconds=merged * scale))
     return dict(measured=[dict(mean_active_agents=b, steady_slot_ms=1e3 * t, floor_ms_per_agent_update=1e3 * f)
                           for (b, t), (_, f) in zip(T, F)],
                 groups=groups, model_seconds=total, floor_seconds=floor,
-                model_floor_ratio=None if not floor else total / floor, one_group_per_observation_size=regrouped)
+                model_floor_ratio=None if not floor else total / floor, one_group_per_observation_size=regrouped,
+                merged_pairs=pairs)
 
 
 def _shard_files(method: str) -> dict:

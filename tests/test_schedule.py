@@ -268,6 +268,23 @@ def test_group_model_by_hand(monkeypatch):
     assert r["model_floor_ratio"] == pytest.approx(1000 * 0.8e-3 / (2960 * 0.043e-3))
 
 
+def test_two_groups_merged_by_hand(monkeypatch):
+    runs = [dict(method="dqn", mean_batch=10.0, steady_slot_ms=1.5, floor_ms_per_unit=0.05),
+            dict(method="dqn", mean_batch=30.0, steady_slot_ms=3.5, floor_ms_per_unit=0.07)]
+    a = dict(shards=["a"], num_users=4, agents=40, lockstep_slots=1000, agent_slots=20_000, agent_updates=19_000,
+             as_run_seconds=2.0, members=[])
+    b = dict(shards=["b"], num_users=4, agents=10, lockstep_slots=500, agent_slots=5_000, agent_updates=4_900,
+             as_run_seconds=1.0, members=[])
+    other = dict(a, shards=["c"], num_users=6)                       # another observation size: never merged
+    monkeypatch.setattr(bench_overhead, "committed_groups", lambda method: [a, b, other])
+    monkeypatch.setattr(bench_overhead, "_rows", lambda method, key: pd.DataFrame(
+        {"env_steps": [1000, 500], "updates": [990, 490]}))
+    (pair,) = bench_overhead.group_model(runs)["merged_pairs"]
+    # merged: 1000 slots, 25 active agents, T(25) = 3.0 ms; scaled by (2 + 1) / (2.5 + 0.75) s
+    assert pair["shards"] == [["a"], ["b"]] and pair["as_run_seconds"] == [2.0, 1.0]
+    assert pair["merged_projected_seconds"] == pytest.approx(3.0 * 3.0 / 3.25)
+
+
 def test_projected_borrows_the_nearest_measured_spec(tmp_path):
     """A shard not computed yet gets the per-trial time of the nearest measured spec (another
     block of its setting, then its setting with more options on, then its options elsewhere,

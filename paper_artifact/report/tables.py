@@ -317,6 +317,10 @@ def targets_table(root=None) -> str:
     # ops per slot at the runner's group of 40 agents (DQN, DDPG) and of the L4V mission
     ops = {r["method"]: r["ops_per_slot"] for r in overhead["results"] if r["batch"] in (1, 40)}
     k4 = {m: next(x for x in over[m]["one_group_per_observation_size"] if x["num_users"] == 4) for m in ("dqn", "ddpg")}
+    # the largest saving of a merge of two committed groups that is no longer than the critical path
+    merge = {m: max([(sum(p["as_run_seconds"]) - p["merged_projected_seconds"]) / 3600 for p in over[m]["merged_pairs"]
+                     if p["merged_projected_seconds"] <= 3600 * done["longest_unit_hours"]] or [0.0])
+             for m in ("dqn", "ddpg")}
     longest = split["longest_unit"]
     alone = next((x for g in over.get(longest["method"], {}).get("groups", []) for x in g["members"]
                   if x["shard"] == longest["unit"]), None)
@@ -335,8 +339,10 @@ def targets_table(root=None) -> str:
            f"(the overhead model), {floor[m]['floor_ratio']:.2f}x as benchmarked: **not met**", "-",
            f"about {ops[m]:.0f} ops per lockstep slot whatever the agents active (few: agents stop "
            f"at different episodes). One group of every K = 4 shard would be {k4[m]['model_floor_ratio']:.2f}x, "
-           f"a {k4[m]['model_seconds'] / 3600:.1f} h unit against the 1 h target; a fused update rounds differently: "
-           f"every {_label(m)} shard regenerated ({by[m]:.1f} core-hours)"] for m in ("dqn", "ddpg")],
+           f"a {k4[m]['model_seconds'] / 3600:.1f} h unit against the 1 h target; of two committed groups merged "
+           f"across experiments, the best within the committed critical path saves {merge[m]:.1f} core-hours (not "
+           f"built); a fused update rounds differently: every {_label(m)} shard regenerated ({by[m]:.1f} "
+           "core-hours)"] for m in ("dqn", "ddpg")],
         ["A2C within 5x of its floor", f"{floor['a2c']['floor_ratio']:.0f}x as benchmarked: **not met**", "-",
          f"the update runs over episodes padded to {WorldConfig().horizon} slots (mean "
          f"{floor['a2c']['counts']['mean_episode_slots']:.0f}), so that a trial's bits do not depend "
