@@ -298,7 +298,8 @@ def committed_groups(method: str) -> list[dict]:
                         **_counts(t),
                         # each shard records its share of the group's wall time
                         as_run_seconds=float(sum(x.shard_wall_seconds.iloc[0] for x in tables)),
-                        members=[dict(shard=k, **_counts(x), as_run_seconds=float(x.shard_wall_seconds.iloc[0]))
+                        # a member's recorded seconds: its share of the group's wall time
+                        members=[dict(shard=k, **_counts(x), recorded_share_seconds=float(x.shard_wall_seconds.iloc[0]))
                                  for k, x in zip(group, tables)]))
     return out
 
@@ -357,7 +358,9 @@ def group_model(runs: list[dict]) -> dict:
     # experiments; exact, tested): their agents' own stop slots, the model's seconds, scaled by the
     # pair's recorded over modelled seconds; beside the two as they ran.
     pairs = []
-    multi = [g for g in groups if g["agents"] > 1]
+    multi = [g for g in groups if g["agents"] > 1]     # not the shards that time one agent alone
+    # (a shard can be listed twice: alone, where its own artifact names no group, and in the
+    # group of another shard's artifact; a pair sharing a shard is not a merge)
     for i, a in enumerate(multi):
         for b in multi[i + 1:]:
             if a["num_users"] != b["num_users"] or set(a["shards"]) & set(b["shards"]):
@@ -415,6 +418,8 @@ def main(argv=None) -> int:
         for r in rec["results"]:
             runs.setdefault(r["method"], []).append(r)
         rec["group_models"] = {m: group_model(rs) for m, rs in runs.items() if m in LEARNERS}
+        rec["group_models_reanalysed"] = {k: v for k, v in benchmark_record().items()
+                                          if k in ("git_commit", "recorded_utc")}
         print(f"wrote {write_json(args.out, rec)}")
         return 0
     torch.set_num_threads(1)

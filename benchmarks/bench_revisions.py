@@ -5,8 +5,8 @@ whether the two give the same bits.
         [--trials 10] [--world num_users=8] [--option fidelity=released] [--repeats 3] [--out FILE]
 
 For speed-ups meant to be exact (the committed shards stay valid): the baseline revision is
-checked out into a temporary ``git worktree``; then, alternately (baseline, this tree, baseline,
-...) so that both see the same machine load, a fresh single-threaded process of each tree
+checked out into a temporary ``git worktree``; then, alternately (baseline, this tree, this tree,
+baseline, ...) so that both see the same machine load, a fresh single-threaded process of each tree
 solves the same ``--trials`` scenarios of the given world with the same seed, budget and
 options, and reports its wall time and a digest of everything it returned but the timing
 columns (policy, metrics, history, trajectories).  The digests must agree (the exit status
@@ -40,9 +40,12 @@ CHILD = r"""
 import hashlib, io, json, sys, time
 import torch
 torch.set_num_threads(1)
+import paper_artifact
 from paper_artifact import methods
 from paper_artifact.world.model import WorldConfig, sample_scenarios
 spec = json.loads(sys.argv[1])
+if not paper_artifact.__file__.startswith(spec["tree"]):      # another checkout came first on the path
+    raise SystemExit(f"imported {paper_artifact.__file__}, not the tree {spec['tree']}")
 world = WorldConfig(**spec["world"])
 scenarios = sample_scenarios(world, spec["trials"], seed=spec["seed"])
 solve = methods.get(spec["method"]).solve
@@ -79,7 +82,8 @@ def _pairs(items: list[str], field: str) -> dict:
 
 def _run(tree: Path, spec: dict) -> dict:
     env = {**os.environ, "PYTHONPATH": str(tree), "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    done = subprocess.run([sys.executable, "-c", CHILD, json.dumps(spec)], env=env, cwd=tree,
+    done = subprocess.run([sys.executable, "-c", CHILD, json.dumps(dict(spec, tree=str(tree.resolve())))], env=env,
+                          cwd=tree,
                           capture_output=True, text=True)
     if done.returncode != 0:
         raise SystemExit(f"bench_revisions: the run in {tree.name} failed:\n{done.stderr[-3000:]}")
@@ -108,12 +112,14 @@ def main(argv=None) -> int:
     started, load_before, speed = time.perf_counter(), list(os.getloadavg()), speed_probe()
     with tempfile.TemporaryDirectory() as tmp:
         tree = Path(tmp) / "baseline"
+        subprocess.run(["git", "worktree", "prune"], cwd=ROOT, check=False)   # one an earlier, killed run left
         subprocess.run(["git", "worktree", "add", "--detach", "--quiet", str(tree), baseline], cwd=ROOT, check=True)
         try:
             runs = {"baseline": [], "this tree": []}
-            for _ in range(args.repeats):
-                runs["baseline"].append(_run(tree, spec))
-                runs["this tree"].append(_run(ROOT, spec))
+            trees = {"baseline": tree, "this tree": ROOT}
+            for i in range(args.repeats):       # the arms alternate, and so does which goes first
+                for arm in (("baseline", "this tree") if i % 2 == 0 else ("this tree", "baseline")):
+                    runs[arm].append(_run(trees[arm], spec))
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, check=False)
     digests = {r["digest"] for arm in runs.values() for r in arm}

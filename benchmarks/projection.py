@@ -7,10 +7,10 @@ Nothing is run: every step replaces some units' recorded seconds (``schedule.uni
 committed shards) by a measured or modelled figure from a benchmark record, and the schedule
 is simulated again (``schedule.report``).  The steps, cumulative:
 
-1. **GA's exact speed-ups** (the same bits: ``bench_revisions.py``'s record against the
-   revision the GA shards were computed with): every GA unit's seconds divided by the measured
-   ratio, the released-channel ratio for the units whose GA turns released switches on (the
-   attribution and ``released_ga_*`` experiments), the world model's for the others.
+1. **GA's exact speed-ups** (the same bits: ``bench_revisions.py``'s record of this code against
+   the revision before them): every GA unit's seconds divided by the measured ratio, the one
+   measured with every released switch on for the units of the experiments whose GA arms turn
+   one or more on (attribution, ``released_ga_*``), the world model's for the others.
 2. **L4V's opt-in fast path** (another sample, not the committed bits): every L4V unit at its
    projected fast-path seconds (``bench_l4v_paper.py``'s record: measured unit costs times
    the unit's own counts, eight units recomputed).
@@ -26,6 +26,7 @@ the README's target table is generated from ``benchmarks/results/projection.json
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import sys
 from pathlib import Path
@@ -43,8 +44,18 @@ from paper_artifact.runs.provenance import benchmark_record  # noqa: E402
 RESULTS = ROOT / "benchmarks" / "results"
 OUT = RESULTS / "projection.json"
 SPLIT = 3600.0                         # the target: no unit over one hour on one core
-TARGETS = dict(core_hours=35.0, wall_16_cores_hours=2.0, longest_unit_hours=1.0)
+# every performance target, in one place (the README's targets table reads them from the record)
+TARGETS = dict(l4v_floor_ratio=10.0, mission_ms=5.0, job_seconds=300.0, dqn_floor_ratio=1.5, ddpg_floor_ratio=1.5,
+               a2c_floor_ratio=5.0, core_hours=35.0, wall_16_cores_hours=2.0, longest_unit_hours=1.0)
 RELEASED_GA = ("attribution", "released_ga_")   # experiments whose GA arms turn released switches on
+
+
+INPUTS = ("bench_revisions.json", "bench_l4v_paper.json", "bench_overhead.json")
+
+
+def input_digest(name: str, results: Path = RESULTS) -> str:
+    """sha256 of one input record's bytes (the tables' input check compares them)."""
+    return hashlib.sha256((results / name).read_bytes()).hexdigest()
 
 
 def _load(name: str) -> dict:
@@ -55,10 +66,12 @@ def _load(name: str) -> dict:
 
 
 def ga_ratios(rec: dict) -> dict:
-    """``{"artifact": x, "released": y}``: the measured GA speed-ups of ``bench_revisions``'s
-    record (bit-identical runs only; the largest budget of each channel)."""
+    """``{"artifact": entry, "released": entry}``: the measured GA speed-ups of ``bench_revisions``'s
+    record (bit-identical runs only; of each channel the entry with the most generations, then
+    trials, then the latest)."""
     out = {}
-    for e in sorted(rec["entries"], key=lambda e: e["budget"].get("max_generations", 0)):
+    order = lambda e: (e["budget"].get("max_generations", 0), e["trials"], e["recorded_utc"])  # noqa: E731
+    for e in sorted(rec["entries"], key=order):
         if e["method"] == "ga" and e["bit_identical"]:
             out["released" if e["options"].get("fidelity") == "released" else "artifact"] = e
     if set(out) != {"artifact", "released"}:
@@ -80,7 +93,7 @@ def split_groups(overhead: dict, table: pd.DataFrame, longer_than: float) -> tup
             continue
         scale = r["seconds"] / g["as_run_seconds"]       # the unit as step 1-2 left it (1.0: as recorded)
         alone = [dict(r, unit=m["shard"], shards=1, seconds=m["projected_seconds_alone"] * scale,
-                      as_run_seconds=m["as_run_seconds"]) for m in g["members"]]
+                      as_run_seconds=m["recorded_share_seconds"]) for m in g["members"]]
         split.append(dict(method=r["method"], experiment=r["experiment"], settings=r["settings"],
                           group_seconds=r["seconds"], shard_seconds=[a["seconds"] for a in alone]))
         rows.extend(alone)
@@ -137,6 +150,7 @@ def main(argv=None) -> int:
                    inputs={name: dict(git_commit=rec["git_commit"], recorded_utc=rec["recorded_utc"],
                                       machine=rec["machine"])
                            for name, rec in (("bench_l4v_paper.json", l4v_paper), ("bench_overhead.json", overhead))},
+                   inputs_sha256={name: input_digest(name) for name in INPUTS},
                    **E.inputs_digest("paper", ROOT / "data"), **benchmark_record())
     for s in steps:
         print(f"{s['step']:14} {s['core_hours']:5.1f} core-hours, 16 cores {s['wall_hours']['16']:.2f} h, longest unit "

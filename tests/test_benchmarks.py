@@ -108,3 +108,13 @@ def test_bench_revisions_digest_tells_results_apart_and_its_arguments_are_checke
         bench_revisions.main(["--baseline", "no-such-rev", "--out", str(tmp_path / "x.json")])
     with pytest.raises(SystemExit, match="the run in .* failed"):
         bench_revisions._run(ROOT, dict(spec, budget={"no_such_field": 1}))
+
+
+def test_bench_revisions_finds_this_revision_bit_identical_to_itself(tmp_path):
+    # HEAD checked out beside this tree: the method's code is the same, so are the digests
+    out = tmp_path / "revisions.json"
+    assert bench_revisions.main(["--baseline", "HEAD", "--budget", "max_generations=2", "--option", "population=6",
+                                 "--trials", "2", "--repeats", "1", "--out", str(out)]) == 0
+    (entry,) = json.loads(out.read_text())["entries"]
+    assert entry["bit_identical"] and entry["speedup"] > 0 and len(entry["seconds"]["baseline"]) == 1
+    assert entry["options"] == {"population": 6} and entry["budget"] == {"max_generations": 2}

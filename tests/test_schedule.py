@@ -244,8 +244,8 @@ def test_group_model_by_hand(monkeypatch):
     runs = [dict(method="dqn", mean_batch=10.0, steady_slot_ms=1.5, floor_ms_per_unit=0.05),
             dict(method="dqn", mean_batch=30.0, steady_slot_ms=3.5, floor_ms_per_unit=0.07)]
     # two shards: 1000 and 600 lockstep slots alone, 12 000 and 8 000 agent-slots
-    members = [dict(shard="k", lockstep_slots=1000, agent_slots=12_000, agent_updates=11_400, as_run_seconds=1.2),
-               dict(shard="j", lockstep_slots=600, agent_slots=8_000, agent_updates=7_600, as_run_seconds=0.8)]
+    members = [dict(shard="k", lockstep_slots=1000, agent_slots=12_000, agent_updates=11_400, recorded_share_seconds=1.2),
+               dict(shard="j", lockstep_slots=600, agent_slots=8_000, agent_updates=7_600, recorded_share_seconds=0.8)]
     group = dict(shards=["k", "j"], num_users=4, agents=40, lockstep_slots=1000, agent_slots=20_000, agent_updates=19_000,
                  as_run_seconds=2.0, members=members)
     monkeypatch.setattr(bench_overhead, "committed_groups", lambda method: [group])
@@ -346,12 +346,13 @@ def test_projection_steps_by_hand():
         dict(unit="d1", method="ddpg", experiment="sweep_noise", settings="d e", shards=2, seconds=5 * h,
              as_run_seconds=5 * h)]).sort_values("seconds", ascending=False, ignore_index=True)
     entry = lambda fidelity, speedup: dict(method="ga", bit_identical=True, budget={"max_generations": 9},  # noqa: E731
-                                           options={"fidelity": fidelity} if fidelity else {}, speedup=speedup)
+                                           options={"fidelity": fidelity} if fidelity else {}, speedup=speedup,
+                                           trials=10, recorded_utc="2026-01-01T00:00:00Z")
     revisions = {"entries": [entry(None, 2.0), entry("released", 4.0),
                              dict(entry(None, 100.0), bit_identical=False)]}   # not the same bits: never used
     l4v_paper = {"projection": {"units": [dict(unit="l1", projected_fast_seconds=60.0)]}}
-    members = [dict(shard="d1", projected_seconds_alone=3 * h, as_run_seconds=2 * h),
-               dict(shard="d2", projected_seconds_alone=0.5 * h, as_run_seconds=3 * h)]
+    members = [dict(shard="d1", projected_seconds_alone=3 * h, recorded_share_seconds=2 * h),
+               dict(shard="d2", projected_seconds_alone=0.5 * h, recorded_share_seconds=3 * h)]
     overhead = {"group_models": {"ddpg": {"groups": [dict(shards=["d1", "d2"], as_run_seconds=5 * h, members=members)]}}}
     steps, split, ratios = projection.project(table, revisions, l4v_paper, overhead)
     got = {s["step"]: s for s in steps}

@@ -116,27 +116,34 @@ def test_an_open_loop_plan_frozen_after_completion_is_its_closed_loop_execution(
         assert torch.equal(a, b)
 
 
+def _bits(x: torch.Tensor) -> torch.Tensor:
+    return x.view(torch.int32 if x.dtype == torch.float32 else torch.int64)
+
+
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
-def test_squared_norm_has_the_reduction_bits_on_both_sides_of_its_switch(dtype):
-    # large batches add the two squares, small ones reduce the last dimension: the same
-    # bits, forward and backward, including zeros, huge/tiny pairs and infinities
+def test_squared_norm_has_the_reduction_bits_on_both_sides_of_its_switch(dtype, monkeypatch):
+    # the two-term sum against the reduction on the same inputs, bit for bit (signs of zero
+    # included): zeros, huge/tiny pairs 40 orders of magnitude apart, infinities
     gen = torch.Generator().manual_seed(3)
     rel = torch.randn(3000, 4, 2, generator=gen, dtype=dtype) * torch.logspace(-20, 20, 8, dtype=dtype).repeat(375)[:, None, None]
     rel[0] = 0.0
     rel[1, :, 0] = 1e30
     rel[2, 0] = math.inf
-    assert rel.numel() >= model._TWO_TERM_SUM > rel[:10].numel()
-    for x in (rel, rel[:10]):
-        a = x.clone().requires_grad_()
-        b = x.clone().requires_grad_()
-        ref = (a * a).sum(-1)
-        got = squared_norm(b)
-        assert torch.equal(ref, got)
-        g = torch.randn(ref.shape, generator=gen, dtype=dtype)
-        ref.backward(g)
-        got.backward(g)
-        assert torch.equal(a.grad, b.grad)
-    assert not torch.equal(squared_norm(rel[3:]), squared_norm(rel[3:] * 1.5))
+    rel[3, 0] = -0.0
+    reduced = (rel * rel).sum(-1)
+    monkeypatch.setattr(model, "_TWO_TERM_SUM", 0)                 # every size adds the two squares
+    assert torch.equal(_bits(squared_norm(rel)), _bits(reduced))
+    assert torch.equal(_bits(squared_norm(rel[:10])), _bits(reduced[:10]))
+    # with autograd it reduces, so the backward pass is the reduction's (a -0.0 gradient keeps its
+    # sign there; through the two-term sum it would come back +0.0)
+    a, b = rel.clone().requires_grad_(), rel.clone().requires_grad_()
+    g = torch.randn(reduced.shape, generator=gen, dtype=dtype)
+    g[:5] = -0.0
+    (a * a).sum(-1).backward(g)
+    squared_norm(b).backward(g)
+    assert torch.equal(_bits(a.grad), _bits(b.grad))
+    with torch.no_grad():
+        assert torch.equal(_bits(squared_norm(rel.clone().requires_grad_())), _bits(reduced))
 
 
 def test_row_world_rounds_as_each_rows_own_world():

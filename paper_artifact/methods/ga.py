@@ -184,7 +184,7 @@ def offspring(pop: torch.Tensor, rows: torch.Tensor, winner: torch.Tensor, do: t
 
 def crossover(genes: torch.Tensor, do: torch.Tensor, cx1: torch.Tensor, cx2: torch.Tensor) -> torch.Tensor:
     """Two-point crossover of the adjacent pairs of ``genes [A,P,G,2]`` (``offspring`` with
-    every individual selected once, in place); returns the children."""
+    every individual selected once, at its own position); returns the children, a new tensor."""
     A, P = genes.shape[:2]
     return offspring(genes, torch.arange(A), torch.arange(P).expand(A, P), do, cx1, cx2)
 

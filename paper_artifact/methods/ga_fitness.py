@@ -55,8 +55,8 @@ _CHUNK = 32  # slots per block: plans that finished in a block are not rolled fu
 
 
 def _every_user(ok: torch.Tensor) -> torch.Tensor:
-    """``ok.all(-1)`` as a chain of ``&`` over the users: the same booleans, about 2.4x faster
-    than a reduction over a last dimension of 2-10."""
+    """``ok.all(-1)`` as a chain of ``&`` over the users: the same booleans, faster than a
+    reduction over a last dimension of 2-10 (``benchmarks/bench_ga.py``)."""
     out = ok[..., 0].clone()
     for i in range(1, ok.shape[-1]):
         out &= ok[..., i]

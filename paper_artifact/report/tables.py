@@ -15,6 +15,7 @@ rendering; ``tests/test_claims.py`` checks that the committed files are current.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import re
@@ -30,8 +31,8 @@ from paper_artifact.areas.sweeps import results as sweeps
 from paper_artifact.files import ROOT, atomic_write, data_folder
 from paper_artifact.world.model import WorldConfig
 
-__all__ = ["BLOCKS", "fast_projection", "targets_table", "revisions_table", "floor_summary", "markdown",
-           "default_table", "sweep_tables", "compute_table", "budget_table", "overhead_table", "schedule_summary",
+__all__ = ["BLOCKS", "fast_projection", "targets_table", "revisions_table", "floor_summary", "ga_phases",
+           "markdown", "default_table", "sweep_tables", "compute_table", "budget_table", "overhead_table", "schedule_summary",
            "pages_table", "input_problems", "blocks", "update", "files", "write_all"]
 
 
@@ -48,7 +49,7 @@ SWEEP_TITLES = {"sweep_area": ("L", "Service-area side L (Fig. area/noise a, b)"
 BLOCKS = {"default": "README.md", "sweeps": "docs/results.md", "compute": "docs/results.md",
           "budget": "docs/performance.md", "overhead": "docs/performance.md", "schedule": "README.md", "pages": "README.md",
           "targets": "README.md", "revisions": "README.md",
-          "floor_summary": "README.md"}
+          "floor_summary": "README.md", "ga": "docs/performance.md"}
 
 
 def markdown(rows: list[list], header: list) -> str:
@@ -209,9 +210,12 @@ def overhead_table(path=None) -> str:
             + (f"Every K = 4 shard in one group ({one[4]['agents']} agents, mean active "
                f"{one[4]['mean_active_agents']:.1f}): **{one[4]['model_floor_ratio']:.2f}x**, a group that would run "
                f"{one[4]['model_seconds'] / 3600:.1f} h on one core." if 4 in one else ""))
+    again = rec.get("group_models_reanalysed")
     return (f"{body}\n\n" + "\n".join(lines) + f"\n\n{rec['machine']}, torch {rec['torch']}, 1 thread, load average "
             f"{rec['load_average_before'][0]:.1f} -> {rec['load_average_after'][0]:.1f}, commit {rec['git_commit'][:12]}, "
-            f"{rec['recorded_utc']}")
+            f"{rec['recorded_utc']}"
+            + (f"; the group models recomputed from these measurements and the committed shards at commit "
+               f"{again['git_commit'][:12]}, {again['recorded_utc']}" if again else ""))
 
 
 # the runners that are not methods of the registry (Fig. 6's fleet and zero-shot policy)
@@ -322,39 +326,53 @@ def targets_table(root=None) -> str:
                      if p["merged_projected_seconds"] <= 3600 * done["longest_unit_hours"]] or [0.0])
              for m in ("dqn", "ddpg")}
     longest = split["longest_unit"]
+    cfg = _methods.get(longest["method"]).config()
+    cap = (getattr(cfg, "max_episodes", 0), getattr(cfg, "max_slots", 0))
     alone = next((x for g in over.get(longest["method"], {}).get("groups", []) for x in g["members"]
                   if x["shard"] == longest["unit"]), None)
+    fast_row = floor["l4v-fast"]["floor_ratio"]
     rows = [
-        ["L4V training within 10x of its floor", f"{floor['l4v']['floor_ratio']:.0f}x: **not met**",
-         f"fast path {floor['l4v-fast']['floor_ratio']:.2f}x: met (opt-in)",
+        [f"L4V training within {t['l4v_floor_ratio']:g}x of its floor",
+         f"{floor['l4v']['floor_ratio']:.0f}x: {_met(floor['l4v']['floor_ratio'], t['l4v_floor_ratio'])}",
+         f"fast path {fast_row:.2f}x: {_met(fast_row, t['l4v_floor_ratio'])} (opt-in)",
          "dispatch: every op of a lockstep slot costs microseconds whatever the batch; the fast path is another "
          f"sample of every L4V shard, so it stays opt-in (all of them regenerated: {moved} claims change a value)"],
-        ["one default mission <= 5 ms", f"{mission['eager_median_ms']:.1f} ms: **not met**",
-         f"fast path {mission['fast_median_ms']:.2f} ms: met (opt-in)",
+        [f"one default mission <= {t['mission_ms']:g} ms",
+         f"{mission['eager_median_ms']:.1f} ms: {_met(mission['eager_median_ms'], t['mission_ms'])}",
+         f"fast path {mission['fast_median_ms']:.2f} ms: {_met(mission['fast_median_ms'], t['mission_ms'])} (opt-in)",
          f"{ops['l4v_mission']:.0f} dispatched ops per slot, at microseconds each, for little arithmetic"],
-        ["200 scenarios x 2000 updates <= 300 s", f"{job['eager']['seconds']:.0f} s: **not met**",
-         f"fast path {job['fast']['seconds']:.0f} s: met (opt-in)",
+        [f"200 scenarios x 2000 updates <= {t['job_seconds']:g} s",
+         f"{job['eager']['seconds']:.0f} s: {_met(job['eager']['seconds'], t['job_seconds'])}",
+         f"fast path {job['fast']['seconds']:.0f} s: {_met(job['fast']['seconds'], t['job_seconds'])} (opt-in)",
          "each rollout lasts as long as its slowest scenario; cutting it there changes the rounding"],
-        *[[f"{_label(m)} within 1.5x of its floor", f"{over[m]['model_floor_ratio']:.2f}x in the committed groups "
-           f"(the overhead model), {floor[m]['floor_ratio']:.2f}x as benchmarked: **not met**", "-",
-           f"about {ops[m]:.0f} ops per lockstep slot whatever the agents active (few: agents stop "
-           f"at different episodes). One group of every K = 4 shard would be {k4[m]['model_floor_ratio']:.2f}x, "
-           f"a {k4[m]['model_seconds'] / 3600:.1f} h unit against the 1 h target; of two committed groups merged "
-           f"across experiments, the best within the committed critical path saves {merge[m]:.1f} core-hours (not "
-           f"built); a fused update rounds differently: every {_label(m)} shard regenerated ({by[m]:.1f} "
-           "core-hours)"] for m in ("dqn", "ddpg")],
-        ["A2C within 5x of its floor", f"{floor['a2c']['floor_ratio']:.0f}x as benchmarked: **not met**", "-",
+        *[[f"{_label(m)} within {t[m + '_floor_ratio']:g}x of its floor",
+           f"{over[m]['model_floor_ratio']:.2f}x in the committed groups (the overhead model), "
+           f"{floor[m]['floor_ratio']:.2f}x as benchmarked: {_met(over[m]['model_floor_ratio'], t[m + '_floor_ratio'])}",
+           "-",
+           f"about {ops[m]:.0f} ops per lockstep slot whatever the agents active, and few are active (agents stop at "
+           f"different episodes: {_span([g for g in over[m]['groups'] if g['agents'] > 10], 'mean_active_agents', '.0f')} "
+           f"on average in the committed groups of {_span([g for g in over[m]['groups'] if g['agents'] > 10], 'agents', 'd')} "
+           f"agents). One group of every K = 4 shard would be {k4[m]['model_floor_ratio']:.2f}x, "
+           f"a {k4[m]['model_seconds'] / 3600:.1f} h unit against the {t['longest_unit_hours']:g} h target; of two "
+           f"committed groups merged across experiments, the best within the committed critical path saves "
+           f"{merge[m]:.1f} core-hours (not built); a fused update rounds differently: every {_label(m)} shard "
+           f"regenerated ({by[m]:.1f} core-hours)"] for m in ("dqn", "ddpg")],
+        [f"A2C within {t['a2c_floor_ratio']:g}x of its floor",
+         f"{floor['a2c']['floor_ratio']:.0f}x as benchmarked: {_met(floor['a2c']['floor_ratio'], t['a2c_floor_ratio'])}",
+         "-",
          f"the update runs over episodes padded to {WorldConfig().horizon} slots (mean "
          f"{floor['a2c']['counts']['mean_episode_slots']:.0f}), so that a trial's bits do not depend "
          f"on its batch, and acting is one input per step; unpadded: every A2C shard regenerated ({by['a2c']:.1f} "
          "core-hours)"],
-        [f"paper profile <= {t['core_hours']:g} core-hours", f"{done['core_hours']:.1f}: **not met**",
+        [f"paper profile <= {t['core_hours']:g} core-hours",
+         f"{done['core_hours']:.1f}: {_met(done['core_hours'], t['core_hours'])}",
          f"GA exact {ga['core_hours']:.1f}; with L4V's fast path {l4v['core_hours']:.1f}: "
          f"{_met(l4v['core_hours'], t['core_hours'])}",
          "beyond L4V: " + ", ".join(f"{_unit_label(m)} {v:.1f}" for m, v in l4v["core_hours_by_method"].items()
                                     if v >= 1.0) + " core-hours; splitting the long groups adds "
          f"{split['core_hours'] - l4v['core_hours']:.1f}"],
-        [f"<= {t['wall_16_cores_hours']:g} h on 16 cores (simulated)", f"{done['wall_hours']['16']:.1f} h: **not met**",
+        [f"<= {t['wall_16_cores_hours']:g} h on 16 cores (simulated)",
+         f"{done['wall_hours']['16']:.1f} h: {_met(done['wall_hours']['16'], t['wall_16_cores_hours'])}",
          f"GA exact {ga['wall_hours']['16']:.1f} h; with L4V's fast path {l4v['wall_hours']['16']:.1f} h; groups split "
          f"{split['wall_hours']['16']:.1f} h: {_met(min(l4v['wall_hours']['16'], split['wall_hours']['16']), t['wall_16_cores_hours'])}",
          f"16 cores take at least the core-hours / 16 and at least the longest unit: with L4V's fast path "
@@ -362,27 +380,47 @@ def targets_table(root=None) -> str:
          f"of `{l4v['longest_unit']['experiment']}`); splitting the groups shortens the longest unit but adds "
          f"core-hours. {t['wall_16_cores_hours']:g} h needs at most {16 * t['wall_16_cores_hours']:.0f} core-hours"],
         [f"no unit over {t['longest_unit_hours']:g} h", f"{done['units_over_split']} units, the longest "
-         f"{done['longest_unit_hours']:.1f} h: **not met**",
+         f"{done['longest_unit_hours']:.1f} h: {_met(done['longest_unit_hours'], t['longest_unit_hours'])}",
          f"{l4v['units_over_split']} with L4V's fast path; groups split: {split['units_over_split']}, the longest "
          f"{split['longest_unit_hours']:.1f} h: {_met(split['longest_unit_hours'], t['longest_unit_hours'])}",
          f"{_unit_label(longest['method'])} of `{longest['experiment']}` ({longest['settings']}), one shard alone: "
-         + (f"{alone['lockstep_slots'] / 1e6:.1f} M lockstep slots (an agent that never meets the stop rule runs all "
-            f"its episodes to the slot cap), {alone['agent_slots'] / alone['lockstep_slots']:.1f} of its agents "
-            "active on average; " if alone else "")
+         + (f"{alone['lockstep_slots'] / 1e6:.1f} M lockstep slots"
+            + (f", every one of its {cap[0]} episodes run to the {cap[1]}-slot cap by some agent"
+               if alone["lockstep_slots"] == cap[0] * cap[1] else "")
+            + f" ({alone['agent_slots'] / alone['lockstep_slots']:.1f} of its agents active on average); "
+            if alone else "")
          + "its trials would have to be split (each part as long as its slowest agent, more core-hours) or its "
          "slot made faster"],
     ]
     body = markdown(rows, ["target", "default path, as committed", "with the measured speed-ups (a projection)",
                            "why, and what it would take"])
-    inputs = ", ".join(f"`{k}` {v['git_commit'][:12]}" for k, v in proj["inputs"].items())
+    inputs = "; ".join(f"`{k}` of {v['git_commit'][:12]}, {v['recorded_utc']}" for k, v in proj["inputs"].items())
     gs = proj["ga_speedup"]
     return (f"{body}\n\nProjection steps (`python benchmarks/projection.py`, cumulative; nothing recomputed): GA's exact "
             f"speed-ups, measured x{gs['artifact']['speedup']:.2f} on the world model's channel and "
-            f"x{gs['released']['speedup']:.2f} on the released one against {gs['artifact']['baseline'][:12]}, the "
-            f"revision before them (`benchmarks/bench_revisions.py`, bit-identical); L4V's fast path at "
-            f"its projected unit seconds ({inputs}); DQN/DDPG groups over {proj['split_seconds'] / 3600:.0f} h split "
-            f"into shards by the overhead model. {proj['machine']}, commit {proj['git_commit'][:12]}, "
-            f"{proj['recorded_utc']}.")
+            f"x{gs['released']['speedup']:.2f} on the released one (applied to every GA arm that turns a released "
+            f"switch on) against {gs['artifact']['baseline'][:12]}, the revision before them "
+            f"(`benchmarks/bench_revisions.py`, bit-identical); L4V's fast path at its projected unit seconds; "
+            f"DQN/DDPG groups over {proj['split_seconds'] / 3600:.0f} h split into shards by the overhead model. "
+            f"Inputs: {inputs}. {proj['machine']}, commit {proj['git_commit'][:12]}, {proj['recorded_utc']}.")
+
+
+def ga_phases(path=None) -> str:
+    """``benchmarks/bench_ga.py``'s record: a GA generation's phases per channel, and each reduction
+    the exact speed-ups replaced against its replacement."""
+    path = Path(path) if path is not None else RESULTS / "bench_ga.json"
+    if not path.exists():
+        return "_`benchmarks/bench_ga.py` has not been run yet._"
+    rec = json.loads(path.read_text())
+    names = list(next(iter(rec["channels"].values()))["phases_ms"])
+    rows = [[name, f"{c['ms_per_generation']:.1f}"] + [f"{c['phases_ms'][k]:.1f} ({c['shares'][k]:.0%})" for k in names]
+            for name, c in rec["channels"].items()]
+    phases = markdown(rows, ["channel", "ms per generation"] + [f"{k} ms" for k in names])
+    red = markdown([[r["what"], f"{r['reduction_us']:.0f}", f"{r['replacement_us']:.0f}", f"x{r['ratio']:.1f}"]
+                    for r in rec["reductions"]], ["what", "reduction us", "replacement us", "ratio"])
+    return (f"{phases}\n\n{red}\n\n{rec['trials']} trials, {rec['generations']} generations; {rec['machine']}, "
+            f"1 thread, load average {rec['load_average_before'][0]:.1f} -> {rec['load_average_after'][0]:.1f}, "
+            f"commit {rec['git_commit'][:12]}, {rec['recorded_utc']}")
 
 
 def floor_summary(path=None) -> str:
@@ -413,7 +451,9 @@ def revisions_table(path=None) -> str:
         rows.append([_label(e["method"]), what, e["trials"], ", ".join(f"{k} {v}" for k, v in e["budget"].items()),
                      e["baseline"][:12], f"{e['median_seconds']['baseline']:.1f}",
                      f"{e['median_seconds']['this tree']:.1f}", f"x{e['speedup']:.2f}",
-                     "yes" if e["bit_identical"] else "**no**", f"{e['git_commit'][:12]}, {e['machine']}"])
+                     "yes" if e["bit_identical"] else "**no**",
+                     f"{e['git_commit'][:12]}{' (uncommitted changes)' if e['git_commit'].endswith('-dirty') else ''}, "
+                     f"{e['machine']}"])
     body = markdown(rows, ["method", "options, world", "trials", "budget", "baseline", "baseline s", "now s",
                            "speed-up", "same bits", "measured at"])
     return "\n".join("  " + line for line in body.splitlines())
@@ -512,7 +552,9 @@ def pages_table(profile: str = "paper", data_root=None, executed=None) -> str:
 
 
 # what the tables read besides the shards: the benchmarks' result files and the execution record
-BENCHMARKS = ("sweep_budget.json", "bench_overhead.json", "bench_schedule.json", "schedule.json", "projection.json")
+BENCHMARKS = ("sweep_budget.json", "bench_overhead.json", "bench_schedule.json", "schedule.json", "projection.json",
+              "bench_floor.json", "bench_l4v_fast.json", "bench_l4v_paper.json", "bench_l4v_regenerate.json",
+              "bench_revisions.json", "bench_ga.json")
 TABLE_EXPERIMENTS = ("baselines_default", *SWEEP_TITLES, "compute_single")
 
 
@@ -550,6 +592,12 @@ def input_problems(profile: str = "paper", data_root=None, root=None) -> list[st
         if now and rec is not None and any(rec.get(k) != v for k, v in now.items()):
             out.append(f"benchmarks/results/{name}: made from other shards or experiments than these "
                        f"(run python benchmarks/{name[:-5]}.py)")
+    proj = records.get("projection.json")
+    for name, digest in (proj or {}).get("inputs_sha256", {}).items():
+        path = root / "benchmarks" / "results" / name
+        if path.exists() and hashlib.sha256(path.read_bytes()).hexdigest() != digest:
+            out.append(f"benchmarks/results/projection.json: made from another {name} (run python "
+                       "benchmarks/projection.py)")
     from paper_artifact.claims.records import read_record
     if read_record("execution", profile, data_root) is None:      # a damaged record raises
         out.append(f"data/{profile}/records/execution.json: missing (./run_all.sh --profile {profile} "
@@ -567,6 +615,7 @@ def blocks(profile: str = "paper", data_root=None) -> dict:
             "compute": compute_table(profile, data_root), "budget": budget_table(),
             "overhead": overhead_table(), "schedule": schedule_summary(profile), "targets": targets_table(),
             "revisions": revisions_table(), "floor_summary": floor_summary(),
+            "ga": ga_phases(),
             "pages": pages_table(profile, data_root)}
 
 

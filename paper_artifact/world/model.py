@@ -198,18 +198,20 @@ def fading(eps: torch.Tensor | None, world: WorldConfig) -> torch.Tensor | None:
 
 
 # From this many elements on, ``squared_norm`` adds the two squares as one elementwise sum
-# instead of reducing the last dimension: a reduction over a dimension of 2 runs about 10x
-# slower than the sum at GA's sizes ([rows, 32 slots, N, 2]) and is faster only while dispatch
-# dominates (one op fewer; L4V's, DQN's and DDPG's small batches stay on it).
+# instead of reducing the last dimension: at GA's sizes ([rows, 32 slots, N, 2]) the reduction
+# over a dimension of 2 is several times slower than the sum (``benchmarks/bench_ga.py``); below,
+# the reduction is one op fewer, and dispatch is the cost (L4V's, DQN's and DDPG's small batches).
 _TWO_TERM_SUM = 4096
 
 
 def squared_norm(rel: torch.Tensor) -> torch.Tensor:
-    """``(rel * rel).sum(-1)`` of 2-vectors ``rel [..., 2]``, with the same bits either way:
-    each square is one rounding, and the sum of two floats is one correctly rounded addition
-    whatever the order or the accumulator (``tests/test_world.py``)."""
+    """``(rel * rel).sum(-1)`` of 2-vectors ``rel [..., 2]``.  Without autograd, large inputs
+    add the two squares instead, with the same bits: each square is one rounding, and the sum of
+    two floats is one correctly rounded addition whatever the order or the accumulator
+    (``tests/test_world.py``).  With autograd the reduction is always used: the two forms'
+    backward passes differ in the sign of a zero gradient."""
     sq = rel * rel
-    if rel.numel() < _TWO_TERM_SUM:
+    if rel.numel() < _TWO_TERM_SUM or (rel.requires_grad and torch.is_grad_enabled()):
         return sq.sum(-1)
     return sq[..., 0] + sq[..., 1]
 
