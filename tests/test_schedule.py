@@ -349,7 +349,8 @@ def test_projection_steps_by_hand():
                                            options={"fidelity": fidelity} if fidelity else {}, speedup=speedup,
                                            trials=10, recorded_utc="2026-01-01T00:00:00Z")
     revisions = {"entries": [entry(None, 2.0), entry("released", 4.0),
-                             dict(entry(None, 100.0), bit_identical=False)]}   # not the same bits: never used
+                             dict(entry(None, 100.0), bit_identical=False),    # not the same bits: never used
+                             dict(entry("released", 50.0), budget={"max_generations": 3})]}   # fewer generations
     l4v_paper = {"projection": {"units": [dict(unit="l1", projected_fast_seconds=60.0)]}}
     members = [dict(shard="d1", projected_seconds_alone=3 * h, recorded_share_seconds=2 * h),
                dict(shard="d2", projected_seconds_alone=0.5 * h, recorded_share_seconds=3 * h)]
@@ -393,3 +394,20 @@ def test_the_committed_projection_starts_from_the_committed_schedule():
     for m in set(first["core_hours_by_method"]) - {"ga", "l4v", "dqn", "ddpg"}:
         assert split["core_hours_by_method"][m] == pytest.approx(first["core_hours_by_method"][m])
     assert all(proj["ga_speedup"][k]["speedup"] > 1 for k in ("artifact", "released"))
+
+
+def test_a_projection_of_other_input_records_is_reported(tmp_path):
+    """The input check compares the digests ``projection.json`` recorded of its input records with
+    the records there now: a rerun benchmark makes it stale."""
+    import shutil
+
+    from paper_artifact.report import tables as report
+    res = tmp_path / "benchmarks" / "results"
+    shutil.copytree(ROOT / "benchmarks" / "results", res)
+    flagged = lambda: [p for p in report.input_problems("paper", data_root=ROOT / "data", root=tmp_path)  # noqa: E731
+                       if "projection.json" in p]
+    assert flagged() == []
+    with open(res / "bench_overhead.json", "a") as f:
+        f.write("\n")
+    assert flagged() == ["benchmarks/results/projection.json: made from another bench_overhead.json "
+                         "(run python benchmarks/projection.py)"]
