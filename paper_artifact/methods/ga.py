@@ -166,19 +166,24 @@ def offspring(pop: torch.Tensor, rows: torch.Tensor, winner: torch.Tensor, do: t
     ``rows [A]`` of ``pop [B,P,G,2]``.  Child ``j`` starts as a copy of individual
     ``winner[a, j]``; where ``do[a, c]``, the adjacent pair ``(2c, 2c+1)`` swaps its genes
     ``cx1 <= t < cx2`` (``do``, ``cx1``, ``cx2``: ``[A,P//2]``).  Only data moves (whole plans
-    are copied, then the pairs' genes exchanged), so the children are the parents' bits."""
+    are copied, then each pair's two children are written as one choice per gene), so the
+    children are the parents' bits."""
     A, P = winner.shape
     C, G = do.shape[-1], pop.shape[2]
-    # whole plans are copied row by row (index_select: a memory copy per row, where a 2-D
-    # advanced index would address each gene); a gene (dx, dy) then moves as one complex number
-    child = pop.flatten(0, 1).index_select(0, (rows[:, None] * pop.shape[1] + winner).flatten())
-    child = torch.view_as_complex(child.view(A, P, G, 2))                                # [A,P,G]
+    flat, first = pop.flatten(0, 1), rows[:, None] * pop.shape[1]
+
+    def plans(who):   # whole plans, row by row (an advanced index would address each gene)
+        return torch.view_as_complex(flat.index_select(0, (first + who).flatten()).view(A, -1, G, 2))
+    even, odd = plans(winner[:, 0:2 * C:2]), plans(winner[:, 1:2 * C:2])     # a gene moves as one complex number
     # the segment, empty where the pair does not cross (small integers: the comparisons are the cost)
     small = torch.int16 if G < torch.iinfo(torch.int16).max else torch.int32
     t = torch.arange(G, dtype=small)
-    seg = (t >= cx1.to(small)[..., None]) & (t < torch.where(do, cx2, cx1).to(small)[..., None])
-    even, odd = child[:, 0:2 * C:2], child[:, 1:2 * C:2]
-    child[:, 0:2 * C:2], child[:, 1:2 * C:2] = torch.where(seg, odd, even), torch.where(seg, even, odd)
+    seg = (t >= cx1.to(small)[..., None]) & (t < torch.where(do, cx2, cx1).to(small)[..., None])   # [A,C,G]
+    child = torch.empty(A, P, G, dtype=even.dtype)
+    torch.where(seg, odd, even, out=child[:, 0:2 * C:2])
+    torch.where(seg, even, odd, out=child[:, 1:2 * C:2])
+    if P > 2 * C:     # an odd population's last individual has no mate
+        child[:, 2 * C:] = plans(winner[:, 2 * C:])
     return torch.view_as_real(child)
 
 
