@@ -31,9 +31,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from paper_artifact.files import write_json  # noqa: E402
 from paper_artifact.methods import ga, ga_fitness  # noqa: E402
 from paper_artifact.runs.provenance import benchmark_record, speed_probe  # noqa: E402
+from paper_artifact.world import model  # noqa: E402
 from paper_artifact.world.model import WorldConfig, sample_scenarios  # noqa: E402
 
-PHASES = {"offspring": ga, "draw": ga, "mutate": ga, "_evaluate": ga}
+PHASES = ("offspring", "draw", "mutate", "_evaluate")   # functions of ga that solve calls
 CHANNELS = {"world model": ({}, {}), "released, L = 25": ({"area_size": 25.0},
                                                          {"fidelity": "released", "released_scoring": True})}
 
@@ -43,7 +44,7 @@ def phases(world_fields: dict, options: dict, generations: int) -> dict:
     world = WorldConfig(**world_fields)
     scenarios = sample_scenarios(world, 10, seed=0)
     spent = dict.fromkeys(PHASES, 0.0)
-    saved = {name: getattr(mod, name) for name, mod in PHASES.items()}
+    saved = {name: getattr(ga, name) for name in PHASES}
 
     def timed(name, fn):
         def run(*a, **k):
@@ -54,16 +55,16 @@ def phases(world_fields: dict, options: dict, generations: int) -> dict:
                 spent[name] += time.perf_counter() - t
         return run
     try:
-        for name, mod in PHASES.items():
-            setattr(mod, name, timed(name, saved[name]))
+        for name in PHASES:
+            setattr(ga, name, timed(name, saved[name]))
         ga.solve(scenarios, world, seed=0, max_generations=5, **options)          # warm-up
         spent.update(dict.fromkeys(PHASES, 0.0))
         t = time.perf_counter()
         ga.solve(scenarios, world, seed=0, max_generations=generations, **options)
         total = time.perf_counter() - t
     finally:
-        for name, mod in PHASES.items():
-            setattr(mod, name, saved[name])
+        for name in PHASES:
+            setattr(ga, name, saved[name])
     out = {name.lstrip("_"): 1e3 * s / generations for name, s in spent.items()}
     out["rest"] = 1e3 * total / generations - sum(out.values())
     return dict(ms_per_generation=1e3 * total / generations, phases_ms=out,
@@ -83,10 +84,9 @@ def _median_us(fn, n: int = 30) -> float:
 def reductions() -> list[dict]:
     gen = torch.Generator().manual_seed(0)
     rel = torch.randn(2289, 32, 4, 2, generator=gen) * 5
-    sq = rel * rel
-    assert torch.equal(sq.sum(-1), sq[..., 0] + sq[..., 1])
+    assert rel.numel() >= model._TWO_TERM_SUM and torch.equal((rel * rel).sum(-1), model.squared_norm(rel))
     rows = [dict(what="squared distance [2289, 32, 4, 2]", reduction_us=_median_us(lambda: (rel * rel).sum(-1)),
-                 replacement_us=_median_us(lambda: (lambda s: s[..., 0] + s[..., 1])(rel * rel)))]
+                 replacement_us=_median_us(lambda: model.squared_norm(rel)))]
     for n in (2, 4, 8, 10):
         ok = torch.rand(2333, 32, n, generator=gen) <= 0.7
         assert torch.equal(ok.all(-1), ga_fitness._every_user(ok))

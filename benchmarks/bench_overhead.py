@@ -351,9 +351,9 @@ def group_model(runs: list[dict]) -> dict:
     for k in sorted({g["num_users"] for g in groups}):
         keys = sorted({key for g in groups if g["num_users"] == k and g["agents"] > 1 for key in g["shards"]})
         t = pd.concat([_rows(runs[0]["method"], key) for key in keys])
-        S, A, U = int(t.env_steps.max()), int(t.env_steps.sum()), int(t.updates.sum())
-        regrouped.append(dict(num_users=k, shards=len(keys), agents=len(t), lockstep_slots=S, agent_slots=A,
-                              agent_updates=U, **model(S, A, U)))
+        c = _counts(t)
+        regrouped.append(dict(num_users=k, shards=len(keys), agents=len(t), **c,
+                              **model(c["lockstep_slots"], c["agent_slots"], c["agent_updates"])))
     # Two committed groups of one observation size merged into one lockstep group (across
     # experiments; exact, tested): their agents' own stop slots, the model's seconds, scaled by the
     # pair's recorded over modelled seconds; beside the two as they ran.

@@ -26,7 +26,6 @@ the README's target table is generated from ``benchmarks/results/projection.json
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import sys
 from pathlib import Path
@@ -37,7 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import schedule as S  # noqa: E402
-from paper_artifact.files import ROOT, write_json  # noqa: E402
+from paper_artifact.files import ROOT, sha256_file, write_json  # noqa: E402
 from paper_artifact.runs import experiments as E  # noqa: E402
 from paper_artifact.runs.provenance import benchmark_record  # noqa: E402
 
@@ -51,11 +50,6 @@ RELEASED_GA = ("attribution", "released_ga_")   # experiments whose GA arms turn
 
 
 INPUTS = ("bench_revisions.json", "bench_l4v_paper.json", "bench_overhead.json")
-
-
-def input_digest(name: str, results: Path = RESULTS) -> str:
-    """sha256 of one input record's bytes (the tables' input check compares them)."""
-    return hashlib.sha256((results / name).read_bytes()).hexdigest()
 
 
 def _load(name: str) -> dict:
@@ -150,7 +144,7 @@ def main(argv=None) -> int:
                    inputs={name: dict(git_commit=rec["git_commit"], recorded_utc=rec["recorded_utc"],
                                       machine=rec["machine"])
                            for name, rec in (("bench_l4v_paper.json", l4v_paper), ("bench_overhead.json", overhead))},
-                   inputs_sha256={name: input_digest(name) for name in INPUTS},
+                   inputs_sha256={name: sha256_file(RESULTS / name) for name in INPUTS},   # the tables' input check
                    **E.inputs_digest("paper", ROOT / "data"), **benchmark_record())
     for s in steps:
         print(f"{s['step']:14} {s['core_hours']:5.1f} core-hours, 16 cores {s['wall_hours']['16']:.2f} h, longest unit "

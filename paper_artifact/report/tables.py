@@ -15,7 +15,6 @@ rendering; ``tests/test_claims.py`` checks that the committed files are current.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import re
@@ -28,7 +27,7 @@ from paper_artifact.areas.tab_compute import compute as cp
 from paper_artifact.runs import experiments as ex
 from paper_artifact import methods as _methods
 from paper_artifact.areas.sweeps import results as sweeps
-from paper_artifact.files import ROOT, atomic_write, data_folder
+from paper_artifact.files import ROOT, atomic_write, data_folder, sha256_file
 from paper_artifact.world.model import WorldConfig
 
 __all__ = ["BLOCKS", "fast_projection", "targets_table", "revisions_table", "floor_summary", "ga_phases",
@@ -45,6 +44,8 @@ SWEEP_TITLES = {"sweep_area": ("L", "Service-area side L (Fig. area/noise a, b)"
                 "sweep_noise": ("sigma^2", "Noise power sigma^2 (Fig. area/noise c, d)"),
                 "sweep_density": ("K", "Users K (Fig. density/gain a, b)"),
                 "sweep_gain": ("eta", "Unit-distance gain eta (Fig. density/gain c, d)")}
+# the benchmarks' result files, which the tables read beside the shards
+RESULTS = ROOT / "benchmarks" / "results"
 # each generated block and the file (relative to the repository) it lives in
 BLOCKS = {"default": "README.md", "sweeps": "docs/results.md", "compute": "docs/results.md",
           "budget": "docs/performance.md", "overhead": "docs/performance.md", "schedule": "README.md", "pages": "README.md",
@@ -140,7 +141,7 @@ def compute_table(profile: str = "paper", data_root=None) -> str:
 
 def budget_table(path=None) -> str:
     """Each method's share of the broad sweep's budget (``benchmarks/sweep_budget.py``)."""
-    path = Path(path) if path is not None else ROOT / "benchmarks" / "results" / "sweep_budget.json"
+    path = Path(path) if path is not None else RESULTS / "sweep_budget.json"
     if not path.exists():
         return "_`benchmarks/sweep_budget.py` has not been run yet._"
     rec = json.loads(path.read_text())
@@ -179,7 +180,7 @@ def _span(rows: list[dict], key: str, fmt: str) -> str:
 def overhead_table(path=None) -> str:
     """Where the time goes beyond the floor (``benchmarks/bench_overhead.py``): the steady slot
     against its floor, its dispatched ops, and the lockstep-group model of DQN and DDPG."""
-    path = Path(path) if path is not None else ROOT / "benchmarks" / "results" / "bench_overhead.json"
+    path = Path(path) if path is not None else RESULTS / "bench_overhead.json"
     if not path.exists():
         return "_`benchmarks/bench_overhead.py` has not been run yet._"
     rec = json.loads(path.read_text())
@@ -231,7 +232,7 @@ def _hours(seconds: float) -> str:
     return f"{seconds / 3600:.1f} h"
 
 
-SCHEDULE = ROOT / "benchmarks" / "results" / "schedule.json"
+SCHEDULE = RESULTS / "schedule.json"
 
 
 def schedule_summary(profile: str = "paper", path=None, cluster_path=None) -> str:
@@ -273,7 +274,7 @@ def schedule_summary(profile: str = "paper", path=None, cluster_path=None) -> st
                + ", ".join(f"{e} {n}" for e, n in missing.items()) + "): their time is in none of these numbers. "
                + _projection(rep) if missing else f"Every shard of the {profile} profile is computed."))
     text += fast_projection()
-    path = Path(cluster_path) if cluster_path is not None else ROOT / "benchmarks" / "results" / "bench_schedule.json"
+    path = Path(cluster_path) if cluster_path is not None else RESULTS / "bench_schedule.json"
     if not path.exists():
         return text + "\n\n_`benchmarks/bench_schedule.py` has not been run yet._"
     rec = json.loads(path.read_text())
@@ -288,9 +289,6 @@ def schedule_summary(profile: str = "paper", path=None, cluster_path=None) -> st
             f"it predicts the wall time, here it is a lower bound. {rec['machine']}, load average "
             f"{rec['load_average_before'][0]:.1f} -> {rec['load_average_after'][0]:.1f}, commit "
             f"{rec['git_commit'][:12]}, {rec['recorded_utc']}")
-
-
-RESULTS = ROOT / "benchmarks" / "results"
 
 
 def _met(value: float, target: float) -> str:
@@ -318,6 +316,7 @@ def targets_table(root=None) -> str:
     mission = fast["mission"]
     t = proj["targets"]
     over = overhead["group_models"]
+    grouped = {m: [g for g in over[m]["groups"] if g["agents"] > 10] for m in ("dqn", "ddpg")}   # not the 10-agent shards
     # ops per slot at the runner's group of 40 agents (DQN, DDPG) and of the L4V mission
     ops = {r["method"]: r["ops_per_slot"] for r in overhead["results"] if r["batch"] in (1, 40)}
     k4 = {m: next(x for x in over[m]["one_group_per_observation_size"] if x["num_users"] == 4) for m in ("dqn", "ddpg")}
@@ -350,8 +349,8 @@ def targets_table(root=None) -> str:
            f"{floor[m]['floor_ratio']:.2f}x as benchmarked: {_met(over[m]['model_floor_ratio'], t[m + '_floor_ratio'])}",
            "-",
            f"about {ops[m]:.0f} ops per lockstep slot whatever the agents active, and few are active (agents stop at "
-           f"different episodes: {_span([g for g in over[m]['groups'] if g['agents'] > 10], 'mean_active_agents', '.0f')} "
-           f"on average in the committed groups of {_span([g for g in over[m]['groups'] if g['agents'] > 10], 'agents', 'd')} "
+           f"different episodes: {_span(grouped[m], 'mean_active_agents', '.0f')} "
+           f"on average in the committed groups of {_span(grouped[m], 'agents', 'd')} "
            f"agents). One group of every K = 4 shard would be {k4[m]['model_floor_ratio']:.2f}x, "
            f"a {k4[m]['model_seconds'] / 3600:.1f} h unit against the {t['longest_unit_hours']:g} h target; of two "
            f"committed groups merged across experiments, the best within the committed critical path saves "
@@ -463,7 +462,7 @@ def fast_projection(path=None) -> str:
     """The paragraph on what a method's opt-in fast path would change (``benchmarks/
     bench_l4v_paper.py``'s record: every unit of the method projected from measured unit costs
     and its own counts, a few recomputed), labelled a projection; "" without the record."""
-    path = Path(path) if path is not None else ROOT / "benchmarks" / "results" / "bench_l4v_paper.json"
+    path = Path(path) if path is not None else RESULTS / "bench_l4v_paper.json"
     if not path.exists():
         return ""
     rec = json.loads(path.read_text())
@@ -595,7 +594,7 @@ def input_problems(profile: str = "paper", data_root=None, root=None) -> list[st
     proj = records.get("projection.json")
     for name, digest in (proj or {}).get("inputs_sha256", {}).items():
         path = root / "benchmarks" / "results" / name
-        if path.exists() and hashlib.sha256(path.read_bytes()).hexdigest() != digest:
+        if path.exists() and sha256_file(path) != digest:
             out.append(f"benchmarks/results/projection.json: made from another {name} (run python "
                        "benchmarks/projection.py)")
     from paper_artifact.claims.records import read_record
